@@ -1,0 +1,31 @@
+# One-command entry points. `make demo` runs the main job, `make test` the test suite.
+PY ?= python3
+VENV ?= .venv
+BIN := $(VENV)/bin
+
+.PHONY: venv demo test bench lint clean
+
+$(BIN)/workbench: pyproject.toml
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+	$(BIN)/pip install -q -e ".[test]"
+	touch $(BIN)/workbench
+
+venv: $(BIN)/workbench
+
+demo: venv
+	$(BIN)/workbench run studies/paper_nominal.toml
+
+test: venv
+	$(BIN)/python -m pytest -q
+
+bench: venv
+	$(BIN)/python benchmarks/bench_plugins.py
+	$(BIN)/python benchmarks/bench_walk.py
+
+lint: venv
+	$(BIN)/pip install -q ruff
+	$(BIN)/ruff check workbench tests benchmarks
+
+clean:
+	rm -rf build dist *.egg-info .pytest_cache
