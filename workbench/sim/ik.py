@@ -1,0 +1,167 @@
+"""Whole-body kinematics (pinocchio): COM, both soles in 6D, torso orientation.
+
+`KinematicModel` is the free-flyer pinocchio model of the robot's URDF with the names of the model
+file checked against it. `WholeBodyIK` solves, by a few warm-started damped Gauss-Newton
+iterations with pinocchio's analytic Jacobians, for the configuration that puts the COM, both
+soles and the torso orientation where asked; only the free flyer and the model file's
+``ik.joints`` move, all other joints stay at the posture.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from workbench.errors import SpecError
+from workbench.sim.robot import RobotSpec
+
+
+class KinematicModel:
+    """pinocchio model + data of a `RobotSpec`, names validated."""
+
+    def __init__(self, spec: RobotSpec):
+        self.spec = spec
+        src = spec.source
+        try:
+            self.model = pin.buildModelFromUrdf(str(spec.urdf), pin.JointModelFreeFlyer())
+        except Exception as e:  # malformed URDF
+            raise SpecError(src, "robot.urdf", "a URDF pinocchio can parse", f"{spec.urdf}: {e}") from None
+        m = self.model
+        self.data = m.createData()
+        self.joint_names = [m.names[i] for i in range(2, m.njoints)]  # skip universe, root
+        for key, frame in (("feet.left_sole_frame", spec.left_sole),
+                           ("feet.right_sole_frame", spec.right_sole),
+                           ("ik.torso_frame", spec.torso_frame),
+                           ("feet.left_body", spec.left_foot_body),
+                           ("feet.right_body", spec.right_foot_body)):
+            if not m.existFrame(frame):
+                raise SpecError(src, key, f"a frame/link of {spec.urdf.name}", frame)
+        for j in spec.ik_joints:
+            if not m.existJointName(j):
+                raise SpecError(src, "ik.joints", f"joint names of {spec.urdf.name}", j)
+        for j in spec.ankle_joints:
+            if not m.existJointName(j):
+                raise SpecError(src, "actuation.ankle_joints", f"joint names of {spec.urdf.name}", j)
+        for j in spec.posture:
+            if not m.existJointName(j):
+                key = "posture.joints" if j in spec.raw.get("posture", {}).get("joints", {}) \
+                    else "posture.group_state"
+                raise SpecError(src, key, f"joint names of {spec.urdf.name}", j)
+        self.fid_left = m.getFrameId(spec.left_sole)
+        self.fid_right = m.getFrameId(spec.right_sole)
+        self.fid_torso = m.getFrameId(spec.torso_frame)
+        q = pin.neutral(m)
+        for j, v in spec.posture.items():
+            jt = m.joints[m.getJointId(j)]
+            if jt.nq != 1:
+                raise SpecError(src, "posture", "1-dof joints only", j)
+            q[jt.idx_q] = v
+        self.q_posture = q
+        # velocity indices the IK may move: free flyer + ik joints
+        iv = list(range(6)) + [m.joints[m.getJointId(j)].idx_v for j in spec.ik_joints]
+        self.ik_v = np.array(iv)
+        self.mass = float(sum(inert.mass for inert in m.inertias))
+
+    def idx_q(self, joint: str) -> int:
+        return self.model.joints[self.model.getJointId(joint)].idx_q
+
+    def fk(self, q):
+        """Sole placements (left, right), torso rotation and COM (3,) at q."""
+        m, d = self.model, self.data
+        pin.forwardKinematics(m, d, q)
+        pin.updateFramePlacements(m, d)
+        com = pin.centerOfMass(m, d, q, False)
+        return (d.oMf[self.fid_left].copy(), d.oMf[self.fid_right].copy(),
+                d.oMf[self.fid_torso].rotation.copy(), com.copy())
+
+
+class WholeBodyIK:
+    """Damped Gauss-Newton IK on COM (3), left sole (6), right sole (6), torso orientation (3).
+
+    Args:
+        km: the kinematic model.
+        w_foot, w_com, w_torso: task weights (feet exact, torso softest).
+        damping: Levenberg damping added to the normal matrix.
+    """
+
+    def __init__(self, km: KinematicModel, w_foot=10.0, w_com=3.0, w_torso=0.3, damping=1e-6):
+        self.km = km
+        self.w = np.r_[np.full(6, w_foot), np.full(6, w_foot), np.full(3, w_com), np.full(3, w_torso)]
+        self.damping = damping
+        self._J = np.zeros((18, km.model.nv))
+
+    def residual(self, q, com, left: pin.SE3, right: pin.SE3, torso_R):
+        """Task error (18,) [m, rad] and its Jacobian (18, nv) at q."""
+        km = self.km
+        m, d = km.model, km.data
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        Jcom = pin.jacobianCenterOfMass(m, d, q, False)
+        e = np.empty(18)
+        J = self._J
+        for k, (fid, target) in enumerate(((km.fid_left, left), (km.fid_right, right))):
+            M = d.oMf[fid]
+            err = target.actInv(M)          # M_target^-1 M
+            e[6 * k:6 * k + 6] = pin.log6(err).vector
+            Jf = pin.getFrameJacobian(m, d, fid, pin.LOCAL)
+            J[6 * k:6 * k + 6] = pin.Jlog6(err) @ Jf
+        e[12:15] = d.com[0] - com
+        J[12:15] = Jcom
+        Rt = d.oMf[km.fid_torso].rotation
+        er = torso_R.T @ Rt
+        e[15:18] = pin.log3(er)
+        Jt = pin.getFrameJacobian(m, d, km.fid_torso, pin.LOCAL)[3:6]
+        J[15:18] = pin.Jlog3(er) @ Jt
+        return e, J
+
+    def solve(self, q0, com, left, right, torso_R, iters=2, tol=1e-7, final_check=True):
+        """A few Gauss-Newton steps from q0; returns (q, task error norm).
+
+        With final_check False the norm is the one before the last step (one evaluation less)."""
+        km = self.km
+        q = q0.copy()
+        iv = km.ik_v
+        w = self.w
+        nrm = np.inf
+        for _ in range(iters):
+            e, J = self.residual(q, com, left, right, torso_R)
+            nrm = float(np.sqrt(e @ e))
+            if nrm < tol:
+                return q, nrm
+            Js = J[:, iv] * w[:, None]
+            H = Js.T @ Js
+            H[np.diag_indices_from(H)] += self.damping
+            dv = np.zeros(km.model.nv)
+            dv[iv] = -np.linalg.solve(H, Js.T @ (w * e))
+            q = pin.integrate(km.model, q, dv)
+        if final_check:
+            e, _ = self.residual(q, com, left, right, torso_R)
+            nrm = float(np.sqrt(e @ e))
+        return q, nrm
+
+    def error(self, q, com, left, right, torso_R) -> np.ndarray:
+        e, _ = self.residual(q, com, left, right, torso_R)
+        return e
+
+    def within_limits(self, q, margin=0.0):
+        """Names of IK joints at or beyond their position limits (minus margin) at q."""
+        m = self.km.model
+        out = []
+        for j in self.km.spec.ik_joints:
+            jt = m.joints[m.getJointId(j)]
+            i = jt.idx_q
+            if q[i] < m.lowerPositionLimit[i] + margin or q[i] > m.upperPositionLimit[i] - margin:
+                out.append(j)
+        return out
+
+
+def foot_pose(x, y, yaw, z) -> pin.SE3:
+    """Sole placement with the sole flat at height z."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    return pin.SE3(R, np.array([x, y, z]))
+
+
+def yaw_rotation(yaw) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

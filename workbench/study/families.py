@@ -1,0 +1,155 @@
+"""Structured families of schedule tables for sweeps and the schedule search.
+
+An item `{family = "...", ...}` in the values of the `mpc.schedule` axis expands into inline
+schedule tables (`{name, rows = [{control_period, control_samples, prediction_dt, q, r}]}`), all
+on one prediction grid `dt` [s]. Any parameter given as a list expands as a grid.
+
+| family | blocks (control periods of the n_vars control samples) |
+|---|---|
+| `uniform` | n_vars equal periods covering `horizon` |
+| `geometric` | periods growing by a constant ratio from `first_period`, covering `horizon` (or with a given `ratio`) |
+| `first_block` | `first_count` blocks of `first_period`, the rest equal, covering `horizon` |
+
+Periods are integer multiples of `dt`; the horizon is met exactly on that grid.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Any
+
+from workbench.errors import SpecError
+from workbench.study.sweep import AxisValue
+
+FAMILY_PARAMS = {
+    "uniform": {"n_vars", "horizon", "dt", "q", "r"},
+    "geometric": {"n_vars", "horizon", "first_period", "ratio", "dt", "q", "r"},
+    "first_block": {"n_vars", "horizon", "first_period", "first_count", "dt", "q", "r"},
+}
+DEFAULTS = {"dt": 0.01, "q": 1.0, "r": 0.1}
+
+
+def _ticks(seconds: float, dt: float) -> int:
+    return int(round(seconds / dt))
+
+
+def _fix_sum(ticks: list[int], total: int) -> list[int]:
+    """Adjust non-decreasing positive tick counts so they sum to `total`, from the last block."""
+    ticks = list(ticks)
+    while sum(ticks) != total:
+        if sum(ticks) < total:
+            ticks[-1] += 1
+            continue
+        for i in range(len(ticks) - 1, -1, -1):
+            floor = ticks[i - 1] if i > 0 else 1
+            if ticks[i] > floor or (i == 0 and ticks[0] > 1):
+                ticks[i] -= 1
+                break
+        else:
+            raise ValueError("horizon too short for the number of blocks")
+    return ticks
+
+
+def _blocks(family: str, p: dict, total: int, dt: float) -> list[int]:
+    n = p["n_vars"]
+    if family == "uniform":
+        base, extra = divmod(total, n)
+        return [base] * (n - extra) + [base + 1] * extra
+    t0 = _ticks(p["first_period"], dt)
+    if family == "first_block":
+        c = p["first_count"]
+        rest = total - c * t0
+        base, extra = divmod(rest, n - c)
+        return [t0] * c + [base] * (n - c - extra) + [base + 1] * extra
+    if "ratio" in p:
+        ratio = p["ratio"]
+    else:
+        lo, hi = 1.0, 10.0
+        for _ in range(100):
+            ratio = 0.5 * (lo + hi)
+            if sum(t0 * ratio**i for i in range(n)) > total:
+                hi = ratio
+            else:
+                lo = ratio
+    ticks = [max(1, round(t0 * ratio**i)) for i in range(n)]
+    for i in range(1, n):
+        ticks[i] = max(ticks[i], ticks[i - 1])
+    return ticks if "ratio" in p else _fix_sum(ticks, total)
+
+
+def _label(family: str, p: dict, dt: float) -> str:
+    n = p["n_vars"]
+    ms = lambda s: f"{s * 1000:.0f}ms"  # noqa: E731
+    if family == "uniform":
+        return f"uniform_n{n}_H{p['horizon']:g}"
+    if family == "first_block":
+        return f"first{p['first_count']}x{ms(p['first_period'])}_n{n}_H{p['horizon']:g}"
+    tail = f"rho{p['ratio']:g}" if "ratio" in p else f"H{p['horizon']:g}"
+    return f"geometric_{ms(p['first_period'])}_n{n}_{tail}"
+
+
+def schedule_table(family: str, params: dict, source: str, key: str) -> dict:
+    """One inline schedule table of a family for one set of scalar parameters."""
+    p = {**DEFAULTS, **params}
+    dt = p["dt"]
+    required = {"n_vars"} | ({"first_period"} if family != "uniform" else set())
+    required |= {"first_count"} if family == "first_block" else set()
+    if not (family == "geometric" and "ratio" in p):
+        required.add("horizon")
+    for name in sorted(required):
+        if name not in p:
+            raise SpecError(source, f"{key}.{name}", f"a value for family '{family}'")
+    for name, v in p.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v <= 0:
+            raise SpecError(source, f"{key}.{name}", "a positive number", v)
+    for name in ("n_vars", "first_count"):
+        if name in p and not isinstance(p[name], int):
+            raise SpecError(source, f"{key}.{name}", "a positive integer", p[name])
+    if family == "first_block" and p["first_count"] >= p["n_vars"]:
+        raise SpecError(source, f"{key}.first_count", f"fewer than n_vars = {p['n_vars']}")
+    total = _ticks(p["horizon"], dt) if "horizon" in p else 0
+    if "horizon" in p and total < p["n_vars"]:
+        raise SpecError(source, f"{key}.horizon", f"at least n_vars x dt = {p['n_vars'] * dt} s")
+    try:
+        ticks = _blocks(family, p, total, dt)
+    except ValueError as err:
+        raise SpecError(source, key, "a horizon long enough for the blocks", str(err)) from None
+    if min(ticks) < 1:
+        raise SpecError(source, f"{key}.horizon", "a horizon long enough for the blocks", ticks)
+    rows: list[dict[str, Any]] = []
+    for t, group in itertools.groupby(ticks):
+        rows.append(
+            {
+                "control_period": round(t * dt, 9),
+                "control_samples": len(list(group)),
+                "prediction_dt": dt,
+                "q": float(p["q"]),
+                "r": float(p["r"]),
+            }
+        )
+    return {"name": _label(family, p, dt), "rows": rows}
+
+
+def expand_family(spec: dict, source: str, key: str) -> list[AxisValue]:
+    """Expand `{family = ..., param = value | [values]}` into distinct schedule tables."""
+    family = spec.get("family")
+    if family not in FAMILY_PARAMS:
+        raise SpecError(source, f"{key}.family", "one of " + ", ".join(FAMILY_PARAMS), family)
+    params = {k: v for k, v in spec.items() if k != "family"}
+    unknown = set(params) - FAMILY_PARAMS[family]
+    if unknown:
+        allowed = ", ".join(sorted(FAMILY_PARAMS[family]))
+        raise SpecError(source, f"{key}.{sorted(unknown)[0]}", f"one of {allowed}")
+    names = list(params)
+    grids = [v if isinstance(v, list) else [v] for v in params.values()]
+    for name, values in zip(names, grids):
+        if not values:
+            raise SpecError(source, f"{key}.{name}", "a non-empty list", values)
+    out, seen = [], set()
+    for combo in itertools.product(*grids):
+        table = schedule_table(family, dict(zip(names, combo)), source, key)
+        ident = repr(table["rows"])
+        if ident not in seen:
+            seen.add(ident)
+            out.append(AxisValue(table, table["name"]))
+    return out

@@ -1,0 +1,335 @@
+"""Study files: a base design, explicit designs, sweep axes, scenarios and stages (TOML).
+
+`load_study(path)` parses and validates a study file and expands it into resolved designs
+(`Design.to_dict()` of every sweep point) and scenarios, each with a stable hash. Every problem
+with the file raises `SpecError(file, key, expected, got)`. See studies/README.md for the format.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import re
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from workbench.design import FREE_SECTIONS, KEYS, Design, Scenario
+from workbench.errors import SpecError
+from workbench.study.families import expand_family
+from workbench.study.sweep import AxisValue, expand_sweep
+
+STAGES = ("nominal", "codegen", "dart")
+TOP_LEVEL = ("study", "base", "designs", "sweep", "scenarios", "search")
+STUDY_KEYS = ("name", "description", "stages", "timeout_s")
+FREE_PREFIXES = tuple(f"{s}." for s in FREE_SECTIONS)
+
+
+def stable_hash(obj: Any) -> str:
+    """SHA-256 (hex, 16 digits) of the canonical JSON of obj: key order and process independent."""
+    text = json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+@dataclass(frozen=True)
+class DesignPoint:
+    """A resolved design of the study: its name, `Design.to_dict()` and the hash of the latter."""
+
+    name: str
+    params: dict
+    hash: str
+
+
+@dataclass(frozen=True)
+class ScenarioPoint:
+    """A scenario of the study (as given in the file, validated) and its hash."""
+
+    name: str
+    params: dict
+    hash: str
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    """A stage to run and the names of the scenarios it runs on."""
+
+    name: str
+    scenarios: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Job:
+    """One unit of work: design x stage x scenario, run in `workdir`."""
+
+    design: str
+    design_hash: str
+    params: dict
+    stage: str
+    scenario: str
+    scenario_hash: str
+    scenario_params: dict
+    workdir: str
+
+    @property
+    def key(self) -> tuple[str, str, str]:
+        return (self.design_hash, self.stage, self.scenario_hash)
+
+
+@dataclass(frozen=True)
+class Study:
+    """A parsed, expanded study file."""
+
+    name: str
+    path: str
+    text: str
+    description: str
+    stages: tuple[StageSpec, ...]
+    timeout_s: float | None
+    designs: tuple[DesignPoint, ...]
+    scenarios: tuple[ScenarioPoint, ...]
+    search: dict | None = None
+    notes: tuple[str, ...] = field(default=())
+
+    def jobs(self, out_dir: str | os.PathLike) -> list[Job]:
+        """All design x stage x scenario jobs, design-major, with their work directories."""
+        by_name = {s.name: s for s in self.scenarios}
+        jobs = []
+        for d in self.designs:
+            for st in self.stages:
+                for sname in st.scenarios:
+                    s = by_name[sname]
+                    slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", sname)
+                    workdir = Path(out_dir) / "runs" / d.hash / f"{st.name}-{slug}-{s.hash[:8]}"
+                    jobs.append(
+                        Job(d.name, d.hash, d.params, st.name, sname, s.hash, s.params,
+                            str(workdir))
+                    )
+        return jobs
+
+
+def _known(key: str, keys: set[str]) -> bool:
+    return key in keys or key in FREE_SECTIONS or key.startswith(FREE_PREFIXES)
+
+
+def flatten(table: dict, keys: set[str], prefix: str = "") -> dict:
+    """Nested TOML tables -> dotted keys, stopping at design keys whose value is a table."""
+    out = {}
+    for k, v in table.items():
+        full = f"{prefix}{k}"
+        if isinstance(v, dict) and full not in keys and full not in FREE_SECTIONS:
+            out.update(flatten(v, keys, full + "."))
+        else:
+            out[full] = v
+    return out
+
+
+def _check_keys(flat: dict, keys: set[str], source: str, where: str) -> None:
+    for k in flat:
+        if not _known(k, keys):
+            close = sorted(x for x in keys if x.split(".")[-1] == k.split(".")[-1])
+            hint = f" (did you mean {close[0]}?)" if close else ""
+            raise SpecError(source, f"{where}{k}", f"a design parameter{hint}; see Design.KEYS")
+
+
+def _axis_values(values: Any, source: str, key: str) -> Any:
+    """Replace schedule-family tables inside an axis list by the tables they generate."""
+    if not isinstance(values, list):
+        return values
+    out = []
+    for v in values:
+        if isinstance(v, dict) and "family" in v:
+            out.extend({"label": a.label, **a.value} for a in expand_family(v, source, key))
+        else:
+            out.append(v)
+    return out
+
+
+def _sweep_points(raw: Any, keys: set[str], source: str) -> list[dict[str, AxisValue]]:
+    if raw is None:
+        return [{}]
+    blocks = raw if isinstance(raw, list) else [raw]
+    if not blocks:
+        raise SpecError(source, "sweep", "at least one sweep table", raw)
+    points = []
+    for i, block in enumerate(blocks):
+        where = "sweep" if not isinstance(raw, list) else f"sweep[{i}]"
+        if isinstance(block, dict) and isinstance(block.get("axes"), dict):
+            axes = flatten(block["axes"], keys)
+            _check_keys(axes, keys, source, f"{where}.axes.")
+            kind = block.get("kind", "grid")
+            if kind != "random":
+                axes = {k: _axis_values(v, source, f"{where}.axes.{k}") for k, v in axes.items()}
+            block = {**block, "axes": axes}
+        points.extend(expand_sweep(block, source, where))
+    return points
+
+
+def _design_name(prefix: str | None, point: dict[str, AxisValue]) -> str:
+    parts = []
+    for k, av in point.items():
+        parts.append(av.label if k == "mpc.schedule" else f"{k.split('.')[-1]}={av.label}")
+    body = ",".join(parts)
+    if prefix and body:
+        return f"{prefix}[{body}]"
+    return prefix or body
+
+
+def _make_design(flat: dict, source: str, origin: dict[str, str], base_dir: Path) -> DesignPoint:
+    """Validate one design; a bad value is reported under the study key it came from.
+
+    The hash covers every resolved parameter but the name, plus the resolved schedule table
+    (so editing a schedule file reruns the designs that use it).
+    """
+    try:
+        design = Design.from_dict(flat, source, base_dir)
+    except SpecError as err:
+        if err.source == source and err.key in origin:
+            raise SpecError(source, origin[err.key], err.expected, err.got) from None
+        raise
+    params = design.to_dict()
+    hashed = {k: v for k, v in params.items() if k != "name"}
+    hashed["schedule.resolved"] = design.schedule.to_dict()["rows"]
+    return DesignPoint(design.name, params, stable_hash(hashed))
+
+
+def _scenarios(raw: Any, source: str) -> tuple[ScenarioPoint, ...]:
+    if raw is None:
+        raw = [{"name": "nominal"}]
+    if not isinstance(raw, list) or not raw:
+        raise SpecError(source, "scenarios", "a non-empty array of tables [[scenarios]]", raw)
+    out, names = [], set()
+    for i, s in enumerate(raw):
+        if not isinstance(s, dict) or not isinstance(s.get("name"), str) or not s["name"]:
+            raise SpecError(source, f"scenarios[{i}].name", "a non-empty string", s)
+        if s["name"] in names:
+            raise SpecError(source, f"scenarios[{i}].name", "a name not used before", s["name"])
+        names.add(s["name"])
+        params = Scenario.from_dict(s, source).to_dict()
+        out.append(ScenarioPoint(s["name"], params, stable_hash(params)))
+    return tuple(out)
+
+
+def _stages(raw: Any, scenarios: tuple[ScenarioPoint, ...], source: str) -> tuple[StageSpec, ...]:
+    if raw is None:
+        raw = ["nominal"]
+    if not isinstance(raw, list) or not raw:
+        raise SpecError(source, "study.stages", "a non-empty list of " + ", ".join(STAGES), raw)
+    all_names = tuple(s.name for s in scenarios)
+    out = []
+    for i, st in enumerate(raw):
+        key = f"study.stages[{i}]"
+        if isinstance(st, str):
+            st = {"name": st}
+        if not isinstance(st, dict) or st.get("name") not in STAGES:
+            raise SpecError(source, key, "one of " + ", ".join(STAGES), st)
+        unknown = set(st) - {"name", "scenarios"}
+        if unknown:
+            raise SpecError(source, f"{key}.{sorted(unknown)[0]}", "one of name, scenarios")
+        names = st.get("scenarios", list(all_names))
+        if not isinstance(names, list) or not names:
+            raise SpecError(source, f"{key}.scenarios", "a non-empty list of scenario names", names)
+        for n in names:
+            if n not in all_names:
+                raise SpecError(source, f"{key}.scenarios", "names of [[scenarios]]", n)
+        out.append(StageSpec(st["name"], tuple(names)))
+    return tuple(out)
+
+
+def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
+    """Parse and expand a study given as TOML text; `source` names it in errors."""
+    study_dir = study_dir or Path(".")
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise SpecError(source, "toml", "valid TOML", str(err)) from None
+    for k in raw:
+        if k not in TOP_LEVEL:
+            raise SpecError(source, k, "one of the tables " + ", ".join(TOP_LEVEL))
+    head = raw.get("study")
+    if not isinstance(head, dict):
+        raise SpecError(source, "study", "a [study] table with at least name = '...'", head)
+    for k in head:
+        if k not in STUDY_KEYS:
+            raise SpecError(source, f"study.{k}", "one of " + ", ".join(STUDY_KEYS))
+    name = head.get("name")
+    if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_.-]+", name):
+        raise SpecError(source, "study.name", "a name of letters, digits, _ . -", name)
+    description = head.get("description", "")
+    if not isinstance(description, str):
+        raise SpecError(source, "study.description", "a string", description)
+    timeout = head.get("timeout_s")
+    if timeout is not None and (
+        isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or timeout <= 0
+    ):
+        raise SpecError(source, "study.timeout_s", "a positive number of seconds", timeout)
+
+    keys = set(KEYS)
+    base_raw = raw.get("base", {})
+    if not isinstance(base_raw, dict):
+        raise SpecError(source, "base", "a table of design parameters", base_raw)
+    base = flatten(base_raw, keys)
+    _check_keys(base, keys, source, "base.")
+    explicit = raw.get("designs", [])
+    if not isinstance(explicit, list) or not all(isinstance(d, dict) for d in explicit):
+        raise SpecError(source, "designs", "an array of tables [[designs]]", explicit)
+    entries = []
+    for i, d in enumerate(explicit):
+        flat = flatten(d, keys)
+        _check_keys(flat, keys, source, f"designs[{i}].")
+        if not isinstance(flat.get("name"), str) or not flat["name"]:
+            raise SpecError(source, f"designs[{i}].name", "a non-empty design name", d)
+        entries.append(flat)
+    if not entries:
+        entries = [{}]
+    points = _sweep_points(raw.get("sweep"), keys, source)
+
+    designs, names, by_hash, notes = [], set(), {}, []
+    for entry in entries:
+        for point in points:
+            flat = {**base, **entry, **{k: av.value for k, av in point.items()}}
+            origin = {k: f"base.{k}" for k in base}
+            origin.update({k: f"designs[{entries.index(entry)}].{k}" for k in entry})
+            origin.update({k: f"sweep.axes.{k}" for k in point})
+            prefix = entry.get("name") or (base.get("name") if not point else None)
+            flat["name"] = _design_name(prefix, point) or name
+            dp = _make_design(flat, source, origin, study_dir)
+            if dp.name in names:
+                raise SpecError(source, "designs", "unique design names", dp.name)
+            if dp.hash in by_hash:
+                notes.append(f"design {dp.name} is identical to {by_hash[dp.hash]}; run once")
+                continue
+            names.add(dp.name)
+            by_hash[dp.hash] = dp.name
+            designs.append(dp)
+    scenarios = _scenarios(raw.get("scenarios"), source)
+    stages = _stages(head.get("stages"), scenarios, source)
+    search = raw.get("search")
+    if search is not None and not isinstance(search, dict):
+        raise SpecError(source, "search", "a [search] table", search)
+    return Study(
+        name=name,
+        path=source,
+        text=text,
+        description=description,
+        stages=stages,
+        timeout_s=float(timeout) if timeout is not None else None,
+        designs=tuple(designs),
+        scenarios=scenarios,
+        search=search,
+        notes=tuple(notes),
+    )
+
+
+def load_study(path: str | os.PathLike) -> Study:
+    """Read, validate and expand the study file at `path`."""
+    p = Path(path)
+    source = str(path)
+    try:
+        text = p.read_text()
+    except FileNotFoundError:
+        raise SpecError(source, "file", "an existing study file") from None
+    except (IsADirectoryError, UnicodeDecodeError, PermissionError) as err:
+        raise SpecError(source, "file", "a readable UTF-8 TOML file", type(err).__name__) from None
+    return parse_study(text, source, p.parent)

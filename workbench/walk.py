@@ -1,0 +1,339 @@
+"""Footprints, support timing and support polygons of a walk (Sec. 3.3, eq. 21).
+
+A walk is a footprint sequence f_0 .. f_{n+1} with timing:
+
+* f_0, f_1 are the initial feet, side by side; f_1 is the first stance foot;
+* the initial double support on {f_0, f_1} lasts ``t_init``;
+* step k = 1..n is ``t_ds`` of double support on {f_{k-1}, f_k}, then ``t_ss`` of single support
+  on f_k while the swing foot travels from f_{k-1} to f_{k+1};
+* after step n the robot stands on {f_n, f_{n+1}} (feet side by side) for ``t_final``.
+
+Phases are indexed 0 (initial DS), 2k-1 (DS of step k), 2k (SS of step k), 2n+1 (final DS).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: One-sided rows are padded to this count in "hull" mode (hull of two rectangles has <= 8 edges).
+HULL_ROWS = 8
+#: Bound used for an inactive one-sided constraint side [m].
+INACTIVE = 1.0e6
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """A foot placement: centre (x, y) [m], yaw [rad] and which foot ("left" or "right")."""
+
+    x: float
+    y: float
+    yaw: float = 0.0
+    side: str = "left"
+
+    @property
+    def center(self) -> np.ndarray:
+        return np.array([self.x, self.y])
+
+    def rotation(self) -> np.ndarray:
+        """R(alpha): foot coordinates -> world coordinates (a planar rotation)."""
+        c, s = np.cos(self.yaw), np.sin(self.yaw)
+        return np.array([[c, -s], [s, c]])
+
+    def corners(self, length: float, width: float) -> np.ndarray:
+        """The four corners (4, 2) of the foot rectangle, counter-clockwise [m]."""
+        hl, hw = 0.5 * length, 0.5 * width
+        local = np.array([[-hl, -hw], [hl, -hw], [hl, hw], [-hl, hw]])
+        return self.center + local @ self.rotation().T
+
+
+@dataclass(frozen=True)
+class Phase:
+    """A support phase: kind "ds" or "ss", the feet on the ground, its time span [s]."""
+
+    index: int
+    kind: str
+    feet: tuple
+    t_start: float
+    t_end: float
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """Linear ZMP constraints lb <= a @ p <= ub, one block of R rows per time.
+
+    a: (K, R, 2), lb and ub: (K, R).
+    """
+
+    a: np.ndarray
+    lb: np.ndarray
+    ub: np.ndarray
+
+    def violation(self, p: np.ndarray) -> np.ndarray:
+        """Largest row violation per time (K,) [m] of points p (K, 2) (0 when satisfied)."""
+        v = np.einsum("krj,kj->kr", self.a, p)
+        return np.maximum(np.maximum(self.lb - v, v - self.ub), 0.0).max(axis=1)
+
+
+def convex_hull(points: np.ndarray) -> np.ndarray:
+    """Counter-clockwise convex hull (Andrew's monotone chain) of (n, 2) points."""
+    pts = sorted(map(tuple, np.round(np.asarray(points, float), 12)))
+    if len(pts) <= 2:
+        return np.array(pts)
+
+    def cross(o, a, b):
+        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+    lower, upper = [], []
+    for p in pts:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 1e-15:
+            lower.pop()
+        lower.append(p)
+    for p in reversed(pts):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 1e-15:
+            upper.pop()
+        upper.append(p)
+    return np.array(lower[:-1] + upper[:-1])
+
+
+def halfplanes(verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Outward normals n (k, 2) and offsets b (k,) of a CCW convex polygon: inside iff n p <= b."""
+    e = np.roll(verts, -1, axis=0) - verts
+    n = np.stack([e[:, 1], -e[:, 0]], axis=1)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return n, np.einsum("kj,kj->k", n, verts)
+
+
+def distance_outside(points: np.ndarray, verts: np.ndarray) -> np.ndarray:
+    """Euclidean distance [m] of points (n, 2) to a CCW convex polygon; 0 inside."""
+    points = np.atleast_2d(points)
+    n, b = halfplanes(verts)
+    inside = (points @ n.T - b <= 0).all(axis=1)
+    a, e = verts, np.roll(verts, -1, axis=0) - verts
+    rel = points[:, None, :] - a[None]
+    s = np.clip(np.einsum("nkj,kj->nk", rel, e) / np.einsum("kj,kj->k", e, e), 0.0, 1.0)
+    d = np.linalg.norm(rel - s[..., None] * e[None], axis=2).min(axis=1)
+    return np.where(inside, 0.0, d)
+
+
+@dataclass(frozen=True)
+class Walk:
+    """A timed footprint sequence (see the module docstring).
+
+    Args:
+        footprints: f_0 .. f_{n+1}.
+        t_init, t_ds, t_ss, t_final: phase durations [s].
+        foot_length, foot_width: foot rectangle along foot x and foot y [m].
+    """
+
+    footprints: tuple
+    t_init: float = 0.9
+    t_ds: float = 0.1
+    t_ss: float = 0.8
+    t_final: float = 2.0
+    foot_length: float = 0.19
+    foot_width: float = 0.095
+    _starts: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        if len(self.footprints) < 3:
+            raise ValueError(f"a walk needs at least 3 footprints, got {len(self.footprints)}")
+        for name in ("t_init", "t_ss"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("t_ds", "t_final"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        n = self.n_steps
+        # phase start times: 0, then per step k: DS start, SS start; then final DS
+        starts = [0.0]
+        for k in range(1, n + 1):
+            t0 = self.t_init + (k - 1) * self.t_step
+            starts += [t0, t0 + self.t_ds]
+        starts.append(self.t_init + n * self.t_step)
+        object.__setattr__(self, "_starts", np.array(starts))
+
+    # --- timing ---------------------------------------------------------------------------
+    @property
+    def n_steps(self) -> int:
+        """Number of timed steps (forward steps plus the closing step)."""
+        return len(self.footprints) - 2
+
+    @property
+    def t_step(self) -> float:
+        return self.t_ds + self.t_ss
+
+    @property
+    def t_end_of_steps(self) -> float:
+        """Time at which the last step ends and the final double support starts [s]."""
+        return self.t_init + self.n_steps * self.t_step
+
+    @property
+    def duration(self) -> float:
+        return self.t_end_of_steps + self.t_final
+
+    def step_start(self, k: int) -> float:
+        """Start time of step k = 1..n [s]."""
+        return self.t_init + (k - 1) * self.t_step
+
+    def phase_index(self, t) -> np.ndarray:
+        """Phase index of each time (vectorised); phases with zero length are skipped."""
+        t = np.asarray(t, float)
+        return np.searchsorted(self._starts, t, side="right") - 1
+
+    def phase_feet(self, index: int) -> tuple:
+        n, f = self.n_steps, self.footprints
+        if index <= 0:
+            return (f[0], f[1])
+        if index >= 2 * n + 1:
+            return (f[n], f[n + 1])
+        k = (index + 1) // 2
+        return (f[k - 1], f[k]) if index % 2 == 1 else (f[k],)
+
+    def phase(self, t: float) -> Phase:
+        """The support phase at time t [s]."""
+        i = int(self.phase_index(t))
+        i = max(i, 0)
+        t0 = self._starts[i]
+        t1 = self._starts[i + 1] if i + 1 < len(self._starts) else np.inf
+        feet = self.phase_feet(i)
+        return Phase(i, "ss" if len(feet) == 1 else "ds", feet, float(t0), float(t1))
+
+    def stance_foot(self, t: float):
+        """The stance foot in single support, else None."""
+        ph = self.phase(t)
+        return ph.feet[0] if ph.kind == "ss" else None
+
+    # --- support polygons -----------------------------------------------------------------
+    def polygon_of_phase(self, index: int, mode: str = "hull") -> np.ndarray:
+        """CCW vertices of the support polygon of a phase.
+
+        mode: "box" (double support approximated by the axis-aligned bounding box of both feet,
+        the paper's approximation), "hull" or "true" (exact convex hull of both feet).
+        """
+        feet = self.phase_feet(index)
+        corners = np.vstack([f.corners(self.foot_length, self.foot_width) for f in feet])
+        if len(feet) == 1:
+            return corners
+        if mode == "box":
+            lo, hi = corners.min(axis=0), corners.max(axis=0)
+            return np.array([[lo[0], lo[1]], [hi[0], lo[1]], [hi[0], hi[1]], [lo[0], hi[1]]])
+        if mode in ("hull", "true"):
+            return convex_hull(corners)
+        raise ValueError(f"unknown polygon mode {mode!r}, expected 'box', 'hull' or 'true'")
+
+    def support_polygon(self, t: float, mode: str = "hull") -> np.ndarray:
+        return self.polygon_of_phase(max(int(self.phase_index(t)), 0), mode)
+
+    def constraints(self, ts, mode: str = "box") -> Constraints:
+        """ZMP constraint rows at each time in ts (K,).
+
+        mode "box": 2 two-sided rows per time: the rotated stance rectangle of eq. (21),
+        f_min <= R(alpha)^T (p - r) <= f_max, in single support; the axis-aligned box of both feet
+        in double support. mode "hull": HULL_ROWS one-sided rows n p <= b (the exact hull in
+        double support, the rectangle in single support), padded with inactive rows.
+        """
+        ts = np.atleast_1d(np.asarray(ts, float))
+        idx = np.maximum(self.phase_index(ts), 0)
+        K = len(ts)
+        if mode == "box":
+            a, lb, ub = np.zeros((K, 2, 2)), np.zeros((K, 2)), np.zeros((K, 2))
+        elif mode == "hull":
+            a = np.zeros((K, HULL_ROWS, 2))
+            lb = np.full((K, HULL_ROWS), -INACTIVE)
+            ub = np.full((K, HULL_ROWS), INACTIVE)
+        else:
+            raise ValueError(f"unknown constraint mode {mode!r}, expected 'box' or 'hull'")
+        cache: dict = {}
+        for k, i in enumerate(idx):
+            if i not in cache:
+                cache[i] = self._phase_rows(int(i), mode)
+            a[k], lb[k], ub[k] = cache[i]
+        return Constraints(a, lb, ub)
+
+    def _phase_rows(self, index: int, mode: str):
+        feet = self.phase_feet(index)
+        if mode == "box":
+            if len(feet) == 1:
+                f = feet[0]
+                RT = f.rotation().T
+                c = RT @ f.center
+                h = np.array([0.5 * self.foot_length, 0.5 * self.foot_width])
+                return RT, c - h, c + h
+            v = self.polygon_of_phase(index, "box")
+            return np.eye(2), v.min(axis=0), v.max(axis=0)
+        v = self.polygon_of_phase(index, "hull")
+        n, b = halfplanes(v)
+        a = np.zeros((HULL_ROWS, 2))
+        ub = np.full(HULL_ROWS, INACTIVE)
+        a[: len(n)], ub[: len(n)] = n, b
+        return a, np.full(HULL_ROWS, -INACTIVE), ub
+
+    def violation(self, ts, p) -> np.ndarray:
+        """Distance [m] of ZMPs p (K, 2) outside the true support polygon at times ts (K,)."""
+        ts = np.atleast_1d(np.asarray(ts, float))
+        p = np.atleast_2d(p)
+        idx = np.maximum(self.phase_index(ts), 0)
+        out = np.zeros(len(ts))
+        for i in np.unique(idx):
+            m = idx == i
+            out[m] = distance_outside(p[m], self.polygon_of_phase(int(i), "true"))
+        return out
+
+    def bounds_of_true_polygon(self, ts) -> tuple[np.ndarray, np.ndarray]:
+        """Axis-aligned bounds (lo, hi), each (K, 2), of the true support polygon at ts."""
+        idx = np.maximum(self.phase_index(np.atleast_1d(ts)), 0)
+        lo, hi = np.zeros((len(idx), 2)), np.zeros((len(idx), 2))
+        for i in np.unique(idx):
+            v = self.polygon_of_phase(int(i), "true")
+            lo[idx == i], hi[idx == i] = v.min(axis=0), v.max(axis=0)
+        return lo, hi
+
+
+def _other(side: str) -> str:
+    return "right" if side == "left" else "left"
+
+
+def turning_walk(
+    n_steps: int = 8,
+    stride: float = 0.2,
+    lateral: float = 0.19,
+    yaw_per_step: float = 0.0,
+    first: str = "left",
+    **timing,
+) -> Walk:
+    """A walk of `n_steps` forward steps along an arc, then a closing step (feet together).
+
+    The path point of footprint k is advanced by `stride` [m] along the heading, the heading turns
+    by `yaw_per_step` [rad] per step; feet sit `lateral`/2 [m] on either side of the path.
+    With yaw_per_step = 0 this is the straight walk of SCENARIOS.md.
+    """
+    if n_steps < 1:
+        raise ValueError(f"n_steps must be >= 1, got {n_steps}")
+    if first not in ("left", "right"):
+        raise ValueError(f"first must be 'left' or 'right', got {first!r}")
+    half = 0.5 * lateral
+    path, heading = [np.zeros(2)], [0.0]
+    for k in range(1, n_steps + 1):
+        th = k * yaw_per_step
+        path.append(path[-1] + stride * np.array([np.cos(th), np.sin(th)]))
+        heading.append(th)
+
+    def place(s, th, side):
+        sign = 1.0 if side == "left" else -1.0
+        c = s + sign * half * np.array([-np.sin(th), np.cos(th)])
+        return Footprint(float(c[0]), float(c[1]), float(th), side)
+
+    feet = [place(path[0], 0.0, _other(first))]
+    side = first
+    for k in range(n_steps + 1):
+        feet.append(place(path[k], heading[k], side))
+        side = _other(side)
+    feet.append(place(path[n_steps], heading[n_steps], side))
+    return Walk(tuple(feet), **timing)
+
+
+def straight_walk(n_steps: int = 8, stride: float = 0.2, lateral: float = 0.19, **kw) -> Walk:
+    """The straight forward walk "paper-forward" of SCENARIOS.md (defaults)."""
+    return turning_walk(n_steps, stride, lateral, 0.0, **kw)
