@@ -168,14 +168,14 @@ class CPMPC:
         # fallback 2: ZMP rows softened with slack s >= 0 (no terminal equality)
         nr = self.n_rows
         A_z = ca.jacobian(ca.vertcat(*rows), P)
-        self._A_z_fn = ca.Function("cpmpc_zmp_rows", self.param_syms, [A_z])
+        self.zmp_rows = ca.Function("cpmpc_zmp_rows", self.param_syms, [A_z])
         Hs = ca.diagcat(H, slack_weight * ca.DM.eye(nr))
         A_soft_sp = ca.horzcat(ca.DM(A_z.sparsity(), 1), ca.DM.eye(nr))
         A_soft_sp = ca.vertcat(A_soft_sp, ca.horzcat(ca.DM(A_z.sparsity(), 1), -ca.DM.eye(nr)))
-        self._slack_weight = slack_weight
+        self.slack_weight = slack_weight
         self.soft_solver = _conic("cpmpc_qp_soft", solver, Hs, A_soft_sp.sparsity(),
                                   solver_options)
-        self._Hs = Hs
+        self.H_soft = Hs
         self._x0 = None
 
     # --- symbolic step for code generation -------------------------------------------------
@@ -240,12 +240,12 @@ class CPMPC:
 
     def _solve_soft(self, args, g, lb, ub):
         nr = self.n_rows
-        Az = self._A_z_fn(*args)
+        Az = self.zmp_rows(*args)
         A_soft = ca.vertcat(ca.horzcat(Az, ca.DM.eye(nr)), ca.horzcat(Az, -ca.DM.eye(nr)))
-        gs = ca.vertcat(g, self._slack_weight * ca.DM.ones(nr))
+        gs = ca.vertcat(g, self.slack_weight * ca.DM.ones(nr))
         big = np.full(nr, np.inf)
         lbx = np.concatenate([np.full(2 * self.M, -np.inf), np.zeros(nr)])
-        sol = self.soft_solver(h=self._Hs, g=gs, a=A_soft, lba=np.concatenate([lb, -big]),
+        sol = self.soft_solver(h=self.H_soft, g=gs, a=A_soft, lba=np.concatenate([lb, -big]),
                                uba=np.concatenate([big, ub]), lbx=lbx)
         stats = self.soft_solver.stats()
         x = np.array(sol["x"]).ravel()

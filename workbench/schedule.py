@@ -101,7 +101,7 @@ class Schedule:
 
     @property
     def horizon(self) -> float:
-        return float(sum(r.duration for r in self.rows))
+        return round(float(sum(r.duration for r in self.rows)), 9)
 
     @property
     def first_period(self) -> float:

@@ -286,11 +286,11 @@ def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
     points = _sweep_points(raw.get("sweep"), keys, source)
 
     designs, names, by_hash, notes = [], set(), {}, []
-    for entry in entries:
+    for i_entry, entry in enumerate(entries):
         for point in points:
             flat = {**base, **entry, **{k: av.value for k, av in point.items()}}
             origin = {k: f"base.{k}" for k in base}
-            origin.update({k: f"designs[{entries.index(entry)}].{k}" for k in entry})
+            origin.update({k: f"designs[{i_entry}].{k}" for k in entry})
             origin.update({k: f"sweep.axes.{k}" for k in point})
             prefix = entry.get("name") or (base.get("name") if not point else None)
             flat["name"] = _design_name(prefix, point) or name
