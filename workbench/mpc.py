@@ -225,7 +225,10 @@ class CPMPC:
         kw = {"h": self.H, "g": g, "a": A, "lba": lba, "uba": uba}
         if self._x0 is not None:
             kw["x0"] = self._x0
-        sol = solver(**kw)
+        try:
+            sol = solver(**kw)
+        except RuntimeError as e:  # ill-posed input (e.g. lb > ub): a failed solve
+            return None, f"error: {str(e).splitlines()[-1][:120]}"
         stats = solver.stats()
         st = str(stats.get("return_status", ""))
         x = np.array(sol["x"]).ravel()
@@ -245,8 +248,12 @@ class CPMPC:
         gs = ca.vertcat(g, self.slack_weight * ca.DM.ones(nr))
         big = np.full(nr, np.inf)
         lbx = np.concatenate([np.full(2 * self.M, -np.inf), np.zeros(nr)])
-        sol = self.soft_solver(h=self.H_soft, g=gs, a=A_soft, lba=np.concatenate([lb, -big]),
-                               uba=np.concatenate([big, ub]), lbx=lbx)
+        try:
+            sol = self.soft_solver(h=self.H_soft, g=gs, a=A_soft, lbx=lbx,
+                                   lba=np.concatenate([lb, -big]), uba=np.concatenate([big, ub]))
+        except RuntimeError as e:
+            return None, f"error: {str(e).splitlines()[-1][:120]}"
+
         stats = self.soft_solver.stats()
         x = np.array(sol["x"]).ravel()
         st = str(stats.get("return_status", ""))
