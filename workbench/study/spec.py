@@ -18,6 +18,7 @@ from typing import Any
 
 from workbench.design import FREE_SECTIONS, KEYS, Design, Scenario
 from workbench.errors import SpecError
+from workbench.schedule import load_schedule, named_tables
 from workbench.study.families import expand_family
 from workbench.study.sweep import AxisValue, expand_sweep
 
@@ -179,8 +180,10 @@ def _design_name(prefix: str | None, point: dict[str, AxisValue]) -> str:
 def _make_design(flat: dict, source: str, origin: dict[str, str], base_dir: Path) -> DesignPoint:
     """Validate one design; a bad value is reported under the study key it came from.
 
-    The hash covers every resolved parameter but the name, plus the resolved schedule table
-    (so editing a schedule file reruns the designs that use it).
+    The hash covers every resolved parameter but the name (paths as written in the study), plus
+    the resolved schedule table, so editing a schedule file reruns the designs that use it. The
+    params handed to the stages carry a schedule file inline and the robot model path resolved
+    against the study directory, so that workers need not share the study's directory.
     """
     try:
         design = Design.from_dict(flat, source, base_dir)
@@ -191,6 +194,12 @@ def _make_design(flat: dict, source: str, origin: dict[str, str], base_dir: Path
     params = design.to_dict()
     hashed = {k: v for k, v in params.items() if k != "name"}
     hashed["schedule.resolved"] = design.schedule.to_dict()["rows"]
+    sched = params["mpc.schedule"]
+    if isinstance(sched, str) and sched not in named_tables():
+        params["mpc.schedule"] = load_schedule(sched, source, base_dir).to_dict()
+    model = params.get("robot.model")
+    if isinstance(model, str) and not os.path.isabs(model) and (base_dir / model).exists():
+        params["robot.model"] = str((base_dir / model).resolve())
     return DesignPoint(design.name, params, stable_hash(hashed))
 
 

@@ -1,0 +1,124 @@
+"""The `workbench` command: run | report | compare | codegen. Thin: the work is in study/ and report/.
+
+Bad input (`SpecError`) prints one line naming the file, the key and what was expected, and exits
+with status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from pathlib import Path
+
+from workbench.errors import SpecError
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from workbench.report import write_report
+    from workbench.study import load_study, make_executor, run_study
+
+    study = load_study(args.study)
+    if args.workers is not None and args.workers < 1:
+        raise SpecError("--workers", "workers", "an integer >= 1", args.workers)
+    out = Path(args.out) if args.out else Path("reports") / study.name
+    for note in study.notes:
+        print(f"note: {note}", file=sys.stderr)
+    executor = make_executor(args.scheduler, args.workers)
+    print(f"study {study.name}: {len(study.designs)} designs x {len(study.scenarios)} scenarios "
+          f"-> {out} ({executor.describe()})", file=sys.stderr)
+    summary = run_study(study, out, executor, retry_failed=args.retry_failed,
+                        progress=not args.quiet)
+    if summary.interrupted:
+        print(f"interrupted: {summary.ran} new results stored in {out}; run again to resume",
+              file=sys.stderr)
+        return 130
+    print(f"ran {summary.ran} ({summary.ok} ok, {summary.failed} failed), "
+          f"{summary.skipped} already stored", file=sys.stderr)
+    if not args.no_report:
+        for path in write_report(out):
+            print(path)
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from workbench.report import write_report
+
+    for path in write_report(args.dir):
+        print(path)
+    return 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    from workbench.report.compare import compare_text
+    from workbench.study.compare import run_schedules
+
+    metrics = run_schedules(args.tables, args.workers) if args.run else None
+    print(compare_text(args.tables, metrics))
+    return 0
+
+
+def _cmd_codegen(args: argparse.Namespace) -> int:
+    try:
+        codegen = importlib.import_module("workbench.codegen")
+    except ModuleNotFoundError as err:
+        if err.name != "workbench.codegen":
+            raise
+        print("workbench codegen: not available: the code generator (workbench/codegen.py) is "
+              "not part of this installation yet", file=sys.stderr)
+        return 1
+    entry = getattr(codegen, "main", None)
+    if entry is None:
+        print("workbench codegen: not available: workbench.codegen has no main(argv)",
+              file=sys.stderr)
+        return 1
+    return int(entry(args.args) or 0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="workbench", description="Design workbench for Capture-Point MPC walking controllers")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="run a study (resumes; only what is missing runs)")
+    run.add_argument("study", help="study TOML file")
+    run.add_argument("--out", help="output directory (default reports/<study name>/)")
+    run.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
+    run.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT")
+    run.add_argument("--retry-failed", action="store_true", help="run failed designs again")
+    run.add_argument("--no-report", action="store_true", help="do not write the report")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
+
+    rep = sub.add_parser("report", help="write report.md, report.html, results.csv of a study")
+    rep.add_argument("dir", help="study output directory (holding results.sqlite)")
+    rep.set_defaults(func=_cmd_report)
+
+    cmp_ = sub.add_parser("compare", help="schedule tables side by side")
+    cmp_.add_argument("tables", nargs="+", help="named tables or schedule TOML files")
+    cmp_.add_argument("--run", action="store_true", help="also run the nominal walk of each")
+    cmp_.add_argument("--workers", type=int, help="local worker processes for --run")
+    cmp_.set_defaults(func=_cmd_compare)
+
+    cg = sub.add_parser("codegen", help="C code generation (forwards to workbench.codegen)",
+                        add_help=False)
+    cg.add_argument("args", nargs=argparse.REMAINDER)
+    cg.set_defaults(func=_cmd_codegen)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the `workbench` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except SpecError as err:
+        print("error: " + " ".join(str(err).split()), file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,78 @@
+"""Report figures: Pareto fronts and CP/ZMP traces in the style of the paper's Figs. 5-7."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def pareto_front(points: list[tuple[float, float]]) -> list[int]:
+    """Indices of the non-dominated points (both coordinates minimised), by increasing x."""
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+    front, best = [], float("inf")
+    for i in order:
+        if points[i][1] < best:
+            front.append(i)
+            best = points[i][1]
+    return front
+
+
+def pareto_figure(series: dict[str, list[tuple[float, float, str]]], xlabel: str,
+                  ylabel: str, path: Path, logx: bool = False) -> Path:
+    """Scatter of (x, y, label) per series with each series' Pareto front drawn and labelled."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    for name, pts in series.items():
+        xy = [(x, y) for x, y, _ in pts]
+        sc = ax.scatter([p[0] for p in xy], [p[1] for p in xy], s=18, alpha=0.7, label=name)
+        front = pareto_front(xy)
+        ax.plot([xy[i][0] for i in front], [xy[i][1] for i in front], "-",
+                color=sc.get_facecolor()[0], lw=1)
+        for i in front[:8]:
+            ax.annotate(pts[i][2], xy[i], fontsize=6, xytext=(3, 3), textcoords="offset points")
+    if logx:
+        ax.set_xscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def cp_zmp_figure(trace: dict, title: str, path: Path) -> Path:
+    """CP x and y against the reference (left) and ZMP against the support limits (right)."""
+    t = trace["t"]
+    fig, axes = plt.subplots(2, 2, figsize=(11, 5.6), sharex=True)
+    for row, axis in enumerate("xy"):
+        ax = axes[row, 0]
+        ax.plot(t, trace["xi_ref"][:, row], "k--", lw=1, label=r"$\xi_{ref}$")
+        ax.plot(t, trace["xi"][:, row], "C0", lw=1.2, label=r"$\xi$")
+        ax.set_ylabel(f"CP {axis} [m]")
+        ax = axes[row, 1]
+        ax.fill_between(t, trace["support_lo"][:, row], trace["support_hi"][:, row],
+                        color="0.85", step="post", label="support")
+        ax.plot(t, trace["p_ref"][:, row], "k--", lw=0.8, label=r"$p_{ref}$")
+        ax.plot(t, trace["p"][:, row], "C3", lw=1.0, label="p")
+        ax.set_ylabel(f"ZMP {axis} [m]")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7, loc="best")
+    axes[0, 1].legend(fontsize=7, loc="best")
+    axes[1, 0].set_xlabel("t [s]")
+    axes[1, 1].set_xlabel("t [s]")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))

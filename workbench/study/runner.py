@@ -1,0 +1,129 @@
+"""Run a study: plan the missing jobs, execute them, store every result as it lands.
+
+Resume is by key: a job whose (design hash, stage, scenario hash) already has a stored result is
+skipped (failed ones too, unless `retry_failed`). The current job list is written to the store so
+that the report shows exactly the designs of the study as it is now.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import socket
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import workbench
+from workbench.study.progress import Progress
+from workbench.study.spec import Job, Study
+from workbench.study.store import Store
+
+
+def project_version() -> str:
+    """The package version, with the git commit of the source tree when there is one."""
+    here = Path(workbench.__file__).resolve().parent
+    try:
+        sha = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "--short", "HEAD"],
+            capture_output=True, text=True, timeout=5, check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return workbench.__version__
+    return f"{workbench.__version__}+g{sha}" if sha else workbench.__version__
+
+
+def machine_info() -> dict:
+    """Where the study ran: host, CPU model, cores, OS, Python and key library versions."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    info = {
+        "host": socket.gethostname(),
+        "cpu": cpu,
+        "cores": os.cpu_count(),
+        "os": platform.platform(),
+        "python": platform.python_version(),
+    }
+    for mod in ("numpy", "casadi", "dartpy"):
+        try:
+            info[mod] = __import__(mod).__version__
+        except Exception:
+            info[mod] = "not installed"
+    return info
+
+
+@dataclass
+class RunSummary:
+    """What a run did."""
+
+    out_dir: str
+    total: int
+    skipped: int
+    ran: int = 0
+    ok: int = 0
+    failed: int = 0
+    interrupted: bool = False
+
+
+def plan(study: Study, store: Store, out_dir: str, retry_failed: bool) -> tuple[list, list]:
+    """All jobs of the study and those still to run."""
+    jobs = study.jobs(out_dir)
+    status = store.status_of()
+    todo = [
+        j for j in jobs if j.key not in status or (retry_failed and status[j.key] != "ok")
+    ]
+    return jobs, todo
+
+
+def run_study(
+    study: Study,
+    out_dir: str | os.PathLike,
+    executor,
+    retry_failed: bool = False,
+    progress: bool = True,
+) -> RunSummary:
+    """Run what is missing of `study` into `out_dir` (its SQLite store) with `executor`."""
+    out_dir = str(out_dir)
+    with Store(out_dir) as store:
+        store.claim(study.name)
+        jobs, todo = plan(study, store, out_dir, retry_failed)
+        version = project_version()
+        store.set_meta(
+            study_path=study.path,
+            study_text=study.text,
+            jobs=[[*j.key, j.design, j.scenario] for j in jobs],
+            machine=machine_info(),
+            executor=executor.describe(),
+            version=version,
+            timeout_s=study.timeout_s,
+        )
+        summary = RunSummary(out_dir, len(jobs), len(jobs) - len(todo))
+        bar = Progress(len(todo), skipped=summary.skipped, enabled=progress)
+        bar.start()
+
+        def on_result(job: Job, result: dict) -> None:
+            result = dict(result)
+            result["artifacts"] = {
+                name: os.path.relpath(Path(job.workdir) / rel, out_dir)
+                for name, rel in (result.get("artifacts") or {}).items()
+            }
+            store.put(job, result, version)
+            ok = result["status"] == "ok"
+            summary.ran += 1
+            summary.ok += ok
+            summary.failed += not ok
+            bar.update(ok, f"{job.design} / {job.stage} / {job.scenario}")
+
+        try:
+            executor.run(todo, study.timeout_s, on_result)
+        except KeyboardInterrupt:
+            summary.interrupted = True
+        finally:
+            bar.finish()
+    return summary
