@@ -1,0 +1,309 @@
+"""DART world for the full-body walk: ground, gravity, 1 ms step, the robot on its soles.
+
+Joints are SERVO actuated (velocity servo: the command is the joint velocity
+``dq_ref + servo_gain * (q_ref - q)``, within the URDF effort limits), which tracks smooth 1 kHz
+targets rigidly. Optional compliant ankles make the ankle joints passive springs around their
+targets (DART integrates joint springs implicitly, so stiff springs stay stable at 1 ms).
+
+The robot is placed so that the lowest corner of the sole collision boxes touches z = 0: computed
+from the shapes, not guessed. Only the sole bodies collide with the ground unless
+``contact.collide_all_links`` is set (other links touching the ground is a fall anyway, detected
+from the base height and torso tilt).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import dartpy as dart
+
+from workbench.errors import SpecError
+from workbench.sim.robot import RobotSpec, srdf_disabled_pairs
+
+GROUND_NAME = "ground"
+
+
+def _corners(size):
+    s = np.asarray(size) / 2.0
+    return np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * s
+
+
+class DartWorld:
+    """The simulated robot. ``q`` in and out are pinocchio configurations (free flyer first)."""
+
+    def __init__(self, spec: RobotSpec, km, dt=0.001, collide_all_links=False,
+                 self_collision=None, ankle_stiffness=None, ankle_damping=None, payload_kg=0.0,
+                 payload_body=None):
+        self.spec, self.km, self.dt = spec, km, dt
+        src = spec.source
+        loader = dart.utils.DartLoader()
+        for name, d in spec.packages.items():
+            loader.addPackageDirectory(name, str(d))
+        skel = loader.parseSkeleton(str(spec.urdf))
+        if skel is None:
+            raise SpecError(src, "robot.urdf", "a URDF dartpy can load", str(spec.urdf))
+        self.skel = skel
+        self.ndof = skel.getNumDofs()
+        # --- name mapping pinocchio <-> DART (by joint name) ---
+        m = km.model
+        pin_idx, dart_idx, names = [], [], []
+        dart_names = {skel.getDof(i).getName(): i for i in range(6, self.ndof)}
+        for j in km.joint_names:
+            jt = m.joints[m.getJointId(j)]
+            if jt.nq != 1:
+                continue
+            if j not in dart_names:
+                raise SpecError(src, "robot.urdf", f"joint {j} in both pinocchio and DART models", j)
+            pin_idx.append(jt.idx_q)
+            dart_idx.append(dart_names[j])
+            names.append(j)
+        if len(names) != self.ndof - 6:
+            extra = sorted(set(dart_names) - set(names))
+            raise SpecError(src, "robot.urdf", "the same 1-dof joints in pinocchio and DART", extra)
+        self.map_names = names
+        self.pin_q_idx = np.array(pin_idx)                  # pinocchio q index of mapped joint k
+        self.pin_v_idx = np.array([m.joints[m.getJointId(j)].idx_v for j in names])
+        self.dart_idx = np.array(dart_idx)                  # DART dof index of mapped joint k
+        # --- bodies ---
+        self.foot_bodies = {}
+        for side, key, name in (("left", "feet.left_body", spec.left_foot_body),
+                                ("right", "feet.right_body", spec.right_foot_body)):
+            bn = skel.getBodyNode(name)
+            if bn is None:
+                raise SpecError(src, key, "a link of the URDF", name)
+            boxes = [sn for sn in bn.getShapeNodes()
+                     if sn.hasCollisionAspect() and isinstance(sn.getShape(), dart.dynamics.BoxShape)]
+            if not boxes:
+                raise SpecError(src, key, "a link with a box collision shape (the sole)", name)
+            self.foot_bodies[side] = bn
+        self.sole_shapes = {}
+        for side, bn in self.foot_bodies.items():
+            for sn in bn.getShapeNodes():
+                if sn.hasCollisionAspect():
+                    self.sole_shapes[sn.getName()] = side
+        if not collide_all_links:
+            for i in range(skel.getNumBodyNodes()):
+                bn = skel.getBodyNode(i)
+                if bn.getName() in (spec.left_foot_body, spec.right_foot_body):
+                    continue
+                for sn in bn.getShapeNodes():
+                    if sn.hasCollisionAspect():
+                        sn.removeCollisionAspect()
+        self.torso = skel.getBodyNode(spec.torso_frame)
+        if self.torso is None:
+            raise SpecError(src, "ik.torso_frame", "a link of the URDF (push point)", spec.torso_frame)
+        if payload_kg:
+            bn = skel.getBodyNode(payload_body or spec.torso_frame)
+            bn.setMass(bn.getMass() + float(payload_kg))
+        # --- actuation ---
+        for j in range(skel.getNumJoints()):
+            jt = skel.getJoint(j)
+            if jt.getNumDofs() > 0 and j > 0:
+                jt.setActuatorType(dart.dynamics.ActuatorType.SERVO)
+        self.servo_gain = spec.servo_gain
+        self.ankle_dofs = np.array([dart_names[a] for a in spec.ankle_joints], dtype=int)
+        self.compliant = bool(ankle_stiffness) and len(self.ankle_dofs) > 0
+        if self.compliant:
+            for i in self.ankle_dofs:
+                dof = skel.getDof(int(i))
+                jt = skel.getJoint(dof.getName())
+                jt.setActuatorType(dart.dynamics.ActuatorType.PASSIVE)
+                dof.setSpringStiffness(float(ankle_stiffness))
+                dof.setDampingCoefficient(float(ankle_damping if ankle_damping is not None
+                                                else 0.05 * ankle_stiffness))
+        self._servo_mask = np.ones(self.ndof, bool)
+        self._servo_mask[:6] = False
+        if self.compliant:
+            self._servo_mask[self.ankle_dofs] = False
+        # --- world ---
+        world = dart.simulation.World()
+        world.setGravity([0.0, 0.0, -9.81])
+        world.setTimeStep(dt)
+        ground = dart.dynamics.Skeleton(GROUND_NAME)
+        gj, gb = ground.createWeldJointAndBodyNodePair()
+        gb.setName(GROUND_NAME)
+        sn = gb.createShapeNode(dart.dynamics.BoxShape([20.0, 20.0, 0.1]))
+        sn.setName(GROUND_NAME)
+        sn.createCollisionAspect()
+        sn.createDynamicsAspect().setFrictionCoeff(spec.friction)
+        tf = dart.math.Isometry3()
+        tf.set_translation([0.0, 0.0, -0.05])
+        gj.setTransformFromParentBodyNode(tf)
+        for bn in self.foot_bodies.values():
+            for s in bn.getShapeNodes():
+                if s.hasDynamicsAspect():
+                    s.getDynamicsAspect().setFrictionCoeff(spec.friction)
+        world.addSkeleton(ground)
+        world.addSkeleton(skel)
+        self.world = world
+        sc = spec.self_collision if self_collision is None else self_collision
+        if sc:
+            self._enable_self_collision()
+
+    def _enable_self_collision(self):
+        skel = self.skel
+        skel.enableSelfCollisionCheck()
+        skel.disableAdjacentBodyCheck()
+        opt = self.world.getConstraintSolver().getCollisionOption()
+        filt = dart.collision.BodyNodeCollisionFilter()
+        if self.spec.srdf is not None:
+            for a, b in srdf_disabled_pairs(self.spec.srdf):
+                ba, bb = skel.getBodyNode(a), skel.getBodyNode(b)
+                if ba is not None and bb is not None:
+                    filt.addBodyNodePairToBlackList(ba, bb)
+        opt.collisionFilter = filt
+
+    # --- state ------------------------------------------------------------------------------
+    def set_configuration(self, q_pin, v_pin=None):
+        """Set the DART state from a pinocchio configuration (and velocity, LOCAL base twist)."""
+        skel = self.skel
+        pos = np.zeros(self.ndof)
+        quat = q_pin[3:7]  # x, y, z, w
+        R = _quat_to_R(quat)
+        T = dart.math.Isometry3()
+        T.set_rotation(R)
+        T.set_translation(q_pin[0:3])
+        pos[:6] = dart.dynamics.FreeJoint.convertToPositions(T)
+        pos[self.dart_idx] = q_pin[self.pin_q_idx]
+        skel.setPositions(pos)
+        vel = np.zeros(self.ndof)
+        if v_pin is not None:
+            # pinocchio free-flyer v = (linear, angular) in the base frame; DART = (angular, linear)
+            vel[:3] = v_pin[3:6]
+            vel[3:6] = v_pin[0:3]
+            vel[self.dart_idx] = v_pin[self.pin_v_idx]
+        skel.setVelocities(vel)
+
+    def configuration(self) -> np.ndarray:
+        """The DART state as a pinocchio configuration."""
+        skel = self.skel
+        q = np.zeros(self.km.model.nq)
+        T = skel.getRootBodyNode().getWorldTransform()
+        q[0:3] = T.translation()
+        q[3:7] = _R_to_quat(T.rotation())
+        q[self.pin_q_idx] = skel.getPositions()[self.dart_idx]
+        return q
+
+    def sole_lowest_z(self) -> float:
+        """Lowest world z of the sole collision shapes' corners [m]."""
+        zmin = np.inf
+        for bn in self.foot_bodies.values():
+            for sn in bn.getShapeNodes():
+                if sn.hasCollisionAspect() and isinstance(sn.getShape(), dart.dynamics.BoxShape):
+                    T = sn.getWorldTransform()
+                    c = _corners(sn.getShape().getSize()) @ T.rotation().T + T.translation()
+                    zmin = min(zmin, float(c[:, 2].min()))
+        return zmin
+
+    def sole_corner_z(self) -> dict:
+        """Per foot: the four bottom-corner heights [m] of its sole box."""
+        out = {}
+        for side, bn in self.foot_bodies.items():
+            for sn in bn.getShapeNodes():
+                if sn.hasCollisionAspect() and isinstance(sn.getShape(), dart.dynamics.BoxShape):
+                    T = sn.getWorldTransform()
+                    c = _corners(sn.getShape().getSize()) @ T.rotation().T + T.translation()
+                    out[side] = np.sort(c[:, 2])[:4]
+        return out
+
+    def place_on_ground(self):
+        """Shift the base vertically so the lowest sole corner is at z = 0; returns the shift."""
+        dz = -self.sole_lowest_z()
+        pos = self.skel.getPositions()
+        pos[5] += dz  # FreeJoint translation z (world frame)
+        self.skel.setPositions(pos)
+        return dz
+
+    def com(self):
+        return np.asarray(self.skel.getCOM()), np.asarray(self.skel.getCOMLinearVelocity())
+
+    def contact_state(self):
+        """From DART's last contacts: ZMP (2,) on z=0 [m], total normal force [N], per-foot force.
+
+        The ZMP is the point of the ground where the contact forces' moment has no horizontal
+        component: p = sum(c_i f_zi) / sum(f_zi) for contact points c_i on the ground plane (the
+        tangential forces at z=0 add no horizontal moment)."""
+        res = self.world.getLastCollisionResult()
+        n = res.getNumContacts()
+        fz_tot, mx, my = 0.0, 0.0, 0.0
+        per = {"left": 0.0, "right": 0.0}
+        for i in range(n):
+            c = res.getContact(i)
+            s1 = c.collisionObject1.getShapeFrame().getName()
+            s2 = c.collisionObject2.getShapeFrame().getName()
+            f = np.asarray(c.force)
+            if s1 == GROUND_NAME:
+                side, fz = self.sole_shapes.get(s2), -f[2]
+            else:
+                side, fz = self.sole_shapes.get(s1), f[2]
+            if side is None:
+                continue
+            p = np.asarray(c.point)
+            fz_tot += fz
+            mx += p[0] * fz
+            my += p[1] * fz
+            per[side] += fz
+        if fz_tot <= 1e-6:
+            return np.array([np.nan, np.nan]), 0.0, per
+        return np.array([mx / fz_tot, my / fz_tot]), fz_tot, per
+
+    def foot_poses(self):
+        """World (x, y, z, yaw) of each sole frame (DART)."""
+        out = {}
+        for side, bn in self.foot_bodies.items():
+            T = bn.getWorldTransform()
+            off = self._sole_offset(side)
+            p = T.rotation() @ off + T.translation()
+            R = T.rotation()
+            out[side] = np.array([p[0], p[1], p[2], np.arctan2(R[1, 0], R[0, 0])])
+        return out
+
+    def _sole_offset(self, side):
+        if not hasattr(self, "_sole_off"):
+            m = self.km.model
+            self._sole_off = {}
+            for s, fr in (("left", self.spec.left_sole), ("right", self.spec.right_sole)):
+                f = m.frames[m.getFrameId(fr)]
+                body_frame_name = self.foot_bodies[s].getName()
+                # sole frame placement relative to its parent joint; express vs the foot body
+                fb = m.frames[m.getFrameId(body_frame_name)]
+                self._sole_off[s] = (fb.placement.inverse() * f.placement).translation.copy()
+        return self._sole_off[side]
+
+    # --- commands ---------------------------------------------------------------------------
+    def command(self, q_ref, dq_ref):
+        """Servo velocity commands towards pinocchio (q_ref, dq_ref of the mapped joints)."""
+        skel = self.skel
+        pos = skel.getPositions()
+        target = np.zeros(self.ndof)
+        target[self.dart_idx] = q_ref[self.pin_q_idx]
+        vel_ff = np.zeros(self.ndof)
+        vel_ff[self.dart_idx] = dq_ref
+        cmd = vel_ff + self.servo_gain * (target - pos)
+        cmd[~self._servo_mask] = 0.0
+        skel.setCommands(cmd)
+        if self.compliant:
+            for i in self.ankle_dofs:
+                skel.getDof(int(i)).setRestPosition(float(target[i]))
+
+    def push(self, force_world):
+        """External force [N] on the torso body origin for the next step."""
+        self.torso.addExtForce(np.asarray(force_world, float), np.zeros(3), False, True)
+
+    def step(self):
+        self.world.step()
+
+
+def _quat_to_R(q):
+    x, y, z, w = q
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def _R_to_quat(R):
+    import pinocchio as pin
+    qq = pin.Quaternion(np.asarray(R))
+    qq.normalize()
+    return np.array([qq.x, qq.y, qq.z, qq.w])
