@@ -41,9 +41,10 @@ PLUGINS: dict[str, dict] = {
     "qpoases": {"printLevel": "none"},
     "qrqp": {"print_iter": False, "print_header": False, "print_info": False,
              "max_iter": 2000},
-    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-11, "eps_rel": 1e-11,
-                      "max_iter": 200000, "polishing": True, "eps_prim_inf": 1e-9,
-                      "eps_dual_inf": 1e-9}},
+    # OSQP (ADMM) needs unscaled, very tight termination to agree with the active-set plugins
+    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-12, "eps_rel": 1e-12, "scaling": 0,
+                      "check_termination": 5, "max_iter": 400000, "polishing": False,
+                      "eps_prim_inf": 1e-9, "eps_dual_inf": 1e-9}},
     "proxqp": {"proxqp": {"eps_abs": 1e-11, "verbose": False}},
 }
 #: Plugins whose CasADi C code generation works (see DESIGN.md).
@@ -159,6 +160,18 @@ class CPMPC:
         self.H = H
         self.qp_data = ca.Function("cpmpc_qp_data", self.param_syms, [g, A, lba, uba],
                                    self.param_names, ["g", "a", "lba", "uba"])
+        # (g, nonzeros of A, lba, uba) are affine in the parameters: the per-tick numeric path
+        # evaluates that affine map in numpy, derived exactly from the symbolic QP above
+        flat_p = ca.vertcat(*[ca.vec(v) for v in self.param_syms])
+        out = ca.vertcat(g, ca.vertcat(*A.nonzeros()), lba, uba)
+        lin = ca.Function("lin", [flat_p], [ca.jacobian(out, flat_p), out])
+        J, c0 = lin(ca.DM.zeros(flat_p.numel()))
+        self._affine_J, self._affine_c = np.array(J), np.array(c0).ravel()
+        self._sizes = (2 * M, A.nnz(), A.size1())
+        rr, cc = A.sparsity().get_triplet()
+        self._A_rc = (np.array(rr), np.array(cc))
+        self._A_shape = A.shape
+        self._Hnp = np.array(H)
         self.prediction = ca.Function("cpmpc_prediction", [xi, P], [Xi], ["xi", "P"], ["Xi"])
         self.F_xi = np.array(ca.evalf(ca.jacobian(ca.vec(Xi.T), xi)))
         self.F_p = np.array(ca.evalf(ca.jacobian(ca.vec(Xi.T), P)))
@@ -200,8 +213,7 @@ class CPMPC:
         args = (np.asarray(xi, float), np.asarray(p_prev, float), np.asarray(xi_ref, float).T,
                 np.asarray(con_a, float).T, np.asarray(con_lb, float),
                 np.asarray(con_ub, float))
-        g, A, lba, uba = self.qp_data(*args)
-        lba, uba = np.array(lba).ravel(), np.array(uba).ravel()
+        g, A, lba, uba = self.qp_numeric(*args)
         x, st = self._try(self.solver, g, A, lba, uba)
         status, n_qp = "ok", 1
         if x is None and self.n_term:
@@ -221,8 +233,21 @@ class CPMPC:
         P = np.stack([x[: self.M], x[self.M:]], axis=1)
         return Solution(P, status, n_qp, time.perf_counter() - t0, st)
 
+    def qp_numeric(self, xi, p_prev, xi_ref, con_a, con_lb, con_ub):
+        """Numeric (g, A, lba, uba) of a tick from CasADi-shaped parameters (same as
+        ``qp_data``, evaluated as the exact affine map in numpy)."""
+        flat = np.concatenate([np.ravel(xi), np.ravel(p_prev), np.ravel(xi_ref, order="F"),
+                               np.ravel(con_a, order="F"), np.ravel(con_lb), np.ravel(con_ub)])
+        out = self._affine_J @ flat + self._affine_c
+        ng, nnz, nc = self._sizes
+        A = np.zeros(self._A_shape)
+        A[self._A_rc] = out[ng:ng + nnz]
+        return (out[:ng], A, out[ng + nnz:ng + nnz + nc].copy(),
+                out[ng + nnz + nc:].copy())
+
     def _try(self, solver, g, A, lba, uba, check=None):
-        kw = {"h": self.H, "g": g, "a": A, "lba": lba, "uba": uba}
+        kw = {"h": self.H, "g": g, "a": ca.DM(self.A_sparsity, A[self._A_rc]), "lba": lba,
+              "uba": uba}
         if self._x0 is not None:
             kw["x0"] = self._x0
         try:
@@ -234,7 +259,7 @@ class CPMPC:
         x = np.array(sol["x"]).ravel()
         if not stats.get("success", False) or not np.all(np.isfinite(x)):
             return None, st
-        Ax = np.array(A @ ca.DM(x)).ravel()
+        Ax = A @ x
         lo, hi = (lba, uba) if check is None else check
         n = len(lo)
         if np.any(Ax[:n] < lo - FEAS_TOL) or np.any(Ax[:n] > hi + FEAS_TOL):
