@@ -101,6 +101,11 @@ def write_csv(rows: list[Row], path: Path) -> Path:
     return path
 
 
+def _first_line(text: str | None, limit: int = 160) -> str:
+    line = (text or "").strip().splitlines()[0] if (text or "").strip() else ""
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
 def _groups(rows: list[Row]) -> dict[tuple[str, str], list[Row]]:
     out: dict[tuple[str, str], list[Row]] = {}
     for r in rows:
@@ -241,7 +246,7 @@ def _push_boundary(rows: list[Row], doc: Document) -> None:
                 boundary = mag
             lines.append([design, round(boundary, 4),
                           round(first_fail[0], 4) if first_fail else "none tried",
-                          (first_fail[1].error or "diverged/fell") if first_fail else ""])
+                          _first_line(first_fail[1].error) or "diverged or fell" if first_fail else ""])
         lines.sort(key=lambda x: -x[1])
         doc.h(2, f"Push boundary ({stage})")
         doc.p("Largest push (velocity change [m/s]) survived together with every smaller push "
@@ -292,7 +297,7 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document
     doc.h(2, "Failures")
     if failures:
         doc.table(["design", "stage", "scenario", "reason"],
-                  [[r.design, r.stage, r.scenario, r.error] for r in failures])
+                  [[r.design, r.stage, r.scenario, _first_line(r.error)] for r in failures])
     else:
         doc.p("None.")
 

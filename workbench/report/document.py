@@ -47,7 +47,7 @@ def to_markdown(doc: Document, base: Path) -> str:
     out = [f"# {doc.title}", ""]
     for b in doc.blocks:
         if b[0] == "h":
-            out += ["#" * (b[1] + 1) + " " + b[2], ""]
+            out += ["#" * b[1] + " " + b[2], ""]
         elif b[0] == "p":
             out += [b[1], ""]
         elif b[0] == "code":
@@ -84,7 +84,7 @@ def to_html(doc: Document) -> str:
            f"<h1>{e(doc.title)}</h1>"]
     for b in doc.blocks:
         if b[0] == "h":
-            out.append(f"<h{b[1] + 1}>{e(b[2])}</h{b[1] + 1}>")
+            out.append(f"<h{b[1]}>{e(b[2])}</h{b[1]}>")
         elif b[0] == "p":
             out.append(f"<p>{e(b[1])}</p>")
         elif b[0] == "code":

@@ -95,6 +95,7 @@ def _worker_main(conn, parent_pid: int) -> None:
         import workbench.pipeline  # noqa: F401  (import cost paid once, before the first job)
     except Exception:
         pass
+    conn.send("ready")
     while True:
         try:
             job = conn.recv()
@@ -104,11 +105,14 @@ def _worker_main(conn, parent_pid: int) -> None:
 
 
 class _Slot:
+    """A worker process, its pipe, and the job it runs (None when idle)."""
+
     def __init__(self, ctx):
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker_main, args=(child, os.getpid()), daemon=True)
         self.proc.start()
         child.close()
+        self.ready = False
         self.job: Job | None = None
         self.deadline = float("inf")
         self.sent_at = 0.0
@@ -121,9 +125,14 @@ class _Slot:
 
 
 class LocalExecutor:
-    """A pool of spawned worker processes on this machine (default: all cores)."""
+    """A pool of spawned worker processes on this machine (default: all cores).
+
+    A job's timeout counts from the moment it is handed to a worker that has finished its
+    imports; a job past it has its worker killed and replaced.
+    """
 
     name = "local"
+    max_startup_failures = 3
 
     def __init__(self, workers: int | None = None):
         self.workers = workers or os.cpu_count() or 1
@@ -137,42 +146,45 @@ class LocalExecutor:
         ctx = mp.get_context("spawn")
         pending = collections.deque(jobs)
         slots = [_Slot(ctx) for _ in range(min(self.workers, len(jobs)))]
+        startup_failures = 0
         try:
             while pending or any(s.job for s in slots):
-                for i, s in enumerate(slots):
-                    if s.job is None and pending:
+                for s in slots:
+                    if s.ready and s.job is None and pending:
                         s.job = pending.popleft()
+                        s.conn.send(s.job)
                         s.sent_at = time.perf_counter()
                         s.deadline = s.sent_at + timeout if timeout else float("inf")
-                        try:
-                            s.conn.send(s.job)
-                        except (BrokenPipeError, OSError):
-                            job, s.job = s.job, None
-                            pending.appendleft(job)
-                            s.stop()
-                            slots[i] = _Slot(ctx)
-                busy = [s for s in slots if s.job]
-                wait_s = min(s.deadline for s in busy) - time.perf_counter()
-                ready = wait([s.conn for s in busy], timeout=max(0.0, min(wait_s, 3600.0)))
+                deadlines = [s.deadline for s in slots if s.job]
+                wait_s = min(deadlines, default=float("inf")) - time.perf_counter()
+                watched = [s.conn for s in slots if s.job or not s.ready]
+                ready = wait(watched, timeout=max(0.0, min(wait_s, 3600.0)))
                 now = time.perf_counter()
                 for i, s in enumerate(slots):
-                    if s.job is None:
-                        continue
                     if s.conn in ready:
                         try:
-                            result = s.conn.recv()
+                            msg = s.conn.recv()
                         except (EOFError, OSError):
+                            msg = None
+                        if msg is None:
                             s.proc.join(1)
-                            result = failed(
-                                f"worker process died (exit code {s.proc.exitcode})",
-                                now - s.sent_at,
-                            )
+                            code = s.proc.exitcode
                             s.stop()
                             slots[i] = _Slot(ctx)
-                        job = s.job
-                        s.job = None
-                        on_result(job, result)
-                    elif now >= s.deadline:
+                            if s.job is None:
+                                startup_failures += 1
+                                if startup_failures > self.max_startup_failures:
+                                    raise RuntimeError(f"worker processes die at start-up "
+                                                       f"(exit code {code})")
+                                continue
+                            msg = failed(f"worker process died (exit code {code})",
+                                         now - s.sent_at)
+                        if msg == "ready":
+                            s.ready = True
+                            continue
+                        job, s.job = s.job, None
+                        on_result(job, msg)
+                    elif s.job is not None and now >= s.deadline:
                         job = s.job
                         s.stop()
                         slots[i] = _Slot(ctx)
@@ -226,7 +238,7 @@ class DaskExecutor:
 
     name = "dask"
 
-    def __init__(self, address: str, connect_timeout: float = 10.0):
+    def __init__(self, address: str, connect_timeout: float = 5.0):
         from distributed import Client
 
         self.address = address
