@@ -62,3 +62,9 @@ def test_scenario_round_trip():
     d = {"name": "push", "pushes": [{"t": 2.0, "dv": [0.0, 0.1]},
                                     {"t": 3.0, "force": [50.0, 0.0], "duration": 0.1}]}
     assert Scenario.from_dict(d).to_dict() == d
+
+
+def test_walk_with_overlapping_footprints_is_refused_with_the_key():
+    with pytest.raises(SpecError, match=r"study.toml: walk: expected a consistent walk .*overlap"):
+        Design.from_dict({"walk.kind": "footprints", "walk.footprints": [
+            [0, -0.095, 0], [0, 0.095, 0], [0.05, 0.03, 0]]}, source="study.toml")

@@ -77,3 +77,17 @@ def test_turning_walk_turns_and_closes_with_feet_together():
     a, b = w.footprints[-2], w.footprints[-1]
     assert a.yaw == b.yaw and np.linalg.norm(a.center - b.center) == pytest.approx(0.19)
     assert a.side != b.side
+
+
+def test_overlapping_feet_are_refused():
+    from workbench.walk import Walk, rectangles_overlap
+
+    a = Footprint(0, 0, 0).corners(0.2, 0.1)
+    assert rectangles_overlap(a, Footprint(0.1, 0.05, 0.3).corners(0.2, 0.1))
+    assert not rectangles_overlap(a, Footprint(0.0, 0.1 + 1e-6, 0.0).corners(0.2, 0.1))
+    # rotated 45 deg, corner-to-corner: bounding boxes overlap but the feet do not
+    assert not rectangles_overlap(a, Footprint(0.19, 0.12, np.pi / 4).corners(0.2, 0.1))
+    feet = (Footprint(0, -0.05, 0, "right"), Footprint(0, 0.05, 0, "left"),
+            Footprint(0.1, 0.0, 0, "right"))
+    with pytest.raises(ValueError, match="overlap"):
+        Walk(feet, foot_length=0.19, foot_width=0.095)

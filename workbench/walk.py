@@ -105,6 +105,16 @@ def halfplanes(verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return n, np.einsum("kj,kj->k", n, verts)
 
 
+def rectangles_overlap(a: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> bool:
+    """Whether two convex polygons (CCW vertices) overlap with positive area (separating axes)."""
+    for poly in (a, b):
+        n, off = halfplanes(poly)
+        for nk, ok in zip(n, off):
+            if np.min(b @ nk if poly is a else a @ nk) >= ok - tol:
+                return False
+    return True
+
+
 def distance_outside(points: np.ndarray, verts: np.ndarray) -> np.ndarray:
     """Euclidean distance [m] of points (n, 2) to a CCW convex polygon; 0 inside."""
     points = np.atleast_2d(points)
@@ -153,6 +163,12 @@ class Walk:
             starts += [t0, t0 + self.t_ds]
         starts.append(self.t_init + n * self.t_step)
         object.__setattr__(self, "_starts", np.array(starts))
+        for i in range(len(self.footprints) - 1):
+            a, b = (f.corners(self.foot_length, self.foot_width)
+                    for f in self.footprints[i:i + 2])
+            if rectangles_overlap(a, b):
+                raise ValueError(f"footprints {i} and {i + 1} overlap (both are on the ground "
+                                 "together in a double support)")
 
     # --- timing ---------------------------------------------------------------------------
     @property
