@@ -25,8 +25,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     for note in study.notes:
         print(f"note: {note}", file=sys.stderr)
     executor = make_executor(args.scheduler, args.workers)
-    print(f"study {study.name}: {len(study.designs)} designs x {len(study.scenarios)} scenarios "
-          f"-> {out} ({executor.describe()})", file=sys.stderr)
     summary = run_study(study, out, executor, retry_failed=args.retry_failed,
                         progress=not args.quiet)
     if summary.interrupted:
@@ -58,7 +56,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_codegen(args: argparse.Namespace) -> int:
+def _cmd_codegen(argv: list[str]) -> int:
     try:
         codegen = importlib.import_module("workbench.codegen")
     except ModuleNotFoundError as err:
@@ -72,7 +70,7 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
         print("workbench codegen: not available: workbench.codegen has no main(argv)",
               file=sys.stderr)
         return 1
-    return int(entry(args.args) or 0)
+    return int(entry(argv) or 0)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -100,17 +98,18 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--workers", type=int, help="local worker processes for --run")
     cmp_.set_defaults(func=_cmd_compare)
 
-    cg = sub.add_parser("codegen", help="C code generation (forwards to workbench.codegen)",
-                        add_help=False)
-    cg.add_argument("args", nargs=argparse.REMAINDER)
-    cg.set_defaults(func=_cmd_codegen)
+    sub.add_parser("codegen", help="C code generation: the arguments go to workbench.codegen",
+                   add_help=False)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `workbench` console script; returns the exit status."""
-    args = build_parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
     try:
+        if argv[:1] == ["codegen"]:
+            return _cmd_codegen(argv[1:])
+        args = build_parser().parse_args(argv)
         return args.func(args)
     except SpecError as err:
         print("error: " + " ".join(str(err).split()), file=sys.stderr)

@@ -17,6 +17,7 @@ import collections
 import multiprocessing as mp
 import os
 import pickle
+import re
 import signal
 import socket
 import subprocess
@@ -233,6 +234,19 @@ def run_remote(job: Job, timeout: float | None) -> dict:
         return result
 
 
+def _probe(address: str, timeout: float) -> None:
+    """Fail fast, with one line, on a malformed or unreachable tcp://HOST:PORT address."""
+    expected = "a reachable Dask scheduler address tcp://HOST:PORT"
+    m = re.fullmatch(r"(?:tcp://)?\[?([^\]/]+?)\]?:(\d+)/?", address)
+    if not m:
+        raise SpecError("--scheduler", address, expected, "not of the form tcp://HOST:PORT")
+    try:
+        with socket.create_connection((m.group(1), int(m.group(2))), timeout=timeout):
+            pass
+    except OSError as err:
+        raise SpecError("--scheduler", address, expected, str(err) or type(err).__name__) from None
+
+
 class DaskExecutor:
     """Jobs submitted to a Dask scheduler (`tcp://HOST:PORT`) through `distributed.Client`."""
 
@@ -242,6 +256,7 @@ class DaskExecutor:
         from distributed import Client
 
         self.address = address
+        _probe(address, connect_timeout)
         try:
             self.client = Client(address, timeout=f"{connect_timeout}s", set_as_default=False)
         except (OSError, TimeoutError, ValueError) as err:
@@ -262,7 +277,7 @@ class DaskExecutor:
             for i, job in enumerate(jobs)
         }
         try:
-            for fut in as_completed(list(futures)):
+            for fut in as_completed(list(futures), loop=self.client.loop):
                 job = futures.pop(fut)
                 try:
                     result = fut.result()

@@ -11,6 +11,7 @@ import os
 import platform
 import socket
 import subprocess
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -104,6 +105,10 @@ def run_study(
             timeout_s=study.timeout_s,
         )
         summary = RunSummary(out_dir, len(jobs), len(jobs) - len(todo))
+        if progress:
+            print(f"study {study.name}: {len(study.designs)} designs x {len(study.stages)} "
+                  f"stages x {len(study.scenarios)} scenarios = {len(jobs)} jobs -> {out_dir} "
+                  f"({executor.describe()})", file=sys.stderr)
         bar = Progress(len(todo), skipped=summary.skipped, enabled=progress)
         bar.start()
 

@@ -7,6 +7,7 @@ with the file raises `SpecError(file, key, expected, got)`. See studies/README.m
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import json
 import os
@@ -129,9 +130,9 @@ def flatten(table: dict, keys: set[str], prefix: str = "") -> dict:
 def _check_keys(flat: dict, keys: set[str], source: str, where: str) -> None:
     for k in flat:
         if not _known(k, keys):
-            close = sorted(x for x in keys if x.split(".")[-1] == k.split(".")[-1])
+            close = difflib.get_close_matches(k, sorted(keys), n=1)
             hint = f" (did you mean {close[0]}?)" if close else ""
-            raise SpecError(source, f"{where}{k}", f"a design parameter{hint}; see Design.KEYS")
+            raise SpecError(source, f"{where}{k}", f"a design parameter{hint}")
 
 
 def _axis_values(values: Any, source: str, key: str) -> Any:

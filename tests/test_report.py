@@ -1,0 +1,68 @@
+"""The report generated from a stored study holds its tables, failures and figures."""
+
+import csv
+import subprocess
+import sys
+
+from workbench.report import write_report
+from workbench.study import LocalExecutor, parse_study, run_study
+
+WORKBENCH = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
+
+STUDY = """
+[study]
+name = "report_test"
+[base]
+walk.n_steps = 1
+walk.t_final = 0.5
+[[designs]]
+name = "A"
+mpc.schedule = "uniform_40ms_x40"
+[[designs]]
+name = "C"
+mpc.schedule = "table1"
+[[designs]]
+name = "broken"
+mpc.solver_options = { bogus_option = 1 }
+[[scenarios]]
+name = "nominal"
+[[scenarios]]
+name = "push"
+pushes = [{ t = 0.9, dv = [0.0, 0.1] }]
+"""
+
+REQUIRED = ["design", "scenario", "status", "cp_err_rms_mm", "cp_err_max_mm",
+            "zmp_violation_max_mm", "n_vars", "qp_solve_median_us", "infeasible_count"]
+
+
+def test_report_from_a_stored_study(tmp_path):
+    out = tmp_path / "out"
+    run_study(parse_study(STUDY, "report_test.toml"), out, LocalExecutor(2), progress=False)
+    # the report is written by the command from the store alone
+    res = subprocess.run([*WORKBENCH, "report", str(out)], capture_output=True, text=True,
+                         timeout=300)
+    assert res.returncode == 0, res.stderr
+    md = (out / "report.md").read_text()
+    html = (out / "report.html").read_text()
+
+    assert "| rank | design | status | cp_err_rms_mm" in md
+    assert "stage nominal, scenario push" in md
+    assert "| A | uniform_40ms_x40 | 40x40 |" in md          # schedule tables side by side
+    assert "| C | table1 | 10x1, 40x2, 80x4, 160x1, 320x1 |" in md
+    assert "Unknown option: bogus_option" in md                # failures with their reason
+    assert 'name = "report_test"' in md                        # the study spec
+    assert "cpu" in md and "project version" in md            # the machine
+    for fig in ("pareto_nvars.png", "cpzmp_nominal_A_nominal.png", "cpzmp_nominal_C_push.png"):
+        assert f"figures/{fig}" in md
+        assert (out / "figures" / fig).read_bytes()[:4] == b"\x89PNG"
+    assert html.count("data:image/png;base64,") == 5          # pareto + 2 designs x 2 scenarios
+    assert "<img" in html and "src='figures/" not in html      # self-contained
+
+    with open(out / "results.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert set(REQUIRED) <= set(rows[0])
+    assert len(rows) == 6
+    by = {(r["design"], r["scenario"]): r for r in rows}
+    assert by[("broken", "push")]["status"] == "failed"
+    assert float(by[("C", "nominal")]["cp_err_rms_mm"]) > 0
+    assert by[("C", "nominal")]["n_vars"] == "18"
