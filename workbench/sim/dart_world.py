@@ -80,6 +80,7 @@ class DartWorld:
             for sn in bn.getShapeNodes():
                 if sn.hasCollisionAspect():
                     self.sole_shapes[sn.getName()] = side
+        self.collide_all = bool(collide_all_links)
         if not collide_all_links:
             for i in range(skel.getNumBodyNodes()):
                 bn = skel.getBodyNode(i)
@@ -112,6 +113,20 @@ class DartWorld:
                                                 else 0.05 * ankle_stiffness))
         self._servo_mask = np.ones(self.ndof, bool)
         self._servo_mask[:6] = False
+        # joints the IK never moves: implicit joint springs at the posture (cheaper than servos)
+        self.held = []
+        if spec.hold_stiffness > 0:
+            ikset = set(spec.ik_joints) | set(spec.ankle_joints)
+            for j, i in dart_names.items():
+                if j in ikset:
+                    continue
+                dof = skel.getDof(i)
+                skel.getJoint(j).setActuatorType(dart.dynamics.ActuatorType.PASSIVE)
+                dof.setSpringStiffness(spec.hold_stiffness)
+                dof.setDampingCoefficient(spec.hold_damping)
+                dof.setRestPosition(float(spec.posture.get(j, 0.0)))
+                self._servo_mask[i] = False
+                self.held.append(i)
         if self.compliant:
             self._servo_mask[self.ankle_dofs] = False
         # --- world ---
@@ -226,22 +241,27 @@ class DartWorld:
         n = res.getNumContacts()
         fz_tot, mx, my = 0.0, 0.0, 0.0
         per = {"left": 0.0, "right": 0.0}
+        if n == 0:
+            return np.array([np.nan, np.nan]), 0.0, per
+        pl = self.foot_bodies["left"].getWorldTransform().translation()
+        pr = self.foot_bodies["right"].getWorldTransform().translation()
         for i in range(n):
             c = res.getContact(i)
-            s1 = c.collisionObject1.getShapeFrame().getName()
-            s2 = c.collisionObject2.getShapeFrame().getName()
-            f = np.asarray(c.force)
-            if s1 == GROUND_NAME:
-                side, fz = self.sole_shapes.get(s2), -f[2]
-            else:
-                side, fz = self.sole_shapes.get(s1), f[2]
-            if side is None:
-                continue
-            p = np.asarray(c.point)
+            # only soles collide with the ground (unless collide_all_links): the normal force
+            # on the robot is |f_z| whichever object DART lists first
+            fz = abs(c.force[2])
+            p = c.point
+            if self.collide_all:
+                s1 = c.collisionObject1.getShapeFrame().getName()
+                s2 = c.collisionObject2.getShapeFrame().getName()
+                if self.sole_shapes.get(s2 if s1 == GROUND_NAME else s1) is None:
+                    continue
             fz_tot += fz
             mx += p[0] * fz
             my += p[1] * fz
-            per[side] += fz
+            dl = (p[0] - pl[0]) ** 2 + (p[1] - pl[1]) ** 2
+            dr = (p[0] - pr[0]) ** 2 + (p[1] - pr[1]) ** 2
+            per["left" if dl < dr else "right"] += fz
         if fz_tot <= 1e-6:
             return np.array([np.nan, np.nan]), 0.0, per
         return np.array([mx / fz_tot, my / fz_tot]), fz_tot, per

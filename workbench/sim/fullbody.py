@@ -35,15 +35,15 @@ from workbench.design import Design, Scenario
 from workbench.errors import SpecError
 from workbench.mpc import STATUS_CODES, MPCController
 from workbench.sim.nominal import RunResult
-from workbench.walk import halfplanes
+from workbench.walk import convex_hull, halfplanes
 
 #: option -> (default, description). Set as ``dart.<name>`` in a design or ``<name>`` in a
 #: scenario's extra keys (the scenario wins).
 OPTIONS = {
-    "zmp_gain": (0.01, "k_f of eq. (24) [m/(N s)]: dx' = k_f m omega^2 (p - p_d)"),
+    "zmp_gain": (1e-4, "k_f of eq. (24) [m/(N s)]: dx' = k_f m omega^2 (p - p_d)"),
     "zmp_leak": (1.0, "time constant [s] pulling the ZMP-control offset back to 0 (0 = none)"),
     "zmp_offset_max": (0.05, "bound on the ZMP-control COM offset [m]"),
-    "zmp_filter_hz": (50.0, "first-order low-pass of the measured ZMP [Hz] (0 = none)"),
+    "zmp_filter_hz": (10.0, "first-order low-pass of the measured ZMP [Hz] (0 = none)"),
     "zmp_noise_mm": (0.0, "ZMP sensor noise, std per axis [mm]"),
     "zmp_delay_ms": (0.0, "ZMP sensor delay [ms]"),
     "zmp_period_ms": (1.0, "ZMP sensor sampling period [ms] (sample and hold)"),
@@ -110,23 +110,38 @@ def robot_model_path(design: Design) -> str:
 
 
 def design_for_robot(design: Design, spec, mass: float) -> Design:
-    """The design with foot size, COM height, lateral distance and mass of the robot model."""
-    upd = {"model.z_com": spec.com_height, "model.foot_length": spec.foot_length,
-           "model.foot_width": spec.foot_width, "walk.lateral": spec.lateral,
+    """The design with foot size (the sole shrunk by feet.zmp_margin), COM height, lateral
+    distance and mass of the robot model."""
+    upd = {"model.z_com": spec.com_height,
+           "model.foot_length": spec.foot_length - 2 * spec.zmp_margin,
+           "model.foot_width": spec.foot_width - 2 * spec.zmp_margin, "walk.lateral": spec.lateral,
            "model.mass": mass}
     if all(design.values.get(k) == v for k, v in upd.items()):
         return design
     return design.with_updates(**upd)
 
 
-def prepare(design: Design, opts: dict | None = None) -> Setup:
-    """Load the robot model, check it against the walk, compute the initial configuration."""
-    from workbench.sim.ik import KinematicModel, WholeBodyIK, foot_pose, yaw_rotation
+def load_robot(design: Design):
+    """(RobotSpec, KinematicModel) of the design's robot model file."""
+    from workbench.sim.ik import KinematicModel
     from workbench.sim.robot import load_robot_spec
 
-    opts = opts or {k: v[0] for k, v in OPTIONS.items()}
     spec = load_robot_spec(robot_model_path(design))
-    km = KinematicModel(spec)
+    return spec, KinematicModel(spec)
+
+
+def prepare(design: Design, opts: dict | None = None, probe=None) -> Setup:
+    """Load the robot model, check it against the walk, compute the initial configuration.
+
+    probe: a `DartWorld` of the robot to measure the sole shapes with (built if None)."""
+    from workbench.sim.ik import WholeBodyIK, foot_pose, yaw_rotation
+
+    opts = opts or {k: v[0] for k, v in OPTIONS.items()}
+    if probe is None:
+        from workbench.sim.dart_world import DartWorld
+        spec, km = load_robot(design)
+        probe = DartWorld(spec, km)
+    spec, km = probe.spec, probe.km
     ik = WholeBodyIK(km)
     d = design_for_robot(design, spec, km.mass)
     d_mpc = d if opts["mismatch_z_com"] == 1.0 else d.with_updates(
@@ -148,8 +163,6 @@ def prepare(design: Design, opts: dict | None = None) -> Setup:
         raise SpecError(src, "walk.max_stride", f"a walk with stride <= {spec.max_stride} m",
                         design.values["walk.stride"])
     # sole frame height above the sole box bottom, from the collision shapes
-    from workbench.sim.dart_world import DartWorld
-    probe = DartWorld(spec, km)
     probe.set_configuration(km.q_posture)
     sole_z = float(L.translation[2] - probe.sole_lowest_z())
     f0, f1 = walk.footprints[0], walk.footprints[1]
@@ -216,6 +229,35 @@ def _check_reachable(spec, ik, walk, q0, sole_z, design):
 # --------------------------------------------------------------------------------------------
 # the run
 # --------------------------------------------------------------------------------------------
+def _rect(pose, length, width):
+    """Corners (4, 2) of a sole rectangle at pose (x, y, z, yaw)."""
+    c, s_ = math.cos(pose[3]), math.sin(pose[3])
+    loc = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [0.5 * length, 0.5 * width]
+    return pose[:2] + loc @ np.array([[c, s_], [-s_, c]])
+
+
+def _pose(cache, tgt):
+    """SE3 of a sole target (x, y, z, yaw), cached for the (constant) stance targets."""
+    from workbench.sim.ik import foot_pose
+
+    M = cache.get(tgt)
+    if M is None:
+        M = foot_pose(tgt[0], tgt[1], tgt[3], tgt[2])
+        if len(cache) < 64:
+            cache[tgt] = M
+    return M
+
+
+def _yaw(cache, yaw):
+    from workbench.sim.ik import yaw_rotation
+
+    key = ("yaw", yaw)
+    R = cache.get(key)
+    if R is None:
+        R = cache[key] = yaw_rotation(yaw)
+    return R
+
+
 def _swing(t, t0, t1, a, b, clearance, sole_z):
     """Swing-foot (x, y, z, yaw) at t: lift-off at t0 from a, touchdown at t1 on b."""
     s = min(max((t - t0) / (t1 - t0), 0.0), 1.0)
@@ -247,8 +289,14 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     t_wall0 = time.perf_counter()
     scenario = scenario or Scenario()
     opts = _options(design, scenario)
-    S = prepare(design, opts)
-    spec, km, ik, walk = S.spec, S.km, S.ik, S.walk
+    spec, km = load_robot(design)
+    world = DartWorld(spec, km, dt=float(design.sim.dt),
+                      collide_all_links=bool(opts["collide_all_links"]),
+                      self_collision=opts["self_collision"],
+                      ankle_stiffness=opts["ankle_stiffness"] or None,
+                      ankle_damping=opts["ankle_damping"], payload_kg=opts["payload_kg"])
+    S = prepare(design, opts, probe=world)
+    ik, walk = S.ik, S.walk
     dmpc = S.design_mpc
     if compiled_step is None:
         ctrl = MPCController(dmpc, walk)
@@ -258,11 +306,6 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         ctrl = compiled_step(dmpc, walk)
     ref = ctrl.reference if hasattr(ctrl, "reference") else MPCController(dmpc, walk).reference
 
-    world = DartWorld(spec, km, dt=float(S.design.sim.dt),
-                      collide_all_links=bool(opts["collide_all_links"]),
-                      self_collision=opts["self_collision"],
-                      ankle_stiffness=opts["ankle_stiffness"] or None,
-                      ankle_damping=opts["ankle_damping"], payload_kg=opts["payload_kg"])
     world.set_configuration(S.q0)
     world.place_on_ground()
     dt = world.dt
@@ -334,7 +377,10 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     v_ref = np.zeros(len(world.dart_idx))
     ik_iters = int(opts["ik_iters"])
     ik_err_max = 0.0
+    poly_cache, feet_now, pose_cache = {}, {}, {}
     i = 0
+    t_loop0 = time.perf_counter()
+    t_setup = t_loop0 - t_wall0
     for i in range(n_ticks + 1):
         t = i * dt
         # ---- measure ----
@@ -351,10 +397,8 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         FZ[i] = per["left"], per["right"]
         ph_i = max(int(walk.phase_index(t)), 0)
         if ph_i not in phase_cache:
-            ph = walk.phase(t)
-            nrm, b = halfplanes(walk.polygon_of_phase(ph_i, "true"))
-            phase_cache[ph_i] = (ph, nrm, b)
-        ph, nrm, b = phase_cache[ph_i]
+            phase_cache[ph_i] = walk.phase(t)
+        ph = phase_cache[ph_i]
         if not fell:
             Rb = world.skel.getRootBodyNode().getWorldTransform().rotation()
             torso_tilt = math.acos(max(-1.0, min(1.0, world.torso.getWorldTransform()
@@ -372,17 +416,25 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         if fell:
             fall_t = t
             break
-        # contact metrics: ZMP margin (inside distance to the planned polygon), foot slip
-        if np.all(np.isfinite(zmp)):
-            margin_min = min(margin_min, float(np.min(b - nrm @ zmp)))
-        if ph_i != last_phase:
+        # contact metrics: foot slip (stance sole vs where its support phase began) and ZMP
+        # margin (inside distance to the hull of the soles actually in contact, at their poses)
+        if ph_i != last_phase or i % 10 == 0:
             feet_now = world.foot_poses()
-            anchors = {f.side: feet_now[f.side][:2].copy() for f in ph.feet}
-            last_phase = ph_i
-        elif i % 10 == 0:
-            feet_now = world.foot_poses()
+            poly_cache = {}
+            if ph_i != last_phase:
+                anchors = {f.side: feet_now[f.side][:2].copy() for f in ph.feet}
+                last_phase = ph_i
             for s_, a_ in anchors.items():
                 slip_max = max(slip_max, float(np.hypot(*(feet_now[s_][:2] - a_))))
+        if math.isfinite(zmp[0]):
+            key = tuple(s_ for s_ in ("left", "right") if per[s_] > 0.02 * weight)
+            if key:
+                if key not in poly_cache:
+                    pts = np.vstack([_rect(feet_now[s_], spec.foot_length, spec.foot_width)
+                                     for s_ in key])
+                    poly_cache[key] = halfplanes(convex_hull(pts))
+                nrm_c, b_c = poly_cache[key]
+                margin_min = min(margin_min, float(np.min(b_c - nrm_c @ zmp)))
         # ---- ZMP sensor: delay, sample and hold, noise, low-pass ----
         p_hist.append(zmp if np.all(np.isfinite(zmp)) else p_hist[-1])
         p_hist.pop(0)
@@ -426,11 +478,9 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         else:
             tgt = {f.side: (f.x, f.y, S.sole_z, f.yaw) for f in ph.feet}
         Lt, Rt = tgt["left"], tgt["right"]
-        q_new, err = ik.solve(q_ref, np.array([xc[0], xc[1], z_com]),
-                              foot_pose(Lt[0], Lt[1], Lt[3], Lt[2]),
-                              foot_pose(Rt[0], Rt[1], Rt[3], Rt[2]),
-                              yaw_rotation(0.5 * (Lt[3] + Rt[3])), iters=ik_iters,
-                              final_check=False)
+        q_new, err = ik.solve(q_ref, np.array([xc[0], xc[1], z_com]), _pose(pose_cache, Lt),
+                              _pose(pose_cache, Rt), _yaw(pose_cache, 0.5 * (Lt[3] + Rt[3])),
+                              iters=ik_iters, final_check=False)
         ik_err_max = max(ik_err_max, err) if i > 5 else ik_err_max
         v_ref = (q_new[world.pin_q_idx] - q_ref[world.pin_q_idx]) / dt
         q_ref = q_new
@@ -446,6 +496,7 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     n = (i + 1) if not fell else i
     n = max(n, 1)
     wall = time.perf_counter() - t_wall0
+    loop_wall = time.perf_counter() - t_loop0
     ts = T[:n]
     xi_ref = ref.xi(ts)
     err = np.linalg.norm(XI[:n] - xi_ref, axis=1)
@@ -476,7 +527,9 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         "ik_err_max_mm": float(ik_err_max * 1e3),
         "sim_time_s": sim_t,
         "wall_s": wall,
-        "rtf": sim_t / wall if wall > 0 else float("nan"),
+        "rtf": sim_t / loop_wall if loop_wall > 0 else float("nan"),
+        "rtf_with_setup": sim_t / wall if wall > 0 else float("nan"),
+        "time_setup_s": t_setup,
         "time_physics_s": t_phys,
         "time_ik_s": t_ik,
         "time_mpc_s": t_mpc,

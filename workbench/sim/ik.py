@@ -89,29 +89,30 @@ class WholeBodyIK:
         self.w = np.r_[np.full(6, w_foot), np.full(6, w_foot), np.full(3, w_com), np.full(3, w_torso)]
         self.damping = damping
         self._J = np.zeros((18, km.model.nv))
+        self._Jc = np.zeros((18, len(km.ik_v)))
+        self._e = np.zeros(18)
+        self._dv = np.zeros(km.model.nv)
+        self._damp = damping * np.eye(len(km.ik_v))
 
-    def residual(self, q, com, left: pin.SE3, right: pin.SE3, torso_R):
-        """Task error (18,) [m, rad] and its Jacobian (18, nv) at q."""
+    def residual(self, q, com, left: pin.SE3, right: pin.SE3, torso_R, cols=None):
+        """Task error (18,) [m, rad] and its Jacobian (18, nv) (or only the columns `cols`)."""
         km = self.km
         m, d = km.model, km.data
         pin.computeJointJacobians(m, d, q)
         pin.updateFramePlacements(m, d)
-        Jcom = pin.jacobianCenterOfMass(m, d, q, False)
-        e = np.empty(18)
-        J = self._J
+        Jcom = pin.jacobianCenterOfMass(m, d, False)    # from the joint Jacobians just computed
+        e = self._e
+        J = self._J if cols is None else self._Jc
+        sel = slice(None) if cols is None else cols
         for k, (fid, target) in enumerate(((km.fid_left, left), (km.fid_right, right))):
-            M = d.oMf[fid]
-            err = target.actInv(M)          # M_target^-1 M
+            err = target.actInv(d.oMf[fid])          # M_target^-1 M
             e[6 * k:6 * k + 6] = pin.log6(err).vector
-            Jf = pin.getFrameJacobian(m, d, fid, pin.LOCAL)
-            J[6 * k:6 * k + 6] = pin.Jlog6(err) @ Jf
+            J[6 * k:6 * k + 6] = pin.Jlog6(err) @ pin.getFrameJacobian(m, d, fid, pin.LOCAL)[:, sel]
         e[12:15] = d.com[0] - com
-        J[12:15] = Jcom
-        Rt = d.oMf[km.fid_torso].rotation
-        er = torso_R.T @ Rt
+        J[12:15] = Jcom[:, sel]
+        er = torso_R.T @ d.oMf[km.fid_torso].rotation
         e[15:18] = pin.log3(er)
-        Jt = pin.getFrameJacobian(m, d, km.fid_torso, pin.LOCAL)[3:6]
-        J[15:18] = pin.Jlog3(er) @ Jt
+        J[15:18] = pin.Jlog3(er) @ pin.getFrameJacobian(m, d, km.fid_torso, pin.LOCAL)[3:6, sel]
         return e, J
 
     def solve(self, q0, com, left, right, torso_R, iters=2, tol=1e-7, final_check=True):
@@ -119,29 +120,29 @@ class WholeBodyIK:
 
         With final_check False the norm is the one before the last step (one evaluation less)."""
         km = self.km
-        q = q0.copy()
+        q = q0
         iv = km.ik_v
         w = self.w
         nrm = np.inf
+        dv = self._dv
         for _ in range(iters):
-            e, J = self.residual(q, com, left, right, torso_R)
+            e, Js = self.residual(q, com, left, right, torso_R, cols=iv)
             nrm = float(np.sqrt(e @ e))
             if nrm < tol:
                 return q, nrm
-            Js = J[:, iv] * w[:, None]
+            Js *= w[:, None]
             H = Js.T @ Js
-            H[np.diag_indices_from(H)] += self.damping
-            dv = np.zeros(km.model.nv)
-            dv[iv] = -np.linalg.solve(H, Js.T @ (w * e))
-            q = pin.integrate(km.model, q, dv)
+            H += self._damp
+            dv[iv] = np.linalg.solve(H, Js.T @ (w * e))
+            q = pin.integrate(km.model, q, -dv)
         if final_check:
-            e, _ = self.residual(q, com, left, right, torso_R)
+            e, _ = self.residual(q, com, left, right, torso_R, cols=iv)
             nrm = float(np.sqrt(e @ e))
         return q, nrm
 
     def error(self, q, com, left, right, torso_R) -> np.ndarray:
         e, _ = self.residual(q, com, left, right, torso_R)
-        return e
+        return e.copy()
 
     def within_limits(self, q, margin=0.0):
         """Names of IK joints at or beyond their position limits (minus margin) at q."""

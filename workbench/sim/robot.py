@@ -47,6 +47,7 @@ class RobotSpec:
     right_foot_body: str
     foot_length: float
     foot_width: float
+    zmp_margin: float                # the MPC's foot rectangle is the sole shrunk by this [m]
     torso_frame: str
     ik_joints: tuple                 # joints the whole-body IK may move (besides the free flyer)
     com_height: float
@@ -57,6 +58,8 @@ class RobotSpec:
     friction: float
     self_collision: bool
     ankle_joints: tuple
+    hold_stiffness: float            # N m/rad: joints outside ik.joints are springs (0 = servo)
+    hold_damping: float              # N m s/rad
     raw: dict = field(repr=False, default_factory=dict)
 
 
@@ -225,6 +228,8 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
         right_foot_body=_get(raw, "feet.right_body", src, str),
         foot_length=_get(raw, "feet.length", src, float, check=pos, expected="a length > 0 [m]"),
         foot_width=_get(raw, "feet.width", src, float, check=pos, expected="a width > 0 [m]"),
+        zmp_margin=_get(raw, "feet.zmp_margin", src, float, default=0.0,
+                        check=lambda v: v >= 0, expected="a margin >= 0 [m]"),
         torso_frame=_get(raw, "ik.torso_frame", src, str),
         ik_joints=tuple(_get(raw, "ik.joints", src, list, check=lambda v: len(v) > 0)),
         com_height=_get(raw, "walk.com_height", src, float, check=pos, expected="a height > 0 [m]"),
@@ -237,8 +242,14 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
         friction=_get(raw, "contact.friction", src, float, default=1.0, check=pos),
         self_collision=_get(raw, "contact.self_collision", src, bool, default=False),
         ankle_joints=tuple(_get(raw, "actuation.ankle_joints", src, list, default=[])),
+        hold_stiffness=_get(raw, "actuation.hold_stiffness", src, float, default=0.0,
+                            check=lambda v: v >= 0, expected="a stiffness >= 0 [N m/rad]"),
+        hold_damping=_get(raw, "actuation.hold_damping", src, float, default=50.0,
+                          check=lambda v: v >= 0, expected="a damping >= 0 [N m s/rad]"),
         raw=raw,
     )
+    if 2 * spec.zmp_margin >= min(spec.foot_length, spec.foot_width):
+        raise _err(src, "feet.zmp_margin", "less than half the foot width", spec.zmp_margin)
     act = _get(raw, "actuation.type", src, str, default="servo")
     if act != "servo":
         raise _err(src, "actuation.type", "'servo' (joint velocity servo tracking 1 kHz targets)", act)
