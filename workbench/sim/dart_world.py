@@ -147,6 +147,10 @@ class DartWorld:
             for s in bn.getShapeNodes():
                 if s.hasDynamicsAspect():
                     s.getDynamicsAspect().setFrictionCoeff(spec.friction)
+        det = {"dart": "DARTCollisionDetector", "ode": "OdeCollisionDetector",
+               "bullet": "BulletCollisionDetector"}.get(spec.detector)
+        if det is not None:
+            world.getConstraintSolver().setCollisionDetector(getattr(dart.collision, det)())
         world.addSkeleton(ground)
         world.addSkeleton(skel)
         self.world = world

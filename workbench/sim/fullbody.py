@@ -223,7 +223,7 @@ def _check_reachable(spec, ik, walk, q0, sole_z, design):
                                 f"a COM height and stride the legs reach (step {k}, {kind}: "
                                 f"stride {design.values['walk.stride']} m)",
                                 f"{spec.com_height} m: IK error {err:.3g}"
-                                + (f", joints at limits {lim}" if lim else ""))
+                                + (f", joints at limits {lim[:3]}" if lim else ""))
 
 
 # --------------------------------------------------------------------------------------------
@@ -361,6 +361,7 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     PM = np.full((n_ticks + 1, 2), np.nan)
     PS = np.full((n_ticks + 1, 2), np.nan)
     FZ = np.full((n_ticks + 1, 2), np.nan)
+    FEET = np.full((n_ticks + 1, 2, 3), np.nan)     # (left, right) x, y, yaw of the soles
     solve_t, solve_P, solve_tc, solve_st, solve_time = [], [], [], [], []
     t_phys = t_ik = t_mpc = 0.0
     fell, reason, fall_t = False, "", None
@@ -426,6 +427,8 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
                 last_phase = ph_i
             for s_, a_ in anchors.items():
                 slip_max = max(slip_max, float(np.hypot(*(feet_now[s_][:2] - a_))))
+        FEET[i, 0] = feet_now["left"][[0, 1, 3]]
+        FEET[i, 1] = feet_now["right"][[0, 1, 3]]
         if math.isfinite(zmp[0]):
             key = tuple(s_ for s_ in ("left", "right") if per[s_] > 0.02 * weight)
             if key:
@@ -539,7 +542,7 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     }
     trace = {"t": ts, "xi": XI[:n], "xi_ref": xi_ref, "x": X[:n, :2], "com_z": X[:n, 2],
              "x_ref": XC[:n], "p": PD[:n], "p_meas": PM[:n], "p_sensor": PS[:n],
-             "p_ref": ref.zmp(ts), "fz": FZ[:n], "support_lo": lo, "support_hi": hi,
+             "p_ref": ref.zmp(ts), "fz": FZ[:n], "feet": FEET[:n], "support_lo": lo, "support_hi": hi,
              "solve_t": np.array(solve_t), "solve_P": np.array(solve_P),
              "solve_tc": np.array(solve_tc), "solve_status": np.array(solve_st, dtype=int),
              "solve_time": np.array(solve_time)}

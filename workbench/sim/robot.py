@@ -57,6 +57,7 @@ class RobotSpec:
     servo_gain: float                # 1/s: SERVO velocity = dq_ref + gain*(q_ref - q)
     friction: float
     self_collision: bool
+    detector: str                    # DART collision detector: fcl | dart | ode | bullet
     ankle_joints: tuple
     hold_stiffness: float            # N m/rad: joints outside ik.joints are springs (0 = servo)
     hold_damping: float              # N m s/rad
@@ -241,6 +242,9 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
                         expected="a gain > 0 [1/s]"),
         friction=_get(raw, "contact.friction", src, float, default=1.0, check=pos),
         self_collision=_get(raw, "contact.self_collision", src, bool, default=False),
+        detector=_get(raw, "contact.detector", src, str, default="fcl",
+                      check=lambda v: v in ("fcl", "dart", "ode", "bullet"),
+                      expected="one of fcl, dart, ode, bullet"),
         ankle_joints=tuple(_get(raw, "actuation.ankle_joints", src, list, default=[])),
         hold_stiffness=_get(raw, "actuation.hold_stiffness", src, float, default=0.0,
                             check=lambda v: v >= 0, expected="a stiffness >= 0 [N m/rad]"),
