@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import html
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -60,8 +61,8 @@ def to_markdown(doc: Document, base: Path) -> str:
                 out.append("| " + " | ".join(_cell(v).replace("|", "\\|") for v in r) + " |")
             out.append("")
         elif b[0] == "img":
-            rel = b[1].relative_to(base) if b[1].is_absolute() else b[1]
-            out += [f"![{b[2]}]({rel.as_posix()})", "", f"*{b[2]}*", ""]
+            rel = Path(os.path.relpath(b[1], base)).as_posix()
+            out += [f"![{b[2]}]({rel})", "", f"*{b[2]}*", ""]
     return "\n".join(out)
 
 

@@ -1,0 +1,83 @@
+"""Benchmark of the study runner (issue 5 targets).
+
+1. A 40-design nominal study (walk "paper-forward", 11 s) with 1 and with 2 local workers: the
+   wall-time ratio (target about 1.8x on 2 cores).
+2. Runner overhead against the designs' compute: (run wall time x workers - sum of the jobs'
+   own wall times) / sum of the jobs' wall times (target < 5 %); worker start-up included.
+3. The same study on a 2-worker Dask LocalCluster on loopback: metrics identical to the local run
+   (timing metrics excluded).
+
+    .venv/bin/python benchmarks/bench_runner.py [--designs 40] [--no-dask]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+from workbench.study import DaskExecutor, LocalExecutor, Store, parse_study, run_study
+
+TIMING = ("qp_solve_median_us", "qp_solve_max_us", "wall_s")
+SCHEDULES = ["uniform_40ms_x40", "uniform_80ms_x20", "table1", "table2_3"]
+
+
+def study_text(n_designs: int) -> str:
+    per = max(1, n_designs // len(SCHEDULES))
+    rs = ", ".join(f"{0.05 + 0.01 * i:.2f}" for i in range(per))
+    return (f'[study]\nname = "bench_runner"\n[sweep]\nkind = "grid"\n[sweep.axes]\n'
+            f'"mpc.schedule" = {SCHEDULES!r}\n"mpc.r" = [{rs}]\n').replace("'", '"')
+
+
+def timed_run(study, out: Path, executor) -> tuple[float, dict]:
+    t0 = time.perf_counter()
+    summary = run_study(study, out, executor, progress=False)
+    wall = time.perf_counter() - t0
+    assert summary.failed == 0, f"{summary.failed} designs failed"
+    with Store(out) as store:
+        rows = {r.design: r for r in store.rows()}
+    return wall, rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--designs", type=int, default=40)
+    ap.add_argument("--no-dask", action="store_true")
+    args = ap.parse_args()
+    study = parse_study(study_text(args.designs), "bench_runner")
+    n = len(study.designs)
+    print(f"{n} designs x 1 scenario (nominal 11 s walk); cores: {os.cpu_count()}; "
+          f"load average before: {os.getloadavg()[0]:.2f}")
+    with tempfile.TemporaryDirectory(prefix="bench-runner-") as tmp:
+        tmp = Path(tmp)
+        w1, rows1 = timed_run(study, tmp / "w1", LocalExecutor(1))
+        w2, rows2 = timed_run(study, tmp / "w2", LocalExecutor(2))
+        compute1 = sum(r.wall_s for r in rows1.values())
+        compute2 = sum(r.wall_s for r in rows2.values())
+        print(f"1 worker : {w1:7.2f} s wall, designs' compute {compute1:7.2f} s, "
+              f"overhead {(w1 - compute1) / compute1 * 100:5.1f} %")
+        print(f"2 workers: {w2:7.2f} s wall, designs' compute {compute2:7.2f} s, "
+              f"overhead {(2 * w2 - compute2) / compute2 * 100:5.1f} % (of 2 x wall)")
+        print(f"speed-up 2 vs 1 workers: {w1 / w2:.2f}x; worker utilisation "
+              f"{compute1 / w1 * 100:.0f} % / {compute2 / (2 * w2) * 100:.0f} %; a design's compute "
+              f"with 2 workers / with 1: {compute2 / compute1:.2f} (> 1: the cores are shared)")
+        if not args.no_dask:
+            from distributed import LocalCluster
+
+            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                              host="127.0.0.1", dashboard_address=None) as cluster:
+                wd, rowsd = timed_run(study, tmp / "dask", DaskExecutor(cluster.scheduler_address))
+            diffs = 0
+            for name, row in rows2.items():
+                for k, v in row.metrics.items():
+                    if k not in TIMING and rowsd[name].metrics.get(k) != v:
+                        diffs += 1
+            print(f"Dask LocalCluster (2 workers): {wd:7.2f} s wall; designs with results: "
+                  f"{len(rowsd)}/{n}; metric values differing from the local run: {diffs}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
