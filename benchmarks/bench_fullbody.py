@@ -1,0 +1,65 @@
+"""Full-body benchmark: the 11 s walk of design D on TALOS in DART.
+
+Prints the real-time factor, the time split (physics / IK / MPC / rest) and whether the walk
+completes, without and with the lateral push of 9 N s (90 N for 0.1 s on the torso at 2 s).
+
+    .venv/bin/python benchmarks/bench_fullbody.py            # both runs
+    .venv/bin/python benchmarks/bench_fullbody.py --no-push  # nominal only
+    .venv/bin/python benchmarks/bench_fullbody.py --boundary # + push boundary (bisection, slow)
+"""
+
+import argparse
+import json
+
+from workbench.design import Design, Scenario
+from workbench.sim.fullbody import push_boundary, run_fullbody
+
+DESIGN_D = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002,
+            "walk.n_steps": 8, "walk.stride": 0.2, "robot.model": "talos"}
+PUSH = {"name": "push9Ns", "pushes": [{"t": 2.0, "force": [0, 90], "duration": 0.1}]}
+
+
+def report(name, m):
+    rest = m["wall_s"] - m["time_setup_s"] - m["time_physics_s"] - m["time_ik_s"] - m["time_mpc_s"]
+    print(f"[{name}] fell={m['fell']} reason={m['fall_reason'] or '-'} "
+          f"fall_t={m['fall_time_s']} steps={m['steps_completed']}/{m['n_steps']} "
+          f"ended_standing={m['ended_standing']}")
+    print(f"[{name}] sim {m['sim_time_s']:.3f} s, wall {m['wall_s']:.2f} s: RTF {m['rtf']:.2f} "
+          f"(loop), {m['rtf_with_setup']:.2f} (with setup)")
+    print(f"[{name}] split: setup {m['time_setup_s']:.2f} s, physics {m['time_physics_s']:.2f} s,"
+          f" IK+COM ref {m['time_ik_s']:.2f} s, MPC {m['time_mpc_s']:.2f} s, rest {rest:.2f} s")
+    print(f"[{name}] CP err rms {m['cp_err_rms_mm']:.1f} mm max {m['cp_err_max_mm']:.1f} mm, "
+          f"ZMP track rms {m['zmp_track_rms_mm']:.1f} mm, ZMP margin min "
+          f"{m['zmp_margin_min_mm']:.1f} mm, slip {m['foot_slip_max_mm']:.2f} mm, "
+          f"QP median {m['qp_solve_median_us']:.0f} us, solves {m['n_solves']}, "
+          f"fallbacks {m['fallback_count']}")
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--no-push", action="store_true")
+    ap.add_argument("--boundary", action="store_true")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args()
+    d = Design.from_dict(DESIGN_D, source="benchmarks/bench_fullbody.py")
+    out = {}
+    m = run_fullbody(d, Scenario()).metrics
+    report("nominal", m)
+    out["nominal"] = m
+    if not a.no_push:
+        m = run_fullbody(d, Scenario.from_dict(PUSH)).metrics
+        report("push 9 N s", m)
+        out["push"] = m
+    if a.boundary:
+        for name, u in (("lateral +y", (0, 1)), ("forward +x", (1, 0))):
+            b = push_boundary(d, u, t_push=2.0, duration=0.1, lo=0.0, hi=12.0, tol=0.5,
+                              sim_duration=4.5)
+            print(f"[boundary {name}] survives {b['impulse_Ns']} N s, falls at "
+                  f"{b.get('fall_impulse_Ns')} N s; runs {b['runs']}")
+            out[f"boundary {name}"] = b
+    if a.json:
+        print(json.dumps(out, default=str))
+
+
+if __name__ == "__main__":
+    main()
