@@ -19,7 +19,7 @@ TALOS = MODELS_DIR / "talos.toml"
 
 
 def annotated_example() -> str:
-    m = re.search(r"```toml\n(.*?)```", README.read_text(), re.S)
+    m = re.search(r"```toml\n(.*?)```", README.read_text(), re.DOTALL)
     assert m, "models/README.md must contain the annotated ```toml example"
     return m.group(1)
 

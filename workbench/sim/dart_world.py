@@ -13,8 +13,8 @@ from the base height and torso tilt).
 
 from __future__ import annotations
 
-import numpy as np
 import dartpy as dart
+import numpy as np
 
 from workbench.errors import SpecError
 from workbench.sim.robot import RobotSpec, srdf_disabled_pairs

@@ -284,7 +284,6 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         `RunResult(metrics, trace)`.
     """
     from workbench.sim.dart_world import DartWorld
-    from workbench.sim.ik import foot_pose, yaw_rotation
 
     t_wall0 = time.perf_counter()
     scenario = scenario or Scenario()

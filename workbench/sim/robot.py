@@ -195,7 +195,7 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
     except tomllib.TOMLDecodeError as e:
         raise _err(src, "<file>", "valid TOML", str(e)) from None
     base = path.parent
-    pos = lambda v: v > 0  # noqa: E731
+    pos = lambda v: v > 0
     name = _get(raw, "robot.name", src, str)
     packages = _resolve_packages(raw.get("packages", {}), base, src)
     urdf = _resolve_uri(_get(raw, "robot.urdf", src, str), packages, base, src, "robot.urdf")
