@@ -1,0 +1,253 @@
+"""C code generation: packages built with their own Makefile, agreement with Python, fallback
+statuses in C, no heap in the step, refusals. Needs a C compiler, make and objcopy."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench import codegen
+from workbench.design import Design, Scenario
+from workbench.errors import SpecError
+from workbench.mpc import MPCController
+from workbench.sim.nominal import simulate_nominal
+
+pytestmark = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("make") is None,
+                                reason="needs a C compiler and make")
+
+DOC = Path(__file__).resolve().parents[1] / "docs" / "c_api.md"
+D_HARD = {"name": "D_hard", "mpc.schedule": "table2_3", "mpc.terminal": "hard"}
+
+
+def design(solver: str, **kw) -> Design:
+    return Design.from_dict({**D_HARD, "mpc.solver": solver, **kw}, "test_codegen")
+
+
+@pytest.fixture(scope="module", params=["daqp", "qrqp"])
+def pkg(request, tmp_path_factory):
+    d = design(request.param)
+    out = tmp_path_factory.mktemp("cg") / f"pkg_{request.param}"
+    p = codegen.generate_package(d, out, request.param)
+    return d, p
+
+
+@pytest.fixture(scope="module")
+def lib(pkg):
+    return codegen.CompiledLibrary(pkg[1].path)
+
+
+def make(path, target):
+    r = subprocess.run(["make", "-s", target], cwd=path, capture_output=True, text=True)
+    return r.returncode, r.stdout + r.stderr
+
+
+def test_package_builds_and_passes_make_test(pkg):
+    d, p = pkg
+    files = {f.name for f in p.path.iterdir()}
+    assert {"cpmpc.h", "cpmpc.c", "cpmpc_gen.c", "cpmpc_gen.h", "README.md", "Makefile",
+            "CMakeLists.txt", "test_vectors.bin", codegen.MARKER} <= files
+    assert not {f for f in files if f.endswith((".o", ".a"))}, "build output left behind"
+    src = (p.path / "cpmpc_gen.c").read_text()
+    assert "#error" not in src and "casadi.h" not in src
+    if p.solver == "qrqp":
+        assert "#include <daqp" not in src and not (p.path / "daqp").exists()
+    rc, out = make(p.path, "test")
+    n, m = map(int, re.search(r"(\d+) passed, (\d+) failed", out).groups())
+    assert rc == 0 and m == 0 and n >= 1000, out
+    make(p.path, "clean")
+
+
+def test_vectors_cover_real_and_infeasible_ticks(pkg):
+    d, p = pkg
+    meta = json.loads((p.path / codegen.MARKER).read_text())
+    c = meta["status_counts"]
+    assert meta["n_vectors"] >= 1000 and meta["design_name"] == "D_hard"
+    assert c["ok"] > 500 and c["fallback_terminal"] > 10  # pushed runs break the hard terminal
+    assert c["fallback_soft"] > 0 and c["failed"] > 0
+    assert meta["n_active"] > 100  # ticks with an active ZMP row
+    tags = json.loads((p.path / "vector_tags.json").read_text())
+    assert any(t.startswith("push_large") for t in tags) and any(t.startswith("nominal")
+                                                                  for t in tags)
+
+
+def test_loaded_library_agrees_with_python(pkg, lib):
+    res = codegen.verify_package(pkg[1].path, lib)
+    assert res["n"] >= 1000 and res["status_mismatches"] == 0
+    assert res["max_zmp_diff_m"] <= 1e-9
+
+
+def test_independent_python_solve_agrees(pkg, lib):
+    """Not the stored solution: a fresh Python solve of ticks of a walk the vectors never saw."""
+    d, p = pkg
+    ctrl = MPCController(d, solver=p.solver)
+    rng = np.random.default_rng(7)
+    for t in np.linspace(0.5, 9.0, 25):
+        xi = ctrl.reference.xi([t])[0] + rng.normal(0, 0.03, 2)
+        inp = ctrl.qp_inputs(t, xi, xi + rng.normal(0, 0.01, 2))
+        ctrl.mpc.reset()
+        ref = ctrl.mpc.solve(*inp)
+        st, P = lib.step(*inp)
+        assert codegen.STATUS_NAMES[st] == ref.status
+        assert np.max(np.abs(P - ref.P)) <= 1e-9
+
+
+def test_no_heap_allocation_in_step(pkg):
+    rc, out = make(pkg[1].path, "heapcheck")
+    assert rc == 0, out
+    assert "heap allocations inside the step: 0" in out
+    make(pkg[1].path, "clean")
+
+
+def test_infeasible_and_nan_ticks_are_flagged(pkg, lib):
+    d, p = pkg
+    ctrl = MPCController(d, solver=p.solver)
+    t = 1.0  # on the reference: the nominal QP is feasible
+    inp = ctrl.qp_inputs(t, ctrl.reference.xi([t])[0], ctrl.reference.zmp([t])[0])
+    st, P = lib.step(*inp)
+    assert st == 0 and np.all(np.isfinite(P))
+    assert ctrl.mpc.solve(*inp).status == "ok"
+    # the CP far off: the hard terminal equality cannot hold within the support
+    far = (np.array([0.5, 0.3]),) + inp[1:]
+    st, P = lib.step(*far)
+    assert st == codegen.STATUS_CODES["fallback_terminal"]
+    ctrl.mpc.reset()
+    assert np.max(np.abs(P - ctrl.mpc.solve(*far).P)) <= 1e-9
+    # crossed bounds: no ZMP meets them; the soft fallback answers
+    lb, ub = inp[4].copy(), inp[5].copy()
+    lb[0], ub[0] = ub[0] + 0.02, lb[0] - 0.02
+    st, P = lib.step(*inp[:4], lb, ub)
+    assert st == codegen.STATUS_CODES["fallback_soft"] and np.all(np.isfinite(P))
+    # a NaN measurement: nothing solvable, the previous ZMP held (projected onto sample 0)
+    p_prev = np.array([0.3, 0.5])  # outside the support: the projection moves it
+    st, P = lib.step(np.array([np.nan, 0.0]), p_prev, *inp[2:])
+    assert st == codegen.STATUS_CODES["failed"]
+    a, lo, hi = inp[3][:2], inp[4][:2], inp[5][:2]
+    assert np.all(np.isfinite(P)) and np.allclose(P, P[0])
+    assert np.all(a @ P[0] >= lo - 1e-9) and np.all(a @ P[0] <= hi + 1e-9)
+    assert not np.allclose(P[0], p_prev)
+
+
+def test_compiled_controller_closed_loop_same_metrics(pkg, lib):
+    d, p = pkg
+    if p.solver != "daqp":
+        pytest.skip("one plugin is enough for the closed loop (qrqp: vectors above)")
+    sc = Scenario.from_dict({"name": "push", "pushes": [{"t": 3.0, "dv": [0.3, 0.3]}]})
+    py = simulate_nominal(d, sc).metrics
+    cm = simulate_nominal(d, sc, controller=codegen.CompiledController(d, p.path, lib)).metrics
+    assert py["infeasible_count"] > 0  # the loop went through the C fallback
+    assert codegen.compare_metrics(py, cm) == []
+    assert cm["cp_err_rms_mm"] == pytest.approx(py["cp_err_rms_mm"], rel=1e-9)
+
+
+def _doc_example() -> str:
+    blocks = re.findall(r"```c\n(.*?)```", DOC.read_text(), re.S)
+    assert len(blocks) == 1
+    return blocks[0]
+
+
+def test_documented_example_compiles_and_matches_python(pkg, tmp_path):
+    d, p = pkg
+    assert make(p.path, "libcpmpc.a")[0] == 0
+    ex = tmp_path / "example.c"
+    ex.write_text(_doc_example())
+    cmd = ["cc", "-I", str(p.path), str(ex), str(p.path / "libcpmpc.a")]
+    if p.solver == "daqp":
+        cmd += ["-no-pie", "-I", str(p.path / "daqp" / "include"),
+                str(p.path / "daqp" / "libdaqpstat.a")]
+    subprocess.run(cmd + ["-lm", "-o", str(tmp_path / "example")], check=True)
+    out = subprocess.run([str(tmp_path / "example")], capture_output=True, text=True,
+                         check=True).stdout
+    make(p.path, "clean")
+    m = re.search(r"status (\d) p (\S+) (\S+) last (\S+) (\S+)", out)
+    mpc = MPCController(d, solver=p.solver).mpc
+    M, Np, R = mpc.M, mpc.Np, mpc.R
+    a = np.tile(np.eye(2), (M, 1))
+    lim = np.tile([0.095, 0.1425], M)
+    sol = mpc.solve(np.zeros(2), np.zeros(2), np.tile([0.02, 0.0], (Np, 1)), a, -lim, lim)
+    assert R == 2 and int(m.group(1)) == codegen.STATUS_CODES[sol.status]
+    got = np.array([float(x) for x in m.groups()[1:]])
+    assert np.max(np.abs(got - np.r_[sol.P[0], sol.P[-1]])) <= 1e-9
+
+
+def test_cmake_build(pkg, tmp_path):
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake not installed")
+    d, p = pkg
+    if p.solver != "daqp":
+        pytest.skip("one CMake build is enough")
+    b = tmp_path / "build"
+    subprocess.run(["cmake", "-S", str(p.path), "-B", str(b)], check=True, capture_output=True)
+    subprocess.run(["cmake", "--build", str(b)], check=True, capture_output=True)
+    r = subprocess.run([str(b / "cpmpc_test"), str(p.path / "test_vectors.bin")],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and re.search(r"\d+ passed, 0 failed", r.stdout)
+
+
+# --- refusals and bad input ----------------------------------------------------------------
+@pytest.mark.parametrize("plugin", ["qpoases", "proxqp", "osqp", "nonsense"])
+def test_non_generatable_plugin_refused_up_front(plugin, tmp_path):
+    with pytest.raises(SpecError) as e:
+        codegen.generate_package(design("daqp"), tmp_path / "out", plugin)
+    msg = str(e.value)
+    assert "daqp" in msg and "qrqp" in msg and plugin in msg and "\n" not in msg
+    assert not (tmp_path / "out").exists() and list(tmp_path.iterdir()) == []
+
+
+def test_existing_foreign_dir_refused_unless_force(tmp_path, pkg):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "notes.txt").write_text("precious")
+    with pytest.raises(SpecError, match="--force"):
+        codegen.generate_package(design("daqp"), out, "daqp")
+    assert (out / "notes.txt").read_text() == "precious"
+    # a previous package is replaced without --force (fast: the copy of a built one)
+    prev = tmp_path / "prev"
+    shutil.copytree(pkg[1].path, prev)
+    codegen.check_out_dir(prev, force=False)  # no error
+
+
+def test_missing_or_failing_compiler_one_line_nothing_left(tmp_path, monkeypatch):
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    with pytest.raises(codegen.BuildError) as e:
+        codegen.generate_package(design("qrqp"), tmp_path / "out", "qrqp")
+    assert "not found" in str(e.value) and "\n" not in str(e.value)
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.setenv("CC", "false")  # a compiler that fails
+    with pytest.raises(codegen.BuildError) as e:
+        codegen.generate_package(design("qrqp"), tmp_path / "out", "qrqp", n_vectors=50)
+    assert "\n" not in str(e.value)
+    assert list(tmp_path.iterdir()) == []  # no half-written package, no temp dir
+
+
+STUDY = """
+[[designs]]
+name = "D"
+"mpc.schedule" = "table2_3"
+
+[[designs]]
+name = "B"
+"mpc.schedule" = "uniform_80ms_x20"
+"""
+
+
+def test_main_codegen(tmp_path, capsys):
+    st = tmp_path / "study.toml"
+    st.write_text(STUDY)
+    with pytest.raises(SpecError, match="one of the study's designs"):
+        codegen.main_codegen(str(st), "Z", str(tmp_path / "o"), None, False)
+    with pytest.raises(SpecError, match="qrqp"):
+        codegen.main_codegen(str(st), "D", str(tmp_path / "o"), "qpoases", False)
+    assert codegen.main_codegen(str(st), "B", str(tmp_path / "o"), "qrqp", False) == 0
+    assert "passed, 0 failed" in capsys.readouterr().out
+    meta = json.loads((tmp_path / "o" / codegen.MARKER).read_text())
+    assert meta["design_name"] == "B" and meta["solver"] == "qrqp"
+    # regenerating over its own previous package needs no --force
+    (tmp_path / "o" / "cpmpc_gen.c").write_text("stale")
+    assert codegen.main_codegen(str(st), "B", str(tmp_path / "o"), "qrqp", False) == 0
+    assert "stale" not in (tmp_path / "o" / "cpmpc_gen.c").read_text()
