@@ -1,6 +1,6 @@
 /* cpmpc_bench.c - times cpmpc_step over the test vectors (cycled).
  * usage: cpmpc_bench [vectors.bin] [calls]   (calls >= 100000 by default) */
-#define _POSIX_C_SOURCE 199309L
+#define _POSIX_C_SOURCE 200112L
 #include <time.h>
 #include "vectors.h"
 
@@ -44,6 +44,26 @@ int main(int argc, char** argv) {
   }
   report("step", t, calls);
   if (nok > 0) report("step (status ok vectors only)", tok, nok);
+  {  /* each status apart: one call per vector, repeated */
+    int st;
+    for (st = 1; st < 4; ++st) {
+      long m = 0, r;
+      for (r = 0; r < 20; ++r)
+        for (k = 0; k < n && m < calls; ++k) {
+          cpmpc_vector* x = &v[k];
+          double t0;
+          if ((int)x->status != st) continue;
+          t0 = now_us();
+          cpmpc_step(x->xi, x->p_prev, x->xi_ref, x->con_a, x->con_lb, x->con_ub, p, P);
+          tok[m++] = now_us() - t0;
+        }
+      if (m > 0) {
+        char what[64];
+        snprintf(what, sizeof what, "step (status %d vectors only)", st);
+        report(what, tok, m);
+      }
+    }
+  }
   for (k = 0; k < calls; ++k) {
     cpmpc_vector* x = &v[k % n];
     double t0 = now_us();
