@@ -4,7 +4,6 @@ import csv
 import subprocess
 import sys
 
-from workbench.report import write_report
 from workbench.study import LocalExecutor, parse_study, run_study
 
 WORKBENCH = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]

@@ -85,7 +85,7 @@ axes."mpc.r" = [0.1, 1.0]
 
 def test_annotated_example_in_studies_readme_loads():
     text = (ROOT / "studies" / "README.md").read_text()
-    example = re.findall(r"```toml\n(.*?)```", text, re.S)[0]
+    example = re.findall(r"```toml\n(.*?)```", text, re.DOTALL)[0]
     study = parse_study(example, "studies/README.md", ROOT / "studies")
     assert [d.name for d in study.designs] == ["C[r=0.05]", "C[r=0.5]", "custom[r=0.05]",
                                                "custom[r=0.5]"]
@@ -101,3 +101,16 @@ def test_shipped_studies_load(name):
     assert study.designs and study.scenarios
     if name == "schedule_sweep.toml":
         assert len(study.designs) >= 30
+
+
+def test_blocks_family_is_the_exhaustive_search_space_and_contains_table1():
+    from workbench.schedule import load_schedule
+
+    tables = expand_family({"family": "blocks", "n_vars": 9, "horizon": 0.89}, "s.toml", "k")
+    assert len(tables) == 15
+    table1 = load_schedule("table1").to_dict()["rows"]
+    assert sum(schedule_from_dict(t.value, "s").to_dict()["rows"] == table1 for t in tables) == 1
+    for t in tables:
+        sched = schedule_from_dict(t.value, "s.toml")
+        assert sched.n_vars_per_axis == 9
+        assert sched.horizon == pytest.approx(0.89, abs=1e-9)

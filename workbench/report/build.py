@@ -177,7 +177,7 @@ def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> No
             first = srows[0].scenario
             order = ranked([r for r in srows if r.scenario == first])
             designs = list(dict.fromkeys([order[0].design, order[-1].design]))
-            doc.p(f"{len(by_stage[stage])} traces; shown: the best and the worst design by "
+            doc.p(f"{len(srows)} traces; shown: the best and the worst design by "
                   f"{RANK_METRIC} in scenario '{first}'.")
         for r in srows:
             if r.design not in designs:
@@ -227,31 +227,102 @@ def _pareto(rows: list[Row], fig_dir: Path, doc: Document) -> None:
             doc.img(png, "CP tracking error against the C solve time of the generated code")
 
 
-def _push_boundary(rows: list[Row], doc: Document) -> None:
+def push_boundaries(rows: list[Row]) -> dict[str, dict[str, tuple]]:
+    """Per stage (with >= 2 pushed scenarios) and design: (boundary [m/s], first failure or None).
+
+    The boundary is the largest push survived together with every smaller push tried.
+    """
+    out: dict[str, dict[str, tuple]] = {}
     for stage, srows in _groups_by_stage(rows).items():
         pushed = {r.scenario for r in srows if r.scenario_params.get("pushes")}
         if len(pushed) < 2:
             continue
-        lines = []
+        out[stage] = {}
         for design in dict.fromkeys(r.design for r in srows):
             drows = [r for r in srows if r.design == design]
             mass = float(drows[0].params.get("model.mass") or 60.0)
-            tried = sorted((push_magnitude(r.scenario_params, mass), _survived(r), r)
-                           for r in drows if r.scenario_params.get("pushes"))
+            tried = sorted(((push_magnitude(r.scenario_params, mass), _survived(r), r)
+                            for r in drows if r.scenario_params.get("pushes")),
+                           key=lambda x: x[0])
             boundary, first_fail = 0.0, None
             for mag, ok, r in tried:
                 if not ok:
                     first_fail = (mag, r)
                     break
                 boundary = mag
+            out[stage][design] = (boundary, first_fail)
+    return out
+
+
+def _push_boundary(rows: list[Row], doc: Document) -> None:
+    for stage, by_design in push_boundaries(rows).items():
+        lines = []
+        for design, (boundary, first_fail) in by_design.items():
             lines.append([design, round(boundary, 4),
                           round(first_fail[0], 4) if first_fail else "none tried",
-                          _first_line(first_fail[1].error) or "diverged or fell" if first_fail else ""])
+                          (_first_line(first_fail[1].error) or "diverged or fell")
+                          if first_fail else ""])
         lines.sort(key=lambda x: -x[1])
         doc.h(2, f"Push boundary ({stage})")
         doc.p("Largest push (velocity change [m/s]) survived together with every smaller push "
               "tried (ok, not diverged, not fallen).")
         doc.table(["design", "boundary [m/s]", "first failure [m/s]", "reason"], lines)
+
+
+def _search(rows: list[Row], search: dict, doc: Document) -> None:
+    """Schedule search: the winner of each variable budget, next to the reference tables."""
+    from workbench.schedule import load_schedule
+
+    doc.h(2, "Schedule search")
+    metric, scenario = search["minimise"], search["scenario"]
+    nominal = [r for r in rows if r.stage == "nominal"]
+    budgets: dict[int, list[Row]] = {}
+    for r in nominal:
+        if r.scenario == scenario and r.status == "ok" and finite(r.metrics.get(metric)):
+            budgets.setdefault(int(r.metrics.get("n_vars_per_axis", 0)), []).append(r)
+    bounds = push_boundaries(nominal).get("nominal", {}) if search["push_boundary"] else {}
+    winners, lines = [], []
+    for n, brows in sorted(budgets.items()):
+        best = min(brows, key=lambda r: r.metrics[metric])
+        winners.append(best)
+        line = [n, len(brows), best.design, best.metrics[metric]]
+        if bounds:
+            cands = [r for r in brows if r.design in bounds]
+            top = max(cands, key=lambda r: (bounds[r.design][0], -r.metrics[metric]))
+            line += [top.design, bounds[top.design][0]]
+            if top not in winners:
+                winners.append(top)
+        lines.append(line)
+    doc.p(f"Every candidate of the study is a point of the search; the winner of each budget "
+          f"(decision variables per axis) minimises {metric} in scenario '{scenario}'"
+          + (", and the push-boundary winner maximises the push boundary" if bounds else "")
+          + ".")
+    head = ["vars/axis", "candidates", f"best by {metric}", metric]
+    if bounds:
+        head += ["best by push boundary", "boundary [m/s]"]
+    doc.table(head, lines)
+    refs = []
+    by_rows = {}
+    for r, sched, _ in _schedules([r for r in nominal if r.scenario == scenario]):
+        if sched is not None:
+            by_rows.setdefault(repr(sched.to_dict()["rows"]), r)
+    for ref in search["references"]:
+        rows_key = repr(load_schedule(ref, "report").to_dict()["rows"])
+        match = [by_rows[rows_key]] if rows_key in by_rows else []
+        refs.append(match[0] if match else None)
+        if not match:
+            doc.p(f"Reference {ref} was not run in this study.")
+    shown = winners + [r for r in refs if r is not None and r not in winners]
+    doc.p("The winners' tables next to the references (" + ", ".join(
+        f"{ref} = {r.design}" for ref, r in zip(search["references"], refs) if r is not None)
+          + "), with their metrics:")
+    headers, table = schedule_rows(_schedules(shown))
+    extra = [metric] + (["push boundary [m/s]"] if bounds else [])
+    for line, r in zip(table, shown):
+        line.append(r.metrics.get(metric))
+        if bounds:
+            line.append(bounds.get(r.design, (None,))[0])
+    doc.table(headers + extra, table)
 
 
 def _groups_by_stage(rows: list[Row]) -> dict[str, list[Row]]:
@@ -277,7 +348,8 @@ def _rank_tables(rows: list[Row], doc: Document) -> None:
 def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document, list[Row]]:
     """The report document and the rows it covers (those of the latest run's job list)."""
     meta = {k: store.get_meta(k) for k in ("study_name", "study_path", "study_text", "jobs",
-                                           "machine", "executor", "version", "timeout_s")}
+                                           "machine", "executor", "version", "timeout_s",
+                                           "search")}
     jobs = meta["jobs"] or []
     rows = store.rows([tuple(j[:3]) for j in jobs]) if jobs else store.rows()
     doc = Document(f"Study {meta['study_name']}")
@@ -305,6 +377,8 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document
     headers, lines = schedule_rows(_schedules(rows))
     doc.table(headers, lines)
     _push_boundary(rows, doc)
+    if meta["search"]:
+        _search(rows, meta["search"], doc)
 
     doc.h(2, "Pareto figures")
     _pareto(rows, fig_dir, doc)

@@ -25,10 +25,10 @@ import sys
 import tempfile
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import replace
 from multiprocessing.connection import wait
 from pathlib import Path
-from typing import Callable
 
 from workbench.errors import SpecError
 from workbench.study.spec import Job

@@ -9,6 +9,7 @@ on one prediction grid `dt` [s]. Any parameter given as a list expands as a grid
 | `uniform` | n_vars equal periods covering `horizon` |
 | `geometric` | periods growing by a constant ratio from `first_period`, covering `horizon` (or with a given `ratio`) |
 | `first_block` | `first_count` blocks of `first_period`, the rest equal, covering `horizon` |
+| `blocks` | every non-decreasing choice of n_vars periods from `periods` (default dt x 1, 2, 4, ..., 32) covering `horizon` exactly: the search space of the schedule search (Table 1 is one of them) |
 
 Periods are integer multiples of `dt`; the horizon is met exactly on that grid.
 """
@@ -25,6 +26,7 @@ FAMILY_PARAMS = {
     "uniform": {"n_vars", "horizon", "dt", "q", "r"},
     "geometric": {"n_vars", "horizon", "first_period", "ratio", "dt", "q", "r"},
     "first_block": {"n_vars", "horizon", "first_period", "first_count", "dt", "q", "r"},
+    "blocks": {"n_vars", "horizon", "periods", "dt", "q", "r"},
 }
 DEFAULTS = {"dt": 0.01, "q": 1.0, "r": 0.1}
 
@@ -79,7 +81,7 @@ def _blocks(family: str, p: dict, total: int, dt: float) -> list[int]:
 
 def _label(family: str, p: dict, dt: float) -> str:
     n = p["n_vars"]
-    ms = lambda s: f"{s * 1000:.0f}ms"  # noqa: E731
+    ms = lambda s: f"{s * 1000:.0f}ms"
     if family == "uniform":
         return f"uniform_n{n}_H{p['horizon']:g}"
     if family == "first_block":
@@ -130,6 +132,55 @@ def schedule_table(family: str, params: dict, source: str, key: str) -> dict:
     return {"name": _label(family, p, dt), "rows": rows}
 
 
+def _compositions(n: int, total: int, sizes: list[int]) -> list[list[int]]:
+    """Counts c_i >= 0 of each block size with sum c_i = n and sum c_i size_i = total."""
+    out = []
+
+    def rec(i: int, left_n: int, left_t: int, acc: list[int]) -> None:
+        if i == len(sizes) - 1:
+            if left_n * sizes[i] == left_t:
+                out.append(acc + [left_n])
+            return
+        for k in range(left_n + 1):
+            if k * sizes[i] > left_t:
+                break
+            rec(i + 1, left_n - k, left_t - k * sizes[i], acc + [k])
+
+    rec(0, n, total, [])
+    return out
+
+
+def block_tables(spec: dict, source: str, key: str) -> list[AxisValue]:
+    """Every schedule of n_vars non-decreasing control periods from `periods` summing to horizon."""
+    p = {**DEFAULTS, **spec}
+    dt = p["dt"]
+    for name in ("n_vars", "horizon"):
+        v = p.get(name)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v <= 0 or (
+                name == "n_vars" and not isinstance(v, int)):
+            raise SpecError(source, f"{key}.{name}", "a positive number (integer for n_vars)", v)
+    periods = p.get("periods", [dt * 2**i for i in range(6)])
+    if not isinstance(periods, list) or not periods or not all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and x > 0 for x in periods):
+        raise SpecError(source, f"{key}.periods", "a non-empty list of positive periods [s]",
+                        periods)
+    sizes = sorted({_ticks(x, dt) for x in periods})
+    if any(abs(s * dt - x) > 1e-9 for s, x in zip(sizes, sorted(periods))) or min(sizes) < 1:
+        raise SpecError(source, f"{key}.periods", f"multiples of dt = {dt} s", periods)
+    found = _compositions(p["n_vars"], _ticks(p["horizon"], dt), sizes)
+    if not found:
+        raise SpecError(source, key, f"periods that can cover horizon = {p['horizon']} s with "
+                        f"n_vars = {p['n_vars']} blocks", periods)
+    out = []
+    for counts in found:
+        rows = [{"control_period": round(s * dt, 9), "control_samples": c, "prediction_dt": dt,
+                 "q": float(p["q"]), "r": float(p["r"])} for s, c in zip(sizes, counts) if c]
+        label = "blocks_" + "-".join(f"{r['control_period'] * 1e3:g}x{r['control_samples']}"
+                                     for r in rows)
+        out.append(AxisValue({"name": label, "rows": rows}, label))
+    return out
+
+
 def expand_family(spec: dict, source: str, key: str) -> list[AxisValue]:
     """Expand `{family = ..., param = value | [values]}` into distinct schedule tables."""
     family = spec.get("family")
@@ -140,6 +191,14 @@ def expand_family(spec: dict, source: str, key: str) -> list[AxisValue]:
     if unknown:
         allowed = ", ".join(sorted(FAMILY_PARAMS[family]))
         raise SpecError(source, f"{key}.{sorted(unknown)[0]}", f"one of {allowed}")
+    if family == "blocks":  # n_vars and horizon may be lists; periods is one list
+        out = []
+        for n in params.get("n_vars") if isinstance(params.get("n_vars"), list) else [
+                params.get("n_vars")]:
+            hs = params.get("horizon")
+            for h in hs if isinstance(hs, list) else [hs]:
+                out.extend(block_tables({**params, "n_vars": n, "horizon": h}, source, key))
+        return out
     names = list(params)
     grids = [v if isinstance(v, list) else [v] for v in params.values()]
     for name, values in zip(names, grids):

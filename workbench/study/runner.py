@@ -103,6 +103,7 @@ def run_study(
             executor=executor.describe(),
             version=version,
             timeout_s=study.timeout_s,
+            search=study.search,
         )
         summary = RunSummary(out_dir, len(jobs), len(jobs) - len(todo))
         if progress:

@@ -12,10 +12,11 @@ import hashlib
 import json
 import os
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+import tomllib
 
 from workbench.design import FREE_SECTIONS, KEYS, Design, Scenario
 from workbench.errors import SpecError
@@ -247,6 +248,37 @@ def _stages(raw: Any, scenarios: tuple[ScenarioPoint, ...], source: str) -> tupl
     return tuple(out)
 
 
+SEARCH_KEYS = ("minimise", "scenario", "push_boundary", "references")
+
+
+def _search(raw: Any, scenarios: tuple[ScenarioPoint, ...], source: str) -> dict | None:
+    """The [search] table: which metric (on which scenario) picks the winner of each budget."""
+    if raw is None:
+        return None
+    if not isinstance(raw, dict):
+        raise SpecError(source, "search", "a [search] table", raw)
+    for k in raw:
+        if k not in SEARCH_KEYS:
+            raise SpecError(source, f"search.{k}", "one of " + ", ".join(SEARCH_KEYS))
+    out = {"minimise": raw.get("minimise", "cp_err_rms_mm"),
+           "scenario": raw.get("scenario", scenarios[0].name),
+           "push_boundary": raw.get("push_boundary", False),
+           "references": raw.get("references", ["table1", "table2_3"])}
+    if not isinstance(out["minimise"], str):
+        raise SpecError(source, "search.minimise", "a metric name", out["minimise"])
+    if out["scenario"] not in {s.name for s in scenarios}:
+        raise SpecError(source, "search.scenario", "the name of one of [[scenarios]]",
+                        out["scenario"])
+    if not isinstance(out["push_boundary"], bool):
+        raise SpecError(source, "search.push_boundary", "true or false", out["push_boundary"])
+    refs = out["references"]
+    if not isinstance(refs, list):
+        raise SpecError(source, "search.references", "a list of schedule tables", refs)
+    for i, ref in enumerate(refs):
+        load_schedule(ref, f"{source} (search.references[{i}])", Path(source).parent)
+    return out
+
+
 def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
     """Parse and expand a study given as TOML text; `source` names it in errors."""
     study_dir = study_dir or Path(".")
@@ -315,9 +347,7 @@ def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
             designs.append(dp)
     scenarios = _scenarios(raw.get("scenarios"), source)
     stages = _stages(head.get("stages"), scenarios, source)
-    search = raw.get("search")
-    if search is not None and not isinstance(search, dict):
-        raise SpecError(source, "search", "a [search] table", search)
+    search = _search(raw.get("search"), scenarios, source)
     return Study(
         name=name,
         path=source,
