@@ -97,6 +97,14 @@ def test_independent_python_solve_agrees(pkg, lib):
         assert np.max(np.abs(P - ref.P)) <= 1e-9
 
 
+def test_c_reference_matches_python(pkg, lib):
+    d, p = pkg
+    ctrl = MPCController(d, solver=p.solver)
+    for t in np.r_[0.0, np.linspace(0.003, d.duration - 0.01, 60), 0.9, 1.0, 1.8]:
+        ref = ctrl.reference.xi(t + ctrl._tp, t_now=t)
+        assert np.max(np.abs(lib.reference(t) - ref)) <= 1e-12, t
+
+
 def test_no_heap_allocation_in_step(pkg):
     rc, out = make(pkg[1].path, "heapcheck")
     assert rc == 0, out

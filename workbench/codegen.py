@@ -52,7 +52,7 @@ MARKER = "cpmpc_package.json"
 VECTORS = "test_vectors.bin"
 STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}
 CASADI_DIR = Path(ca.__file__).parent
-TEMPLATE_FILES = ("cpmpc.c", "cpmpc_test.c", "cpmpc_bench.c", "vectors.h", "heapcheck.c")
+TEMPLATE_FILES = ("cpmpc.c", "cpmpc_ref.c", "cpmpc_test.c", "cpmpc_bench.c", "vectors.h", "heapcheck.c")
 PACKAGE_FORMAT = 1
 
 
@@ -167,6 +167,8 @@ def _write_sources(ctrl: MPCController, solver: str, d: Path, solver_options: di
         f"#define CPMPC_SZ_IW {max(int(sz[2]), 1)}", f"#define CPMPC_SZ_W {max(int(sz[3]), 1)}",
         f"#define CPMPC_SLACK_WEIGHT {float(mpc.slack_weight)!r}",
         f"#define CPMPC_FEAS_TOL {1e-6!r}",
+        f"#define CPMPC_OMEGA {float(ctrl.design.omega)!r}",
+        f"#define CPMPC_REF_MAX_SEGMENTS {max(256, ctrl.walk.n_steps + 2)}",
         f"#define CPMPC_SOLVER_{solver.upper()} 1",
         f"#define CPMPC_DAQP_ARENA {daqp_arena_bytes(nv + nr_soft, nv + nr_soft + 2 * mpc.n_rows)}",
         "extern const casadi_int cpmpc_a_colind[], cpmpc_a_row[], cpmpc_as_colind[], "
@@ -185,7 +187,14 @@ def _write_sources(ctrl: MPCController, solver: str, d: Path, solver_options: di
             _c_array("double", "cpmpc_h_nz", np.array(mpc.H.nonzeros())),
             _c_array("double", "cpmpc_hs_nz", np.array(mpc.H_soft.nonzeros())),
             _c_array("double", "cpmpc_control_starts", sched.control_starts()),
-            _c_array("double", "cpmpc_pred_times", sched.prediction_times())]
+            _c_array("double", "cpmpc_pred_times", sched.prediction_times()),
+            "/* the design's walk: footprint centres f_0 .. f_{n+1} [m] */",
+            "static " + _c_array("double", "walk_feet",
+                                 np.array([f.center for f in ctrl.walk.footprints]).ravel()),
+            "const cpmpc_walk cpmpc_design_walk = {"
+            f"{ctrl.walk.n_steps}, walk_feet, {float(ctrl.walk.t_init)!r}, "
+            f"{float(ctrl.walk.t_ds)!r}, {float(ctrl.walk.t_ss)!r}, "
+            f"{0 if ctrl.reference.preview == 'all' else int(ctrl.reference.preview)}}};", ""]
     (d / "cpmpc_data.c").write_text("\n".join(data))
     for name in TEMPLATE_FILES:
         shutil.copy(TEMPLATES / name, d / name)
@@ -210,9 +219,11 @@ def _write_sources(ctrl: MPCController, solver: str, d: Path, solver_options: di
 
 
 def daqp_arena_bytes(n: int, m: int) -> int:
-    """A bound of what DAQP's setup allocates for a QP of n variables and m constraints (the
-    largest QP of the package: the soft one), with alignment slack; make test checks it holds."""
-    return 8 * (2 * (n + 2) ** 2 + 2 * n * m + 16 * (m + n + 2)) + 64 * 32
+    """A bound of what DAQP's setup allocates for a QP of n variables and m constraints of which
+    n simple bounds (the largest QP of the package: the soft one): M, Rinv, the LDL factors and
+    the vectors, with alignment slack. The test program fails if the arena ever overflows."""
+    doubles = n * (m - n) + n * (n + 1) // 2 + (n + 2) * (n + 3) // 2 + 4 * m + 12 * (n + 2)
+    return 8 * doubles + 64 * 40
 
 
 def noheap_daqp(src: Path, dst: Path) -> None:
@@ -528,7 +539,7 @@ def build_shared(pkg: Path, out: Path | None = None) -> Path:
     out = Path(out) if out else Path(tempfile.mkdtemp(prefix="cpmpc_so_")) / "libcpmpc.so"
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = cc.split() + ["-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
-                        str(pkg / "cpmpc.c"), str(pkg / "cpmpc_gen.c"),
+                        str(pkg / "cpmpc.c"), str(pkg / "cpmpc_ref.c"), str(pkg / "cpmpc_gen.c"),
                         str(pkg / "cpmpc_data.c"), "-o", str(out)]
     if meta["solver"] == "daqp":
         cmd[1:1] = ["-I", str(pkg / "daqp" / "include")]
@@ -551,6 +562,8 @@ class CompiledLibrary:
         self.lib.cpmpc_unconstrained.argtypes = [d] * 4
         self.lib.cpmpc_last_n_qp.restype = ctypes.c_int
         self.lib.cpmpc_static_bytes.restype = ctypes.c_ulong
+        self.lib.cpmpc_reference.argtypes = [ctypes.c_void_p, ctypes.c_double, d]
+        self._walk = ctypes.c_void_p.in_dll(self.lib, "cpmpc_design_walk")
         v = read_vectors(self.pkg / VECTORS)
         self.M, self.Np, self.NR = v["M"], v["Np"], v["NR"]
         self._P = np.zeros((self.M, 2))
@@ -571,6 +584,14 @@ class CompiledLibrary:
         p = np.zeros(2)
         st = self.lib.cpmpc_step(*[self._ptr(a) for a in args], self._ptr(p), self._ptr(P))
         return int(st), P
+
+    def reference(self, t: float) -> np.ndarray:
+        """The C CP reference of the design's walk at t + pred_times, (Np, 2) [m]."""
+        out = np.zeros((self.Np, 2))
+        addr = ctypes.addressof(self._walk)
+        if self.lib.cpmpc_reference(addr, float(t), self._ptr(out)) != 0:
+            raise ValueError("walk too long for the C reference")
+        return out
 
     @property
     def last_n_qp(self) -> int:

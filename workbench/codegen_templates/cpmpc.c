@@ -234,9 +234,8 @@ int cpmpc_unconstrained(const double xi[2], const double p_prev[2],
 
 int cpmpc_last_n_qp(void) { return g_n_qp; }
 
-unsigned long cpmpc_solver_heap_high_water(void) {
-  return arena_overflow ? 0ul : (unsigned long)arena_high;
-}
+unsigned long cpmpc_solver_heap_high_water(void) { return (unsigned long)arena_high; }
+int cpmpc_solver_arena_overflow(void) { return arena_overflow; }
 
 unsigned long cpmpc_static_bytes(void) {
   return (unsigned long)(sizeof g_arg + sizeof g_res + sizeof g_iw + sizeof g_w + sizeof q_g

@@ -28,11 +28,16 @@
  *                                first control sample (hold the previous ZMP); NaN in, NaN out
  *
  * Other functions:
+ *   int cpmpc_reference(&cpmpc_design_walk, t, xi_ref)  the CP reference over the horizon at
+ *                                        time t [s] of a walk (footprints + timing), no Python
  *   int cpmpc_init(void)                 optional (the first step calls it); no allocation
  *   int cpmpc_last_n_qp(void)            QPs solved by the last step (1..3)
  *   unsigned long cpmpc_static_bytes(void)  static memory the step uses [bytes]
  *   unsigned long cpmpc_solver_heap_high_water(void)  daqp: most of its static arena used so
  *                                        far (the rest of cpmpc_static_bytes is fixed) [bytes]
+ *   int cpmpc_solver_arena_overflow(void)  daqp: 1 if the arena was ever too small. DAQP's
+ *                                        allocations depend only on the QP sizes; make test at
+ *                                        generation exercises both QPs and fails on overflow
  *   int cpmpc_unconstrained(xi, p_prev, xi_ref, P)  P* = -H^-1 g (no constraints): the linear-
  *                                        feedback lower bound of the step, for benchmarks
  * Not reentrant: the step uses static buffers (one controller per process / thread).
@@ -58,7 +63,21 @@ extern "C" {
 extern const double cpmpc_control_starts[CPMPC_M];
 extern const double cpmpc_pred_times[CPMPC_NP];
 
+/* A walk for the CP reference: footprint centres f_0 .. f_{n_steps+1} as x, y pairs [m]
+ * (f_0, f_1 the initial feet, f_1 the first stance foot), phase durations [s], and the number
+ * of segments previewed (the design's mpc.preview; <= 0 means all). */
+typedef struct {
+  int n_steps;
+  const double* feet;
+  double t_init, t_ds, t_ss;
+  int preview;
+} cpmpc_walk;
+extern const cpmpc_walk cpmpc_design_walk; /* the walk of the design the package was made for */
+
 int cpmpc_init(void);
+/* CP reference at t + cpmpc_pred_times[j] as seen at time t [s]: xi_ref ready for cpmpc_step.
+ * Returns 0, or -1 if the walk has more than CPMPC_REF_MAX_SEGMENTS - 2 steps. */
+int cpmpc_reference(const cpmpc_walk* walk, double t, double xi_ref[2 * CPMPC_NP]);
 int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2 * CPMPC_NP],
                const double con_a[2 * CPMPC_NR], const double con_lb[CPMPC_NR],
                const double con_ub[CPMPC_NR], double p[2], double P[2 * CPMPC_M]);
@@ -67,6 +86,7 @@ int cpmpc_unconstrained(const double xi[2], const double p_prev[2],
 int cpmpc_last_n_qp(void);
 unsigned long cpmpc_static_bytes(void);
 unsigned long cpmpc_solver_heap_high_water(void);
+int cpmpc_solver_arena_overflow(void);
 
 #ifdef __cplusplus
 }

@@ -57,6 +57,10 @@ int main(int argc, char** argv) {
   printf("statuses: ok %d, fallback_terminal %d, fallback_soft %d, failed %d\n", by_status[0],
          by_status[1], by_status[2], by_status[3]);
   printf("max |P - P_python| = %.3g m (tolerance %.3g m)\n", worst, tol);
+  if (cpmpc_solver_arena_overflow()) {
+    fprintf(stderr, "the solver's static arena overflowed: every vector counts as failed\n");
+    failed += passed; passed = 0;
+  }
   printf("%d passed, %d failed\n", passed, failed);
   free(v);
   return failed ? 1 : 0;
