@@ -66,11 +66,22 @@ def _cmd_codegen(argv: list[str]) -> int:
               "not part of this installation yet", file=sys.stderr)
         return 1
     entry = getattr(codegen, "main", None)
-    if entry is None:
-        print("workbench codegen: not available: workbench.codegen has no main(argv)",
-              file=sys.stderr)
+    if entry is not None:
+        return int(entry(argv) or 0)
+    if not hasattr(codegen, "main_codegen"):
+        print("workbench codegen: not available: workbench.codegen has no main(argv) or "
+              "main_codegen()", file=sys.stderr)
         return 1
-    return int(entry(argv) or 0)
+    parser = argparse.ArgumentParser(prog="workbench codegen",
+                                     description="C code of a study design's MPC step")
+    parser.add_argument("study", help="study TOML file")
+    parser.add_argument("--design", required=True, help="name of a [[designs]] entry")
+    parser.add_argument("--out", required=True, help="output directory of the C package")
+    parser.add_argument("--solver", help="code-generating QP plugin (default: the design's)")
+    parser.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
+    args = parser.parse_args(argv)
+    return int(codegen.main_codegen(args.study, args.design, args.out, args.solver,
+                                    args.force) or 0)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -40,7 +40,7 @@ def _schedule_label(value) -> str:
 def c_solve_key(rows: list[Row]) -> str | None:
     """The metric holding the C solve time of the codegen stage, if the stage reported one."""
     keys = {k for r in rows if r.stage == "codegen" for k, v in r.metrics.items() if finite(v)}
-    for k in ("c_solve_median_us", "c_qp_solve_median_us", "c_solve_us"):
+    for k in ("c_step_median_us", "c_solve_median_us", "c_qp_solve_median_us", "c_solve_us"):
         if k in keys:
             return k
     cands = sorted(k for k in keys if re.match(r"c_.*solve.*us", k))
