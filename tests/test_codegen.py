@@ -259,3 +259,18 @@ def test_main_codegen(tmp_path, capsys):
     (tmp_path / "o" / "cpmpc_gen.c").write_text("stale")
     assert codegen.main_codegen(str(st), "B", str(tmp_path / "o"), "qrqp", False) == 0
     assert "stale" not in (tmp_path / "o" / "cpmpc_gen.c").read_text()
+
+
+def test_pipeline_codegen_stage(tmp_path):
+    from workbench import pipeline
+
+    r = pipeline.run_stage({"name": "D", "mpc.schedule": "table2_3"}, "codegen",
+                           {"name": "push", "pushes": [{"t": 3.0, "dv": [0.2, 0.1]}]}, tmp_path)
+    assert r["status"] == "ok", r["error"]
+    m = r["metrics"]
+    assert m["test_failed"] == 0 and m["test_passed"] >= 1000 and m["status_mismatches"] == 0
+    assert m["max_zmp_diff_m"] <= 1e-9 and m["closed_loop_same_metrics"]
+    assert m["c_heap_allocs_in_step"] == 0 and m["c_step_median_us"] > 0
+    assert (tmp_path / r["artifacts"]["package"] / "cpmpc.h").is_file()
+    bad = pipeline.run_stage({"mpc.solver": "qpoases"}, "codegen", None, tmp_path / "q")
+    assert bad["status"] == "failed" and "daqp, qrqp" in bad["error"]

@@ -680,6 +680,7 @@ def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, 
     ver = verify_package(pkg.path, lib := CompiledLibrary(pkg.path, build_shared(
         pkg.path, workdir / "build" / "libcpmpc.so")))
     bench = parse_bench_output(make(pkg.path, "bench"))
+    heap = re.search(r"heap allocations inside the step: (\d+)", make(pkg.path, "heapcheck"))
     make(pkg.path, "clean")
     py = simulate_nominal(design, scenario).metrics
     cm = simulate_nominal(design, scenario, controller=CompiledController(design, pkg.path, lib))
@@ -691,7 +692,9 @@ def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, 
                "c_step_p99_us": bench.get("step_p99_us"),
                "c_step_max_us": bench.get("step_max_us"),
                "c_unconstrained_median_us": bench.get("unconstrained_median_us"),
+               "c_step_ok_p99_us": bench.get("step_ok_p99_us"),
                "c_static_bytes": bench.get("static_bytes"),
+               "c_heap_allocs_in_step": int(heap.group(1)) if heap else None,
                "closed_loop_same_metrics": not diff,
                "closed_loop_diff_keys": ",".join(diff),
                "closed_loop_c_solve_median_us": cm.metrics["qp_solve_median_us"],
