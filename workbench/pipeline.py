@@ -53,8 +53,11 @@ RUNNERS = {"nominal": _nominal, "codegen": _codegen, "dart": _dart}
 
 
 def run_stage(design: dict, stage: str, scenario: dict | None, workdir: str | Path,
-              source: str = "<study>") -> dict:
+              source: str = "<study>", base_dir: str | Path | None = None) -> dict:
     """Run one stage of one design in one scenario.
+
+    ``source`` names the study file in errors; relative paths in the design (schedule files,
+    robot models) resolve against ``base_dir`` (default: the directory of ``source``).
 
     Returns ``{"status": "ok"|"failed", "metrics": dict, "artifacts": {name: path relative to
     workdir}, "error": str|None, "wall_s": float}``.
@@ -65,7 +68,7 @@ def run_stage(design: dict, stage: str, scenario: dict | None, workdir: str | Pa
         if stage not in RUNNERS:
             raise ValueError(f"unknown stage {stage!r}, expected one of {', '.join(STAGES)}")
         workdir.mkdir(parents=True, exist_ok=True)
-        d = Design.from_dict(design, source)
+        d = Design.from_dict(design, source, base_dir)
         sc = Scenario.from_dict(scenario, source)
         metrics, artifacts = RUNNERS[stage](d, sc, workdir)
         return {"status": "ok", "metrics": _plain(metrics), "artifacts": artifacts,

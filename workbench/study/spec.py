@@ -16,11 +16,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import tomllib
 
 from workbench.design import FREE_SECTIONS, KEYS, Design, Scenario
 from workbench.errors import SpecError
-from workbench.schedule import load_schedule, named_tables
+from workbench.schedule import load_schedule, named_tables, tomllib
 from workbench.study.families import expand_family
 from workbench.study.sweep import AxisValue, expand_sweep
 
