@@ -42,6 +42,10 @@ from workbench.walk import convex_hull, halfplanes
 OPTIONS = {
     "zmp_gain": (1e-4, "k_f of eq. (24) [m/(N s)]: dx' = k_f m omega^2 (p - p_d)"),
     "zmp_leak": (1.0, "time constant [s] pulling the ZMP-control offset back to 0 (0 = none)"),
+    "com_ref": ("lipm", "COM reference: 'lipm' (LIPM state synced to the measured COM) | "
+                "'feedforward' (open-loop LIPM + eq. (24) offset)"),
+    "com_sync_tau": (0.05, "time constant [s] pulling the reference COM to the measured (0 = none)"),
+    "com_vsync_tau": (0.05, "same for the reference COM velocity [s] (0 = none)"),
     "zmp_offset_max": (0.05, "bound on the ZMP-control COM offset [m]"),
     "zmp_filter_hz": (10.0, "first-order low-pass of the measured ZMP [Hz] (0 = none)"),
     "zmp_noise_mm": (0.0, "ZMP sensor noise, std per axis [mm]"),
@@ -74,14 +78,17 @@ def _options(design: Design, scenario: Scenario) -> dict:
                     continue
                 raise SpecError(src, prefix + k, "one of " + ", ".join(OPTIONS))
             d = OPTIONS[k][0]
-            if isinstance(d, bool) or k in ("self_collision", "collide_all_links"):
+            if k == "com_ref":
+                if v not in ("lipm", "feedforward"):
+                    raise SpecError(src, prefix + k, "'lipm' or 'feedforward'", v)
+            elif isinstance(d, bool) or k in ("self_collision", "collide_all_links"):
                 if v is not None and not isinstance(v, bool):
                     raise SpecError(src, prefix + k, "true or false", v)
             elif v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
                 raise SpecError(src, prefix + k, "a number", v)
             opts[k] = v
     for k in ("zmp_gain", "zmp_leak", "zmp_filter_hz", "zmp_noise_mm", "zmp_delay_ms",
-              "payload_kg", "ankle_stiffness"):
+              "payload_kg", "ankle_stiffness", "com_sync_tau", "com_vsync_tau"):
         if opts[k] < 0:
             raise SpecError(src_d, "dart." + k, "a non-negative number", opts[k])
     for k in ("zmp_period_ms", "mismatch_z_com", "push_duration", "ik_iters"):
@@ -338,6 +345,9 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     K = opts["zmp_gain"] * mass_m * omega_m ** 2
     leak = 1.0 / opts["zmp_leak"] if opts["zmp_leak"] > 0 else 0.0
     dmax = opts["zmp_offset_max"]
+    lipm_ref = opts["com_ref"] == "lipm"
+    bx = dt / opts["com_sync_tau"] if opts["com_sync_tau"] > 0 else 0.0
+    bv = dt / opts["com_vsync_tau"] if opts["com_vsync_tau"] > 0 else 0.0
 
     # state of the controller
     q_ref = S.q0.copy()
@@ -462,13 +472,24 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         PD[i] = p_d
         # ---- COM reference: LIPM feed-forward + ZMP control (eq. 24) ----
         tk = time.perf_counter()
-        e_ff = x_ff - p_d
-        x_ff, v_ff = p_d + ch * e_ff + sh * v_ff / omega_m, omega_m * sh * e_ff + ch * v_ff
-        dx = dx + dt * (K * (p_filt - p_d) - leak * dx)
-        nd = math.hypot(dx[0], dx[1])
-        if nd > dmax:
-            dx *= dmax / nd
-        xc = x_ff + dx
+        if lipm_ref:
+            # the reference state follows the measured COM state ...
+            x_ff += bx * (c[:2] - x_ff)
+            v_ff += bv * (cv[:2] - v_ff)
+            # ... eq. (24) acts on the reference velocity ...
+            v_ff += dt * K * (p_filt - p_d)
+            # ... and the LIPM (eq. 3) with the desired ZMP moves it one tick (exact)
+            e_ff = x_ff - p_d
+            x_ff, v_ff = p_d + ch * e_ff + sh * v_ff / omega_m, omega_m * sh * e_ff + ch * v_ff
+            xc = x_ff.copy()
+        else:
+            e_ff = x_ff - p_d
+            x_ff, v_ff = p_d + ch * e_ff + sh * v_ff / omega_m, omega_m * sh * e_ff + ch * v_ff
+            dx = dx + dt * (K * (p_filt - p_d) - leak * dx)
+            nd = math.hypot(dx[0], dx[1])
+            if nd > dmax:
+                dx *= dmax / nd
+            xc = x_ff + dx
         XC[i] = xc
         # ---- feet ----
         if ph.kind == "ss":
