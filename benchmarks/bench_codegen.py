@@ -8,7 +8,11 @@ C median to the unconstrained linear-feedback step P* = -H^-1 g in C (the lower 
 measured by the same bench program in the same run.
 
     .venv/bin/python benchmarks/bench_codegen.py [--calls 100000] [--designs A,B,C,D,Dh]
-        [--solvers daqp,qrqp] [--json out.json]
+        [--solvers daqp,qrqp] [--json out.json] [--max-seconds 40]
+
+A package whose 100000 calls would take longer than --max-seconds (qrqp on design A) is
+timed over fewer calls; the table's last column says how many. `make bench` in a package
+always runs 100000.
 """
 
 from __future__ import annotations
@@ -63,17 +67,25 @@ def python_times(design: Design, vec: dict, plugin: str = "qpoases", reps: int =
     return np.array(out) * 1e6
 
 
+def bench(path: Path, calls: int) -> dict:
+    r = subprocess.run(["./cpmpc_bench", codegen.VECTORS, str(calls)], cwd=path,
+                       capture_output=True, text=True, check=True)
+    return codegen.parse_bench_output(r.stdout)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--calls", type=int, default=100000)
     ap.add_argument("--designs", default="A,B,C,D,Dh")
     ap.add_argument("--solvers", default="daqp,qrqp")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--max-seconds", type=float, default=40.0,
+                    help="cap of the C timing loop per package (0: always --calls)")
     a = ap.parse_args(argv)
     rows = []
     hdr = (f"{'design':6} {'solver':6} {'vars':>4} {'C med':>7} {'C p99':>7} {'C max':>8} "
            f"{'okp99':>7} {'LFB med':>7} {'py qpOASES med':>14} {'x qpOASES':>9} "
-           f"{'x LFB':>6} {'static B':>8}")
+           f"{'x LFB':>6} {'static B':>8} {'calls':>6}")
     print("microseconds per step; x qpOASES = qpoases from Python / C median; "
           "x LFB = C median / unconstrained C median", flush=True)
     print(hdr, flush=True)
@@ -84,9 +96,11 @@ def main(argv=None) -> int:
                                      "bench_codegen")
                 pkg = codegen.generate_package(d, Path(tmp) / f"{dn}_{solver}", solver)
                 codegen.make(pkg.path, "cpmpc_bench")
-                r = subprocess.run(["./cpmpc_bench", codegen.VECTORS, str(a.calls)],
-                                   cwd=pkg.path, capture_output=True, text=True, check=True)
-                b = codegen.parse_bench_output(r.stdout)
+                calls = a.calls
+                if a.max_seconds:  # slow packages (qrqp on A): fewer calls, said in the table
+                    est = bench(pkg.path, 1000)["step_median_us"]
+                    calls = int(min(a.calls, max(2000, a.max_seconds / (est * 1e-6))))
+                b = bench(pkg.path, calls)
                 vec = codegen.read_vectors(pkg.path / codegen.VECTORS)
                 py = python_times(d, vec)
                 row = {"design": dn, "solver": solver, "n_vars": d.schedule.n_vars,
@@ -100,7 +114,8 @@ def main(argv=None) -> int:
                       f"{b['step_p99_us']:7.2f} {b['step_max_us']:8.1f} "
                       f"{b.get('step_ok_p99_us', float('nan')):7.2f} "
                       f"{b['unconstrained_median_us']:7.3f} {row['py_qpoases_median_us']:14.1f} "
-                      f"{row['x_qpoases']:9.1f} {row['x_lfb']:6.1f} {b['static_bytes']:8d}",
+                      f"{row['x_qpoases']:9.1f} {row['x_lfb']:6.1f} {b['static_bytes']:8d} "
+                      f"{b['calls']:6d}",
                       flush=True)
                 codegen.make(pkg.path, "clean")
     if a.json:

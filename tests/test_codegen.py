@@ -43,12 +43,13 @@ def lib(pkg):
 
 
 def make(path, target):
-    r = subprocess.run(["make", "-s", target], cwd=path, capture_output=True, text=True)
+    r = subprocess.run(["make", "-s", target], cwd=path, capture_output=True, text=True,
+                       check=False)
     return r.returncode, r.stdout + r.stderr
 
 
 def test_package_builds_and_passes_make_test(pkg):
-    d, p = pkg
+    _, p = pkg
     files = {f.name for f in p.path.iterdir()}
     assert {"cpmpc.h", "cpmpc.c", "cpmpc_gen.c", "cpmpc_gen.h", "README.md", "Makefile",
             "CMakeLists.txt", "test_vectors.bin", codegen.MARKER} <= files
@@ -64,7 +65,7 @@ def test_package_builds_and_passes_make_test(pkg):
 
 
 def test_vectors_cover_real_and_infeasible_ticks(pkg):
-    d, p = pkg
+    _, p = pkg
     meta = json.loads((p.path / codegen.MARKER).read_text())
     c = meta["status_counts"]
     assert meta["n_vectors"] >= 1000 and meta["design_name"] == "D_hard"
@@ -154,7 +155,7 @@ def test_compiled_controller_closed_loop_same_metrics(pkg, lib):
 
 
 def _doc_example() -> str:
-    blocks = re.findall(r"```c\n(.*?)```", DOC.read_text(), re.S)
+    blocks = re.findall(r"```c\n(.*?)```", DOC.read_text(), re.DOTALL)
     assert len(blocks) == 1
     return blocks[0]
 
@@ -186,14 +187,14 @@ def test_documented_example_compiles_and_matches_python(pkg, tmp_path):
 def test_cmake_build(pkg, tmp_path):
     if shutil.which("cmake") is None:
         pytest.skip("cmake not installed")
-    d, p = pkg
+    _, p = pkg
     if p.solver != "daqp":
         pytest.skip("one CMake build is enough")
     b = tmp_path / "build"
     subprocess.run(["cmake", "-S", str(p.path), "-B", str(b)], check=True, capture_output=True)
     subprocess.run(["cmake", "--build", str(b)], check=True, capture_output=True)
     r = subprocess.run([str(b / "cpmpc_test"), str(p.path / "test_vectors.bin")],
-                       capture_output=True, text=True)
+                       capture_output=True, text=True, check=False)
     assert r.returncode == 0 and re.search(r"\d+ passed, 0 failed", r.stdout)
 
 
