@@ -137,7 +137,7 @@ def test_initial_pose_on_the_ground(talos):
     corners = w.sole_corner_z()
     for side in ("left", "right"):                      # flat and exactly on z = 0
         assert np.abs(corners[side]).max() < 1e-6
-    L, R, Rt, com = km.fk(S.q0)
+    L, R, _, com = km.fk(S.q0)
     assert com[2] == pytest.approx(spec.com_height, abs=1e-6)
     f0, f1 = S.walk.footprints[:2]
     feet = {f0.side: f0, f1.side: f1}
@@ -206,7 +206,7 @@ def test_contact_zmp_matches_com_zmp_standing(talos):
         w.command(q, zero)
         w.step()
         if k > 400:
-            zmp, fz, per = w.contact_state()
+            zmp, fz, _ = w.contact_state()
             c = w.skel.getCOM()
             a = w.skel.getCOMLinearAcceleration()
             p_com = c[:2] - c[2] * a[:2] / (9.81 + a[2])

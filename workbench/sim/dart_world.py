@@ -81,6 +81,7 @@ class DartWorld:
                 if sn.hasCollisionAspect():
                     self.sole_shapes[sn.getName()] = side
         self.collide_all = bool(collide_all_links)
+        self._contact_side = {}                 # (id, id) of collision objects -> foot side
         if not collide_all_links:
             for i in range(skel.getNumBodyNodes()):
                 bn = skel.getBodyNode(i)
@@ -92,9 +93,12 @@ class DartWorld:
         self.torso = skel.getBodyNode(spec.torso_frame)
         if self.torso is None:
             raise SpecError(src, "ik.torso_frame", "a link of the URDF (push point)", spec.torso_frame)
+        self.payload_kg, self._payload_bn = float(payload_kg or 0.0), None
+        self._mass_model = float(skel.getMass())
         if payload_kg:
             bn = skel.getBodyNode(payload_body or spec.torso_frame)
             bn.setMass(bn.getMass() + float(payload_kg))
+            self._payload_bn = bn
         # --- actuation ---
         for j in range(skel.getNumJoints()):
             jt = skel.getJoint(j)
@@ -235,40 +239,75 @@ class DartWorld:
     def com(self):
         return np.asarray(self.skel.getCOM()), np.asarray(self.skel.getCOMLinearVelocity())
 
+    def model_com(self, com=None) -> np.ndarray:
+        """Horizontal COM (2,) of the robot *without* the payload at DART's configuration: what
+        the controller's kinematic model (which does not know the payload) computes from the
+        measured configuration. Exact: the payload sits at its body's centre of mass."""
+        c = np.asarray(self.skel.getCOM() if com is None else com)[:2]
+        if self._payload_bn is None:
+            return c
+        m = self._mass_model
+        pb = np.asarray(self._payload_bn.getCOM())[:2]
+        return ((m + self.payload_kg) * c - self.payload_kg * pb) / m
+
     def contact_state(self):
         """From DART's last contacts: ZMP (2,) on z=0 [m], total normal force [N], per-foot force.
 
         The ZMP is the point of the ground where the contact forces' moment has no horizontal
         component: p = sum(c_i f_zi) / sum(f_zi) for contact points c_i on the ground plane (the
-        tangential forces at z=0 add no horizontal moment)."""
+        tangential forces at z=0 add no horizontal moment). Each contact is given to the foot
+        whose sole shape it touches (by the collision shape's name, not by distance: a swing foot
+        passing the stance foot is nearer to some of its corners)."""
         res = self.world.getLastCollisionResult()
         n = res.getNumContacts()
         fz_tot, mx, my = 0.0, 0.0, 0.0
         per = {"left": 0.0, "right": 0.0}
         if n == 0:
             return np.array([np.nan, np.nan]), 0.0, per
-        pl = self.foot_bodies["left"].getWorldTransform().translation()
-        pr = self.foot_bodies["right"].getWorldTransform().translation()
+        sides = self._contact_side
         for i in range(n):
             c = res.getContact(i)
-            # only soles collide with the ground (unless collide_all_links): the normal force
-            # on the robot is |f_z| whichever object DART lists first
+            # the normal force on the robot is |f_z| whichever object DART lists first
+            o1, o2 = c.collisionObject1, c.collisionObject2
+            key = (id(o1), id(o2))
+            hit = sides.get(key)
+            if hit is None:     # names are slow to read: once per pair of collision objects
+                s1, s2 = o1.getShapeFrame().getName(), o2.getShapeFrame().getName()
+                hit = sides[key] = (self.sole_shapes.get(s2 if s1 == GROUND_NAME else s1),
+                                    o1, o2)      # (the objects are kept: their ids stay valid)
+            side = hit[0]
+            if side is None:                     # another link (collide_all_links) or self
+                continue
             fz = abs(c.force[2])
             p = c.point
-            if self.collide_all:
-                s1 = c.collisionObject1.getShapeFrame().getName()
-                s2 = c.collisionObject2.getShapeFrame().getName()
-                if self.sole_shapes.get(s2 if s1 == GROUND_NAME else s1) is None:
-                    continue
             fz_tot += fz
             mx += p[0] * fz
             my += p[1] * fz
-            dl = (p[0] - pl[0]) ** 2 + (p[1] - pl[1]) ** 2
-            dr = (p[0] - pr[0]) ** 2 + (p[1] - pr[1]) ** 2
-            per["left" if dl < dr else "right"] += fz
+            per[side] += fz
         if fz_tot <= 1e-6:
             return np.array([np.nan, np.nan]), 0.0, per
         return np.array([mx / fz_tot, my / fz_tot]), fz_tot, per
+
+    def sole_footprints(self) -> dict:
+        """Per foot: the (4, 2) ground projection of its sole box's bottom face corners [m]."""
+        out = {}
+        for side, sn in self._sole_boxes().items():
+            T = sn.getWorldTransform()
+            out[side] = (self._box_corners[side] @ T.rotation().T + T.translation())[:, :2]
+        return out
+
+    def _sole_boxes(self):
+        if not hasattr(self, "_boxes"):
+            self._boxes, self._box_corners = {}, {}
+            for side, bn in self.foot_bodies.items():
+                for sn in bn.getShapeNodes():
+                    if sn.hasCollisionAspect() and isinstance(sn.getShape(),
+                                                              dart.dynamics.BoxShape):
+                        self._boxes[side] = sn
+                        c = _corners(sn.getShape().getSize())
+                        self._box_corners[side] = c[c[:, 2] < 0]      # bottom face (the sole)
+                        break
+        return self._boxes
 
     def foot_poses(self):
         """World (x, y, z, yaw) of each sole frame (DART)."""

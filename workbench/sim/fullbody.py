@@ -35,15 +35,18 @@ from workbench.design import Design, Scenario
 from workbench.errors import SpecError
 from workbench.mpc import STATUS_CODES, MPCController
 from workbench.sim.nominal import RunResult
-from workbench.walk import convex_hull, halfplanes
+from workbench.walk import convex_hull, distance_outside, halfplanes
 
 #: option -> (default, description). Set as ``dart.<name>`` in a design or ``<name>`` in a
 #: scenario's extra keys (the scenario wins).
 OPTIONS = {
-    "zmp_gain": (1e-4, "k_f of eq. (24) [m/(N s)]: dx' = k_f m omega^2 (p - p_d)"),
+    "zmp_gain": (5e-3, "k_f of eq. (24): K = k_f m omega^2 [1/s or 1/s^2, see zmp_law]; "
+                       "'velocity' law: stable for k_f m < 1, ZMP error x 1/(1 + k_f m)"),
     "zmp_leak": (1.0, "time constant [s] pulling the ZMP-control offset back to 0 (0 = none)"),
-    "com_ref": ("lipm", "COM reference: 'lipm' (LIPM state synced to the measured COM) | "
-                "'feedforward' (open-loop LIPM + eq. (24) offset)"),
+    "com_ref": ("lipm", ("COM reference: 'lipm' (LIPM state synced to the measured COM) | "
+                         "'feedforward' (open-loop LIPM + eq. (24) offset)")),
+    "zmp_law": ("velocity", ("com_ref = 'lipm': where eq. (24)'s k_f m omega^2 (p - p_d) acts: "
+                             "'velocity' (v_d' += ..., rigid-robot form) | 'position' (x_d' += ...)")),
     "com_sync_tau": (0.05, "time constant [s] pulling the reference COM to the measured (0 = none)"),
     "com_vsync_tau": (0.05, "same for the reference COM velocity [s] (0 = none)"),
     "zmp_offset_max": (0.05, "bound on the ZMP-control COM offset [m]"),
@@ -67,6 +70,8 @@ OPTIONS = {
     "self_collision": (None, "self-collision with the SRDF's disabled pairs (default: model)"),
 }
 
+CHOICES = {"com_ref": ("lipm", "feedforward"), "zmp_law": ("velocity", "position")}
+
 
 def _options(design: Design, scenario: Scenario) -> dict:
     src_d, src_s = design.source, "<scenario>"
@@ -78,9 +83,9 @@ def _options(design: Design, scenario: Scenario) -> dict:
                     continue
                 raise SpecError(src, prefix + k, "one of " + ", ".join(OPTIONS))
             d = OPTIONS[k][0]
-            if k == "com_ref":
-                if v not in ("lipm", "feedforward"):
-                    raise SpecError(src, prefix + k, "'lipm' or 'feedforward'", v)
+            if k in CHOICES:
+                if v not in CHOICES[k]:
+                    raise SpecError(src, prefix + k, " or ".join(map(repr, CHOICES[k])), v)
             elif isinstance(d, bool) or k in ("self_collision", "collide_all_links"):
                 if v is not None and not isinstance(v, bool):
                     raise SpecError(src, prefix + k, "true or false", v)
@@ -156,7 +161,7 @@ def prepare(design: Design, opts: dict | None = None, probe=None) -> Setup:
     walk = d.make_walk()
     src = spec.source
     # posture of the file: both soles flat and at the same height
-    L, R, _, com = km.fk(km.q_posture)
+    L, R, _, _ = km.fk(km.q_posture)
     for side, M in (("left", L), ("right", R)):
         tilt = math.degrees(math.acos(max(-1.0, min(1.0, M.rotation[2, 2]))))
         if tilt > 1.0:
@@ -236,13 +241,6 @@ def _check_reachable(spec, ik, walk, q0, sole_z, design):
 # --------------------------------------------------------------------------------------------
 # the run
 # --------------------------------------------------------------------------------------------
-def _rect(pose, length, width):
-    """Corners (4, 2) of a sole rectangle at pose (x, y, z, yaw)."""
-    c, s_ = math.cos(pose[3]), math.sin(pose[3])
-    loc = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * [0.5 * length, 0.5 * width]
-    return pose[:2] + loc @ np.array([[c, s_], [-s_, c]])
-
-
 def _pose(cache, tgt):
     """SE3 of a sole target (x, y, z, yaw), cached for the (constant) stance targets."""
     from workbench.sim.ik import foot_pose
@@ -282,7 +280,9 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         design: the design (``robot.model`` names the robot model file, default "talos"; its foot
             size, COM height, lateral distance and mass replace the design's).
         scenario: pushes and ``extra`` options (see `OPTIONS`).
-        workdir: unused for now (traces are returned; the pipeline stores them).
+        workdir: if given, ``fullbody_settings.json`` is written there: the resolved robot
+            model (file, URDF, feet, COM height, actuation) and controller options used (the
+            trace is returned; the pipeline stores it).
         compiled_step: optional replacement of the Python MPC: an object with
             ``step(t, xi, p_prev) -> Plan`` (e.g. a compiled C solver wrapper), or a callable
             ``f(setup_design_mpc, walk) -> such an object``.
@@ -312,14 +312,16 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         ctrl = compiled_step(dmpc, walk)
     ref = ctrl.reference if hasattr(ctrl, "reference") else MPCController(dmpc, walk).reference
 
+    if workdir is not None:
+        _write_settings(pathlib.Path(workdir), spec, S, opts, world)
     world.set_configuration(S.q0)
     world.place_on_ground()
     dt = world.dt
     omega_m = dmpc.omega                     # the controller's omega
     mass_m = km.mass                         # the controller's mass (payload unknown)
     duration = float(opts["duration"] or S.design.duration)
-    n_ticks = int(round(duration / dt))
-    per_solve = max(1, int(round(float(dmpc.mpc.solve_period) / dt)))
+    n_ticks = round(duration / dt)
+    per_solve = max(1, round(float(dmpc.mpc.solve_period) / dt))
     weight = world.skel.getMass() * 9.81
     z_com = spec.com_height
 
@@ -331,14 +333,14 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         else:
             dur = float(opts["push_duration"])
             f = np.asarray(p.dv, float) * world.skel.getMass() / dur
-        i0, i1 = int(round(p.t / dt)), int(round((p.t + dur) / dt))
+        i0, i1 = round(p.t / dt), round((p.t + dur) / dt)
         for i in range(i0, max(i1, i0 + 1)):
             push_f[i] = push_f.get(i, np.zeros(2)) + f
 
     # sensor model
     rng = np.random.default_rng(int(opts["seed"]))
-    delay_n = int(round(opts["zmp_delay_ms"] * 1e-3 / dt))
-    period_n = max(1, int(round(opts["zmp_period_ms"] * 1e-3 / dt)))
+    delay_n = round(opts["zmp_delay_ms"] * 1e-3 / dt)
+    period_n = max(1, round(opts["zmp_period_ms"] * 1e-3 / dt))
     noise = opts["zmp_noise_mm"] * 1e-3
     fc = opts["zmp_filter_hz"]
     alpha = 1.0 - math.exp(-2 * math.pi * fc * dt) if fc > 0 else 1.0
@@ -346,6 +348,8 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     leak = 1.0 / opts["zmp_leak"] if opts["zmp_leak"] > 0 else 0.0
     dmax = opts["zmp_offset_max"]
     lipm_ref = opts["com_ref"] == "lipm"
+    c_prev = None
+    zmp_on_v = opts["zmp_law"] == "velocity"
     bx = dt / opts["com_sync_tau"] if opts["com_sync_tau"] > 0 else 0.0
     bv = dt / opts["com_vsync_tau"] if opts["com_vsync_tau"] > 0 else 0.0
 
@@ -370,12 +374,13 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     PM = np.full((n_ticks + 1, 2), np.nan)
     PS = np.full((n_ticks + 1, 2), np.nan)
     FZ = np.full((n_ticks + 1, 2), np.nan)
+    MG = np.full(n_ticks + 1, np.nan)                # ZMP margin [m]
     FEET = np.full((n_ticks + 1, 2, 3), np.nan)     # (left, right) x, y, yaw of the soles
     solve_t, solve_P, solve_tc, solve_st, solve_time = [], [], [], [], []
     t_phys = t_ik = t_mpc = 0.0
     fell, reason, fall_t = False, "", None
     low_contact = 0
-    contact_lim = int(round(opts["fall_contact_ms"] * 1e-3 / dt))
+    contact_lim = round(opts["fall_contact_ms"] * 1e-3 / dt)
     tilt_lim = math.radians(opts["fall_tilt_deg"])
     vmax = float(opts["blowup_speed"])
     fallback = 0
@@ -387,7 +392,8 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     v_ref = np.zeros(len(world.dart_idx))
     ik_iters = int(opts["ik_iters"])
     ik_err_max = 0.0
-    poly_cache, feet_now, pose_cache = {}, {}, {}
+    feet_now, pose_cache = {}, {}
+    poly_key, poly_pts, poly_v, poly_h = None, None, None, None
     i = 0
     t_loop0 = time.perf_counter()
     t_setup = t_loop0 - t_wall0
@@ -395,7 +401,7 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         t = i * dt
         # ---- measure ----
         c, cv = world.com()
-        zmp, fz, per = world.contact_state()
+        zmp, _, per = world.contact_state()
         pos = world.skel.getPositions()
         vel = world.skel.getVelocities()
         if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
@@ -426,11 +432,9 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         if fell:
             fall_t = t
             break
-        # contact metrics: foot slip (stance sole vs where its support phase began) and ZMP
-        # margin (inside distance to the hull of the soles actually in contact, at their poses)
+        # foot slip: stance sole vs where its support phase began (sampled every 10 ms)
         if ph_i != last_phase or i % 10 == 0:
             feet_now = world.foot_poses()
-            poly_cache = {}
             if ph_i != last_phase:
                 anchors = {f.side: feet_now[f.side][:2].copy() for f in ph.feet}
                 last_phase = ph_i
@@ -438,15 +442,23 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
                 slip_max = max(slip_max, float(np.hypot(*(feet_now[s_][:2] - a_))))
         FEET[i, 0] = feet_now["left"][[0, 1, 3]]
         FEET[i, 1] = feet_now["right"][[0, 1, 3]]
+        # ZMP margin: signed distance (positive inside) of the measured ZMP to the edge of the
+        # support polygon of the feet in contact now (hull of their sole boxes' ground
+        # projections at this tick's poses; recomputed only when a sole moved by > 0.1 mm)
         if math.isfinite(zmp[0]):
-            key = tuple(s_ for s_ in ("left", "right") if per[s_] > 0.02 * weight)
+            key = tuple(s_ for s_ in ("left", "right") if per[s_] > 0.0)
             if key:
-                if key not in poly_cache:
-                    pts = np.vstack([_rect(feet_now[s_], spec.foot_length, spec.foot_width)
-                                     for s_ in key])
-                    poly_cache[key] = halfplanes(convex_hull(pts))
-                nrm_c, b_c = poly_cache[key]
-                margin_min = min(margin_min, float(np.min(b_c - nrm_c @ zmp)))
+                pts = world.sole_footprints()
+                pts = np.vstack([pts[s_] for s_ in key])
+                if poly_key != key or np.abs(pts - poly_pts).max() > 1e-4:
+                    poly_key, poly_pts = key, pts
+                    poly_v = convex_hull(pts)
+                    poly_h = halfplanes(poly_v)
+                mg = float(np.min(poly_h[1] - poly_h[0] @ zmp))
+                if mg < 0.0:
+                    mg = -float(distance_outside(zmp, poly_v)[0])
+                margin_min = min(margin_min, mg)
+                MG[i] = mg
         # ---- ZMP sensor: delay, sample and hold, noise, low-pass ----
         p_hist.append(zmp if np.all(np.isfinite(zmp)) else p_hist[-1])
         p_hist.pop(0)
@@ -473,11 +485,20 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         # ---- COM reference: LIPM feed-forward + ZMP control (eq. 24) ----
         tk = time.perf_counter()
         if lipm_ref:
-            # the reference state follows the measured COM state ...
-            x_ff += bx * (c[:2] - x_ff)
-            v_ff += bv * (cv[:2] - v_ff)
-            # ... eq. (24) acts on the reference velocity ...
-            v_ff += dt * K * (p_filt - p_d)
+            # the reference state follows the measured COM state (as the controller's model
+            # computes it from the measured configuration: a payload it does not know shifts
+            # DART's COM, not this one) ...
+            c_est = world.model_com(c)
+            if c_prev is None:
+                c_prev = c_est
+            x_ff += bx * (c_est - x_ff)
+            v_ff += bv * ((c_est - c_prev) / dt - v_ff)
+            c_prev = c_est
+            # ... the ZMP controller (eq. 24) corrects it from the measured ZMP ...
+            if zmp_on_v:    # rigid-robot form: on the reference velocity, v_d' += K (p - p_d)
+                v_ff += dt * K * (p_filt - p_d)
+            else:           # literal eq. (24): on the reference position, x_d' += K (p - p_d)
+                x_ff += dt * K * (p_filt - p_d)
             # ... and the LIPM (eq. 3) with the desired ZMP moves it one tick (exact)
             e_ff = x_ff - p_d
             x_ff, v_ff = p_d + ch * e_ff + sh * v_ff / omega_m, omega_m * sh * e_ff + ch * v_ff
@@ -526,6 +547,13 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     zerr = PD[:n] - PM[:n]
     zok = np.all(np.isfinite(zerr), axis=1)
     zn = np.linalg.norm(zerr[zok], axis=1)
+    # the same on 20 ms averages (DART's rigid contacts chatter at 1 ms: single-tick ZMP jumps of
+    # ~15 mm that no controller can follow)
+    w20 = np.ones(20) / 20
+    zf = np.stack([np.convolve(np.where(zok, zerr[:, j], 0.0), w20, "valid")
+                   / np.maximum(np.convolve(zok.astype(float), w20, "valid"), 1e-9)
+                   for j in range(2)], axis=1) if n >= 20 else np.zeros((0, 2))
+    zfn = np.linalg.norm(zf, axis=1)
     sim_t = float(ts[-1]) if len(ts) else 0.0
     steps_done = sum(1 for k in range(1, walk.n_steps + 1)
                      if walk.step_start(k) + walk.t_step <= (fall_t if fell else sim_t + 1e-9))
@@ -537,6 +565,8 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         "cp_err_rms_mm": float(np.sqrt(np.mean(err ** 2)) * 1e3),
         "cp_err_max_mm": float(err.max() * 1e3),
         "zmp_track_rms_mm": float(np.sqrt(np.mean(zn ** 2)) * 1e3) if len(zn) else float("nan"),
+        "zmp_track_rms_20ms_mm": float(np.sqrt(np.mean(zfn ** 2)) * 1e3) if len(zfn)
+        else float("nan"),
         "zmp_margin_min_mm": float(margin_min * 1e3) if np.isfinite(margin_min) else float("nan"),
         "foot_slip_max_mm": float(slip_max * 1e3),
         "qp_solve_median_us": float(np.median(solve_time) * 1e6) if solve_time else float("nan"),
@@ -562,11 +592,29 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     }
     trace = {"t": ts, "xi": XI[:n], "xi_ref": xi_ref, "x": X[:n, :2], "com_z": X[:n, 2],
              "x_ref": XC[:n], "p": PD[:n], "p_meas": PM[:n], "p_sensor": PS[:n],
-             "p_ref": ref.zmp(ts), "fz": FZ[:n], "feet": FEET[:n], "support_lo": lo, "support_hi": hi,
+             "p_ref": ref.zmp(ts), "fz": FZ[:n], "zmp_margin": MG[:n], "feet": FEET[:n], "support_lo": lo, "support_hi": hi,
              "solve_t": np.array(solve_t), "solve_P": np.array(solve_P),
              "solve_tc": np.array(solve_tc), "solve_status": np.array(solve_st, dtype=int),
              "solve_time": np.array(solve_time)}
     return RunResult(metrics, trace)
+
+
+def _write_settings(workdir: pathlib.Path, spec, S: Setup, opts: dict, world) -> None:
+    """The resolved robot model and controller options of a run, as JSON (small, cheap)."""
+    import json
+
+    keep = ("source", "name", "urdf", "srdf", "posture_name", "left_sole", "right_sole",
+            "foot_length", "foot_width", "zmp_margin", "torso_frame", "ik_joints", "com_height",
+            "lateral", "swing_clearance", "max_stride", "servo_gain", "friction",
+            "self_collision", "ankle_joints", "hold_stiffness", "hold_damping")
+    out = {"robot": {k: getattr(spec, k) for k in keep},
+           "mass_kg": float(world.skel.getMass()), "sole_z": S.sole_z,
+           "mpc_model": {k: S.design_mpc.values[k] for k in
+                         ("model.z_com", "model.mass", "model.foot_length", "model.foot_width",
+                          "walk.lateral")},
+           "options": opts}
+    workdir.mkdir(parents=True, exist_ok=True)
+    (workdir / "fullbody_settings.json").write_text(json.dumps(out, indent=1, default=str))
 
 
 def push_boundary(design: Design, direction=(0.0, 1.0), t_push: float = 2.0,

@@ -24,7 +24,7 @@ class KinematicModel:
         src = spec.source
         try:
             self.model = pin.buildModelFromUrdf(str(spec.urdf), pin.JointModelFreeFlyer())
-        except Exception as e:  # malformed URDF
+        except Exception as e:  # noqa: BLE001 (pinocchio raises bare exceptions on bad URDF)
             raise SpecError(src, "robot.urdf", "a URDF pinocchio can parse", f"{spec.urdf}: {e}") from None
         m = self.model
         self.data = m.createData()

@@ -176,9 +176,8 @@ def _get(d: dict, dotted: str, src: str, kind, default=..., check=None, expected
     elif kind is str:
         if not isinstance(v, str) or not v:
             raise _err(src, dotted, expected or "a non-empty string", v)
-    elif kind is list:
-        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-            raise _err(src, dotted, expected or "a list of strings", v)
+    elif kind is list and (not isinstance(v, list) or not all(isinstance(x, str) for x in v)):
+        raise _err(src, dotted, expected or "a list of strings", v)
     if check is not None and not check(v):
         raise _err(src, dotted, expected or "a valid value", v)
     return v
