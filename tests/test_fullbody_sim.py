@@ -1,13 +1,20 @@
 """Closed-loop full-body runs in DART (TALOS, design D): standing, a short walk, pushes, falls."""
 
+import json
+
 import numpy as np
 import pytest
 
 from workbench.design import Design, Scenario
+from workbench.errors import SpecError
 from workbench.sim.fullbody import prepare, run_fullbody
 
 D = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002, "walk.stride": 0.2,
      "robot.model": "talos"}
+
+
+#: the issue's push: 9 N s lateral (90 N for 0.1 s, +y) on the torso at t = 2 s
+ISSUE_PUSH = {"name": "push9Ns", "pushes": [{"t": 2.0, "force": [0, 90], "duration": 0.1}]}
 
 
 def design(**kw):
@@ -21,10 +28,15 @@ def walk3():
     return d, run_fullbody(d, Scenario())
 
 
-def test_standing_two_seconds_without_drift():
+def test_standing_two_seconds_without_drift(tmp_path):
     # a long initial double support: the CP reference stays at rest for the 2 s simulated
     d = design(**{"walk.n_steps": 1, "walk.t_init": 12.0})
-    r = run_fullbody(d, Scenario.from_dict({"duration": 2.0}))
+    r = run_fullbody(d, Scenario.from_dict({"duration": 2.0}), workdir=tmp_path)
+    # the workdir gets the resolved robot model and controller options of the run
+    st = json.loads((tmp_path / "fullbody_settings.json").read_text())
+    assert st["robot"]["name"] == "talos" and st["robot"]["com_height"] == 0.87
+    assert st["options"]["com_ref"] == "lipm" and st["options"]["duration"] == 2.0
+    assert st["mpc_model"]["model.foot_width"] == pytest.approx(0.13 - 2 * 0.015)
     m, tr = r.metrics, r.trace
     assert not m["fell"] and m["sim_time_s"] == pytest.approx(2.0)
     x = tr["x"]
@@ -64,6 +76,24 @@ def test_short_walk_design_D(walk3):
     mid = 0.5 * (fp[-1].center + fp[-2].center)
     assert np.linalg.norm(tr["x"][-1] - mid) < 0.03
     assert m["cp_err_max_mm"] < 80 and m["cp_err_rms_mm"] < 30
+    assert m["zmp_track_rms_20ms_mm"] < m["zmp_track_rms_mm"]
+    # ZMP margin: signed distance of the measured ZMP to the edge of the soles in contact. The
+    # ZMP of contact forces on the soles cannot leave them: >= 0 up to DART's contact-point
+    # placement (~10 um), and <= the half sole width
+    assert -0.1 < m["zmp_margin_min_mm"] <= 65.0
+    assert m["zmp_margin_min_mm"] == pytest.approx(np.nanmin(tr["zmp_margin"]) * 1e3)
+    # independent check in single support (only the stance sole loaded, yaw 0): the distance to
+    # the nearest edge of the stance sole's 0.21 x 0.13 rectangle
+    for k in range(1, walk.n_steps + 1):
+        t0 = walk.step_start(k) + walk.t_ds
+        ph = walk.phase(t0 + 0.4)
+        side = 0 if ph.feet[0].side == "left" else 1
+        sel = ((tr["t"] > t0 + 0.1) & (tr["t"] < t0 + walk.t_ss - 0.1)
+               & (tr["fz"][:, 1 - side] == 0) & np.isfinite(tr["p_meas"][:, 0]))
+        rel = tr["p_meas"][sel] - tr["feet"][sel, side, :2]
+        expect = np.minimum(0.105 - np.abs(rel[:, 0]), 0.065 - np.abs(rel[:, 1]))
+        assert sel.sum() > 300
+        assert np.allclose(tr["zmp_margin"][sel], expect, atol=2e-4)
     # in mid single support the measured ZMP is inside the stance foot
     t = tr["t"]
     for k in range(1, walk.n_steps + 1):
@@ -100,6 +130,46 @@ def test_push_inside_boundary_is_recovered(walk3):
     dp = r.trace["p_meas"][:n, 1] - r0.trace["p_meas"][:n, 1]
     assert np.nanmax(dp[(t > 2.0) & (t < 2.1)]) > 5e-3
     assert np.abs(dxi[t < 1.99]).max() < 1e-6                 # identical before the push
+
+
+def test_issue_push_9Ns_lateral_at_2s_is_survived(walk3):
+    """The issue's target on the 3-step walk: the push lands at the same moment of the same
+    step as in the 11 s walk (single support of step 2 on the right foot, pushed towards the
+    swing foot)."""
+    d, r0 = walk3
+    long_walk = design(**{"walk.n_steps": 8}).make_walk()
+    walk = prepare(d).walk
+    for t in (2.0, 2.1):
+        ph, ph_long = walk.phase(t), long_walk.phase(t)
+        assert ph.kind == ph_long.kind == "ss" and ph.index == ph_long.index
+        assert ph.feet[0].side == ph_long.feet[0].side == "right"
+    r = run_fullbody(d, Scenario.from_dict(ISSUE_PUSH))
+    m = r.metrics
+    assert not m["fell"], (m["fall_reason"], m["fall_time_s"])
+    assert m["steps_completed"] == m["n_steps"] == 3 and m["ended_standing"]
+    assert m["cp_err_max_mm"] < 80
+    # the push did act: the CP left the unpushed trajectory towards +y by centimetres
+    n = min(len(r.trace["t"]), len(r0.trace["t"]))
+    t = r.trace["t"][:n]
+    dxi = r.trace["xi"][:n, 1] - r0.trace["xi"][:n, 1]
+    assert dxi[(t > 2.0) & (t < 2.3)].max() > 5e-3
+    assert -0.1 < m["zmp_margin_min_mm"]
+
+
+def test_open_loop_com_reference_falls_under_the_issue_push():
+    """Why the COM reference follows the measured state: the open-loop LIPM reference (the
+    previous design) keeps commanding the unpushed COM motion; the robot falls."""
+    d = design(**{"walk.n_steps": 2, "walk.t_final": 0.5,
+                  "dart": {"com_ref": "feedforward", "zmp_gain": 1e-4}})
+    m = run_fullbody(d, Scenario.from_dict({**ISSUE_PUSH, "duration": 3.7})).metrics
+    assert m["fell"] and m["fall_time_s"] > 2.0
+
+
+def test_bad_controller_option_is_a_spec_error():
+    with pytest.raises(SpecError, match="com_ref"):
+        run_fullbody(design(), Scenario.from_dict({"com_ref": "magic"}))
+    with pytest.raises(SpecError, match="dart.zmp_law"):
+        run_fullbody(design(dart={"zmp_law": 3.0}), Scenario())
 
 
 def test_push_far_outside_is_a_fall_not_a_crash():

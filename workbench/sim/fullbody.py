@@ -40,8 +40,8 @@ from workbench.walk import convex_hull, distance_outside, halfplanes
 #: option -> (default, description). Set as ``dart.<name>`` in a design or ``<name>`` in a
 #: scenario's extra keys (the scenario wins).
 OPTIONS = {
-    "zmp_gain": (5e-3, "k_f of eq. (24): K = k_f m omega^2 [1/s or 1/s^2, see zmp_law]; "
-                       "'velocity' law: stable for k_f m < 1, ZMP error x 1/(1 + k_f m)"),
+    "zmp_gain": (5e-3, ("k_f of eq. (24): K = k_f m omega^2 [1/s or 1/s^2, see zmp_law]; "
+                        "'velocity' law: stable for k_f m < 1, ZMP error x 1/(1 + k_f m)")),
     "zmp_leak": (1.0, "time constant [s] pulling the ZMP-control offset back to 0 (0 = none)"),
     "com_ref": ("lipm", ("COM reference: 'lipm' (LIPM state synced to the measured COM) | "
                          "'feedforward' (open-loop LIPM + eq. (24) offset)")),
