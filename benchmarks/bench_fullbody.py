@@ -7,7 +7,7 @@ completes, without and with the lateral push of 9 N s (90 N for 0.1 s on the tor
     .venv/bin/python benchmarks/bench_fullbody.py --no-push  # nominal only
     .venv/bin/python benchmarks/bench_fullbody.py --ablation # + the pushed walk with the previous
                                                              #   open-loop COM reference etc.
-    .venv/bin/python benchmarks/bench_fullbody.py --boundary # + push boundary (bisection, ~3 min)
+    .venv/bin/python benchmarks/bench_fullbody.py --boundary # + push boundary (bisection, ~6 min)
 """
 
 import argparse
@@ -66,10 +66,10 @@ def main():
             report(f"push 9 N s, {name}", m)
             out[f"push, {name}"] = m
     if a.boundary:
-        # 3.5 s after the push: falls come within ~1.7 s of it
+        # the whole walk: a large push can end in a fall seconds later (-y, 18.75 N s: at 7.9 s)
         for name, u in (("lateral +y", (0, 1)), ("forward +x", (1, 0)), ("lateral -y", (0, -1))):
             b = push_boundary(d, u, t_push=2.0, duration=0.1, lo=0.0, hi=30.0, tol=0.25,
-                              sim_duration=5.5)
+                              sim_duration=None)
             print(f"[boundary {name}] survives {b['impulse_Ns']} N s, falls at "
                   f"{b.get('fall_impulse_Ns')} N s; runs {b['runs']}")
             out[f"boundary {name}"] = b

@@ -71,7 +71,8 @@ OPTIONS = {
                          "'feedforward' (open-loop LIPM + eq. (24) offset)")),
     "zmp_law": ("velocity", ("com_ref = 'lipm': where eq. (24)'s k_f m omega^2 (p - p_d) acts: "
                              "'velocity' (v_d' += ..., rigid-robot form) | 'position' (x_d' += ...)")),
-    "com_sync_tau": (0.05, "time constant [s] pulling the reference COM to the measured (0 = none)"),
+    "com_sync_tau": (0.05, ("com_ref = 'lipm': time constant [s] pulling the reference COM to "
+                            "the model COM of the measured configuration (0 = none)")),
     "com_vsync_tau": (0.05, "same for the reference COM velocity [s] (0 = none)"),
     "zmp_offset_max": (0.05, "bound on the ZMP-control COM offset [m]"),
     "zmp_filter_hz": (10.0, "first-order low-pass of the measured ZMP [Hz] (0 = none)"),
