@@ -94,7 +94,12 @@ def main(argv=None) -> int:
             for solver in a.solvers.split(","):
                 d = Design.from_dict({"name": dn, **DESIGNS[dn], "mpc.solver": solver},
                                      "bench_codegen")
-                pkg = codegen.generate_package(d, Path(tmp) / f"{dn}_{solver}", solver)
+                try:
+                    pkg = codegen.generate_package(d, Path(tmp) / f"{dn}_{solver}", solver)
+                except codegen.BuildError as e:
+                    print(f"{dn:6} {solver:6} package not built: {e}", flush=True)
+                    rows.append({"design": dn, "solver": solver, "error": str(e)})
+                    continue
                 codegen.make(pkg.path, "cpmpc_bench")
                 calls = a.calls
                 if a.max_seconds:  # slow packages (qrqp on A): fewer calls, said in the table

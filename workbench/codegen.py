@@ -357,8 +357,18 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
         if check is not None:
             check.reset()
             r = check.solve(*inp)
-            if r.status != s.status or not np.allclose(r.P, s.P, rtol=0, atol=1e-6,
-                                                       equal_nan=True):
+            stable = r.status == s.status and np.allclose(r.P, s.P, rtol=0, atol=1e-6,
+                                                          equal_nan=True)
+            # qrqp cycles on some degenerate soft QPs: whether it converges can flip under
+            # round-off (1e-14 in g). Such a tick has no reference to test C against at 1e-9.
+            for eps in (1e-12, -1e-12):
+                if not stable:
+                    break
+                pert = (inp[0] + eps,) + tuple(inp[1:])
+                q = solve(pert)
+                stable = q.status == s.status and np.allclose(q.P, s.P, rtol=0, atol=1e-9,
+                                                              equal_nan=True)
+            if not stable:
                 dropped.append(k)
                 continue
         P.append(s.P)
