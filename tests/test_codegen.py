@@ -275,3 +275,13 @@ def test_pipeline_codegen_stage(tmp_path):
     assert (tmp_path / r["artifacts"]["package"] / "cpmpc.h").is_file()
     bad = pipeline.run_stage({"mpc.solver": "qpoases"}, "codegen", None, tmp_path / "q")
     assert bad["status"] == "failed" and "daqp, qrqp" in bad["error"]
+
+
+def test_resolves_designs_of_a_real_study_file():
+    study = Path(__file__).resolve().parents[1] / "studies" / "paper_nominal.toml"
+    if not study.is_file():
+        pytest.skip("no studies/paper_nominal.toml")
+    d = codegen._resolve_study_design(str(study), "D")
+    assert d.schedule.name == "table2_3" and d.name == "D"
+    with pytest.raises(SpecError, match="A, B, C, D"):
+        codegen._resolve_study_design(str(study), "E")

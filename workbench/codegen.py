@@ -735,6 +735,8 @@ def _resolve_study_design(study_path: str, name: str) -> Design:
         try:
             study = load_study(path)
         except SpecError:
+            if "[study]" in path.read_text():  # a real study file: its own error is the one
+                raise
             study = None
         if study is not None:
             names = [d.name for d in study.designs]
