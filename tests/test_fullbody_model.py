@@ -156,8 +156,9 @@ def test_joint_mapping_pinocchio_dart(talos):
     w = DartWorld(spec, km)
     m, data = km.model, km.data
     rng = np.random.default_rng(3)
-    lo = np.where(np.isfinite(m.lowerPositionLimit), m.lowerPositionLimit, -1)
-    hi = np.where(np.isfinite(m.upperPositionLimit), m.upperPositionLimit, 1)
+    bounded = (np.abs(m.lowerPositionLimit) < 1e3) & (np.abs(m.upperPositionLimit) < 1e3)
+    lo = np.where(bounded, m.lowerPositionLimit, -1.0)
+    hi = np.where(bounded, m.upperPositionLimit, 1.0)
     q = lo + (hi - lo) * rng.random(m.nq)
     q[0:3] = [0.3, -0.2, 1.1]
     quat = pin.Quaternion(pin.rpy.rpyToMatrix(0.2, -0.1, 0.7))
