@@ -46,7 +46,10 @@ def _dart(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict
 
     res = run_fullbody(design, scenario, workdir)
     save_trace(res.trace, workdir / "trace.npz")
-    return res.metrics, {"trace": "trace.npz"}
+    artifacts = {"trace": "trace.npz"}
+    if (workdir / "fullbody_settings.json").exists():
+        artifacts["settings"] = "fullbody_settings.json"
+    return res.metrics, artifacts
 
 
 RUNNERS = {"nominal": _nominal, "codegen": _codegen, "dart": _dart}

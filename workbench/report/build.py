@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from workbench.report.document import Document, to_html, to_markdown
-from workbench.report.figures import cp_zmp_figure, finite, pareto_figure
+from workbench.report.figures import cp_zmp_figure, finite, pareto_figure, qp_solution_figure
 from workbench.study.store import Row, Store
 
 REQUIRED = ["cp_err_rms_mm", "cp_err_max_mm", "zmp_violation_max_mm", "n_vars",
@@ -197,6 +197,12 @@ def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> No
             png = fig_dir / f"cpzmp_{_slug(stage)}_{_slug(r.design)}_{_slug(r.scenario)}.png"
             cp_zmp_figure(trace, title, png)
             doc.img(png, f"CP (left) and ZMP (right) of {r.design}, {stage}, {r.scenario}")
+            if stage == "dart" and len(trace.get("solve_t", ())) > 1:
+                png = fig_dir / f"qp_{_slug(stage)}_{_slug(r.design)}_{_slug(r.scenario)}.png"
+                qp_solution_figure(trace, f"{r.design} / {stage} / {r.scenario}: QP solutions",
+                                   png)
+                doc.img(png, f"Solutions of the QP over time (Figs. 11-12) of {r.design}, "
+                             f"{stage}, {r.scenario}")
 
 
 def _pareto(rows: list[Row], fig_dir: Path, doc: Document) -> None:

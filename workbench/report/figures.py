@@ -59,7 +59,10 @@ def cp_zmp_figure(trace: dict, title: str, path: Path) -> Path:
         ax.fill_between(t, trace["support_lo"][:, row], trace["support_hi"][:, row],
                         color="0.85", step="post", label="support")
         ax.plot(t, trace["p_ref"][:, row], "k--", lw=0.8, label=r"$p_{ref}$")
-        ax.plot(t, trace["p"][:, row], "C3", lw=1.0, label="p")
+        if "p_meas" in trace:  # full body: the ZMP measured from the contact forces
+            ax.plot(t, trace["p_meas"][:, row], "C2", lw=0.5, alpha=0.7, label="p measured")
+        ax.plot(t, trace["p"][:, row], "C3", lw=1.0,
+                label="p desired" if "p_meas" in trace else "p")
         ax.set_ylabel(f"ZMP {axis} [m]")
     for ax in axes.flat:
         ax.grid(alpha=0.3)
@@ -67,6 +70,33 @@ def cp_zmp_figure(trace: dict, title: str, path: Path) -> Path:
     axes[0, 1].legend(fontsize=7, loc="best")
     axes[1, 0].set_xlabel("t [s]")
     axes[1, 1].set_xlabel("t [s]")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def qp_solution_figure(trace: dict, title: str, path: Path, step: float = 0.005) -> Path:
+    """The QP solution over time, as the paper's Figs. 11-12: for every solve (x: the time at
+    which it was computed) the planned ZMP along the horizon (y: time ahead [s]), x and y axes.
+    The increasing control periods show as bands that grow along the horizon."""
+    ts, tc, P = trace["solve_t"], trace["solve_tc"], trace["solve_P"]
+    rel = tc - ts[:, None]  # (k, M) start of each control sample after its solve
+    horizon = float(np.max(rel[:, -1]) + np.max(np.diff(rel, axis=1), initial=step))
+    grid = np.arange(0.0, horizon, step)
+    idx = np.clip(np.searchsorted(rel[0], grid, side="right") - 1, 0, rel.shape[1] - 1)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
+    for k, axis in enumerate("xy"):
+        img = P[:, idx, k].T  # (len(grid), n_solves)
+        if axis == "x":  # forward motion dominates x: show it relative to the first planned ZMP
+            img = img - P[:, :1, k].T
+        im = axes[k].imshow(img, aspect="auto", origin="lower", cmap="viridis",
+                            extent=(ts[0], ts[-1], 0.0, grid[-1] + step), interpolation="nearest")
+        axes[k].set_xlabel("time of the solve [s]")
+        fig.colorbar(im, ax=axes[k], label=(f"planned ZMP {axis}" + (" - first [m]" if axis == "x"
+                                                                      else " [m]")))
+    axes[0].set_ylabel("time ahead in the horizon [s]")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
