@@ -570,8 +570,16 @@ class CompiledLibrary:
     def __init__(self, pkg: Path, lib: Path | None = None):
         self.pkg = Path(pkg)
         self.meta = json.loads((self.pkg / MARKER).read_text())
-        self.lib_path = Path(lib) if lib else build_shared(self.pkg)
-        self.lib = ctypes.CDLL(str(self.lib_path))
+        if lib:
+            self.lib_path = Path(lib)
+            self.lib = ctypes.CDLL(str(self.lib_path))
+        else:  # a private build, removed once loaded (the mapping stays valid)
+            tmp = Path(tempfile.mkdtemp(prefix="cpmpc_so_"))
+            try:
+                self.lib_path = build_shared(self.pkg, tmp / "libcpmpc.so")
+                self.lib = ctypes.CDLL(str(self.lib_path))
+            finally:
+                shutil.rmtree(tmp, ignore_errors=True)
         d = ctypes.POINTER(ctypes.c_double)
         self.lib.cpmpc_step.argtypes = [d] * 8
         self.lib.cpmpc_step.restype = ctypes.c_int
