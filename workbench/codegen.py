@@ -136,11 +136,11 @@ def _c_array(ctype: str, name: str, values, fmt="{!r}") -> str:
 
 def _write_sources(ctrl: MPCController, solver: str, d: Path, solver_options: dict) -> dict:
     mpc = ctrl.mpc
-    from .mpc import _conic
+    from .mpc import make_conic
 
     fs = _functions(mpc)
-    fs.append(_conic("cpmpc_qp", solver, mpc.H, mpc.A_sparsity, solver_options))
-    fs.append(_conic("cpmpc_qp_soft", solver, mpc.H_soft, mpc.soft_solver.sparsity_in("a"),
+    fs.append(make_conic("cpmpc_qp", solver, mpc.H, mpc.A_sparsity, solver_options))
+    fs.append(make_conic("cpmpc_qp_soft", solver, mpc.H_soft, mpc.soft_solver.sparsity_in("a"),
                      solver_options))
     cwd = os.getcwd()
     os.chdir(d)

@@ -58,7 +58,8 @@ def available_plugins() -> list[str]:
     return [p for p in PLUGINS if ca.has_conic(p)]
 
 
-def _conic(name: str, plugin: str, H: ca.DM, A_sp: ca.Sparsity, options: dict | None):
+def make_conic(name: str, plugin: str, H: ca.DM, A_sp: ca.Sparsity, options: dict | None):
+    """A CasADi conic solver of the plugin with this project's options merged with `options`."""
     if plugin not in PLUGINS:
         raise ValueError(f"unknown QP plugin {plugin!r}, expected one of {sorted(PLUGINS)}")
     opts = {"error_on_fail": False, **PLUGINS[plugin]}
@@ -176,7 +177,7 @@ class CPMPC:
         self.F_xi = np.array(ca.evalf(ca.jacobian(ca.vec(Xi.T), xi)))
         self.F_p = np.array(ca.evalf(ca.jacobian(ca.vec(Xi.T), P)))
         self.A_sparsity = A.sparsity()
-        self.solver = _conic("cpmpc_qp", solver, H, A.sparsity(), solver_options)
+        self.solver = make_conic("cpmpc_qp", solver, H, A.sparsity(), solver_options)
 
         # fallback 2: ZMP rows softened with slack s >= 0 (no terminal equality)
         nr = self.n_rows
@@ -186,7 +187,7 @@ class CPMPC:
         A_soft_sp = ca.horzcat(ca.DM(A_z.sparsity(), 1), ca.DM.eye(nr))
         A_soft_sp = ca.vertcat(A_soft_sp, ca.horzcat(ca.DM(A_z.sparsity(), 1), -ca.DM.eye(nr)))
         self.slack_weight = slack_weight
-        self.soft_solver = _conic("cpmpc_qp_soft", solver, Hs, A_soft_sp.sparsity(),
+        self.soft_solver = make_conic("cpmpc_qp_soft", solver, Hs, A_soft_sp.sparsity(),
                                   solver_options)
         self.H_soft = Hs
         self._x0 = None
