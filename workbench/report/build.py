@@ -22,6 +22,15 @@ REQUIRED = ["cp_err_rms_mm", "cp_err_max_mm", "zmp_violation_max_mm", "n_vars",
 RANK_COLUMNS = ["cp_err_rms_mm", "cp_err_max_mm", "zmp_violation_max_mm", "zmp_rate_rms",
                 "n_vars_per_axis", "horizon_s", "qp_solve_median_us", "infeasible_count",
                 "fallback_count", "diverged", "fell"]
+#: per stage, the columns of its ranked tables (the first that exist in the stage's rows)
+STAGE_COLUMNS = {
+    "dart": ["cp_err_rms_mm", "cp_err_max_mm", "zmp_track_rms_20ms_mm", "zmp_margin_min_mm",
+             "foot_slip_max_mm", "steps_completed", "ended_standing", "fell", "fall_time_s",
+             "qp_solve_median_us", "fallback_count", "rtf"],
+    "codegen": ["solver", "test_passed", "test_failed", "max_zmp_diff_m", "c_step_median_us",
+                "c_step_p99_us", "c_step_ok_p99_us", "c_unconstrained_median_us",
+                "c_static_bytes", "c_heap_allocs_in_step", "closed_loop_same_metrics"],
+}
 RANK_METRIC = "cp_err_rms_mm"
 SMALL_STUDY = 8
 TRACE_KEYS = ("t", "xi", "xi_ref", "p", "p_ref", "support_lo", "support_hi")
@@ -115,11 +124,13 @@ def _groups(rows: list[Row]) -> dict[tuple[str, str], list[Row]]:
 
 def _rank_key(r: Row):
     v = r.metrics.get(RANK_METRIC)
-    return (r.status != "ok", not finite(v), v if finite(v) else 0.0, r.design)
+    lost = bool(r.metrics.get("diverged") or r.metrics.get("fell"))  # a lost walk ranks last
+    return (r.status != "ok", lost, not finite(v), v if finite(v) else 0.0, r.design)
 
 
 def ranked(rows: list[Row]) -> list[Row]:
-    """ok rows by increasing CP tracking error, then the failed ones."""
+    """ok rows by increasing CP tracking error (diverged or fallen runs after the others),
+    then the failed ones."""
     return sorted(rows, key=_rank_key)
 
 
@@ -340,7 +351,8 @@ def _groups_by_stage(rows: list[Row]) -> dict[str, list[Row]]:
 
 def _rank_tables(rows: list[Row], doc: Document) -> None:
     for (stage, scenario), grows in _groups(rows).items():
-        cols = [c for c in RANK_COLUMNS if any(c in r.metrics for r in grows)]
+        cols = [c for c in STAGE_COLUMNS.get(stage, RANK_COLUMNS)
+                if any(c in r.metrics for r in grows)]
         if not cols:
             cols = sorted({k for r in grows for k, v in r.metrics.items() if finite(v)})[:10]
         doc.h(3, f"stage {stage}, scenario {scenario}")
