@@ -285,3 +285,14 @@ def test_resolves_designs_of_a_real_study_file():
     assert d.schedule.name == "table2_3" and d.name == "D"
     with pytest.raises(SpecError, match="A, B, C, D"):
         codegen._resolve_study_design(str(study), "E")
+
+
+def test_codegen_stage_in_a_relative_workdir(tmp_path, monkeypatch):
+    """Studies pass relative run directories (reports/<study>/runs/...): the stage must work."""
+    from workbench.pipeline import run_stage
+
+    monkeypatch.chdir(tmp_path)
+    r = run_stage({"mpc.schedule": "table2_3", "walk.n_steps": 1, "walk.t_final": 0.3,
+                   "codegen.n_vectors": 1000}, "codegen", {"name": "nominal"}, "runs/d/codegen")
+    assert r["status"] == "ok", r["error"]
+    assert r["metrics"]["test_failed"] == 0 and r["metrics"]["max_zmp_diff_m"] <= 1e-9

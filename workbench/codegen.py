@@ -549,10 +549,11 @@ def build_shared(pkg: Path, out: Path | None = None) -> Path:
     The daqp package's static libdaqpstat.a is not position independent, so the shared build
     links the same DAQP from the wheel's libdaqp.so (rpath set).
     """
-    pkg = Path(pkg)
+    pkg = Path(pkg).resolve()  # the compiler runs inside the package: paths must be absolute
     meta = json.loads((pkg / MARKER).read_text())
     cc = compiler()
-    out = Path(out) if out else Path(tempfile.mkdtemp(prefix="cpmpc_so_")) / "libcpmpc.so"
+    out = (Path(out) if out else Path(tempfile.mkdtemp(prefix="cpmpc_so_")) / "libcpmpc.so"
+           ).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = cc.split() + ["-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
                         str(pkg / "cpmpc.c"), str(pkg / "cpmpc_ref.c"), str(pkg / "cpmpc_gen.c"),

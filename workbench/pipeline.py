@@ -66,7 +66,7 @@ def run_stage(design: dict, stage: str, scenario: dict | None, workdir: str | Pa
     workdir}, "error": str|None, "wall_s": float}``.
     """
     t0 = time.perf_counter()
-    workdir = Path(workdir)
+    workdir = Path(workdir).resolve()
     try:
         if stage not in RUNNERS:
             raise ValueError(f"unknown stage {stage!r}, expected one of {', '.join(STAGES)}")
