@@ -21,7 +21,10 @@ test: venv
 
 bench: venv
 	$(BIN)/python benchmarks/bench_plugins.py
-	$(BIN)/python benchmarks/bench_walk.py
+	taskset -c 0 $(BIN)/python benchmarks/bench_walk.py
+	$(BIN)/python benchmarks/bench_codegen.py --designs C,D,Dh
+	taskset -c 0 $(BIN)/python benchmarks/bench_fullbody.py
+	$(BIN)/python benchmarks/bench_runner.py
 
 lint: venv
 	$(BIN)/pip install -q ruff
