@@ -210,8 +210,14 @@ def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> No
             doc.img(png, f"CP (left) and ZMP (right) of {r.design}, {stage}, {r.scenario}")
             if stage == "dart" and len(trace.get("solve_t", ())) > 1:
                 png = fig_dir / f"qp_{_slug(stage)}_{_slug(r.design)}_{_slug(r.scenario)}.png"
+                try:
+                    from workbench.design import Design
+
+                    horizon = Design.from_dict(r.params).schedule.horizon
+                except Exception:  # noqa: BLE001 - the figure estimates it from the trace
+                    horizon = None
                 qp_solution_figure(trace, f"{r.design} / {stage} / {r.scenario}: QP solutions",
-                                   png)
+                                   png, horizon)
                 doc.img(png, f"Solutions of the QP over time (Figs. 11-12) of {r.design}, "
                              f"{stage}, {r.scenario}")
 

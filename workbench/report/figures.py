@@ -77,13 +77,15 @@ def cp_zmp_figure(trace: dict, title: str, path: Path) -> Path:
     return path
 
 
-def qp_solution_figure(trace: dict, title: str, path: Path, step: float = 0.005) -> Path:
+def qp_solution_figure(trace: dict, title: str, path: Path, horizon: float | None = None,
+                       step: float = 0.005) -> Path:
     """The QP solution over time, as the paper's Figs. 11-12: for every solve (x: the time at
     which it was computed) the planned ZMP along the horizon (y: time ahead [s]), x and y axes.
     The increasing control periods show as bands that grow along the horizon."""
     ts, tc, P = trace["solve_t"], trace["solve_tc"], trace["solve_P"]
     rel = tc - ts[:, None]  # (k, M) start of each control sample after its solve
-    horizon = float(np.max(rel[:, -1]) + np.max(np.diff(rel, axis=1), initial=step))
+    if horizon is None:  # the trace holds the control samples' starts, not the last one's end
+        horizon = float(np.max(rel[:, -1]) + np.max(np.diff(rel, axis=1), initial=step))
     grid = np.arange(0.0, horizon, step)
     idx = np.clip(np.searchsorted(rel[0], grid, side="right") - 1, 0, rel.shape[1] - 1)
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
