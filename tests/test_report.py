@@ -65,3 +65,26 @@ def test_report_from_a_stored_study(tmp_path):
     assert by[("broken", "push")]["status"] == "failed"
     assert float(by[("C", "nominal")]["cp_err_rms_mm"]) > 0
     assert by[("C", "nominal")]["n_vars"] == "18"
+
+
+def test_push_boundary_per_direction_from_a_real_study(tmp_path):
+    """Lateral and forward pushes give one boundary each, and the report draws them."""
+    from workbench.report.build import push_boundaries
+    from workbench.study import Store
+
+    pushes = "".join(f'[[scenarios]]\nname = "{n}"\npushes = [{{ t = 1.2, dv = {v} }}]\n'
+                     for n, v in [("y1", "[0.0, 0.05]"), ("y2", "[0.0, 0.6]"),
+                                  ("x1", "[0.05, 0.0]"), ("x2", "[0.6, 0.0]")])
+    text = ('[study]\nname = "pb"\n[base]\nwalk.n_steps = 1\nwalk.t_final = 0.5\n'
+            '[[designs]]\nname = "C"\nmpc.schedule = "table1"\n' + pushes)
+    out = tmp_path / "out"
+    run_study(parse_study(text, "pb.toml"), out, LocalExecutor(1), progress=False)
+    with Store(out) as store:
+        b = push_boundaries(store.rows())
+    assert set(b) == {"nominal +x", "nominal +y"}
+    for key in b:
+        boundary, first_fail = b[key]["C"]
+        assert boundary == 0.05 and first_fail[0] == 0.6
+    subprocess.run(WORKBENCH + ["report", str(out)], check=True, capture_output=True)
+    assert (out / "figures" / "push_boundary.png").exists()
+    assert "Push boundary (nominal +x)" in (out / "report.md").read_text()

@@ -14,7 +14,8 @@ import time
 from pathlib import Path
 
 from workbench.report.document import Document, to_html, to_markdown
-from workbench.report.figures import cp_zmp_figure, finite, pareto_figure, qp_solution_figure
+from workbench.report.figures import (cp_zmp_figure, finite, pareto_figure, push_boundary_figure,
+                                      qp_solution_figure)
 from workbench.study.store import Row, Store
 
 REQUIRED = ["cp_err_rms_mm", "cp_err_max_mm", "zmp_violation_max_mm", "n_vars",
@@ -250,35 +251,48 @@ def _pareto(rows: list[Row], fig_dir: Path, doc: Document) -> None:
             doc.img(png, "CP tracking error against the C solve time of the generated code")
 
 
+def push_direction(scenario_params: dict) -> str:
+    """The direction of a scenario's first push: "+y", "-y", "+x" or "-x" (dominant axis)."""
+    p = scenario_params["pushes"][0]
+    v = p.get("dv") or p.get("force")
+    ax = 1 if abs(v[1]) >= abs(v[0]) else 0
+    return ("+" if v[ax] >= 0 else "-") + "xy"[ax]
+
+
 def push_boundaries(rows: list[Row]) -> dict[str, dict[str, tuple]]:
     """Per stage (with >= 2 pushed scenarios) and design: (boundary [m/s], first failure or None).
 
-    The boundary is the largest push survived together with every smaller push tried.
+    The boundary is the largest push survived together with every smaller push tried. Pushes in
+    several directions give one entry per stage and direction, keyed "stage +y", "stage +x"...
     """
     out: dict[str, dict[str, tuple]] = {}
     for stage, srows in _groups_by_stage(rows).items():
-        pushed = {r.scenario for r in srows if r.scenario_params.get("pushes")}
-        if len(pushed) < 2:
-            continue
-        out[stage] = {}
-        for design in dict.fromkeys(r.design for r in srows):
-            drows = [r for r in srows if r.design == design]
-            mass = float(drows[0].params.get("model.mass") or 60.0)
-            tried = sorted(((push_magnitude(r.scenario_params, mass), _survived(r), r)
-                            for r in drows if r.scenario_params.get("pushes")),
-                           key=lambda x: x[0])
-            boundary, first_fail = 0.0, None
-            for mag, ok, r in tried:
-                if not ok:
-                    first_fail = (mag, r)
-                    break
-                boundary = mag
-            out[stage][design] = (boundary, first_fail)
+        pushed = [r for r in srows if r.scenario_params.get("pushes")]
+        directions = sorted({push_direction(r.scenario_params) for r in pushed})
+        for direction in directions:
+            drows_all = [r for r in pushed if push_direction(r.scenario_params) == direction]
+            if len({r.scenario for r in drows_all}) < 2:
+                continue
+            key = stage if len(directions) == 1 else f"{stage} {direction}"
+            out[key] = {}
+            for design in dict.fromkeys(r.design for r in drows_all):
+                drows = [r for r in drows_all if r.design == design]
+                mass = float(drows[0].params.get("model.mass") or 60.0)
+                tried = sorted(((push_magnitude(r.scenario_params, mass), _survived(r), r)
+                                for r in drows), key=lambda x: x[0])
+                boundary, first_fail = 0.0, None
+                for mag, ok, r in tried:
+                    if not ok:
+                        first_fail = (mag, r)
+                        break
+                    boundary = mag
+                out[key][design] = (boundary, first_fail)
     return out
 
 
-def _push_boundary(rows: list[Row], doc: Document) -> None:
-    for stage, by_design in push_boundaries(rows).items():
+def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document) -> None:
+    bounds = push_boundaries(rows)
+    for stage, by_design in bounds.items():
         lines = []
         for design, (boundary, first_fail) in by_design.items():
             lines.append([design, round(boundary, 4),
@@ -290,6 +304,10 @@ def _push_boundary(rows: list[Row], doc: Document) -> None:
         doc.p("Largest push (velocity change [m/s]) survived together with every smaller push "
               "tried (ok, not diverged, not fallen).")
         doc.table(["design", "boundary [m/s]", "first failure [m/s]", "reason"], lines)
+    if bounds:
+        png = push_boundary_figure({k: {d: b[0] for d, b in v.items()} for k, v in bounds.items()},
+                                   fig_dir / "push_boundary.png")
+        doc.img(png, "Push boundary of each design, per stage and push direction")
 
 
 def _search(rows: list[Row], search: dict, doc: Document) -> None:
@@ -400,7 +418,7 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document
     doc.h(2, "Schedule tables")
     headers, lines = schedule_rows(_schedules(rows))
     doc.table(headers, lines)
-    _push_boundary(rows, doc)
+    _push_boundary(rows, fig_dir, doc)
     if meta["search"]:
         _search(rows, meta["search"], doc)
 

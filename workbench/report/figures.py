@@ -106,5 +106,25 @@ def qp_solution_figure(trace: dict, title: str, path: Path, horizon: float | Non
     return path
 
 
+def push_boundary_figure(bounds: dict[str, dict[str, float]], path: Path) -> Path:
+    """Grouped bars: the push boundary [m/s] of each design, one bar per stage and direction."""
+    designs = list(dict.fromkeys(d for v in bounds.values() for d in v))
+    keys = list(bounds)
+    width = 0.8 / max(len(keys), 1)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(designs) + 2), 3.8))
+    x = np.arange(len(designs))
+    for i, k in enumerate(keys):
+        ax.bar(x + (i - (len(keys) - 1) / 2) * width,
+               [bounds[k].get(d, np.nan) for d in designs], width, label=k)
+    ax.set_xticks(x, designs, rotation=20, ha="right", fontsize=8)
+    ax.set_ylabel("push boundary [m/s]")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
 def finite(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))
