@@ -15,8 +15,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from .dynamics import omega_of
 from .errors import SpecError
 from .schedule import Schedule, load_schedule
@@ -126,7 +124,7 @@ class Design:
 
     @classmethod
     def from_dict(cls, d: dict | None = None, source: str = "<design>",
-                  base_dir: str | Path | None = None) -> "Design":
+                  base_dir: str | Path | None = None) -> Design:
         d = flatten(dict(d or {}))
         if base_dir is None and source and Path(str(source)).suffix == ".toml":
             base_dir = Path(str(source)).parent
@@ -268,7 +266,7 @@ class Design:
             out[k] = dict(v) if isinstance(v, dict) else v
         return out
 
-    def with_updates(self, **dotted) -> "Design":
+    def with_updates(self, **dotted) -> Design:
         d = self.to_dict()
         d.update({k.replace("__", "."): v for k, v in dotted.items()})
         return Design.from_dict(d, self.source, self.base_dir)
@@ -296,11 +294,6 @@ class Push:
     force: tuple | None = None
     duration: float = 0.0
 
-    def impulse(self) -> np.ndarray:
-        """Impulse per unit mass of the push (N s / kg = m/s) for a given mass of 1 kg."""
-        return np.asarray(self.dv if self.dv is not None else
-                          np.asarray(self.force) * self.duration, float)
-
 
 @dataclass(frozen=True)
 class Scenario:
@@ -311,7 +304,7 @@ class Scenario:
     extra: dict = field(default_factory=dict)
 
     @classmethod
-    def from_dict(cls, d: dict | None, source: str = "<scenario>") -> "Scenario":
+    def from_dict(cls, d: dict | None, source: str = "<scenario>") -> Scenario:
         d = dict(d or {})
         name = d.pop("name", "nominal")
         if not isinstance(name, str) or not name:

@@ -69,11 +69,6 @@ def cp_of(x, xd, omega: float):
     return np.asarray(x, float) + np.asarray(xd, float) / omega
 
 
-def com_velocity(x, xi, omega: float):
-    """COM velocity x' = omega (xi - x) (eq. 7) [m/s]."""
-    return omega * (np.asarray(xi, float) - np.asarray(x, float))
-
-
 def zmp_equivalent_of_force(p, accel, omega: float):
     """ZMP shift equivalent to an external horizontal COM acceleration `accel` [m/s^2].
 

@@ -121,7 +121,7 @@ class Schedule:
         return per * self.n_vars_per_axis + (2 if terminal == "hard" else 0)
 
     def with_weights(self, q: float | None = None, r: float | None = None,
-                     q_terminal: float | None = None) -> "Schedule":
+                     q_terminal: float | None = None) -> Schedule:
         """A copy with q and/or r replaced by scalars, and/or the last q set to q_terminal."""
         rows = []
         for i, row in enumerate(self.rows):

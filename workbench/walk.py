@@ -216,11 +216,6 @@ class Walk:
         feet = self.phase_feet(i)
         return Phase(i, "ss" if len(feet) == 1 else "ds", feet, float(t0), float(t1))
 
-    def stance_foot(self, t: float):
-        """The stance foot in single support, else None."""
-        ph = self.phase(t)
-        return ph.feet[0] if ph.kind == "ss" else None
-
     # --- support polygons -----------------------------------------------------------------
     def polygon_of_phase(self, index: int, mode: str = "hull") -> np.ndarray:
         """CCW vertices of the support polygon of a phase.

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..design import Design, Scenario
+from ..dynamics import lipm_discrete, zmp_equivalent_of_force
 from ..mpc import STATUS_CODES, MPCController
 
 
@@ -57,8 +58,7 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
             j = int(round((push.t + push.duration) / dt))
             acc[i:j] += np.asarray(push.force) / mass
 
-    ep, em = np.exp(omega * dt), np.exp(-omega * dt)
-    sh = 0.5 * (ep - em)
+    (a_xx, a_xxi), (_, a_xixi) = lipm_discrete(omega, dt)[0]  # exact (x, xi) step, eqs. (7)-(8)
     x = walk.footprints[0].center * 0.5 + walk.footprints[1].center * 0.5
     xi = x.copy()
     p_prev = x.copy()
@@ -86,8 +86,8 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
         if not np.all(np.isfinite(xi)) or np.linalg.norm(xi - xi_ref_all[i]) > diverge:
             diverged, last = True, i
             break
-        pe = p - acc[i] / omega**2
-        x, xi = pe + em * (x - pe) + sh * (xi - pe), pe + ep * (xi - pe)
+        pe = zmp_equivalent_of_force(p, acc[i], omega)
+        x, xi = pe + a_xx * (x - pe) + a_xxi * (xi - pe), pe + a_xixi * (xi - pe)
     else:
         X[n_ticks], XI[n_ticks], Pz[n_ticks] = x, xi, p
         last = n_ticks
