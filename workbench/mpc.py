@@ -172,7 +172,6 @@ class CPMPC:
         rr, cc = A.sparsity().get_triplet()
         self._A_rc = (np.array(rr), np.array(cc))
         self._A_shape = A.shape
-        self._Hnp = np.array(H)
         self.prediction = ca.Function("cpmpc_prediction", [xi, P], [Xi], ["xi", "P"], ["Xi"])
         self.F_xi = np.array(ca.evalf(ca.jacobian(ca.vec(Xi.T), xi)))
         self.F_p = np.array(ca.evalf(ca.jacobian(ca.vec(Xi.T), P)))
@@ -223,7 +222,7 @@ class CPMPC:
             x, st = self._try(self.solver, g, A, lba2, uba2, check=(lba2[:-2], uba2[:-2]))
             status, n_qp = "fallback_terminal", 2
         if x is None:
-            x, st = self._solve_soft(args, g, lba[: self.n_rows], uba[: self.n_rows])
+            x, st = self._solve_soft(A, g, lba[: self.n_rows], uba[: self.n_rows])
             status, n_qp = "fallback_soft", n_qp + 1
         if x is None:
             status = "failed"
@@ -267,9 +266,9 @@ class CPMPC:
             return None, st + " (constraint check failed)"
         return x, st
 
-    def _solve_soft(self, args, g, lb, ub):
+    def _solve_soft(self, A, g, lb, ub):
         nr = self.n_rows
-        Az = self.zmp_rows(*args)
+        Az = ca.DM(self.A_sparsity, A[self._A_rc])[:nr, :]  # the ZMP rows of this tick's A
         A_soft = ca.vertcat(ca.horzcat(Az, ca.DM.eye(nr)), ca.horzcat(Az, -ca.DM.eye(nr)))
         gs = ca.vertcat(g, self.slack_weight * ca.DM.ones(nr))
         big = np.full(nr, np.inf)
