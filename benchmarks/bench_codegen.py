@@ -3,7 +3,7 @@
 For designs A-D (and D with the hard terminal) and the daqp and qrqp packages: the C step's
 median / p99 / max microseconds per call over >= 100000 calls on the package's test vectors
 (and p99 over the vectors whose status is ok), the ratio of the qpoases plugin called from
-Python (`CPMPC.solve`, same vectors, same fallback chain) to the C median, and the ratio of the
+Python (`FallbackSolver.solve`, same vectors, same fallback chain) to the C median, and the ratio of the
 C median to the unconstrained linear-feedback step P* = -H^-1 g in C (the lower bound),
 measured by the same bench program in the same run.
 
@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench import codegen
-from workbench.design import Design
+from workbench.config import Design
 from workbench.mpc import MPCController
 
 DESIGNS = {
@@ -55,7 +55,7 @@ def _quiet(fn):
 
 
 def python_times(design: Design, vec: dict, plugin: str = "qpoases", reps: int = 1) -> np.ndarray:
-    mpc = _quiet(lambda: MPCController(design, solver=plugin).mpc)
+    mpc = _quiet(lambda: MPCController(design, plugin=plugin).solver)
     out = []
     for _ in range(reps):
         for i in range(len(vec["xi"])):

@@ -13,7 +13,7 @@ completes, without and with the lateral push of 9 N s (90 N for 0.1 s on the tor
 import argparse
 import json
 
-from workbench.design import Design, Scenario
+from workbench.config import Design, Scenario
 from workbench.sim.fullbody import push_boundary, run_fullbody
 
 DESIGN_D = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002,

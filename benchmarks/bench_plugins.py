@@ -3,7 +3,7 @@
 The QPs are the ones of real closed-loop runs (nominal and pushed walk). Plugins are measured
 round-robin on the same sequence of QPs in one run and reported as a ratio to qpoases, so the
 shared machine's noise affects them alike. Two figures per plugin: the bare conic call on
-prepared CasADi inputs, and the whole `CPMPC.solve` (QP data, status check, verification).
+prepared CasADi inputs, and the whole `FallbackSolver.solve` (QP data, status check, verification).
 
     .venv/bin/python benchmarks/bench_plugins.py [--vectors 300] [--repeat 3]
 """
@@ -21,8 +21,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import DESIGNS, closed_loop_inputs, machine  # noqa: E402
 
-from workbench.design import Design  # noqa: E402
-from workbench.mpc import CPMPC, available_plugins  # noqa: E402
+from workbench.config import Design  # noqa: E402
+from workbench.mpc import MPCController, available_plugins  # noqa: E402
 
 
 def main(argv=None):
@@ -39,19 +39,18 @@ def main(argv=None):
     for name, table in DESIGNS.items():
         d = Design.from_dict({"mpc.schedule": table})
         inputs = closed_loop_inputs(d, args.vectors)
-        mpcs = {p: CPMPC(d.schedule, d.omega, 2, "none", p) for p in plugins}
+        mpcs = {p: MPCController(d, plugin=p).solver for p in plugins}
         conic_t = {p: [] for p in plugins}
         solve_t = {p: [] for p in plugins}
         sols = {p: [] for p in plugins}
         for rep in range(args.repeat):
             for inp in inputs:
-                cas = (inp[0], inp[1], inp[2].T, inp[3].T, inp[4], inp[5])
                 for p, m in mpcs.items():
-                    g, A, lba, uba = m.qp_numeric(*cas)
-                    kw = {"h": m.H, "g": ca.DM(g), "a": ca.DM(m.A_sparsity, A[m._A_rc]),
-                          "lba": ca.DM(lba), "uba": ca.DM(uba)}
+                    qp = m.problem.numeric(*inp)
+                    kw = {"h": m.problem.H, "g": ca.DM(qp.g), "a": m.problem.A_dm(qp.A),
+                          "lba": ca.DM(qp.lba), "uba": ca.DM(qp.uba)}
                     t0 = time.perf_counter()
-                    m.solver(**kw)
+                    m.qp.main(**kw)
                     conic_t[p].append(time.perf_counter() - t0)
                     t0 = time.perf_counter()
                     s = m.solve(*inp)

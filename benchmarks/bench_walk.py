@@ -15,7 +15,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from common import DESIGNS, machine  # noqa: E402
 
-from workbench.design import Design  # noqa: E402
+from workbench.config import Design  # noqa: E402
 from workbench.sim.nominal import simulate_nominal  # noqa: E402
 
 

@@ -7,33 +7,21 @@ import platform
 
 import numpy as np
 
-from workbench.design import Design, Scenario
-from workbench.mpc import MPCController
+from workbench.config import Design, Scenario
+from workbench.mpc import MPCController, RecordingController
 from workbench.sim.nominal import simulate_nominal
 
 DESIGNS = {"A": "uniform_40ms_x40", "B": "uniform_80ms_x20", "C": "table1", "D": "table2_3"}
 PUSH = Scenario.from_dict({"name": "push", "pushes": [{"t": 2.0, "dv": [0.0, 0.1]}]})
 
 
-class Recorder(MPCController):
-    """An MPCController that keeps the QP inputs of every tick it solves."""
-
-    def __init__(self, *a, **kw):
-        super().__init__(*a, **kw)
-        self.inputs = []
-
-    def step(self, t, xi, p_prev):
-        self.inputs.append(self.qp_inputs(t, xi, p_prev))
-        return super().step(t, xi, p_prev)
-
-
 def closed_loop_inputs(design: Design, limit: int | None = None) -> list[tuple]:
     """QP inputs of the nominal and the pushed walk of a design (in solve order)."""
     out = []
     for sc in (Scenario(), PUSH):
-        rec = Recorder(design)
+        rec = RecordingController(MPCController(design))
         simulate_nominal(design, sc, controller=rec)
-        out += rec.inputs
+        out += [inp for _, _, inp in rec.ticks]
     if limit is not None and len(out) > limit:
         out = [out[i] for i in np.linspace(0, len(out) - 1, limit).astype(int)]
     return out

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from workbench import codegen
-from workbench.design import Design, Scenario
+from workbench.config import Design, Scenario
 from workbench.errors import SpecError
-from workbench.mpc import MPCController
+from workbench.mpc import MPCController, Status
 from workbench.sim.nominal import simulate_nominal
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("make") is None,
@@ -86,23 +86,23 @@ def test_loaded_library_agrees_with_python(pkg, lib):
 def test_independent_python_solve_agrees(pkg, lib):
     """Not the stored solution: a fresh Python solve of ticks of a walk the vectors never saw."""
     d, p = pkg
-    ctrl = MPCController(d, solver=p.solver)
+    ctrl = MPCController(d, plugin=p.solver)
     rng = np.random.default_rng(7)
     for t in np.linspace(0.5, 9.0, 25):
         xi = ctrl.reference.xi([t])[0] + rng.normal(0, 0.03, 2)
         inp = ctrl.qp_inputs(t, xi, xi + rng.normal(0, 0.01, 2))
-        ctrl.mpc.reset()
-        ref = ctrl.mpc.solve(*inp)
+        ctrl.solver.reset()
+        ref = ctrl.solver.solve(*inp)
         st, P = lib.step(*inp)
-        assert codegen.STATUS_NAMES[st] == ref.status
+        assert Status(st) == ref.status
         assert np.max(np.abs(P - ref.P)) <= 1e-9
 
 
 def test_c_reference_matches_python(pkg, lib):
     d, p = pkg
-    ctrl = MPCController(d, solver=p.solver)
+    ctrl = MPCController(d, plugin=p.solver)
     for t in np.r_[0.0, np.linspace(0.003, d.duration - 0.01, 60), 0.9, 1.0, 1.8]:
-        ref = ctrl.reference.xi(t + ctrl._tp, t_now=t)
+        ref = ctrl.reference.xi(t + ctrl.inputs.t_pred, t_now=t)
         assert np.max(np.abs(lib.reference(t) - ref)) <= 1e-12, t
 
 
@@ -115,27 +115,27 @@ def test_no_heap_allocation_in_step(pkg):
 
 def test_infeasible_and_nan_ticks_are_flagged(pkg, lib):
     d, p = pkg
-    ctrl = MPCController(d, solver=p.solver)
+    ctrl = MPCController(d, plugin=p.solver)
     t = 1.0  # on the reference: the nominal QP is feasible
     inp = ctrl.qp_inputs(t, ctrl.reference.xi([t])[0], ctrl.reference.zmp([t])[0])
     st, P = lib.step(*inp)
     assert st == 0 and np.all(np.isfinite(P))
-    assert ctrl.mpc.solve(*inp).status == "ok"
+    assert ctrl.solver.solve(*inp).status == Status.OK
     # the CP far off: the hard terminal equality cannot hold within the support
     far = (np.array([0.5, 0.3]),) + inp[1:]
     st, P = lib.step(*far)
-    assert st == codegen.STATUS_CODES["fallback_terminal"]
-    ctrl.mpc.reset()
-    assert np.max(np.abs(P - ctrl.mpc.solve(*far).P)) <= 1e-9
+    assert st == Status.FALLBACK_TERMINAL
+    ctrl.solver.reset()
+    assert np.max(np.abs(P - ctrl.solver.solve(*far).P)) <= 1e-9
     # crossed bounds: no ZMP meets them; the soft fallback answers
     lb, ub = inp[4].copy(), inp[5].copy()
     lb[0], ub[0] = ub[0] + 0.02, lb[0] - 0.02
     st, P = lib.step(*inp[:4], lb, ub)
-    assert st == codegen.STATUS_CODES["fallback_soft"] and np.all(np.isfinite(P))
+    assert st == Status.FALLBACK_SOFT and np.all(np.isfinite(P))
     # a NaN measurement: nothing solvable, the previous ZMP held (projected onto sample 0)
     p_prev = np.array([0.3, 0.5])  # outside the support: the projection moves it
     st, P = lib.step(np.array([np.nan, 0.0]), p_prev, *inp[2:])
-    assert st == codegen.STATUS_CODES["failed"]
+    assert st == Status.FAILED
     a, lo, hi = inp[3][:2], inp[4][:2], inp[5][:2]
     assert np.all(np.isfinite(P)) and np.allclose(P, P[0])
     assert np.all(a @ P[0] >= lo - 1e-9) and np.all(a @ P[0] <= hi + 1e-9)
@@ -174,12 +174,12 @@ def test_documented_example_compiles_and_matches_python(pkg, tmp_path):
                          check=True).stdout
     make(p.path, "clean")
     m = re.search(r"status (\d) p (\S+) (\S+) last (\S+) (\S+)", out)
-    mpc = MPCController(d, solver=p.solver).mpc
-    M, Np, R = mpc.M, mpc.Np, mpc.R
+    step = MPCController(d, plugin=p.solver).solver
+    M, Np, R = step.problem.M, step.problem.Np, step.problem.R
     a = np.tile(np.eye(2), (M, 1))
     lim = np.tile([0.095, 0.1425], M)
-    sol = mpc.solve(np.zeros(2), np.zeros(2), np.tile([0.02, 0.0], (Np, 1)), a, -lim, lim)
-    assert R == 2 and int(m.group(1)) == codegen.STATUS_CODES[sol.status]
+    sol = step.solve(np.zeros(2), np.zeros(2), np.tile([0.02, 0.0], (Np, 1)), a, -lim, lim)
+    assert R == 2 and int(m.group(1)) == sol.status
     got = np.array([float(x) for x in m.groups()[1:]])
     assert np.max(np.abs(got - np.r_[sol.P[0], sol.P[-1]])) <= 1e-9
 
@@ -263,7 +263,7 @@ def test_main_codegen(tmp_path, capsys):
 
 
 def test_pipeline_codegen_stage(tmp_path):
-    from workbench import pipeline
+    from workbench.study import stages as pipeline
 
     r = pipeline.run_stage({"name": "D", "mpc.schedule": "table2_3"}, "codegen",
                            {"name": "push", "pushes": [{"t": 3.0, "dv": [0.2, 0.1]}]}, tmp_path)
@@ -289,7 +289,7 @@ def test_resolves_designs_of_a_real_study_file():
 
 def test_codegen_stage_in_a_relative_workdir(tmp_path, monkeypatch):
     """Studies pass relative run directories (reports/<study>/runs/...): the stage must work."""
-    from workbench.pipeline import run_stage
+    from workbench.study.stages import run_stage
 
     monkeypatch.chdir(tmp_path)
     r = run_stage({"mpc.schedule": "table2_3", "walk.n_steps": 1, "walk.t_final": 0.3,

@@ -2,7 +2,7 @@
 
 import pytest
 
-from workbench.design import KEYS, Design, Scenario
+from workbench.config import KEYS, Design, Scenario
 from workbench.errors import SpecError
 
 

@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from workbench.dynamics import cp_discrete, cp_of, lipm_discrete, omega_of, propagate
+from workbench.model.dynamics import cp_discrete, cp_of, lipm_discrete, omega_of, propagate
 
 OMEGA = omega_of(9.81, 0.8)
 

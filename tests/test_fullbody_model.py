@@ -7,7 +7,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from workbench.design import Design
+from workbench.config import Design
 from workbench.errors import SpecError
 from workbench.sim.dart_world import DartWorld
 from workbench.sim.fullbody import prepare

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from workbench.design import Design, Scenario
+from workbench.config import Design, Scenario
 from workbench.errors import SpecError
 from workbench.sim.fullbody import prepare, run_fullbody
 

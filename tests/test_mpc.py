@@ -4,13 +4,14 @@ constraint handling and the documented fallback."""
 import numpy as np
 import pytest
 
-from workbench.design import Design
-from workbench.mpc import CPMPC, MPCController, available_plugins
-from workbench.schedule import Schedule, load_schedule
+from workbench.config import Design
+from workbench.config.schedule import Schedule, load_schedule
+from workbench.mpc import MPCController, QPProblem, Status, available_plugins
 
 OMEGA = float(np.sqrt(9.81 / 0.8))
 NONUNIFORM = Schedule([
-    {"control_period": 0.005, "control_samples": 2, "prediction_dt": 0.005, "q": [1, 3], "r": 0.2},
+    {"control_period": 0.005, "control_samples": 2, "prediction_dt": 0.005, "q": [1, 3],
+     "r": 0.2},
     {"control_period": 0.03, "control_samples": 3, "prediction_dt": 0.015, "q": 2.0, "r": [1, 2, 3]},
     {"control_period": 0.2, "control_samples": 2, "prediction_dt": 0.02, "q": [5, 50], "r": 4.0},
 ], name="nonuniform")
@@ -29,7 +30,7 @@ def numpy_prediction(s, xi0, P):
 @pytest.mark.parametrize("sched", [NONUNIFORM, load_schedule("table2_3"),
                                    load_schedule("table1")], ids=lambda s: s.name)
 def test_condensed_prediction_matches_step_by_step(sched, rng):
-    mpc = CPMPC(sched, OMEGA)
+    mpc = QPProblem(sched, OMEGA)
     M = sched.n_vars_per_axis
     for _ in range(3):
         xi0, P = rng.normal(size=2), rng.normal(size=(M, 2))
@@ -43,7 +44,7 @@ def test_condensed_prediction_matches_step_by_step(sched, rng):
 
 def test_hessian_and_gradient_match_eq19(rng):
     s = NONUNIFORM
-    mpc = CPMPC(s, OMEGA)
+    mpc = QPProblem(s, OMEGA)
     M, Np = s.n_vars_per_axis, s.n_pred
     # per-axis F_xi, F_p built column by column from the step-by-step propagation
     Fp = np.column_stack([numpy_prediction(s, [0, 0], np.outer(np.eye(M)[i], [1, 0]))[:, 0]
@@ -72,9 +73,9 @@ def _tick_inputs(schedule="table2_3", t=1.25, xi=(0.05, 0.02), **kw):
 def test_unconstrained_solution_is_minus_h_inverse_g():
     c, args = _tick_inputs(xi=(0.0, 0.09), t=1.2)
     xi, pp, ref, a, lb, ub = args
-    sol = c.mpc.solve(xi, pp, ref, a, lb - 10, ub + 10)
-    g = np.array(c.mpc.qp_data(xi, pp, ref.T, a.T, lb, ub)[0]).ravel()
-    x = -np.linalg.solve(np.array(c.mpc.H), g)
+    sol = c.solver.solve(xi, pp, ref, a, lb - 10, ub + 10)
+    g = np.array(c.solver.problem.qp_data(xi, pp, ref.T, a.T, lb, ub)[0]).ravel()
+    x = -np.linalg.solve(np.array(c.solver.problem.H), g)
     np.testing.assert_allclose(np.concatenate([sol.P[:, 0], sol.P[:, 1]]), x, atol=1e-9)
 
 
@@ -85,15 +86,15 @@ PLUGINS = [p for p in ("qpoases", "qrqp", "osqp") if p in available_plugins()]
 def test_plugins_agree_on_closed_loop_qps(other):
     # ticks of design D with active constraints (single support, CP pushed towards the edge)
     d = Design.from_dict({"mpc.schedule": "table2_3"})
-    ref = MPCController(d, solver="daqp")
-    oth = MPCController(d, solver=other)
+    ref = MPCController(d, plugin="daqp")
+    oth = MPCController(d, plugin=other)
     n_active = 0
     for t, xi in [(1.2, (0.05, 0.2)), (1.5, (0.1, -0.1)), (2.05, (0.3, 0.0)), (0.5, (0.0, 0.0)),
                   (3.3, (0.6, 0.15))]:
         args = ref.qp_inputs(t, np.array(xi), np.array([0.0, 0.05]))
-        a = ref.mpc.solve(*args)
-        b = oth.mpc.solve(*args)
-        assert a.status == b.status == "ok"
+        a = ref.solver.solve(*args)
+        b = oth.solver.solve(*args)
+        assert a.status == b.status == Status.OK
         np.testing.assert_allclose(a.P, b.P, atol=1e-6)
         v = np.einsum("rj,rj->r", args[3], np.repeat(a.P, 2, axis=0))
         n_active += int(np.sum(np.isclose(v, args[4], atol=1e-9) | np.isclose(v, args[5],
@@ -108,7 +109,7 @@ def test_constrained_solution_respects_rotated_foot():
     walk = c.walk
     t = walk.step_start(3) + 0.3  # single support on a rotated foot
     plan = c.step(t, walk.footprints[3].center + np.array([0.2, 0.2]), walk.footprints[3].center)
-    assert plan.status == "ok"
+    assert plan.status == Status.OK
     # the first ZMP is on the foot rectangle's boundary (the CP is far outside it)
     f = walk.footprints[3]
     local = f.rotation().T @ (plan.p - f.center)
@@ -122,13 +123,13 @@ def test_hard_terminal_infeasible_falls_back_to_no_terminal():
     c = MPCController(d)
     xi = np.array([0.45, 0.3])  # far outside what 0.89 s of ZMP inside the foot can bring back
     plan = c.step(1.5, xi, np.array([0.0, 0.095]))
-    assert plan.status == "fallback_terminal" and plan.n_qp == 2
+    assert plan.status == Status.FALLBACK_TERMINAL and plan.n_qp == 2
     cons = c.walk.constraints(plan.t_control, "box")
     assert cons.violation(plan.P).max() < 1e-7  # ZMP constraints still hold
     # in the nominal case the terminal equality holds exactly
     plan = c.step(1.5, c.reference.xi([1.5])[0], c.reference.zmp([1.5])[0])
-    assert plan.status == "ok"
-    xi_end = np.array(c.mpc.prediction(c.reference.xi([1.5])[0],
+    assert plan.status == Status.OK
+    xi_end = np.array(c.solver.problem.prediction(c.reference.xi([1.5])[0],
                                        np.concatenate([plan.P[:, 0], plan.P[:, 1]])))[:, -1]
     np.testing.assert_allclose(xi_end, c.reference.xi([1.5 + 0.89], t_now=1.5)[0], atol=1e-8)
 
@@ -138,11 +139,28 @@ def test_contradictory_constraints_use_soft_fallback_and_are_flagged():
     xi, pp, ref, a, lb, ub = args
     lb, ub = lb.copy(), ub.copy()
     lb[4], ub[4] = ub[4] + 0.05, ub[4] + 0.04  # lb > ub: no ZMP satisfies row 4
-    sol = c.mpc.solve(xi, pp, ref, a, lb, ub)
-    assert sol.status == "fallback_soft"
+    sol = c.solver.solve(xi, pp, ref, a, lb, ub)
+    assert sol.status == Status.FALLBACK_SOFT
     assert np.all(np.isfinite(sol.P))
     # rows other than 4 are respected by the soft solution (up to the slack penalty)
     vals = np.einsum("rj,rj->r", a, np.repeat(sol.P, 2, axis=0))
     others = np.ones(len(lb), bool)
     others[4] = False
     assert np.all(vals[others] >= lb[others] - 1e-4) and np.all(vals[others] <= ub[others] + 1e-4)
+
+
+def test_solver_options_stay_with_their_plugin():
+    # osqp options on the design, another plugin asked for: they must not reach qrqp
+    d = Design.from_dict({"mpc.schedule": "table1", "mpc.solver": "osqp",
+                          "mpc.solver_options": {"osqp": {"eps_abs": 1e-10}}})
+    c = MPCController(d, plugin="qrqp")
+    assert c.solver.qp.options == {}
+    plan = c.step(1.2, c.reference.xi([1.2])[0], c.reference.zmp([1.2])[0])
+    assert plan.status == Status.OK
+
+
+def test_status_codes_and_labels_round_trip():
+    assert [int(s) for s in Status] == [0, 1, 2, 3]
+    assert all(Status.of(s.label) is s and Status.of(int(s)) is s for s in Status)
+    with pytest.raises(ValueError, match="unknown status"):
+        Status.of("broken")

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from workbench.design import Design, Scenario
+from workbench.config import Design, Scenario
 from workbench.sim.nominal import simulate_nominal
 
 SHORT = {"walk.n_steps": 2, "walk.t_final": 0.5}

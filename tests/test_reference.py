@@ -4,9 +4,9 @@ inside the support, and obeys eq. (8) piece by piece."""
 import numpy as np
 import pytest
 
-from workbench.dynamics import omega_of, propagate
-from workbench.reference import CPReference
-from workbench.walk import straight_walk, turning_walk
+from workbench.model.dynamics import omega_of, propagate
+from workbench.model.reference import CPReference
+from workbench.model.walk import straight_walk, turning_walk
 
 OMEGA = omega_of(9.81, 0.8)
 

@@ -3,9 +3,15 @@
 import numpy as np
 import pytest
 
+from workbench.config.schedule import (
+    Schedule,
+    blocked,
+    geometric,
+    load_schedule,
+    named_tables,
+    uniform,
+)
 from workbench.errors import SpecError
-from workbench.schedule import (Schedule, blocked, geometric, load_schedule, named_tables,
-                                uniform)
 
 
 def test_named_tables_ship():

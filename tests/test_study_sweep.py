@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from workbench.config.schedule import schedule_from_dict
 from workbench.errors import SpecError
-from workbench.schedule import schedule_from_dict
 from workbench.study import parse_study
 from workbench.study.families import expand_family
 from workbench.study.sweep import expand_sweep
@@ -104,7 +104,7 @@ def test_shipped_studies_load(name):
 
 
 def test_blocks_family_is_the_exhaustive_search_space_and_contains_table1():
-    from workbench.schedule import load_schedule
+    from workbench.config.schedule import load_schedule
 
     tables = expand_family({"family": "blocks", "n_vars": 9, "horizon": 0.89}, "s.toml", "k")
     assert len(tables) == 15

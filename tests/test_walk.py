@@ -3,7 +3,13 @@
 import numpy as np
 import pytest
 
-from workbench.walk import Footprint, convex_hull, distance_outside, straight_walk, turning_walk
+from workbench.model.walk import (
+    Footprint,
+    convex_hull,
+    distance_outside,
+    straight_walk,
+    turning_walk,
+)
 
 
 def test_paper_forward_timing_and_footprints():
@@ -80,7 +86,7 @@ def test_turning_walk_turns_and_closes_with_feet_together():
 
 
 def test_overlapping_feet_are_refused():
-    from workbench.walk import Walk, rectangles_overlap
+    from workbench.model.walk import Walk, rectangles_overlap
 
     a = Footprint(0, 0, 0).corners(0.2, 0.1)
     assert rectangles_overlap(a, Footprint(0.1, 0.05, 0.3).corners(0.2, 0.1))

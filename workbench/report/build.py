@@ -14,8 +14,13 @@ import time
 from pathlib import Path
 
 from workbench.report.document import Document, to_html, to_markdown
-from workbench.report.figures import (cp_zmp_figure, finite, pareto_figure, push_boundary_figure,
-                                      qp_solution_figure)
+from workbench.report.figures import (
+    cp_zmp_figure,
+    finite,
+    pareto_figure,
+    push_boundary_figure,
+    qp_solution_figure,
+)
 from workbench.study.store import Row, Store
 
 REQUIRED = ["cp_err_rms_mm", "cp_err_max_mm", "zmp_violation_max_mm", "n_vars",
@@ -136,7 +141,7 @@ def ranked(rows: list[Row]) -> list[Row]:
 
 
 def _schedules(rows: list[Row]):
-    from workbench.design import Design
+    from workbench.config import Design
 
     seen, out = set(), []
     for r in rows:
@@ -177,7 +182,7 @@ def schedule_rows(entries) -> tuple[list[str], list[list]]:
 
 
 def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> None:
-    from workbench.pipeline import load_trace
+    from workbench.study.stages import load_trace
 
     by_stage: dict[str, list[Row]] = {}
     for r in rows:
@@ -212,7 +217,7 @@ def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> No
             if stage == "dart" and len(trace.get("solve_t", ())) > 1:
                 png = fig_dir / f"qp_{_slug(stage)}_{_slug(r.design)}_{_slug(r.scenario)}.png"
                 try:
-                    from workbench.design import Design
+                    from workbench.config import Design
 
                     horizon = Design.from_dict(r.params).schedule.horizon
                 except Exception:  # noqa: BLE001 - the figure estimates it from the trace
@@ -312,7 +317,7 @@ def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document) -> None:
 
 def _search(rows: list[Row], search: dict, doc: Document) -> None:
     """Schedule search: the winner of each variable budget, next to the reference tables."""
-    from workbench.schedule import load_schedule
+    from workbench.config.schedule import load_schedule
 
     doc.h(2, "Schedule search")
     metric, scenario = search["minimise"], search["scenario"]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from workbench.schedule import Schedule, load_schedule
+from workbench.config.schedule import Schedule, load_schedule
 
 METRICS = ("cp_err_rms_mm", "cp_err_max_mm", "zmp_violation_max_mm", "qp_solve_median_us",
            "infeasible_count", "status")

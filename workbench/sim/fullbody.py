@@ -55,11 +55,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workbench.design import Design, Scenario
+from workbench.config import Design, Scenario
 from workbench.errors import SpecError
-from workbench.mpc import STATUS_CODES, MPCController
+from workbench.model.polygons import convex_hull, distance_outside, halfplanes
+from workbench.mpc import MPCController, Status
 from workbench.sim.nominal import RunResult
-from workbench.walk import convex_hull, distance_outside, halfplanes
 
 #: option -> (default, description). Set as ``dart.<name>`` in a design or ``<name>`` in a
 #: scenario's extra keys (the scenario wins).
@@ -242,7 +242,7 @@ def _check_reachable(spec, ik, walk, q0, sole_z, design):
         mid = 0.5 * (prev.center + st.center)
         poses.append((mid, {prev.side: (prev, sole_z), st.side: (st, sole_z)}, "ds"))
         sw = 0.5 * (prev.center + nxt.center)
-        from workbench.walk import Footprint
+        from workbench.model.walk import Footprint
         swf = Footprint(float(sw[0]), float(sw[1]), 0.5 * (prev.yaw + nxt.yaw), prev.side)
         poses.append((st.center * 0.7 + mid * 0.3,
                       {st.side: (st, sole_z), prev.side: (swf, sole_z + spec.swing_clearance)},
@@ -496,10 +496,10 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
             tm = time.perf_counter()
             plan = ctrl.step(t, xi, p_d)
             t_mpc += time.perf_counter() - tm
-            st = STATUS_CODES.get(plan.status, 3)
+            st = int(plan.status)
             if st in (1, 2):
                 fallback += 1
-            if plan.status != "failed" and np.all(np.isfinite(plan.p)):
+            if plan.status != Status.FAILED and np.all(np.isfinite(plan.p)):
                 p_d = np.asarray(plan.p, float)
             solve_t.append(t)
             solve_P.append(np.asarray(plan.P))

@@ -18,12 +18,8 @@ import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
-try:  # Python >= 3.11
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib
-
 from workbench.errors import SpecError
+from workbench.tomlio import tomllib
 
 #: repository root (models/ lives there); used to resolve "talos" -> models/talos.toml
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]

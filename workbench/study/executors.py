@@ -1,6 +1,6 @@
 """Executors: run study jobs on a local process pool or on a Dask cluster.
 
-Both call `execute_job` (which calls `workbench.pipeline.run_stage`) in another process and hand
+Both call `execute_job` (which calls `workbench.study.stages.run_stage`) in another process and hand
 each result to a callback as soon as it lands. A job that raises, kills its process or exceeds
 the per-design timeout becomes a failed result with its reason; the other jobs go on.
 
@@ -57,7 +57,7 @@ def execute_job(job: Job) -> dict:
     started = time.time()
     t0 = time.perf_counter()
     try:
-        from workbench.pipeline import run_stage
+        from workbench.study.stages import run_stage
 
         result = dict(run_stage(job.params, job.stage, job.scenario_params, job.workdir))
     except Exception as err:
@@ -93,7 +93,7 @@ def _worker_main(conn, parent_pid: int) -> None:
     _die_with_parent(parent_pid)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        import workbench.pipeline  # noqa: F401  (import cost paid once, before the first job)
+        import workbench.study.stages  # noqa: F401  (import cost paid once, before the first job)
     except Exception:
         pass
     conn.send("ready")

@@ -16,12 +16,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-
-from workbench.design import FREE_SECTIONS, KEYS, Design, Scenario
+from workbench.config import KEYS, Design, Scenario
+from workbench.config.keys import FREE_SECTIONS
+from workbench.config.schedule import load_schedule, named_tables
 from workbench.errors import SpecError
-from workbench.schedule import load_schedule, named_tables, tomllib
 from workbench.study.families import expand_family
 from workbench.study.sweep import AxisValue, expand_sweep
+from workbench.tomlio import tomllib
 
 STAGES = ("nominal", "codegen", "dart")
 TOP_LEVEL = ("study", "base", "designs", "sweep", "scenarios", "search")

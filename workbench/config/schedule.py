@@ -8,7 +8,7 @@ constant inside a control sample, so r_i weights Delta p at its start). In a row
 a list with one value per prediction sample, or a list with one value per control sample; r is
 a scalar or a list with one value per control sample.
 
-Examples (the named tables shipped in ``workbench/tables``):
+Examples (the named tables shipped in ``workbench/config/tables``):
 
 * ``uniform_40ms_x40``: design A, 40 ms x 40 (40 variables per axis);
 * ``uniform_80ms_x20``: design B, 80 ms x 20;
@@ -19,18 +19,14 @@ Examples (the named tables shipped in ``workbench/tables``):
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .errors import SpecError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from .. import tomlio
+from ..errors import SpecError
+from ..model.polygons import HULL_ROWS
 
 TABLE_DIR = Path(__file__).parent / "tables"
 ROW_KEYS = ("control_period", "control_samples", "prediction_dt", "q", "r")
@@ -117,7 +113,7 @@ class Schedule:
 
     def n_constraints(self, ds_polygon: str = "box", terminal: str = "none") -> int:
         """Constraint rows of the QP: ZMP rows per control sample plus terminal equalities."""
-        per = 2 if ds_polygon == "box" else 8
+        per = 2 if ds_polygon == "box" else HULL_ROWS
         return per * self.n_vars_per_axis + (2 if terminal == "hard" else 0)
 
     def with_weights(self, q: float | None = None, r: float | None = None,
@@ -257,12 +253,7 @@ def named_tables() -> list[str]:
 def load_schedule_file(path, source: str | None = None) -> Schedule:
     path = Path(path)
     src = source or str(path)
-    try:
-        data = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise SpecError(src, "mpc.schedule", "an existing schedule file", str(path)) from None
-    except tomllib.TOMLDecodeError as e:
-        raise SpecError(src, "(file)", f"valid TOML ({e})") from None
+    data = tomlio.read(path, src, "mpc.schedule", "an existing schedule file")
     return schedule_from_dict(data, src, default_name=path.stem)
 
 

@@ -46,14 +46,13 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .design import Design, Scenario
-from .errors import SpecError
-from .mpc import CODEGEN_PLUGINS, PLUGINS, STATUS_CODES, MPCController, Plan
+from ..config import Design, Scenario
+from ..errors import SpecError
+from ..mpc import CODEGEN_PLUGINS, PLUGINS, MPCController, Status
 
-TEMPLATES = Path(__file__).parent / "codegen_templates"
+TEMPLATES = Path(__file__).parent / "templates"
 MARKER = "cpmpc_package.json"
 VECTORS = "test_vectors.bin"
-STATUS_NAMES = {v: k for k, v in STATUS_CODES.items()}
 CASADI_DIR = Path(ca.__file__).parent
 TEMPLATE_FILES = ("cpmpc.c", "cpmpc_ref.c", "cpmpc_test.c", "cpmpc_bench.c", "vectors.h", "heapcheck.c")
 PACKAGE_FORMAT = 1
@@ -110,22 +109,14 @@ def compiler() -> str:
 def _functions(mpc) -> list[ca.Function]:
     syms = mpc.param_syms
     xi, p_prev, xi_ref = syms[:3]
-    g, A, lba, uba = mpc.qp_data(*syms)
-    qp_data = ca.Function("cpmpc_qp_data", syms, [g, A, lba, uba], mpc.param_names,
-                          ["g", "a", "lba", "uba"])
+    g = mpc.qp_data(*syms)[0]
     nr = mpc.n_rows
-    Az = mpc.zmp_rows(*syms)
-    A_soft = ca.vertcat(ca.horzcat(Az, ca.SX.eye(nr)), ca.horzcat(Az, -ca.SX.eye(nr)))
-    sp = mpc.soft_solver.sparsity_in("a")
-    if A_soft.sparsity() != sp:
-        A_soft = ca.project(A_soft, sp)
-    soft_a = ca.Function("cpmpc_soft_a", syms, [A_soft], mpc.param_names, ["a_soft"])
-    Hinv = np.linalg.inv(np.array(mpc.H))
+    Hinv = np.linalg.inv(mpc.H_np)
     gl = ca.substitute(g, ca.vertcat(ca.vec(syms[3]), syms[4], syms[5]),
                        ca.DM.zeros(syms[3].numel() + 2 * nr))
     lfb = ca.Function("cpmpc_lfb", [xi, p_prev, xi_ref], [-ca.mtimes(ca.DM(Hinv), gl)],
                       ["xi", "p_prev", "xi_ref"], ["P"])
-    return [qp_data, soft_a, lfb]
+    return [mpc.qp_data, mpc.soft_a_function(), lfb]
 
 
 def _c_array(ctype: str, name: str, values, fmt="{!r}") -> str:
@@ -135,12 +126,12 @@ def _c_array(ctype: str, name: str, values, fmt="{!r}") -> str:
 
 
 def _write_sources(ctrl: MPCController, solver: str, d: Path, solver_options: dict) -> dict:
-    mpc = ctrl.mpc
-    from .mpc import make_conic
+    mpc = ctrl.solver.problem
+    from ..mpc.solvers.casadi_conic import make_conic
 
     fs = _functions(mpc)
     fs.append(make_conic("cpmpc_qp", solver, mpc.H, mpc.A_sparsity, solver_options))
-    fs.append(make_conic("cpmpc_qp_soft", solver, mpc.H_soft, mpc.soft_solver.sparsity_in("a"),
+    fs.append(make_conic("cpmpc_qp_soft", solver, mpc.H_soft, mpc.A_soft_sparsity,
                      solver_options))
     cwd = os.getcwd()
     os.chdir(d)
@@ -156,7 +147,7 @@ def _write_sources(ctrl: MPCController, solver: str, d: Path, solver_options: di
         raise BuildError(f"CasADi could not generate C for plugin {solver!r}")
     sz = np.max([[f.sz_arg(), f.sz_res(), f.sz_iw(), f.sz_w()] for f in fs], axis=0)
     A_sp = mpc.A_sparsity
-    As_sp = mpc.soft_solver.sparsity_in("a")
+    As_sp = mpc.A_soft_sparsity
     H = np.array(mpc.H)
     sched = ctrl.schedule
     nv, na = 2 * mpc.M, mpc.n_rows + mpc.n_term
@@ -288,15 +279,16 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
     ~2 % are real ticks with one constraint interval crossed (infeasible: soft fallback) and a
     few have a NaN measured CP (nothing solvable: the hold-previous-ZMP path).
     """
-    from .sim.nominal import simulate_nominal
+    from ..sim.nominal import simulate_nominal
 
     solver = solver or design.mpc.solver
-    ctrl = MPCController(design, solver=solver)
+    ctrl = MPCController(design, plugin=solver)
     ticks: list = []
     for sc in scenarios or default_scenarios(design):
         simulate_nominal(design, sc, controller=_Recorder(ctrl, ticks, sc.name))
-        ctrl.mpc.reset()
-    mpc = ctrl.mpc
+        ctrl.solver.reset()
+    step = ctrl.solver
+    mpc = step.problem
     rng = np.random.default_rng(seed)
     n_syn_soft = max(2, n_vectors // 50)
     n_syn_nan = max(2, n_vectors // 200)
@@ -305,15 +297,15 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
         n_real += max(5, n_vectors // 50)  # room for the references dropped below
 
     def solve(inp):
-        mpc.reset()
-        return mpc.solve(*inp)
+        step.reset()
+        return step.solve(*inp)
     sols = [solve(inp) for _, _, inp in ticks]
     active = []
     for (_, _, inp), sol in zip(ticks, sols):
         _, _, _, a, lb, ub = inp
         v = np.einsum("kj,kj->k", a, np.repeat(sol.P, mpc.R, axis=0))
         active.append(bool(np.any(np.minimum(np.abs(v - lb), np.abs(v - ub)) < 1e-7)))
-    keep = [i for i, s in enumerate(sols) if s.status != "ok" or active[i]]
+    keep = [i for i, s in enumerate(sols) if s.status != Status.OK or active[i]]
     kept = set(keep)
     rest = [i for i in range(len(ticks)) if i not in kept]
     if len(keep) > n_real * 3 // 4:  # keep room for plain ticks
@@ -350,7 +342,7 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
     P, status, n_active = [], [], 0
     check = None
     if solver != "daqp":  # qrqp can stop at a non-optimal point on degenerate (crossed) QPs
-        check = MPCController(design, solver="daqp").mpc
+        check = MPCController(design, plugin="daqp").solver
     dropped = []
     for k, inp in enumerate(inputs):
         s = solve(inp)
@@ -372,7 +364,7 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
                 dropped.append(k)
                 continue
         P.append(s.P)
-        status.append(STATUS_CODES[s.status])
+        status.append(int(s.status))
     if dropped:
         gone = set(dropped)
         inputs = [x for k, x in enumerate(inputs) if k not in gone]
@@ -504,13 +496,11 @@ def generate_package(design: Design, out_dir, solver: str | None = "daqp",
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
     try:
-        ctrl = MPCController(design, solver=solver)
-        from .mpc import PLUGINS as _P
-
-        info = _write_sources(ctrl, solver, tmp, {**_P[solver], **opts})
+        ctrl = MPCController(design, plugin=solver)
+        info = _write_sources(ctrl, solver, tmp, {**PLUGINS[solver], **opts})
         vec = collect_vectors(design, n_vectors, solver, scenarios)
         write_vectors(tmp / VECTORS, vec)
-        counts = {STATUS_NAMES[k]: int(np.sum(vec["status"] == k)) for k in STATUS_NAMES}
+        counts = {k.label: int(np.sum(vec["status"] == k)) for k in Status}
         meta = {"generator": "workbench.codegen", "format": PACKAGE_FORMAT,
                 "design": design.to_dict(), "design_name": design.name, "solver": solver,
                 "casadi": ca.__version__, "n_vectors": len(vec["xi"]),
@@ -645,28 +635,38 @@ def verify_package(pkg: Path, lib: CompiledLibrary | None = None) -> dict:
     return {"n": len(v["xi"]), "max_zmp_diff_m": worst, "status_mismatches": mism}
 
 
-class CompiledController(MPCController):
-    """`MPCController` whose QP solve (with its fallback chain) is the compiled C step.
+class CompiledStep:
+    """The compiled C step of a package as a step solver (`workbench.mpc.solvers.StepSolver`):
+    the QP and its whole fallback chain run in C."""
 
-    Usable as ``simulate_nominal(design, scenario, controller=CompiledController(design, pkg))``.
-    The CP reference and the support constraints stay the Python ones (the C package takes them
-    as inputs).
-    """
+    def __init__(self, lib: CompiledLibrary):
+        self.lib = lib
 
-    def __init__(self, design: Design, pkg, lib: CompiledLibrary | None = None):
-        meta = json.loads((Path(pkg) / MARKER).read_text())
-        super().__init__(design, solver=meta["solver"])
-        self.lib = lib or CompiledLibrary(pkg)
-        if (self.lib.M, self.lib.Np, self.lib.NR) != (self.mpc.M, self.mpc.Np, self.mpc.n_rows):
-            raise ValueError("the package was generated for another design")
+    @property
+    def name(self) -> str:
+        return f"c/{self.lib.meta['solver']}"
 
-    def step(self, t: float, xi, p_prev) -> Plan:
-        inp = self.qp_inputs(t, xi, p_prev)
+    def solve(self, xi, p_prev, xi_ref, con_a, con_lb, con_ub):
+        from ..mpc.solvers import Solution
+
         t0 = time.perf_counter()
-        st, P = self.lib.step(*inp)
-        dt = time.perf_counter() - t0
-        return Plan(float(t), P[0].copy(), P, t + self._tc, STATUS_NAMES[st], dt,
-                    self.lib.last_n_qp)
+        st, P = self.lib.step(xi, p_prev, xi_ref, con_a, con_lb, con_ub)
+        return Solution(P, Status(st), self.lib.last_n_qp, time.perf_counter() - t0)
+
+    def reset(self) -> None:
+        """Nothing to forget: the C step starts cold."""
+
+
+def CompiledController(design: Design, pkg, lib: CompiledLibrary | None = None) -> MPCController:
+    """An `MPCController` whose step is the compiled C step of a package (with its fallback
+    chain). The CP reference and the support constraints stay the Python ones (the C package
+    takes them as inputs)."""
+    lib = lib or CompiledLibrary(pkg)
+    sched = design.schedule
+    if (lib.M, lib.Np, lib.NR) != (sched.n_vars_per_axis, sched.n_pred,
+                                   sched.n_vars_per_axis * design.mpc.rows_per_sample):
+        raise ValueError("the package was generated for another design")
+    return MPCController(design, solver=CompiledStep(lib))
 
 
 # --- stage and command -----------------------------------------------------------------------
@@ -691,7 +691,7 @@ def compare_metrics(a: dict, b: dict, rtol: float = 1e-6, atol: float = 1e-6) ->
 def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
     """Stage ``codegen``: package, C test, ctypes agreement, C timing, closed loop with the C
     step compared with the Python one. Keys of ``design.codegen``: solver, n_vectors, calls."""
-    from .sim.nominal import simulate_nominal
+    from ..sim.nominal import simulate_nominal
 
     cg = design.codegen
     solver = cg.get("solver") or (design.mpc.solver if design.mpc.solver in CODEGEN_PLUGINS
@@ -737,7 +737,7 @@ def _resolve_study_design(study_path: str, name: str) -> Design:
     if not path.is_file():
         raise SpecError(study_path, "study", "an existing study file", study_path)
     try:
-        from .study.spec import load_study  # the study engineer's resolver
+        from ..study.spec import load_study  # the study engineer's resolver
     except ImportError:
         load_study = None
     if load_study is not None:
@@ -754,7 +754,7 @@ def _resolve_study_design(study_path: str, name: str) -> Design:
                     return Design.from_dict(d.params, str(path), path.parent)
             raise SpecError(str(path), "design", "one of the study's designs: "
                             + ", ".join(names[:20]) + (" ..." if len(names) > 20 else ""), name)
-    from .schedule import tomllib
+    from ..tomlio import tomllib
 
     try:
         raw = tomllib.loads(path.read_text())

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .design import Design, Scenario
+from ..config import Design, Scenario
 
 STAGES = ("nominal", "codegen", "dart")
 
@@ -28,7 +28,7 @@ def load_trace(path) -> dict:
 
 
 def _nominal(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
-    from .sim.nominal import simulate_nominal
+    from ..sim.nominal import simulate_nominal
 
     res = simulate_nominal(design, scenario)
     save_trace(res.trace, workdir / "trace.npz")
@@ -36,13 +36,13 @@ def _nominal(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, d
 
 
 def _codegen(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
-    from . import codegen
+    from .. import codegen
 
     return codegen.run_stage(design, scenario, workdir)
 
 
 def _dart(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
-    from .sim.fullbody import run_fullbody
+    from ..sim.fullbody import run_fullbody
 
     res = run_fullbody(design, scenario, workdir)
     save_trace(res.trace, workdir / "trace.npz")

@@ -9,6 +9,9 @@ A walk is a footprint sequence f_0 .. f_{n+1} with timing:
 * after step n the robot stands on {f_n, f_{n+1}} (feet side by side) for ``t_final``.
 
 Phases are indexed 0 (initial DS), 2k-1 (DS of step k), 2k (SS of step k), 2n+1 (final DS).
+
+`DEFAULTS` is the walk "paper-forward" of SCENARIOS.md; the design keys ``walk.*`` and
+``model.foot_*`` take their defaults from it.
 """
 
 from __future__ import annotations
@@ -17,10 +20,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-#: One-sided rows are padded to this count in "hull" mode (hull of two rectangles has <= 8 edges).
-HULL_ROWS = 8
-#: Bound used for an inactive one-sided constraint side [m].
-INACTIVE = 1.0e6
+from .polygons import (
+    HULL_ROWS,
+    INACTIVE,
+    Constraints,
+    convex_hull,
+    distance_outside,
+    halfplanes,
+    rectangles_overlap,
+)
+
+#: The walk "paper-forward" of SCENARIOS.md: 8 steps of 0.2 m, feet 0.19 m apart [m, s].
+DEFAULTS = {
+    "n_steps": 8, "stride": 0.2, "lateral": 0.19,
+    "t_init": 0.9, "t_ds": 0.1, "t_ss": 0.8, "t_final": 2.0,
+    "foot_length": 0.19, "foot_width": 0.095,
+}
 
 
 @dataclass(frozen=True)
@@ -60,74 +75,6 @@ class Phase:
 
 
 @dataclass(frozen=True)
-class Constraints:
-    """Linear ZMP constraints lb <= a @ p <= ub, one block of R rows per time.
-
-    a: (K, R, 2), lb and ub: (K, R).
-    """
-
-    a: np.ndarray
-    lb: np.ndarray
-    ub: np.ndarray
-
-    def violation(self, p: np.ndarray) -> np.ndarray:
-        """Largest row violation per time (K,) [m] of points p (K, 2) (0 when satisfied)."""
-        v = np.einsum("krj,kj->kr", self.a, p)
-        return np.maximum(np.maximum(self.lb - v, v - self.ub), 0.0).max(axis=1)
-
-
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """Counter-clockwise convex hull (Andrew's monotone chain) of (n, 2) points."""
-    pts = sorted(map(tuple, np.round(np.asarray(points, float), 12)))
-    if len(pts) <= 2:
-        return np.array(pts)
-
-    def cross(o, a, b):
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower, upper = [], []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 1e-15:
-            lower.pop()
-        lower.append(p)
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 1e-15:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
-
-
-def halfplanes(verts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Outward normals n (k, 2) and offsets b (k,) of a CCW convex polygon: inside iff n p <= b."""
-    e = np.roll(verts, -1, axis=0) - verts
-    n = np.stack([e[:, 1], -e[:, 0]], axis=1)
-    n /= np.linalg.norm(n, axis=1, keepdims=True)
-    return n, np.einsum("kj,kj->k", n, verts)
-
-
-def rectangles_overlap(a: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> bool:
-    """Whether two convex polygons (CCW vertices) overlap with positive area (separating axes)."""
-    for poly in (a, b):
-        n, off = halfplanes(poly)
-        for nk, ok in zip(n, off):
-            if np.min(b @ nk if poly is a else a @ nk) >= ok - tol:
-                return False
-    return True
-
-
-def distance_outside(points: np.ndarray, verts: np.ndarray) -> np.ndarray:
-    """Euclidean distance [m] of points (n, 2) to a CCW convex polygon; 0 inside."""
-    points = np.atleast_2d(points)
-    n, b = halfplanes(verts)
-    inside = (points @ n.T - b <= 0).all(axis=1)
-    a, e = verts, np.roll(verts, -1, axis=0) - verts
-    rel = points[:, None, :] - a[None]
-    s = np.clip(np.einsum("nkj,kj->nk", rel, e) / np.einsum("kj,kj->k", e, e), 0.0, 1.0)
-    d = np.linalg.norm(rel - s[..., None] * e[None], axis=2).min(axis=1)
-    return np.where(inside, 0.0, d)
-
-
-@dataclass(frozen=True)
 class Walk:
     """A timed footprint sequence (see the module docstring).
 
@@ -138,12 +85,12 @@ class Walk:
     """
 
     footprints: tuple
-    t_init: float = 0.9
-    t_ds: float = 0.1
-    t_ss: float = 0.8
-    t_final: float = 2.0
-    foot_length: float = 0.19
-    foot_width: float = 0.095
+    t_init: float = DEFAULTS["t_init"]
+    t_ds: float = DEFAULTS["t_ds"]
+    t_ss: float = DEFAULTS["t_ss"]
+    t_final: float = DEFAULTS["t_final"]
+    foot_length: float = DEFAULTS["foot_length"]
+    foot_width: float = DEFAULTS["foot_width"]
     _starts: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -307,9 +254,9 @@ def _other(side: str) -> str:
 
 
 def turning_walk(
-    n_steps: int = 8,
-    stride: float = 0.2,
-    lateral: float = 0.19,
+    n_steps: int = DEFAULTS["n_steps"],
+    stride: float = DEFAULTS["stride"],
+    lateral: float = DEFAULTS["lateral"],
     yaw_per_step: float = 0.0,
     first: str = "left",
     **timing,
@@ -345,6 +292,7 @@ def turning_walk(
     return Walk(tuple(feet), **timing)
 
 
-def straight_walk(n_steps: int = 8, stride: float = 0.2, lateral: float = 0.19, **kw) -> Walk:
+def straight_walk(n_steps: int = DEFAULTS["n_steps"], stride: float = DEFAULTS["stride"],
+                  lateral: float = DEFAULTS["lateral"], **kw) -> Walk:
     """The straight forward walk "paper-forward" of SCENARIOS.md (defaults)."""
     return turning_walk(n_steps, stride, lateral, 0.0, **kw)

@@ -1,0 +1,332 @@
+"""A design: robot model parameters, walk, MPC schedule and options, simulation settings.
+
+A design is given as a flat dict of dotted keys (``"mpc.schedule"``) or nested tables
+(``{"mpc": {"schedule": ...}}``), as written in a study file. `Design.from_dict` validates every
+key and raises `SpecError` naming the file and the key; `Design.to_dict` gives the fully
+resolved flat dict (stable, JSON-able: the study store hashes it).
+
+The keys, their defaults, types and meaning are in `KEYS`; a design exposes them as typed, frozen
+sections (`ModelSection`, `WalkSection`, `MPCSection`, `SimSection`). The ``dart.*`` and
+``codegen.*`` keys are kept as free tables for the stages that validate them. Nothing here loads
+a solver: the QP plugin names are the vocabulary `QP_PLUGINS`, implemented by `workbench.mpc`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+from ..errors import SpecError
+from ..model.dynamics import omega_of
+from ..model.walk import DEFAULTS as WALK
+from ..model.walk import Footprint, Walk, turning_walk
+from .keys import FREE_SECTIONS, flatten, suggest
+from .schedule import Schedule, load_schedule
+
+_NUM, _INT, _STR, _ANY = "number", "integer", "string", "any"
+
+#: CasADi conic plugins a design may name (`workbench.mpc.solvers` has one adapter for each).
+QP_PLUGINS = ("daqp", "qpoases", "qrqp", "osqp", "proxqp")
+
+#: dotted key -> (default, type, description)
+KEYS: dict[str, tuple] = {
+    "name": ("design", _STR, "design name"),
+    "model.g": (9.81, _NUM, "gravity [m/s^2]"),
+    "model.z_com": (0.80, _NUM, "COM height of the LIPM [m]"),
+    "model.mass": (60.0, _NUM, "total mass [kg] (converts push forces to accelerations)"),
+    "model.foot_length": (WALK["foot_length"], _NUM, "foot rectangle along foot x [m]"),
+    "model.foot_width": (WALK["foot_width"], _NUM, "foot rectangle along foot y [m]"),
+    "walk.kind": ("straight", _STR, "straight | turning | footprints"),
+    "walk.n_steps": (WALK["n_steps"], _INT, "forward steps (a closing step is added)"),
+    "walk.stride": (WALK["stride"], _NUM,
+                    "distance between consecutive footprints along the path [m]"),
+    "walk.lateral": (WALK["lateral"], _NUM, "lateral distance between the feet [m]"),
+    "walk.yaw_per_step": (0.0, _NUM, "heading change per step [rad] (turning walks)"),
+    "walk.first": ("left", _STR, "first stance foot: left | right"),
+    "walk.footprints": (None, _ANY, "kind = footprints: list of [x, y, yaw] f_0 .. f_{n+1}"),
+    "walk.t_init": (WALK["t_init"], _NUM, "initial double support [s]"),
+    "walk.t_ds": (WALK["t_ds"], _NUM, "double support of each step [s]"),
+    "walk.t_ss": (WALK["t_ss"], _NUM, "single support of each step [s]"),
+    "walk.t_final": (WALK["t_final"], _NUM, "standing time after the closing step [s]"),
+    "mpc.schedule": ("table1", _ANY, "named table, path of a schedule TOML or inline table"),
+    "mpc.q": (None, _NUM, "override: q on every prediction sample"),
+    "mpc.r": (None, _NUM, "override: r on every control sample"),
+    "mpc.terminal": ("none", _STR, "none | weight | hard (Sec. 3.4)"),
+    "mpc.q_terminal": (100.0, _NUM, "terminal weight q_N when terminal = weight"),
+    "mpc.solver": ("daqp", _STR, "CasADi conic plugin: " + " | ".join(QP_PLUGINS)),
+    "mpc.solver_options": ({}, _ANY, "options merged into the plugin's"),
+    "mpc.ds_polygon": ("box", _STR, "double support: box (paper) | hull (exact)"),
+    "mpc.preview": (3, _ANY, "footprints previewed by the CP reference: integer or 'all'"),
+    "mpc.solve_period": (None, _NUM, "re-solve period [s] (default: first control period)"),
+    "mpc.slack_weight": (1e5, _NUM, "penalty of the soft-constraint fallback"),
+    "sim.dt": (0.001, _NUM, "plant integration and metrics sampling [s]"),
+    "sim.duration": (None, _NUM, "simulated time [s] (default: the whole walk)"),
+    "sim.diverge_m": (0.5, _NUM, "CP error at which a run counts as diverged [m]"),
+    "robot.model": (None, _STR, "robot model TOML (dart stage)"),
+}
+ENUMS = {
+    "walk.kind": ("straight", "turning", "footprints"),
+    "walk.first": ("left", "right"),
+    "mpc.terminal": ("none", "weight", "hard"),
+    "mpc.ds_polygon": ("box", "hull"),
+    "mpc.solver": QP_PLUGINS,
+}
+POSITIVE = {"model.g", "model.z_com", "model.mass", "model.foot_length", "model.foot_width",
+            "walk.t_init", "walk.t_ss", "walk.lateral", "mpc.q_terminal", "mpc.solve_period",
+            "mpc.slack_weight", "sim.dt", "sim.duration", "sim.diverge_m", "mpc.r"}
+NON_NEGATIVE = {"walk.t_ds", "walk.t_final", "walk.stride", "mpc.q"}
+
+
+# --- typed sections ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class ModelSection:
+    """The LIPM and the feet: g [m/s^2], z_com [m], mass [kg], foot_length/width [m]."""
+
+    g: float
+    z_com: float
+    mass: float
+    foot_length: float
+    foot_width: float
+
+    @property
+    def omega(self) -> float:
+        """LIPM natural frequency sqrt(g / z_com) [1/s] (eq. 3)."""
+        return omega_of(self.g, self.z_com)
+
+
+@dataclass(frozen=True)
+class WalkSection:
+    """The walk: kind, n_steps, stride [m], lateral [m], yaw_per_step [rad], first foot,
+    explicit footprints ([x, y, yaw] lists) and the phase durations t_* [s]."""
+
+    kind: str
+    n_steps: int
+    stride: float
+    lateral: float
+    yaw_per_step: float
+    first: str
+    footprints: list | None
+    t_init: float
+    t_ds: float
+    t_ss: float
+    t_final: float
+
+
+@dataclass(frozen=True)
+class MPCSection:
+    """MPC options: the schedule spec, weight overrides q and r, terminal option, q_terminal,
+    QP plugin and its options, double-support polygon, CP preview, solve_period [s] (resolved:
+    the schedule's first control period by default) and the soft fallback's slack weight."""
+
+    schedule: object
+    q: float | None
+    r: float | None
+    terminal: str
+    q_terminal: float
+    solver: str
+    solver_options: dict
+    ds_polygon: str
+    preview: int | str
+    solve_period: float
+    slack_weight: float
+
+    @property
+    def rows_per_sample(self) -> int:
+        """ZMP constraint rows per control sample: 2 (box / rectangle) or HULL_ROWS (hull)."""
+        from ..model.polygons import HULL_ROWS
+
+        return 2 if self.ds_polygon == "box" else HULL_ROWS
+
+
+@dataclass(frozen=True)
+class SimSection:
+    """Simulation: dt [s] (plant step, metrics sampling), duration [s] or None (the whole walk),
+    diverge_m [m] (CP error that ends a run as diverged)."""
+
+    dt: float
+    duration: float | None
+    diverge_m: float
+
+
+def _section(cls, values: dict, prefix: str, **override):
+    kw = {f.name: values[f"{prefix}.{f.name}"] for f in fields(cls) if f.name not in override}
+    return cls(**kw, **override)
+
+
+def _check_type(source, key, v, typ):
+    if v is None:
+        return v
+    if typ == _NUM:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise SpecError(source, key, "a finite number", v)
+        return float(v)
+    if typ == _INT:
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise SpecError(source, key, "an integer", v)
+        return v
+    if typ == _STR and not isinstance(v, str):
+        raise SpecError(source, key, "a string", v)
+    return v
+
+
+def _read_values(d: dict, source) -> dict:
+    """Defaults overlaid with the typed values of d (flat), free sections gathered."""
+    values = {k: v[0] for k, v in KEYS.items()}
+    free = {s: {} for s in FREE_SECTIONS}
+    for key, v in d.items():
+        sec = key.split(".", 1)[0]
+        if sec in FREE_SECTIONS:
+            if key == sec:
+                if not isinstance(v, dict):
+                    raise SpecError(source, key, "a table", v)
+                free[sec].update(v)
+            else:
+                free[sec][key.split(".", 1)[1]] = v
+            continue
+        if key not in KEYS:
+            raise SpecError(source, key, "a known design key (" + ", ".join(
+                sorted({k.split('.')[0] for k in KEYS} | set(FREE_SECTIONS))) + " sections)"
+                + suggest(key, KEYS))
+        values[key] = _check_type(source, key, v, KEYS[key][1])
+    values.update(free)
+    return values
+
+
+def _check_values(values: dict, source) -> None:
+    for key, allowed in ENUMS.items():
+        if values[key] not in allowed:
+            raise SpecError(source, key, "one of " + ", ".join(allowed), values[key])
+    for key in POSITIVE:
+        if values[key] is not None and values[key] <= 0:
+            raise SpecError(source, key, "a positive number", values[key])
+    for key in NON_NEGATIVE:
+        if values[key] is not None and values[key] < 0:
+            raise SpecError(source, key, "a non-negative number", values[key])
+    if values["walk.n_steps"] < 1:
+        raise SpecError(source, "walk.n_steps", "an integer >= 1", values["walk.n_steps"])
+    pv = values["mpc.preview"]
+    if pv != "all" and (isinstance(pv, bool) or not isinstance(pv, int) or pv < 1):
+        raise SpecError(source, "mpc.preview", "a positive integer or 'all'", pv)
+    if not isinstance(values["mpc.solver_options"], dict):
+        raise SpecError(source, "mpc.solver_options", "a table", values["mpc.solver_options"])
+    if values["walk.lateral"] < values["model.foot_width"] and values["walk.kind"] != \
+            "footprints":
+        raise SpecError(source, "walk.lateral", f"at least the foot width "
+                        f"{values['model.foot_width']} m (feet would overlap)",
+                        values["walk.lateral"])
+
+
+def _check_solve_period(values: dict, sched: Schedule, source) -> None:
+    sp = values["mpc.solve_period"]
+    if sp is not None and sp > sched.first_period + 1e-12:
+        raise SpecError(source, "mpc.solve_period", f"at most the first control period "
+                        f"{sched.first_period} s of the schedule", sp)
+    if sp is not None and abs(sp / values["sim.dt"] - round(sp / values["sim.dt"])) > 1e-9:
+        raise SpecError(source, "mpc.solve_period", f"a multiple of sim.dt = "
+                        f"{values['sim.dt']} s", sp)
+
+
+@dataclass(frozen=True)
+class Design:
+    """A validated design; build with `Design.from_dict`.
+
+    ``values`` is the resolved flat dict (what `to_dict` returns and the store hashes); the
+    sections ``model``, ``walk``, ``mpc``, ``sim`` are typed views of it, ``schedule`` the
+    resolved `Schedule` (weights and terminal weight applied).
+    """
+
+    values: dict
+    source: str = "<design>"
+    base_dir: Path | None = None
+    schedule: Schedule = field(default=None, repr=False, compare=False)
+    model: ModelSection = field(default=None, repr=False, compare=False)
+    walk: WalkSection = field(default=None, repr=False, compare=False)
+    mpc: MPCSection = field(default=None, repr=False, compare=False)
+    sim: SimSection = field(default=None, repr=False, compare=False)
+
+    @classmethod
+    def from_dict(cls, d: dict | None = None, source: str = "<design>",
+                  base_dir: str | Path | None = None) -> Design:
+        if base_dir is None and source and Path(str(source)).suffix == ".toml":
+            base_dir = Path(str(source)).parent
+        values = _read_values(flatten(dict(d or {})), source)
+        _check_values(values, source)
+        base = Path(base_dir) if base_dir is not None else None
+        sched = load_schedule(values["mpc.schedule"], str(source), base)
+        sched = sched.with_weights(values["mpc.q"], values["mpc.r"],
+                                   values["mpc.q_terminal"] if values["mpc.terminal"] == "weight"
+                                   else None)
+        _check_solve_period(values, sched, source)
+        sp = values["mpc.solve_period"]
+        design = cls(
+            values, str(source), base, sched,
+            model=_section(ModelSection, values, "model"),
+            walk=_section(WalkSection, values, "walk"),
+            mpc=_section(MPCSection, values, "mpc",
+                         solve_period=sched.first_period if sp is None else sp),
+            sim=_section(SimSection, values, "sim"))
+        try:
+            design.make_walk()
+        except ValueError as e:
+            raise SpecError(source, "walk", f"a consistent walk ({e})") from None
+        return design
+
+    @property
+    def name(self) -> str:
+        return self.values["name"]
+
+    @property
+    def robot(self) -> dict:
+        return {"model": self.values["robot.model"]}
+
+    @property
+    def dart(self) -> dict:
+        return dict(self.values["dart"])
+
+    @property
+    def codegen(self) -> dict:
+        return dict(self.values["codegen"])
+
+    @property
+    def omega(self) -> float:
+        """LIPM natural frequency [1/s] of the design's model (eq. 3)."""
+        return self.model.omega
+
+    def make_walk(self) -> Walk:
+        """The design's `Walk` (footprints and timing)."""
+        w, m = self.walk, self.model
+        timing = dict(t_init=w.t_init, t_ds=w.t_ds, t_ss=w.t_ss, t_final=w.t_final,
+                      foot_length=m.foot_length, foot_width=m.foot_width)
+        if w.kind == "footprints":
+            fp = w.footprints
+            if not isinstance(fp, list) or len(fp) < 3 or not all(
+                    isinstance(f, list) and len(f) == 3 for f in fp):
+                raise SpecError(self.source, "walk.footprints",
+                                "a list of at least 3 [x, y, yaw] footprints", fp)
+            sides = ["right", "left"] if w.first == "left" else ["left", "right"]
+            feet = tuple(Footprint(float(f[0]), float(f[1]), float(f[2]), sides[i % 2])
+                         for i, f in enumerate(fp))
+            return Walk(feet, **timing)
+        yaw = w.yaw_per_step if w.kind == "turning" else 0.0
+        return turning_walk(w.n_steps, w.stride, w.lateral, yaw, w.first, **timing)
+
+    @property
+    def duration(self) -> float:
+        """Simulated time [s]: ``sim.duration`` or the whole walk."""
+        d = self.sim.duration
+        return float(d) if d is not None else self.make_walk().duration
+
+    def to_dict(self) -> dict:
+        """The fully resolved flat dict (JSON-able)."""
+        return {k: dict(v) if isinstance(v, dict) else v for k, v in self.values.items()}
+
+    def with_updates(self, **dotted) -> Design:
+        """A copy with dotted keys replaced (``model__z_com=0.9`` or ``**{"model.z_com": 0.9}``)."""
+        d = self.to_dict()
+        d.update({k.replace("__", "."): v for k, v in dotted.items()})
+        return Design.from_dict(d, self.source, self.base_dir)
+
+    def __repr__(self) -> str:
+        return (f"Design({self.name!r}, schedule={self.schedule.name!r}, "
+                f"terminal={self.mpc.terminal!r}, solver={self.mpc.solver!r})")

@@ -1,0 +1,25 @@
+"""The CP-MPC: the QP as data, its step solvers and the controller.
+
+* `problem`: `QPProblem`, the condensed parametric QP of eqs. (12)-(20) and its soft variant,
+  built once per design in CasADi;
+* `status`: `Status` and the tolerances (also emitted into the generated C);
+* `solvers`: the step-solver protocol and registry; `solvers.casadi_conic` the CasADi conic
+  plugins;
+* `fallback`: the fallback chain of the Python step;
+* `controller`: `HorizonInputs`, `Plan`, the `Controller` protocol and `MPCController`.
+
+Imports `workbench.model`, `workbench.config` and CasADi, nothing above.
+"""
+
+from .controller import Controller, HorizonInputs, MPCController, Plan, RecordingController
+from .fallback import FallbackSolver, project_halfspaces
+from .problem import QPData, QPProblem
+from .solvers import Solution, StepSolver, make_step_solver
+from .solvers.casadi_conic import CODEGEN_PLUGINS
+from .solvers.casadi_conic import OPTIONS as PLUGINS
+from .solvers.casadi_conic import available as available_plugins
+from .status import FEAS_TOL, Status
+
+__all__ = ["CODEGEN_PLUGINS", "Controller", "FEAS_TOL", "FallbackSolver", "HorizonInputs",
+           "MPCController", "PLUGINS", "Plan", "RecordingController", "QPData", "QPProblem", "Solution", "Status",
+           "StepSolver", "available_plugins", "make_step_solver", "project_halfspaces"]
