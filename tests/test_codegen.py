@@ -234,32 +234,54 @@ def test_missing_or_failing_compiler_one_line_nothing_left(tmp_path, monkeypatch
     assert list(tmp_path.iterdir()) == []  # no half-written package, no temp dir
 
 
-STUDY = """
-[[designs]]
-name = "D"
-"mpc.schedule" = "table2_3"
-
-[[designs]]
-name = "B"
-"mpc.schedule" = "uniform_80ms_x20"
-"""
-
-
-def test_main_codegen(tmp_path, capsys):
-    st = tmp_path / "study.toml"
-    st.write_text(STUDY)
-    with pytest.raises(SpecError, match="one of the study's designs"):
-        codegen.main_codegen(str(st), "Z", str(tmp_path / "o"), None, False)
+def test_regenerates_over_its_own_package(tmp_path):
+    """What ``workbench codegen`` calls: a package of another design and plugin, then the same
+    again over it without --force (the design resolution is the study layer's, see the CLI)."""
+    d = Design.from_dict({"name": "B", "mpc.schedule": "uniform_80ms_x20"}, "test_codegen")
+    out = tmp_path / "o"
     with pytest.raises(SpecError, match="qrqp"):
-        codegen.main_codegen(str(st), "D", str(tmp_path / "o"), "qpoases", False)
-    assert codegen.main_codegen(str(st), "B", str(tmp_path / "o"), "qrqp", False) == 0
-    assert "passed, 0 failed" in capsys.readouterr().out
-    meta = json.loads((tmp_path / "o" / codegen.MARKER).read_text())
+        codegen.generate_package(d, out, "qpoases")
+    pkg = codegen.generate_package(d, out, codegen.check_solver("qrqp"))
+    assert pkg.test_failed == 0 and pkg.test_passed == pkg.n_vectors >= 1000
+    assert sum(pkg.status_counts.values()) == pkg.n_vectors
+    meta = json.loads((out / codegen.MARKER).read_text())
     assert meta["design_name"] == "B" and meta["solver"] == "qrqp"
-    # regenerating over its own previous package needs no --force
-    (tmp_path / "o" / "cpmpc_gen.c").write_text("stale")
-    assert codegen.main_codegen(str(st), "B", str(tmp_path / "o"), "qrqp", False) == 0
-    assert "stale" not in (tmp_path / "o" / "cpmpc_gen.c").read_text()
+    assert meta["status_counts"] == pkg.status_counts
+    (out / "cpmpc_gen.c").write_text("stale")
+    codegen.generate_package(d, out, "qrqp", n_vectors=50)
+    assert "stale" not in (out / "cpmpc_gen.c").read_text()
+
+
+def test_default_solver():
+    def solver(**kw):
+        return codegen.default_solver(Design.from_dict(kw, "test_codegen"))
+    assert solver(**{"mpc.solver": "qrqp"}) == "qrqp"  # the design's own plugin generates C
+    assert solver(**{"mpc.solver": "qpoases"}) == "daqp"
+    assert solver(**{"mpc.solver": "qrqp", "codegen.solver": "daqp"}) == "daqp"
+    with pytest.raises(SpecError, match="daqp, qrqp"):
+        codegen.default_solver(Design.from_dict({"mpc.solver": "osqp"}, "t"), fallback=None)
+
+
+def _defines(path: Path) -> dict[str, str]:
+    return dict(re.findall(r"^#define CPMPC_(\w+) (\S+)", path.read_text(), re.MULTILINE))
+
+
+def test_generated_codes_and_tolerances_are_the_python_ones(pkg):
+    """The C API's status codes and the C step's tolerances, read from the generated files."""
+    from workbench.mpc.status import FEAS_TOL, PROJECTION_ITERS
+
+    d, p = pkg
+    header = _defines(p.path / "cpmpc.h")
+    assert {k: int(header[k]) for k in header if k in Status.__members__} == \
+        {s.name: int(s) for s in Status}
+    config = _defines(p.path / "cpmpc_config.h")
+    assert float(config["FEAS_TOL"]) == FEAS_TOL
+    assert int(config["PROJECTION_ITERS"]) == PROJECTION_ITERS
+    assert "< 200;" not in (p.path / "cpmpc.c").read_text()
+    step = MPCController(d, plugin=p.solver).solver
+    assert int(header["R"]) == d.mpc.rows_per_sample == step.problem.R
+    assert int(header["NR"]) == step.problem.n_rows == int(header["M"]) * int(header["R"])
+    assert float(config["SLACK_WEIGHT"]) == d.mpc.slack_weight
 
 
 def test_pipeline_codegen_stage(tmp_path):
@@ -275,16 +297,6 @@ def test_pipeline_codegen_stage(tmp_path):
     assert (tmp_path / r["artifacts"]["package"] / "cpmpc.h").is_file()
     bad = pipeline.run_stage({"mpc.solver": "qpoases"}, "codegen", None, tmp_path / "q")
     assert bad["status"] == "failed" and "daqp, qrqp" in bad["error"]
-
-
-def test_resolves_designs_of_a_real_study_file():
-    study = Path(__file__).resolve().parents[1] / "studies" / "paper_nominal.toml"
-    if not study.is_file():
-        pytest.skip("no studies/paper_nominal.toml")
-    d = codegen._resolve_study_design(str(study), "D")
-    assert d.schedule.name == "table2_3" and d.name == "D"
-    with pytest.raises(SpecError, match="A, B, C, D"):
-        codegen._resolve_study_design(str(study), "E")
 
 
 def test_codegen_stage_in_a_relative_workdir(tmp_path, monkeypatch):

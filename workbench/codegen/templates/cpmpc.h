@@ -20,12 +20,13 @@
  * Outputs:
  *   p       the desired ZMP to apply until the next solve (= P[0], P[1]) [m]
  *   P       the whole planned ZMP sequence, one point per control sample: P[2*i], P[2*i+1] [m]
- * Return value: the status, ALWAYS read it:
- *   CPMPC_OK (0)                 the QP solution, verified (finite, every row within 1e-6 m)
- *   CPMPC_FALLBACK_TERMINAL (1)  infeasible with the hard terminal equality: solved without it
- *   CPMPC_FALLBACK_SOFT (2)      infeasible: solved with the ZMP rows softened by slack
- *   CPMPC_FAILED (3)             no QP solved: p = P[i] = p_prev projected onto the rows of the
- *                                first control sample (hold the previous ZMP); NaN in, NaN out
+ * Return value: the status, ALWAYS read it (values: the CPMPC_* defines below):
+ *   CPMPC_OK                 the QP solution, verified (finite, every row within
+ *                            CPMPC_FEAS_TOL = @FEAS_TOL@ m)
+ *   CPMPC_FALLBACK_TERMINAL  infeasible with the hard terminal equality: solved without it
+ *   CPMPC_FALLBACK_SOFT      infeasible: solved with the ZMP rows softened by slack
+ *   CPMPC_FAILED             no QP solved: p = P[i] = p_prev projected onto the rows of the
+ *                            first control sample (hold the previous ZMP); NaN in, NaN out
  *
  * Other functions:
  *   int cpmpc_reference(&cpmpc_design_walk, t, xi_ref)  the CP reference over the horizon at
@@ -54,10 +55,8 @@ extern "C" {
 #define CPMPC_NR @NR@    /* ZMP constraint rows = CPMPC_M * CPMPC_R */
 #define CPMPC_NTERM @NTERM@  /* terminal equality rows (2 if terminal = hard) */
 
-#define CPMPC_OK 0
-#define CPMPC_FALLBACK_TERMINAL 1
-#define CPMPC_FALLBACK_SOFT 2
-#define CPMPC_FAILED 3
+/* return values of cpmpc_step (workbench.mpc.Status) */
+@STATUS_DEFINES@
 
 /* start of each control sample / end of each prediction sample, relative to the solve [s] */
 extern const double cpmpc_control_starts[CPMPC_M];

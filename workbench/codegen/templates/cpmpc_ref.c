@@ -1,6 +1,6 @@
 /* cpmpc_ref.c - capture-point reference of a walk over the MPC horizon (Sec. 3.5, eq. 22).
  *
- * The same computation as workbench/reference.py (CPReference.xi(t + pred_times, t_now=t)):
+ * The same computation as workbench.model.reference (CPReference.xi(t + pred_times, t_now=t)):
  * segment 0 = initial double support, segment k = 1..n = step k (ZMP at the centre of f_k),
  * segment n+1 = final stance (ZMP between f_n and f_{n+1}); the window of the segment of t
  * previews `preview` next segments, the last previewed one being a stop. No heap. */

@@ -1,0 +1,122 @@
+"""Building a package: subprocesses (make, objcopy, the compiler) and reading what they print.
+
+Every failure is a `BuildError` of one line (the first error line of the tool's output).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+
+from .checks import MARKER, BuildError, compiler
+
+#: the CasADi installation (its DAQP headers, static and shared libraries)
+CASADI_DIR = Path(ca.__file__).parent
+#: the C sources of the step (what `build_shared` compiles; the Makefile's library)
+STEP_SOURCES = ("cpmpc.c", "cpmpc_ref.c", "cpmpc_gen.c", "cpmpc_data.c")
+
+
+def _run(cmd, cwd, what: str, timeout: float = 600) -> str:
+    """Run cmd in cwd and return its stdout; BuildError with one line on any failure."""
+    try:
+        r = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout,
+                           check=False)
+    except FileNotFoundError as e:
+        raise BuildError(f"{what}: {e.filename or cmd[0]} not found") from None
+    except subprocess.TimeoutExpired:
+        raise BuildError(f"{what}: timed out after {timeout:.0f} s") from None
+    if r.returncode != 0:
+        lines = [ln for ln in (r.stderr + "\n" + r.stdout).splitlines()
+                 if re.search(r"error|Error|failed|not found", ln)]
+        first = (lines or (r.stderr + r.stdout).strip().splitlines() or ["(no output)"])[0]
+        raise BuildError(f"{what} failed (exit {r.returncode}): {first.strip()}")
+    return r.stdout
+
+
+def make(pkg: Path, target: str = "test", timeout: float = 600) -> str:
+    """Run ``make <target>`` in a package; BuildError with one line on failure."""
+    if shutil.which("make") is None:
+        raise BuildError("make not found (install make)")
+    env_cc = compiler()
+    return _run(["make", "-s", f"CC={env_cc}", target], pkg, f"make {target}", timeout)
+
+
+def daqp_arena_bytes(n: int, m: int) -> int:
+    """A bound of what DAQP's setup allocates for a QP of n variables and m constraints of which
+    n simple bounds (the largest QP of the package: the soft one): M, Rinv, the LDL factors and
+    the vectors, with alignment slack. The test program fails if the arena ever overflows."""
+    doubles = n * (m - n) + n * (n + 1) // 2 + (n + 2) * (n + 3) // 2 + 4 * m + 12 * (n + 2)
+    return 8 * doubles + 64 * 40
+
+
+def noheap_daqp(src: Path, dst: Path) -> None:
+    """Copy DAQP's static library with malloc/calloc/realloc/free renamed to cpmpc_daqp_*."""
+    objcopy = shutil.which(os.environ.get("OBJCOPY", "objcopy"))
+    if objcopy is None:
+        raise BuildError("objcopy not found (install binutils): needed to take DAQP off the heap")
+    cmd = [objcopy]
+    for f in ("malloc", "calloc", "realloc", "free"):
+        cmd += ["--redefine-sym", f"{f}=cpmpc_daqp_{f}"]
+    _run(cmd + [str(src), str(dst)], dst.parent, "objcopy of libdaqpstat.a")
+
+
+def parse_test_output(text: str) -> tuple[int, int]:
+    """(passed, failed) of ``make test``; BuildError if it printed no count."""
+    m = re.search(r"(\d+) passed, (\d+) failed", text)
+    if not m:
+        raise BuildError("make test printed no 'N passed, M failed' line")
+    return int(m.group(1)), int(m.group(2))
+
+
+def parse_bench_output(text: str) -> dict:
+    """The timings [us], call count, static memory and arena high-water mark of ``make bench``."""
+    out = {}
+    for what, pat in (("step", "step"), ("step_ok", r"step \(status ok vectors only\)"),
+                      ("unconstrained", "unconstrained")):
+        m = re.search(rf"^{pat}: median ([\d.]+) us, p99 ([\d.]+) us, max ([\d.]+) us per step "
+                      r"over (\d+) calls", text, re.MULTILINE)
+        if m:
+            out[f"{what}_median_us"], out[f"{what}_p99_us"], out[f"{what}_max_us"] = (
+                float(m.group(1)), float(m.group(2)), float(m.group(3)))
+            out["calls"] = int(m.group(4))
+    m = re.search(r"static memory of the step: (\d+) bytes", text)
+    if m:
+        out["static_bytes"] = int(m.group(1))
+    m = re.search(r"solver arena high-water mark: (\d+) bytes", text)
+    if m:
+        out["arena_high_water_bytes"] = int(m.group(1))
+    return out
+
+
+def parse_heapcheck_output(text: str) -> int | None:
+    """Heap allocations inside the step counted by ``make heapcheck`` (None if not printed)."""
+    m = re.search(r"heap allocations inside the step: (\d+)", text)
+    return int(m.group(1)) if m else None
+
+
+def build_shared(pkg: Path, out: Path | None = None) -> Path:
+    """Compile the package's sources into a shared library for ctypes (PIC).
+
+    The daqp package's static libdaqpstat.a is not position independent, so the shared build
+    links the same DAQP from the wheel's libdaqp.so (rpath set).
+    """
+    pkg = Path(pkg).resolve()  # the compiler runs inside the package: paths must be absolute
+    meta = json.loads((pkg / MARKER).read_text())
+    cc = compiler()
+    out = (Path(out) if out else Path(tempfile.mkdtemp(prefix="cpmpc_so_")) / "libcpmpc.so"
+           ).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    cmd = cc.split() + ["-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
+                        *(str(pkg / s) for s in STEP_SOURCES), "-o", str(out)]
+    if meta["solver"] == "daqp":
+        cmd[1:1] = ["-I", str(pkg / "daqp" / "include")]
+        cmd += [f"-L{CASADI_DIR}", "-ldaqp", f"-Wl,-rpath,{CASADI_DIR}"]
+    _run(cmd + ["-lm"], pkg, "shared library build")
+    return out

@@ -1,0 +1,98 @@
+"""Input checks of code generation, done before any work: plugin, output directory, compiler.
+
+Also what marks a directory as a generated package (`MARKER`, `GENERATOR`) and `BuildError`,
+the one-line error of a missing tool or a failing build.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import casadi as ca
+
+from ..config import Design
+from ..errors import SpecError
+from ..mpc import CODEGEN_PLUGINS, PLUGINS
+
+#: the metadata file of a package (what it is, for refusing foreign directories)
+MARKER = "cpmpc_package.json"
+#: the ``generator`` of a package's metadata
+GENERATOR = "workbench.codegen"
+#: the code-generating plugin when neither the design nor the caller names one
+FALLBACK_SOLVER = "daqp"
+
+
+class BuildError(RuntimeError):
+    """The C compiler is missing or the package does not build / pass its test (one line)."""
+
+
+def generatable_plugins() -> tuple[str, ...]:
+    """Plugins whose CasADi C code generation works (see DESIGN.md)."""
+    return tuple(CODEGEN_PLUGINS)
+
+
+def _plugin_list() -> str:
+    return ", ".join(CODEGEN_PLUGINS)
+
+
+def check_solver(solver: str, source: str = "<codegen>", key: str = "solver") -> str:
+    """Refuse up front a plugin CasADi cannot generate C for."""
+    if solver not in CODEGEN_PLUGINS:
+        known = "" if solver in PLUGINS else " (not a QP plugin of workbench.mpc)"
+        raise SpecError(source, key, "a QP plugin CasADi can generate C code for: "
+                        + _plugin_list() + known, solver)
+    if not ca.has_conic(solver):
+        raise SpecError(source, key, f"a plugin this casadi build loads ({solver} is missing)",
+                        solver)
+    return solver
+
+
+def default_solver(design: Design, fallback: str | None = FALLBACK_SOLVER) -> str:
+    """The plugin to generate C for: ``codegen.solver`` of the design, else the design's own
+    ``mpc.solver`` if it generates C, else `fallback` (SpecError if that is None)."""
+    solver = design.codegen.get("solver") or (
+        design.mpc.solver if design.mpc.solver in CODEGEN_PLUGINS else fallback)
+    if solver is None:
+        raise SpecError(design.source, "codegen.solver", "a plugin CasADi can generate C for ("
+                        + _plugin_list() + f"); mpc.solver is {design.mpc.solver!r}")
+    return solver
+
+
+def check_solver_options(design: Design, solver: str) -> None:
+    """Refuse ``mpc.solver_options`` the generated step cannot take (daqp: none). The options
+    reach the generated solver as they reach the Python step: only for the design's own
+    plugin (`workbench.mpc.solvers`)."""
+    if solver == "daqp" and design.mpc.solver == solver and design.mpc.solver_options:
+        raise SpecError(design.source, "mpc.solver_options", "no options for daqp code "
+                        "generation (the C step uses DAQP's defaults, as the Python one)",
+                        dict(design.mpc.solver_options))
+
+
+def is_package(path: Path) -> bool:
+    """Whether `path` holds a package written by this generator."""
+    m = Path(path) / MARKER
+    try:
+        return json.loads(m.read_text()).get("generator") == GENERATOR
+    except (OSError, ValueError, AttributeError):
+        return False
+
+
+def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None:
+    """Refuse a file, or a non-empty directory that is not a package unless `force`."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise SpecError(source, "out", "a directory path (it is a file)", str(out_dir))
+    if out_dir.is_dir() and any(out_dir.iterdir()) and not is_package(out_dir) and not force:
+        raise SpecError(source, "out", "a new or empty directory, or a previous package "
+                        "(use --force to replace it)", str(out_dir))
+
+
+def compiler() -> str:
+    """The C compiler command (``$CC`` or ``cc``); BuildError if it is not there."""
+    cc = os.environ.get("CC", "cc")
+    if shutil.which(cc.split()[0]) is None:
+        raise BuildError(f"C compiler {cc!r} not found (install gcc or set CC)")
+    return cc

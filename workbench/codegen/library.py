@@ -1,0 +1,140 @@
+"""A package's compiled step in Python: ctypes library, verification, step solver, controller.
+
+`CompiledLibrary` loads the shared library `build.build_shared` compiles from the package's
+sources; `CompiledStep` is that step as a `workbench.mpc.solvers.StepSolver` (the QP and its
+whole fallback chain run in C), and `CompiledController` an `MPCController` around it. It is
+passed as ``solver=`` rather than registered as a backend: it needs a built package.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import shutil
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..config import Design
+from ..mpc import MPCController, Solution, Status
+from .build import build_shared
+from .checks import MARKER
+from .vectors import PARAMS, VECTORS, read_vectors
+
+SHARED_LIBRARY = "libcpmpc.so"
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+def _load(pkg: Path, lib: Path | None) -> tuple[Path, ctypes.CDLL]:
+    """The package's shared library: `lib`, or a private build removed once loaded (the
+    mapping stays valid)."""
+    if lib:
+        return Path(lib), ctypes.CDLL(str(lib))
+    tmp = Path(tempfile.mkdtemp(prefix="cpmpc_so_"))
+    try:
+        path = build_shared(pkg, tmp / SHARED_LIBRARY)
+        return path, ctypes.CDLL(str(path))
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+class CompiledLibrary:
+    """ctypes view of a package's compiled step (see `build_shared`)."""
+
+    def __init__(self, pkg: Path, lib: Path | None = None):
+        self.pkg = Path(pkg)
+        self.meta = json.loads((self.pkg / MARKER).read_text())
+        self.lib_path, self.lib = _load(self.pkg, lib)
+        d = ctypes.POINTER(ctypes.c_double)
+        self.lib.cpmpc_step.argtypes = [d] * 8
+        self.lib.cpmpc_step.restype = ctypes.c_int
+        self.lib.cpmpc_unconstrained.argtypes = [d] * 4
+        self.lib.cpmpc_last_n_qp.restype = ctypes.c_int
+        self.lib.cpmpc_static_bytes.restype = ctypes.c_ulong
+        self.lib.cpmpc_reference.argtypes = [ctypes.c_void_p, ctypes.c_double, d]
+        self._walk = ctypes.c_void_p.in_dll(self.lib, "cpmpc_design_walk")
+        v = read_vectors(self.pkg / VECTORS)
+        self.M, self.Np, self.NR = v["M"], v["Np"], v["NR"]
+        self.lib.cpmpc_init()
+
+    def step(self, xi, p_prev, xi_ref, con_a, con_lb, con_ub) -> tuple[int, np.ndarray]:
+        """Same arguments as `StepSolver.solve` (numpy, row per point); returns
+        (status code, P (M, 2))."""
+        args = [np.ascontiguousarray(x, dtype=np.float64) for x in
+                (xi, p_prev, xi_ref, con_a, con_lb, con_ub)]
+        if args[2].shape != (self.Np, 2) or args[3].shape != (self.NR, 2):
+            raise ValueError(f"xi_ref must be ({self.Np}, 2) and con_a ({self.NR}, 2)")
+        P = np.zeros((self.M, 2))
+        p = np.zeros(2)
+        st = self.lib.cpmpc_step(*[_ptr(a) for a in args], _ptr(p), _ptr(P))
+        return int(st), P
+
+    def reference(self, t: float) -> np.ndarray:
+        """The C CP reference of the design's walk at t + pred_times, (Np, 2) [m]."""
+        out = np.zeros((self.Np, 2))
+        addr = ctypes.addressof(self._walk)
+        if self.lib.cpmpc_reference(addr, float(t), _ptr(out)) != 0:
+            raise ValueError("walk too long for the C reference")
+        return out
+
+    @property
+    def last_n_qp(self) -> int:
+        return int(self.lib.cpmpc_last_n_qp())
+
+    @property
+    def static_bytes(self) -> int:
+        return int(self.lib.cpmpc_static_bytes())
+
+
+def verify_package(pkg: Path, lib: CompiledLibrary | None = None) -> dict:
+    """Run every test vector through the loaded library: max ZMP difference, status mismatches."""
+    lib = lib or CompiledLibrary(pkg)
+    v = read_vectors(Path(pkg) / VECTORS)
+    worst, mism = 0.0, 0
+    for i in range(len(v["xi"])):
+        st, P = lib.step(*(v[name][i] for name in PARAMS))
+        E = v["P"][i]
+        both_nan = np.isnan(E) & np.isnan(P)
+        if np.any(np.isnan(E) != np.isnan(P)):
+            mism += 1
+        diff = np.where(both_nan, 0.0, np.abs(P - E))
+        worst = max(worst, float(np.nanmax(diff)))
+        mism += int(st != v["status"][i])
+    return {"n": len(v["xi"]), "max_zmp_diff_m": worst, "status_mismatches": mism}
+
+
+class CompiledStep:
+    """The compiled C step of a package as a step solver (`workbench.mpc.solvers.StepSolver`):
+    the QP and its whole fallback chain run in C."""
+
+    def __init__(self, lib: CompiledLibrary):
+        self.lib = lib
+
+    @property
+    def name(self) -> str:
+        return f"c/{self.lib.meta['solver']}"
+
+    def solve(self, xi, p_prev, xi_ref, con_a, con_lb, con_ub) -> Solution:
+        t0 = time.perf_counter()
+        st, P = self.lib.step(xi, p_prev, xi_ref, con_a, con_lb, con_ub)
+        return Solution(P, Status(st), self.lib.last_n_qp, time.perf_counter() - t0)
+
+    def reset(self) -> None:
+        """Nothing to forget: the C step starts cold."""
+
+
+def CompiledController(design: Design, pkg, lib: CompiledLibrary | None = None) -> MPCController:
+    """An `MPCController` whose step is the compiled C step of a package (with its fallback
+    chain). The CP reference and the support constraints stay the Python ones (the C package
+    takes them as inputs)."""
+    lib = lib or CompiledLibrary(pkg)
+    sched = design.schedule
+    if (lib.M, lib.Np, lib.NR) != (sched.n_vars_per_axis, sched.n_pred,
+                                   sched.n_vars_per_axis * design.mpc.rows_per_sample):
+        raise ValueError("the package was generated for another design")
+    return MPCController(design, solver=CompiledStep(lib))

@@ -1,0 +1,71 @@
+"""The study stage ``codegen``: package, C test, ctypes agreement, C timing, heap check and the
+closed loop with the C step compared with the Python one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..config import Design, Scenario
+from ..sim.nominal import simulate_nominal
+from .build import build_shared, make, parse_bench_output, parse_heapcheck_output
+from .checks import default_solver
+from .library import SHARED_LIBRARY, CompiledController, CompiledLibrary, verify_package
+from .package import generate_package
+
+#: metrics that are wall-clock times (never compared between runs)
+TIMING_KEYS = ("qp_solve_median_us", "qp_solve_max_us", "wall_s")
+#: stage metric -> key of `parse_bench_output`
+BENCH_METRICS = {"c_step_median_us": "step_median_us", "c_step_p99_us": "step_p99_us",
+                 "c_step_max_us": "step_max_us",
+                 "c_unconstrained_median_us": "unconstrained_median_us",
+                 "c_step_ok_p99_us": "step_ok_p99_us", "c_static_bytes": "static_bytes"}
+
+
+def compare_metrics(a: dict, b: dict, rtol: float = 1e-6, atol: float = 1e-6) -> list[str]:
+    """Keys whose values differ (timings ignored)."""
+    bad = []
+    for k, x in a.items():
+        if k in TIMING_KEYS:
+            continue
+        y = b.get(k)
+        if isinstance(x, float) and isinstance(y, float):
+            if not np.isclose(x, y, rtol=rtol, atol=atol):
+                bad.append(k)
+        elif x != y:
+            bad.append(k)
+    return bad
+
+
+def _measure_c(pkg_path: Path) -> tuple[dict, int | None]:
+    """``make bench`` and ``make heapcheck`` of a package (then ``make clean``)."""
+    bench = parse_bench_output(make(pkg_path, "bench"))
+    heap = parse_heapcheck_output(make(pkg_path, "heapcheck"))
+    make(pkg_path, "clean")
+    return bench, heap
+
+
+def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
+    """Stage ``codegen``: package, C test, ctypes agreement, C timing, closed loop with the C
+    step compared with the Python one. Keys of ``design.codegen``: solver, n_vectors."""
+    solver = default_solver(design, fallback=None)
+    workdir = Path(workdir)
+    pkg = generate_package(design, workdir / "package", solver, force=True,
+                           n_vectors=int(design.codegen.get("n_vectors", 1000)))
+    lib = CompiledLibrary(pkg.path, build_shared(pkg.path, workdir / "build" / SHARED_LIBRARY))
+    ver = verify_package(pkg.path, lib)
+    bench, heap = _measure_c(pkg.path)
+    py = simulate_nominal(design, scenario).metrics
+    cm = simulate_nominal(design, scenario, controller=CompiledController(design, pkg.path, lib))
+    diff = compare_metrics(py, cm.metrics)
+    metrics = {"solver": solver, "n_vectors": pkg.n_vectors, "test_passed": pkg.test_passed,
+               "test_failed": pkg.test_failed, "max_zmp_diff_m": ver["max_zmp_diff_m"],
+               "status_mismatches": ver["status_mismatches"],
+               **{k: bench.get(b) for k, b in BENCH_METRICS.items()},
+               "c_heap_allocs_in_step": heap,
+               "closed_loop_same_metrics": not diff,
+               "closed_loop_diff_keys": ",".join(diff),
+               "closed_loop_c_solve_median_us": cm.metrics["qp_solve_median_us"],
+               **{f"vectors_{k}": v for k, v in pkg.status_counts.items()}}
+    return metrics, {"package": "package"}
