@@ -3,9 +3,9 @@
 For designs A-D (and D with the hard terminal) and the daqp and qrqp packages: the C step's
 median / p99 / max microseconds per call over >= 100000 calls on the package's test vectors
 (and p99 over the vectors whose status is ok), the ratio of the qpoases plugin called from
-Python (`FallbackSolver.solve`, same vectors, same fallback chain) to the C median, and the ratio of the
-C median to the unconstrained linear-feedback step P* = -H^-1 g in C (the lower bound),
-measured by the same bench program in the same run.
+Python (`FallbackSolver.solve`, same vectors, same fallback chain) to the C median, and the
+ratio of the C median to the unconstrained linear-feedback step P* = -H^-1 g in C (the lower
+bound), measured by the same bench program in the same run.
 
     .venv/bin/python benchmarks/bench_codegen.py [--calls 100000] [--designs A,B,C,D,Dh]
         [--solvers daqp,qrqp] [--json out.json] [--max-seconds 40]
@@ -31,6 +31,7 @@ import numpy as np
 from workbench import codegen
 from workbench.config import Design
 from workbench.mpc import MPCController
+from workbench.mpc.problem import PARAM_NAMES
 
 DESIGNS = {
     "A": {"mpc.schedule": "uniform_40ms_x40"},
@@ -59,7 +60,7 @@ def python_times(design: Design, vec: dict, plugin: str = "qpoases", reps: int =
     out = []
     for _ in range(reps):
         for i in range(len(vec["xi"])):
-            args = [vec[k][i] for k in ("xi", "p_prev", "xi_ref", "con_a", "con_lb", "con_ub")]
+            args = [vec[k][i] for k in PARAM_NAMES]
             mpc.reset()
             t0 = time.perf_counter()
             mpc.solve(*args)

@@ -56,12 +56,12 @@ from .checks import (
     GENERATOR,
     MARKER,
     BuildError,
+    check_inputs,
     check_out_dir,
     check_solver,
     check_solver_options,
     compiler,
     default_solver,
-    generatable_plugins,
     is_package,
 )
 from .emit import TEMPLATE_FILES, TEMPLATES, write_sources
@@ -72,9 +72,9 @@ from .vectors import VECTORS, collect_vectors, default_scenarios, read_vectors, 
 
 __all__ = ["BuildError", "CASADI_DIR", "CompiledController", "CompiledLibrary", "CompiledStep",
            "GENERATOR", "MARKER", "PACKAGE_FORMAT", "Package", "TEMPLATES", "TEMPLATE_FILES",
-           "TIMING_KEYS", "VECTORS", "build_shared", "check_out_dir", "check_solver",
-           "check_solver_options", "collect_vectors", "compare_metrics", "compiler",
-           "daqp_arena_bytes", "default_scenarios", "default_solver", "generatable_plugins",
-           "generate_package", "is_package", "make", "noheap_daqp", "parse_bench_output",
-           "parse_heapcheck_output", "parse_test_output", "read_vectors", "run_stage",
-           "verify_package", "write_sources", "write_vectors"]
+           "TIMING_KEYS", "VECTORS", "build_shared", "check_inputs", "check_out_dir",
+           "check_solver", "check_solver_options", "collect_vectors", "compare_metrics",
+           "compiler", "daqp_arena_bytes", "default_scenarios", "default_solver",
+           "generate_package", "is_package", "make", "noheap_daqp",
+           "parse_bench_output", "parse_heapcheck_output", "parse_test_output", "read_vectors",
+           "run_stage", "verify_package", "write_sources", "write_vectors"]

@@ -29,11 +29,6 @@ class BuildError(RuntimeError):
     """The C compiler is missing or the package does not build / pass its test (one line)."""
 
 
-def generatable_plugins() -> tuple[str, ...]:
-    """Plugins whose CasADi C code generation works (see DESIGN.md)."""
-    return tuple(CODEGEN_PLUGINS)
-
-
 def _plugin_list() -> str:
     return ", ".join(CODEGEN_PLUGINS)
 
@@ -88,6 +83,22 @@ def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None
     if out_dir.is_dir() and any(out_dir.iterdir()) and not is_package(out_dir) and not force:
         raise SpecError(source, "out", "a new or empty directory, or a previous package "
                         "(use --force to replace it)", str(out_dir))
+
+
+def check_inputs(design: Design, out_dir, solver: str | None, force: bool,
+                 need_compiler: bool) -> tuple[str, Path]:
+    """Every check of `generate_package`, in order, before any work: the plugin (default
+    `FALLBACK_SOLVER`), the output directory, the design's options, the compiler.
+
+    Returns (solver, out_dir resolved).
+    """
+    solver = check_solver(solver or FALLBACK_SOLVER, design.source, "solver")
+    out_dir = Path(out_dir).resolve()
+    check_out_dir(out_dir, force, design.source)
+    check_solver_options(design, solver)
+    if need_compiler:
+        compiler()
+    return solver, out_dir
 
 
 def compiler() -> str:

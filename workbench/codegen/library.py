@@ -19,9 +19,10 @@ import numpy as np
 
 from ..config import Design
 from ..mpc import MPCController, Solution, Status
+from ..mpc.problem import PARAM_NAMES
 from .build import build_shared
 from .checks import MARKER
-from .vectors import PARAMS, VECTORS, read_vectors
+from .vectors import VECTORS, read_vectors
 
 SHARED_LIBRARY = "libcpmpc.so"
 
@@ -97,7 +98,7 @@ def verify_package(pkg: Path, lib: CompiledLibrary | None = None) -> dict:
     v = read_vectors(Path(pkg) / VECTORS)
     worst, mism = 0.0, 0
     for i in range(len(v["xi"])):
-        st, P = lib.step(*(v[name][i] for name in PARAMS))
+        st, P = lib.step(*(v[name][i] for name in PARAM_NAMES))
         E = v["P"][i]
         both_nan = np.isnan(E) & np.isnan(P)
         if np.any(np.isnan(E) != np.isnan(P)):

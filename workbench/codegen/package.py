@@ -17,16 +17,7 @@ import numpy as np
 from ..config import Design, Scenario
 from ..mpc import MPCController, Status
 from .build import make, parse_test_output
-from .checks import (
-    FALLBACK_SOLVER,
-    GENERATOR,
-    MARKER,
-    BuildError,
-    check_out_dir,
-    check_solver,
-    check_solver_options,
-    compiler,
-)
+from .checks import FALLBACK_SOLVER, GENERATOR, MARKER, BuildError, check_inputs
 from .emit import write_sources
 from .vectors import VECTORS, collect_vectors, write_vectors
 
@@ -104,12 +95,7 @@ def generate_package(design: Design, out_dir, solver: str | None = FALLBACK_SOLV
     options) before doing any work, BuildError (compiler missing, build or test failing) with
     nothing left at out_dir but what was there before.
     """
-    solver = check_solver(solver or FALLBACK_SOLVER, design.source, "solver")
-    out_dir = Path(out_dir).resolve()
-    check_out_dir(out_dir, force, design.source)
-    check_solver_options(design, solver)
-    if verify:
-        compiler()
+    solver, out_dir = check_inputs(design, out_dir, solver, force, verify)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
     try:

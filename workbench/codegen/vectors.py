@@ -16,6 +16,8 @@ import numpy as np
 
 from ..config import Design, Scenario
 from ..mpc import MPCController, RecordingController, Status
+from ..mpc.problem import PARAM_NAMES
+from ..sim.nominal import simulate_nominal
 
 #: file name of the vectors in a package
 VECTORS = "test_vectors.bin"
@@ -24,13 +26,13 @@ MAGIC = b"CPMPCV1\0"
 ACTIVE_TOL = 1e-7
 #: the plugin whose solution decides whether another plugin's is a reliable reference
 CHECK_PLUGIN = "daqp"
-#: the fields of a vector in file order, (name, shape given M, Np, NR)
-FIELDS = (("xi", lambda M, Np, NR: (2,)), ("p_prev", lambda M, Np, NR: (2,)),
-          ("xi_ref", lambda M, Np, NR: (Np, 2)), ("con_a", lambda M, Np, NR: (NR, 2)),
-          ("con_lb", lambda M, Np, NR: (NR,)), ("con_ub", lambda M, Np, NR: (NR,)),
-          ("P", lambda M, Np, NR: (M, 2)), ("status", lambda M, Np, NR: ()))
-PARAMS = tuple(name for name, _ in FIELDS[:6])
 
+
+def field_shapes(M: int, Np: int, NR: int) -> dict[str, tuple]:
+    """Field of a vector -> its shape, in file order: the step's parameters (`PARAM_NAMES`,
+    as `QPProblem.numeric` takes them), the Python plan P and its status code."""
+    shapes = ((2,), (2,), (Np, 2), (NR, 2), (NR,), (NR,))
+    return {**dict(zip(PARAM_NAMES, shapes, strict=True)), "P": (M, 2), "status": ()}
 
 def default_scenarios(design: Design) -> list[Scenario]:
     """Nominal and pushed runs (mid single support of the 2nd, 4th and 6th steps)."""
@@ -54,8 +56,6 @@ def default_scenarios(design: Design) -> list[Scenario]:
 # --- the steps of collect_vectors ------------------------------------------------------------
 def record_ticks(design: Design, ctrl: MPCController, scenarios: list[Scenario]) -> list:
     """(tag, t, parameters) of every tick of the closed-loop runs of the scenarios."""
-    from ..sim.nominal import simulate_nominal
-
     ticks: list = []
     for sc in scenarios:
         simulate_nominal(design, sc, controller=RecordingController(ctrl, sc.name, ticks))
@@ -173,7 +173,7 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
                     scenarios: list[Scenario] | None = None, seed: int = 0) -> dict:
     """At least n_vectors QP inputs from closed-loop runs with the cold Python solution.
 
-    Returns the stacked fields of `FIELDS` plus ``tags``, ``n_active``, ``dropped_unreliable``
+    Returns the stacked fields of `field_shapes` plus ``tags``, ``n_active``, ``dropped_unreliable``
     and the sizes ``M``, ``Np``, ``NR``.
     """
     solver = solver or design.mpc.solver
@@ -193,7 +193,7 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
     gone = set(dropped)
     inputs = [x for k, x in enumerate(inputs) if k not in gone]
     tags = [x for k, x in enumerate(tags) if k not in gone]
-    out = {name: np.array([x[j] for x in inputs]) for j, name in enumerate(PARAMS)}
+    out = {name: np.array([x[j] for x in inputs]) for j, name in enumerate(PARAM_NAMES)}
     return {**out, "P": np.array([s.P for s in sols]),
             "status": np.array([int(s.status) for s in sols], int), "tags": tags,
             "n_active": sum(has_active_row(inp, s.P, pb.R) for inp, s in zip(inputs, sols)),
@@ -203,10 +203,10 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
 # --- file format -----------------------------------------------------------------------------
 def write_vectors(path: Path, v: dict) -> None:
     """The vectors as ``vectors.h`` reads them: magic, (n, M, Np, NR) int32, one float64 record
-    per vector (the fields of `FIELDS` flattened, status as a double)."""
+    per vector (the fields of `field_shapes` flattened, status as a double)."""
     n = len(v["xi"])
-    rec = np.concatenate([np.asarray(v[name], float).reshape(n, -1) for name, _ in FIELDS],
-                         axis=1)
+    rec = np.concatenate([np.asarray(v[name], float).reshape(n, -1)
+                          for name in field_shapes(v["M"], v["Np"], v["NR"])], axis=1)
     with open(path, "wb") as f:
         f.write(MAGIC)
         f.write(np.array([n, v["M"], v["Np"], v["NR"]], "<i4").tobytes())
@@ -221,8 +221,7 @@ def read_vectors(path: Path) -> dict:
     n, M, Np, NR = np.frombuffer(raw[8:24], "<i4")
     rec = np.frombuffer(raw[24:], "<f8").reshape(n, -1)
     out, o = {"M": int(M), "Np": int(Np), "NR": int(NR)}, 0
-    for name, shape_of in FIELDS:
-        shape = shape_of(int(M), int(Np), int(NR))
+    for name, shape in field_shapes(int(M), int(Np), int(NR)).items():
         size = int(np.prod(shape))
         out[name] = rec[:, o:o + size].reshape((n,) + shape)
         o += size
