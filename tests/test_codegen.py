@@ -267,14 +267,14 @@ def test_pipeline_codegen_stage(tmp_path):
 
     r = pipeline.run_stage({"name": "D", "mpc.schedule": "table2_3"}, "codegen",
                            {"name": "push", "pushes": [{"t": 3.0, "dv": [0.2, 0.1]}]}, tmp_path)
-    assert r["status"] == "ok", r["error"]
-    m = r["metrics"]
+    assert r.status == "ok", r.error
+    m = r.metrics
     assert m["test_failed"] == 0 and m["test_passed"] >= 1000 and m["status_mismatches"] == 0
     assert m["max_zmp_diff_m"] <= 1e-9 and m["closed_loop_same_metrics"]
     assert m["c_heap_allocs_in_step"] == 0 and m["c_step_median_us"] > 0
-    assert (tmp_path / r["artifacts"]["package"] / "cpmpc.h").is_file()
+    assert (tmp_path / r.artifacts["package"] / "cpmpc.h").is_file()
     bad = pipeline.run_stage({"mpc.solver": "qpoases"}, "codegen", None, tmp_path / "q")
-    assert bad["status"] == "failed" and "daqp, qrqp" in bad["error"]
+    assert bad.status == "failed" and "daqp, qrqp" in bad.error
 
 
 def test_resolves_designs_of_a_real_study_file():
@@ -294,5 +294,5 @@ def test_codegen_stage_in_a_relative_workdir(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     r = run_stage({"mpc.schedule": "table2_3", "walk.n_steps": 1, "walk.t_final": 0.3,
                    "codegen.n_vectors": 1000}, "codegen", {"name": "nominal"}, "runs/d/codegen")
-    assert r["status"] == "ok", r["error"]
-    assert r["metrics"]["test_failed"] == 0 and r["metrics"]["max_zmp_diff_m"] <= 1e-9
+    assert r.status == "ok", r.error
+    assert r.metrics["test_failed"] == 0 and r.metrics["max_zmp_diff_m"] <= 1e-9

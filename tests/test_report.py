@@ -69,7 +69,7 @@ def test_report_from_a_stored_study(tmp_path):
 
 def test_push_boundary_per_direction_from_a_real_study(tmp_path):
     """Lateral and forward pushes give one boundary each, and the report draws them."""
-    from workbench.report.build import push_boundaries
+    from workbench.report.analysis import push_boundaries
     from workbench.study import Store
 
     pushes = "".join(f'[[scenarios]]\nname = "{n}"\npushes = [{{ t = 1.2, dv = {v} }}]\n'

@@ -15,8 +15,9 @@ def _block(sched: Schedule, label: str) -> list[str]:
                      f"{x['prediction_dt_ms']:>4g}ms x{x['pred_samples']:<3} "
                      f"{x['q']:<9.9} {x['r']:.9}")
     d = sched.describe()
-    lines += ["", f"  horizon      {d['horizon_s']:.3f} s", f"  vars/axis    {d['n_vars_per_axis']}",
-              f"  pred samples {d['n_pred']}", f"  constraints  {d['n_constraints']}",
+    lines += ["", f"  horizon      {d['horizon_s']:.3f} s",
+              f"  vars/axis    {d['n_vars_per_axis']}", f"  pred samples {d['n_pred']}",
+              f"  constraints  {d['n_constraints']}",
               f"  first period {d['first_period_s'] * 1e3:g} ms"]
     return lines
 

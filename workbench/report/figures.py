@@ -1,4 +1,5 @@
-"""Report figures: Pareto fronts and CP/ZMP traces in the style of the paper's Figs. 5-7."""
+"""Report figures: Pareto fronts, CP/ZMP traces (the paper's Figs. 5-7), QP solutions over time
+(Figs. 11-12) and push boundaries. Drawing only: what to draw comes from `analysis`."""
 
 from __future__ import annotations
 
@@ -10,16 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-
-def pareto_front(points: list[tuple[float, float]]) -> list[int]:
-    """Indices of the non-dominated points (both coordinates minimised), by increasing x."""
-    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
-    front, best = [], float("inf")
-    for i in order:
-        if points[i][1] < best:
-            front.append(i)
-            best = points[i][1]
-    return front
+from workbench.report.analysis import pareto_front
 
 
 def pareto_figure(series: dict[str, list[tuple[float, float, str]]], xlabel: str,
@@ -124,7 +116,3 @@ def push_boundary_figure(bounds: dict[str, dict[str, float]], path: Path) -> Pat
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
-
-
-def finite(v) -> bool:
-    return isinstance(v, (int, float)) and not isinstance(v, bool) and bool(np.isfinite(v))

@@ -1,8 +1,9 @@
 """Executors: run study jobs on a local process pool or on a Dask cluster.
 
-Both call `execute_job` (which calls `workbench.study.stages.run_stage`) in another process and hand
-each result to a callback as soon as it lands. A job that raises, kills its process or exceeds
-the per-design timeout becomes a failed result with its reason; the other jobs go on.
+Both call `execute_job` (which calls `workbench.study.stages.run_stage`) in another process and
+hand each `JobResult` to a callback as soon as it lands (between processes it travels as
+`JobResult.to_dict()`). A job that raises, kills its process or exceeds the per-design timeout
+becomes a failed result with its reason; the other jobs go on.
 
 - `LocalExecutor(workers)`: long-lived spawned worker processes, one job at a time each; a job
   past its timeout has its process killed and replaced. Workers die with the parent (Linux).
@@ -24,58 +25,33 @@ import subprocess
 import sys
 import tempfile
 import time
-import traceback
 from collections.abc import Callable
 from dataclasses import replace
 from multiprocessing.connection import wait
 from pathlib import Path
 
 from workbench.errors import SpecError
+from workbench.study.result import JobResult, error_text
 from workbench.study.spec import Job
 
-OnResult = Callable[[Job, dict], None]
+OnResult = Callable[[Job, JobResult], None]
 
 
-def failed(reason: str, wall_s: float | None = None) -> dict:
-    """A failed result with its reason."""
-    now = time.time()
-    return {
-        "status": "failed",
-        "metrics": {},
-        "artifacts": {},
-        "error": reason,
-        "wall_s": wall_s,
-        "started_at": now - (wall_s or 0.0),
-        "finished_at": now,
-        "host": socket.gethostname(),
-    }
-
-
-def execute_job(job: Job) -> dict:
-    """Run one job in this process: `run_stage(params, stage, scenario, workdir)` + timings."""
+def execute_job(job: Job) -> JobResult:
+    """Run one job in this process: `run_stage(params, stage, scenario, workdir)`, stamped with
+    its start and finish times and this host."""
     os.makedirs(job.workdir, exist_ok=True)
     started = time.time()
     t0 = time.perf_counter()
     try:
         from workbench.study.stages import run_stage
 
-        result = dict(run_stage(job.params, job.stage, job.scenario_params, job.workdir))
-    except Exception as err:
-        last = traceback.extract_tb(err.__traceback__)[-1]
-        where = f" ({Path(last.filename).name}:{last.lineno})"
-        result = {"status": "failed", "metrics": {}, "artifacts": {},
-                  "error": f"{type(err).__name__}: {err}{where}"}
-    result["wall_s"] = result.get("wall_s") or time.perf_counter() - t0
-    result["started_at"] = started
-    result["finished_at"] = time.time()
-    result["host"] = socket.gethostname()
-    result.setdefault("metrics", {})
-    result.setdefault("artifacts", {})
-    result.setdefault("error", None)
-    if result.get("status") not in ("ok", "failed"):
-        result["error"] = f"stage returned status {result.get('status')!r}"
-        result["status"] = "failed"
-    return result
+        result = run_stage(job.params, job.stage, job.scenario_params, job.workdir)
+    except Exception as err:  # noqa: BLE001 - e.g. the stages fail to import in this process
+        result = JobResult("failed", error=error_text(err))
+    if not result.wall_s:
+        result = replace(result, wall_s=time.perf_counter() - t0)
+    return result.stamped(started)
 
 
 def _die_with_parent(parent_pid: int) -> None:
@@ -102,7 +78,7 @@ def _worker_main(conn, parent_pid: int) -> None:
             job = conn.recv()
         except (EOFError, OSError):
             return
-        conn.send(execute_job(job))
+        conn.send(execute_job(job).to_dict())
 
 
 class _Slot:
@@ -117,6 +93,19 @@ class _Slot:
         self.job: Job | None = None
         self.deadline = float("inf")
         self.sent_at = 0.0
+
+    def send(self, job: Job, timeout: float | None) -> None:
+        self.job = job
+        self.conn.send(job)
+        self.sent_at = time.perf_counter()
+        self.deadline = self.sent_at + timeout if timeout else float("inf")
+
+    def receive(self):
+        """The worker's message ("ready" or a result dict), or None if it died."""
+        try:
+            return self.conn.recv()
+        except (EOFError, OSError):
+            return None
 
     def stop(self) -> None:
         self.conn.close()
@@ -147,91 +136,89 @@ class LocalExecutor:
         ctx = mp.get_context("spawn")
         pending = collections.deque(jobs)
         slots = [_Slot(ctx) for _ in range(min(self.workers, len(jobs)))]
-        startup_failures = 0
+        self._startup_failures = 0
         try:
             while pending or any(s.job for s in slots):
                 for s in slots:
                     if s.ready and s.job is None and pending:
-                        s.job = pending.popleft()
-                        s.conn.send(s.job)
-                        s.sent_at = time.perf_counter()
-                        s.deadline = s.sent_at + timeout if timeout else float("inf")
+                        s.send(pending.popleft(), timeout)
                 deadlines = [s.deadline for s in slots if s.job]
                 wait_s = min(deadlines, default=float("inf")) - time.perf_counter()
                 watched = [s.conn for s in slots if s.job or not s.ready]
                 ready = wait(watched, timeout=max(0.0, min(wait_s, 3600.0)))
                 now = time.perf_counter()
-                for i, s in enumerate(slots):
-                    if s.conn in ready:
-                        try:
-                            msg = s.conn.recv()
-                        except (EOFError, OSError):
-                            msg = None
-                        if msg is None:
-                            s.proc.join(1)
-                            code = s.proc.exitcode
-                            s.stop()
-                            slots[i] = _Slot(ctx)
-                            if s.job is None:
-                                startup_failures += 1
-                                if startup_failures > self.max_startup_failures:
-                                    raise RuntimeError(f"worker processes die at start-up "
-                                                       f"(exit code {code})")
-                                continue
-                            msg = failed(f"worker process died (exit code {code})",
-                                         now - s.sent_at)
-                        if msg == "ready":
-                            s.ready = True
-                            continue
-                        job, s.job = s.job, None
-                        on_result(job, msg)
-                    elif s.job is not None and now >= s.deadline:
-                        job = s.job
-                        s.stop()
-                        slots[i] = _Slot(ctx)
-                        on_result(job, failed(f"timed out after {timeout:g} s", now - s.sent_at))
+                for i in range(len(slots)):
+                    done = self._settle(slots, i, ctx, slots[i].conn in ready, now, timeout)
+                    if done is not None:
+                        on_result(*done)
         finally:
             for s in slots:
                 s.stop()
 
+    def _settle(self, slots: list[_Slot], i: int, ctx, readable: bool, now: float,
+                timeout: float | None) -> tuple[Job, JobResult] | None:
+        """What worker i has to tell after a wait: its job and the job's result (finished,
+        failed with the worker, or timed out), or None. A dead or timed-out worker is replaced."""
+        s = slots[i]
+        if not readable:
+            if s.job is None or now < s.deadline:
+                return None
+            s.stop()
+            slots[i] = _Slot(ctx)
+            return s.job, JobResult.failure(f"timed out after {timeout:g} s", now - s.sent_at)
+        msg = s.receive()
+        if msg == "ready":
+            s.ready = True
+            return None
+        if msg is None:
+            s.proc.join(1)
+            code = s.proc.exitcode
+            s.stop()
+            slots[i] = _Slot(ctx)
+            if s.job is None:
+                self._startup_failures += 1
+                if self._startup_failures > self.max_startup_failures:
+                    raise RuntimeError(f"worker processes die at start-up (exit code {code})")
+                return None
+            return s.job, JobResult.failure(f"worker process died (exit code {code})",
+                                            now - s.sent_at)
+        job, s.job = s.job, None
+        return job, JobResult.from_dict(msg)
 
-def _collect_blobs(result: dict, workdir: str) -> dict:
+
+def _collect_blobs(result: JobResult, workdir: str) -> dict[str, bytes]:
     blobs = {}
-    for rel in (result.get("artifacts") or {}).values():
+    for rel in result.artifacts.values():
         path = Path(workdir) / rel
         if path.is_file():
             blobs[rel] = path.read_bytes()
     return blobs
 
 
-def run_remote(job: Job, timeout: float | None) -> dict:
-    """Dask task: run the job in a temporary directory here; return the result and its files."""
+def _run_isolated(job: Job, timeout: float) -> JobResult:
+    """Run the job in a child process (`workbench.study.isolate`) killed past `timeout` [s]."""
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run([sys.executable, "-m", "workbench.study.isolate"],
+                              input=pickle.dumps(job), capture_output=True, timeout=timeout,
+                              check=False)
+    except subprocess.TimeoutExpired:
+        return JobResult.failure(f"timed out after {timeout:g} s", time.perf_counter() - t0)
+    if proc.returncode == 0:
+        return JobResult.from_dict(pickle.loads(proc.stdout))
+    tail = proc.stderr.decode(errors="replace").strip().splitlines()[-1:]
+    return JobResult.failure(
+        f"job process died (exit code {proc.returncode}) {' '.join(tail)}".strip(),
+        time.perf_counter() - t0)
+
+
+def run_remote(job: Job, timeout: float | None) -> tuple[dict, dict[str, bytes]]:
+    """Dask task: run the job in a temporary directory here; return the result (as a dict) and
+    its artifact files (relative path -> bytes)."""
     with tempfile.TemporaryDirectory(prefix="workbench-") as tmp:
         local = replace(job, workdir=str(Path(tmp) / "work"))
-        if timeout is None:
-            result = execute_job(local)
-        else:
-            t0 = time.perf_counter()
-            try:
-                proc = subprocess.run(
-                    [sys.executable, "-m", "workbench.study.isolate"],
-                    input=pickle.dumps(local),
-                    capture_output=True,
-                    timeout=timeout,
-                    check=False,
-                )
-                if proc.returncode == 0:
-                    result = pickle.loads(proc.stdout)
-                else:
-                    tail = proc.stderr.decode(errors="replace").strip().splitlines()[-1:]
-                    result = failed(
-                        f"job process died (exit code {proc.returncode}) {' '.join(tail)}".strip(),
-                        time.perf_counter() - t0,
-                    )
-            except subprocess.TimeoutExpired:
-                result = failed(f"timed out after {timeout:g} s", time.perf_counter() - t0)
-        result["blobs"] = _collect_blobs(result, local.workdir)
-        return result
+        result = execute_job(local) if timeout is None else _run_isolated(local, timeout)
+        return result.to_dict(), _collect_blobs(result, local.workdir)
 
 
 def _probe(address: str, timeout: float) -> None:
@@ -273,20 +260,23 @@ class DaskExecutor:
         from distributed import as_completed
 
         futures = {
-            self.client.submit(run_remote, job, timeout, pure=False, key=f"wb-{i}-{job.design_hash}"): job
+            self.client.submit(run_remote, job, timeout, pure=False,
+                               key=f"wb-{i}-{job.design_hash}"): job
             for i, job in enumerate(jobs)
         }
         try:
             for fut in as_completed(list(futures), loop=self.client.loop):
                 job = futures.pop(fut)
                 try:
-                    result = fut.result()
-                except Exception as err:
-                    result = failed(f"dask task failed: {type(err).__name__}: {err}")
-                for rel, data in result.pop("blobs", {}).items():
+                    data, blobs = fut.result()
+                    result = JobResult.from_dict(data)
+                except Exception as err:  # noqa: BLE001 - a lost task is a failed job
+                    result, blobs = JobResult.failure(
+                        f"dask task failed: {type(err).__name__}: {err}"), {}
+                for rel, content in blobs.items():
                     dest = Path(job.workdir) / rel
                     dest.parent.mkdir(parents=True, exist_ok=True)
-                    dest.write_bytes(data)
+                    dest.write_bytes(content)
                 on_result(job, result)
         finally:
             if futures:

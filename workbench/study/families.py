@@ -7,9 +7,12 @@ on one prediction grid `dt` [s]. Any parameter given as a list expands as a grid
 | family | blocks (control periods of the n_vars control samples) |
 |---|---|
 | `uniform` | n_vars equal periods covering `horizon` |
-| `geometric` | periods growing by a constant ratio from `first_period`, covering `horizon` (or with a given `ratio`) |
+| `geometric` | periods growing by a constant ratio from `first_period`, covering `horizon` |
+|  | (or with a given `ratio`) |
 | `first_block` | `first_count` blocks of `first_period`, the rest equal, covering `horizon` |
-| `blocks` | every non-decreasing choice of n_vars periods from `periods` (default dt x 1, 2, 4, ..., 32) covering `horizon` exactly: the search space of the schedule search (Table 1 is one of them) |
+| `blocks` | every non-decreasing choice of n_vars periods from `periods` (default dt x 1, 2, |
+|  | 4, ..., 32) covering `horizon` exactly: the search space of the schedule search (Table 1 |
+|  | is one of them) |
 
 Periods are integer multiples of `dt`; the horizon is met exactly on that grid.
 """
@@ -81,7 +84,10 @@ def _blocks(family: str, p: dict, total: int, dt: float) -> list[int]:
 
 def _label(family: str, p: dict, dt: float) -> str:
     n = p["n_vars"]
-    ms = lambda s: f"{s * 1000:.0f}ms"
+
+    def ms(seconds: float) -> str:
+        return f"{seconds * 1000:.0f}ms"
+
     if family == "uniform":
         return f"uniform_n{n}_H{p['horizon']:g}"
     if family == "first_block":

@@ -12,11 +12,12 @@ import platform
 import socket
 import subprocess
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import workbench
 from workbench.study.progress import Progress
+from workbench.study.result import JobResult
 from workbench.study.spec import Job, Study
 from workbench.study.store import Store
 
@@ -113,18 +114,16 @@ def run_study(
         bar = Progress(len(todo), skipped=summary.skipped, enabled=progress)
         bar.start()
 
-        def on_result(job: Job, result: dict) -> None:
-            result = dict(result)
-            result["artifacts"] = {
+        def on_result(job: Job, result: JobResult) -> None:
+            result = replace(result, artifacts={
                 name: os.path.relpath(Path(job.workdir) / rel, out_dir)
-                for name, rel in (result.get("artifacts") or {}).items()
-            }
+                for name, rel in result.artifacts.items()
+            })
             store.put(job, result, version)
-            ok = result["status"] == "ok"
             summary.ran += 1
-            summary.ok += ok
-            summary.failed += not ok
-            bar.update(ok, f"{job.design} / {job.stage} / {job.scenario}")
+            summary.ok += result.ok
+            summary.failed += not result.ok
+            bar.update(result.ok, f"{job.design} / {job.stage} / {job.scenario}")
 
         try:
             executor.run(todo, study.timeout_s, on_result)

@@ -7,7 +7,6 @@ with the file raises `SpecError(file, key, expected, got)`. See studies/README.m
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 import os
@@ -17,17 +16,16 @@ from pathlib import Path
 from typing import Any
 
 from workbench.config import KEYS, Design, Scenario
-from workbench.config.keys import FREE_SECTIONS
+from workbench.config.keys import flatten, is_free, suggest
 from workbench.config.schedule import load_schedule, named_tables
 from workbench.errors import SpecError
 from workbench.study.families import expand_family
+from workbench.study.stages import STAGES
 from workbench.study.sweep import AxisValue, expand_sweep
 from workbench.tomlio import tomllib
 
-STAGES = ("nominal", "codegen", "dart")
 TOP_LEVEL = ("study", "base", "designs", "sweep", "scenarios", "search")
 STUDY_KEYS = ("name", "description", "stages", "timeout_s")
-FREE_PREFIXES = tuple(f"{s}." for s in FREE_SECTIONS)
 
 
 def stable_hash(obj: Any) -> str:
@@ -112,28 +110,11 @@ class Study:
         return jobs
 
 
-def _known(key: str, keys: set[str]) -> bool:
-    return key in keys or key in FREE_SECTIONS or key.startswith(FREE_PREFIXES)
-
-
-def flatten(table: dict, keys: set[str], prefix: str = "") -> dict:
-    """Nested TOML tables -> dotted keys, stopping at design keys whose value is a table."""
-    out = {}
-    for k, v in table.items():
-        full = f"{prefix}{k}"
-        if isinstance(v, dict) and full not in keys and full not in FREE_SECTIONS:
-            out.update(flatten(v, keys, full + "."))
-        else:
-            out[full] = v
-    return out
-
-
-def _check_keys(flat: dict, keys: set[str], source: str, where: str) -> None:
+def _check_keys(flat: dict, source: str, where: str) -> None:
+    """Refuse a key that is neither a design parameter nor in a free section, with a hint."""
     for k in flat:
-        if not _known(k, keys):
-            close = difflib.get_close_matches(k, sorted(keys), n=1)
-            hint = f" (did you mean {close[0]}?)" if close else ""
-            raise SpecError(source, f"{where}{k}", f"a design parameter{hint}")
+        if k not in KEYS and not is_free(k):
+            raise SpecError(source, f"{where}{k}", "a design parameter" + suggest(k, KEYS))
 
 
 def _axis_values(values: Any, source: str, key: str) -> Any:
@@ -149,7 +130,7 @@ def _axis_values(values: Any, source: str, key: str) -> Any:
     return out
 
 
-def _sweep_points(raw: Any, keys: set[str], source: str) -> list[dict[str, AxisValue]]:
+def _sweep_points(raw: Any, source: str) -> list[dict[str, AxisValue]]:
     if raw is None:
         return [{}]
     blocks = raw if isinstance(raw, list) else [raw]
@@ -159,8 +140,8 @@ def _sweep_points(raw: Any, keys: set[str], source: str) -> list[dict[str, AxisV
     for i, block in enumerate(blocks):
         where = "sweep" if not isinstance(raw, list) else f"sweep[{i}]"
         if isinstance(block, dict) and isinstance(block.get("axes"), dict):
-            axes = flatten(block["axes"], keys)
-            _check_keys(axes, keys, source, f"{where}.axes.")
+            axes = flatten(block["axes"])
+            _check_keys(axes, source, f"{where}.axes.")
             kind = block.get("kind", "grid")
             if kind != "random":
                 axes = {k: _axis_values(v, source, f"{where}.axes.{k}") for k, v in axes.items()}
@@ -279,16 +260,8 @@ def _search(raw: Any, scenarios: tuple[ScenarioPoint, ...], source: str) -> dict
     return out
 
 
-def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
-    """Parse and expand a study given as TOML text; `source` names it in errors."""
-    study_dir = study_dir or Path(".")
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise SpecError(source, "toml", "valid TOML", str(err)) from None
-    for k in raw:
-        if k not in TOP_LEVEL:
-            raise SpecError(source, k, "one of the tables " + ", ".join(TOP_LEVEL))
+def _head(raw: dict, source: str) -> tuple[dict, str, str, float | None]:
+    """The [study] table, checked: (table, name, description, timeout_s [s] or None)."""
     head = raw.get("study")
     if not isinstance(head, dict):
         raise SpecError(source, "study", "a [study] table with at least name = '...'", head)
@@ -306,27 +279,35 @@ def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
         isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or timeout <= 0
     ):
         raise SpecError(source, "study.timeout_s", "a positive number of seconds", timeout)
+    return head, name, description, float(timeout) if timeout is not None else None
 
-    keys = set(KEYS)
+
+def _entries(raw: dict, source: str) -> tuple[dict, list[dict]]:
+    """The [base] parameters and the [[designs]] entries (at least one, maybe empty), flat."""
     base_raw = raw.get("base", {})
     if not isinstance(base_raw, dict):
         raise SpecError(source, "base", "a table of design parameters", base_raw)
-    base = flatten(base_raw, keys)
-    _check_keys(base, keys, source, "base.")
+    base = flatten(base_raw)
+    _check_keys(base, source, "base.")
     explicit = raw.get("designs", [])
     if not isinstance(explicit, list) or not all(isinstance(d, dict) for d in explicit):
         raise SpecError(source, "designs", "an array of tables [[designs]]", explicit)
     entries = []
     for i, d in enumerate(explicit):
-        flat = flatten(d, keys)
-        _check_keys(flat, keys, source, f"designs[{i}].")
+        flat = flatten(d)
+        _check_keys(flat, source, f"designs[{i}].")
         if not isinstance(flat.get("name"), str) or not flat["name"]:
             raise SpecError(source, f"designs[{i}].name", "a non-empty design name", d)
         entries.append(flat)
-    if not entries:
-        entries = [{}]
-    points = _sweep_points(raw.get("sweep"), keys, source)
+    return base, entries or [{}]
 
+
+def _designs(raw: dict, study_name: str, source: str,
+             study_dir: Path) -> tuple[tuple[DesignPoint, ...], tuple[str, ...]]:
+    """Every [[designs]] entry (or the base alone) at every sweep point, without duplicates,
+    and the notes on the duplicates dropped."""
+    base, entries = _entries(raw, source)
+    points = _sweep_points(raw.get("sweep"), source)
     designs, names, by_hash, notes = [], set(), {}, []
     for i_entry, entry in enumerate(entries):
         for point in points:
@@ -335,7 +316,7 @@ def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
             origin.update({k: f"designs[{i_entry}].{k}" for k in entry})
             origin.update({k: f"sweep.axes.{k}" for k in point})
             prefix = entry.get("name") or (base.get("name") if not point else None)
-            flat["name"] = _design_name(prefix, point) or name
+            flat["name"] = _design_name(prefix, point) or study_name
             dp = _make_design(flat, source, origin, study_dir)
             if dp.name in names:
                 raise SpecError(source, "designs", "unique design names", dp.name)
@@ -345,20 +326,33 @@ def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
             names.add(dp.name)
             by_hash[dp.hash] = dp.name
             designs.append(dp)
+    return tuple(designs), tuple(notes)
+
+
+def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
+    """Parse and expand a study given as TOML text; `source` names it in errors."""
+    study_dir = study_dir or Path(".")
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise SpecError(source, "toml", "valid TOML", str(err)) from None
+    for k in raw:
+        if k not in TOP_LEVEL:
+            raise SpecError(source, k, "one of the tables " + ", ".join(TOP_LEVEL))
+    head, name, description, timeout = _head(raw, source)
+    designs, notes = _designs(raw, name, source, study_dir)
     scenarios = _scenarios(raw.get("scenarios"), source)
-    stages = _stages(head.get("stages"), scenarios, source)
-    search = _search(raw.get("search"), scenarios, source)
     return Study(
         name=name,
         path=source,
         text=text,
         description=description,
-        stages=stages,
-        timeout_s=float(timeout) if timeout is not None else None,
-        designs=tuple(designs),
+        stages=_stages(head.get("stages"), scenarios, source),
+        timeout_s=timeout,
+        designs=designs,
         scenarios=scenarios,
-        search=search,
-        notes=tuple(notes),
+        search=_search(raw.get("search"), scenarios, source),
+        notes=notes,
     )
 
 
@@ -373,3 +367,18 @@ def load_study(path: str | os.PathLike) -> Study:
     except (IsADirectoryError, UnicodeDecodeError, PermissionError) as err:
         raise SpecError(source, "file", "a readable UTF-8 TOML file", type(err).__name__) from None
     return parse_study(text, source, p.parent)
+
+
+def resolve_design(study_path: str | os.PathLike, name: str) -> Design:
+    """The design called `name` of the study file at `study_path`, validated.
+
+    Raises SpecError naming the file if it does not exist or is not a valid study, or if no
+    design of the study has that name (the error lists the study's designs).
+    """
+    study = load_study(study_path)
+    for d in study.designs:
+        if d.name == name:
+            return Design.from_dict(d.params, str(study_path), Path(study_path).parent)
+    names = [d.name for d in study.designs]
+    listed = ", ".join(names[:20]) + (f" ... ({len(names)} designs)" if len(names) > 20 else "")
+    raise SpecError(str(study_path), "design", "one of the study's designs: " + listed, name)

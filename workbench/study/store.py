@@ -9,7 +9,6 @@ not rerun anything, a changed parameter does.
 from __future__ import annotations
 
 import json
-import math
 import sqlite3
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -17,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import SpecError
+from workbench.study.result import JobResult, json_safe
 
 DB_NAME = "results.sqlite"
 
@@ -42,19 +42,6 @@ CREATE TABLE IF NOT EXISTS results (
     PRIMARY KEY (design_hash, stage, scenario_hash)
 );
 """
-
-
-def _json_safe(obj: Any) -> Any:
-    """Metrics as JSON: NaN and infinities become None, numpy scalars plain numbers."""
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    if hasattr(obj, "item") and callable(obj.item):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 @dataclass(frozen=True)
@@ -115,7 +102,7 @@ class Store:
         with self.db:
             self.db.executemany(
                 "INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)",
-                [(k, json.dumps(_json_safe(v))) for k, v in items.items()],
+                [(k, json.dumps(json_safe(v))) for k, v in items.items()],
             )
 
     def claim(self, study_name: str) -> None:
@@ -130,7 +117,7 @@ class Store:
             )
         self.set_meta(study_name=study_name)
 
-    def put(self, job, result: dict, version: str) -> None:
+    def put(self, job, result: JobResult, version: str) -> None:
         """Record the result of a job (replacing an earlier attempt), committed immediately."""
         with self.db:
             self.db.execute(
@@ -141,16 +128,16 @@ class Store:
                     job.scenario_hash,
                     job.design,
                     job.scenario,
-                    json.dumps(_json_safe(job.params), sort_keys=True),
-                    json.dumps(_json_safe(job.scenario_params), sort_keys=True),
-                    result["status"],
-                    json.dumps(_json_safe(result.get("metrics") or {}), sort_keys=True),
-                    result.get("error"),
-                    json.dumps(result.get("artifacts") or {}, sort_keys=True),
-                    result.get("wall_s"),
-                    result.get("started_at"),
-                    result.get("finished_at"),
-                    result.get("host"),
+                    json.dumps(json_safe(job.params), sort_keys=True),
+                    json.dumps(json_safe(job.scenario_params), sort_keys=True),
+                    result.status,
+                    json.dumps(json_safe(result.metrics), sort_keys=True),
+                    result.error,
+                    json.dumps(result.artifacts, sort_keys=True),
+                    result.wall_s,
+                    result.started_at,
+                    result.finished_at,
+                    result.host,
                     version,
                 ),
             )

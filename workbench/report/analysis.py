@@ -1,0 +1,322 @@
+"""What a report says about a study, as pure functions of its stored rows (`workbench.study.Row`).
+
+Rankings, the parameters that vary, push boundaries, the schedule-search winners, Pareto
+series and fronts, and which traces to draw. No files, no figures, no formatting: `build`
+assembles the document from these, `figures` draws them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+
+from workbench.config import KEYS, Design, Schedule, load_schedule
+from workbench.study.store import Row
+
+#: the metric the ranked tables and the figure selection order designs by (lower is better)
+RANK_METRIC = "cp_err_rms_mm"
+#: the codegen stage's C time per step [us] (median of `make bench`, see docs/results.md),
+#: the x axis of the C-time Pareto figure
+C_STEP_METRIC = "c_step_median_us"
+#: columns of the ranked tables of a stage not listed in STAGE_COLUMNS
+RANK_COLUMNS = ["cp_err_rms_mm", "cp_err_max_mm", "zmp_violation_max_mm", "zmp_rate_rms",
+                "n_vars_per_axis", "horizon_s", "qp_solve_median_us", "infeasible_count",
+                "fallback_count", "diverged", "fell"]
+#: per stage, the columns of its ranked tables (those present in the stage's rows)
+STAGE_COLUMNS = {
+    "dart": ["cp_err_rms_mm", "cp_err_max_mm", "zmp_track_rms_20ms_mm", "zmp_margin_min_mm",
+             "foot_slip_max_mm", "steps_completed", "ended_standing", "fell", "fall_time_s",
+             "qp_solve_median_us", "fallback_count", "rtf"],
+    "codegen": ["solver", "test_passed", "test_failed", "max_zmp_diff_m", C_STEP_METRIC,
+                "c_step_p99_us", "c_step_ok_p99_us", "c_unconstrained_median_us",
+                "c_static_bytes", "c_heap_allocs_in_step", "closed_loop_same_metrics"],
+}
+#: above this many designs with traces in a stage, only the best and the worst are drawn
+SMALL_STUDY = 8
+#: the mass [kg] that converts a push force when a design does not give model.mass
+DEFAULT_MASS = KEYS["model.mass"][0]
+
+
+def finite(v) -> bool:
+    """Whether v is a finite number (not a bool, not None, not NaN)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+# --- rankings and tables ----------------------------------------------------------------------
+def groups(rows: list[Row]) -> dict[tuple[str, str], list[Row]]:
+    """Rows by (stage, scenario), in order of first appearance."""
+    out: dict[tuple[str, str], list[Row]] = {}
+    for r in rows:
+        out.setdefault((r.stage, r.scenario), []).append(r)
+    return out
+
+
+def by_stage(rows: list[Row]) -> dict[str, list[Row]]:
+    """Rows by stage, in order of first appearance."""
+    out: dict[str, list[Row]] = {}
+    for r in rows:
+        out.setdefault(r.stage, []).append(r)
+    return out
+
+
+def _rank_key(r: Row):
+    v = r.metrics.get(RANK_METRIC)
+    lost = bool(r.metrics.get("diverged") or r.metrics.get("fell"))  # a lost walk ranks last
+    return (r.status != "ok", lost, not finite(v), v if finite(v) else 0.0, r.design)
+
+
+def ranked(rows: list[Row]) -> list[Row]:
+    """ok rows by increasing CP tracking error (diverged or fallen runs after the others),
+    then the failed ones."""
+    return sorted(rows, key=_rank_key)
+
+
+def rank_columns(stage: str, rows: list[Row]) -> list[str]:
+    """The metric columns of a stage's ranked table: the stage's list, those present; else the
+    first ten finite metrics by name."""
+    cols = [c for c in STAGE_COLUMNS.get(stage, RANK_COLUMNS) if any(c in r.metrics for r in rows)]
+    return cols or sorted({k for r in rows for k, v in r.metrics.items() if finite(v)})[:10]
+
+
+def varying_params(rows: list[Row]) -> list[str]:
+    """Design parameters that differ between the designs of the study."""
+    seen: dict[str, set] = {}
+    for r in rows:
+        for k, v in r.params.items():
+            if k != "name":
+                seen.setdefault(k, set()).add(json.dumps(v, sort_keys=True))
+    return sorted(k for k, vals in seen.items() if len(vals) > 1)
+
+
+def schedules(rows: list[Row]) -> list[tuple[Row, Schedule | None, str | None]]:
+    """One entry a design (first row of each): (row, its resolved schedule, None), or
+    (row, None, reason) for a design the current code no longer accepts."""
+    seen, out = set(), []
+    for r in rows:
+        if r.design_hash in seen:
+            continue
+        seen.add(r.design_hash)
+        try:
+            sched = Design.from_dict(r.params, "report").schedule
+        except Exception as err:  # noqa: BLE001 - a design the core no longer accepts: say so
+            out.append((r, None, f"{type(err).__name__}: {err}"))
+            continue
+        out.append((r, sched, None))
+    return out
+
+
+# --- push boundaries --------------------------------------------------------------------------
+def survived(row: Row) -> bool:
+    """The job ran and the walk neither diverged nor fell."""
+    m = row.metrics
+    return row.status == "ok" and not m.get("diverged") and not m.get("fell")
+
+
+def push_magnitude(scenario: dict, mass: float) -> float:
+    """Sum of the pushes' velocity changes [m/s] (a force counts as force * duration / mass)."""
+    total = 0.0
+    for p in scenario.get("pushes", []):
+        if "dv" in p:
+            total += float(sum(v * v for v in p["dv"]) ** 0.5)
+        else:
+            total += float(sum(v * v for v in p["force"]) ** 0.5) * p["duration"] / mass
+    return total
+
+
+def push_direction(scenario_params: dict) -> str:
+    """The direction of a scenario's first push: "+y", "-y", "+x" or "-x" (dominant axis)."""
+    p = scenario_params["pushes"][0]
+    v = p.get("dv") or p.get("force")
+    ax = 1 if abs(v[1]) >= abs(v[0]) else 0
+    return ("+" if v[ax] >= 0 else "-") + "xy"[ax]
+
+
+def _boundary(rows: list[Row]) -> tuple[float, tuple[float, Row] | None]:
+    """Largest push [m/s] survived with every smaller one, and the first failure (size, row)."""
+    mass = float(rows[0].params.get("model.mass") or DEFAULT_MASS)
+    tried = sorted(((push_magnitude(r.scenario_params, mass), survived(r), r) for r in rows),
+                   key=lambda x: x[0])
+    boundary = 0.0
+    for mag, ok, r in tried:
+        if not ok:
+            return boundary, (mag, r)
+        boundary = mag
+    return boundary, None
+
+
+def push_boundaries(rows: list[Row]) -> dict[str, dict[str, tuple]]:
+    """Per stage (with >= 2 pushed scenarios) and design: (boundary [m/s], first failure or None).
+
+    The boundary is the largest push survived together with every smaller push tried; the first
+    failure is (push [m/s], row). Pushes in several directions give one entry per stage and
+    direction, keyed "stage +y", "stage +x"...
+    """
+    out: dict[str, dict[str, tuple]] = {}
+    for stage, srows in by_stage(rows).items():
+        pushed = [r for r in srows if r.scenario_params.get("pushes")]
+        directions = sorted({push_direction(r.scenario_params) for r in pushed})
+        for direction in directions:
+            drows = [r for r in pushed if push_direction(r.scenario_params) == direction]
+            if len({r.scenario for r in drows}) < 2:
+                continue
+            key = stage if len(directions) == 1 else f"{stage} {direction}"
+            out[key] = {design: _boundary([r for r in drows if r.design == design])
+                        for design in dict.fromkeys(r.design for r in drows)}
+    return out
+
+
+# --- schedule search --------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Budget:
+    """The candidates of one budget (decision variables per axis) and its winners."""
+
+    n_vars: int
+    candidates: int
+    best: Row  # minimises the search metric
+    top: Row | None  # maximises the push boundary (None without boundaries)
+
+
+@dataclass(frozen=True)
+class Search:
+    """The outcome of a schedule search (the study's [search] table) over the nominal rows."""
+
+    metric: str
+    scenario: str
+    budgets: list[Budget]
+    bounds: dict[str, tuple]  # design -> (boundary [m/s], first failure), when asked for
+    winners: list[Row]  # the budgets' winners, each once
+    references: list[tuple[str, Row | None]]  # reference table -> the design that ran it
+
+    @property
+    def shown(self) -> list[Row]:
+        """The winners, then the references' designs that are not winners."""
+        return self.winners + [r for _, r in self.references
+                               if r is not None and r not in self.winners]
+
+
+def _reference_designs(rows: list[Row], references: list[str]) -> list[tuple[str, Row | None]]:
+    """Each reference schedule table and the first design whose schedule has its rows."""
+    by_rows: dict[str, Row] = {}
+    for r, sched, _ in schedules(rows):
+        if sched is not None:
+            by_rows.setdefault(repr(sched.to_dict()["rows"]), r)
+    return [(ref, by_rows.get(repr(load_schedule(ref, "report").to_dict()["rows"])))
+            for ref in references]
+
+
+def search(rows: list[Row], spec: dict) -> Search:
+    """Winners of each budget: by ``spec["minimise"]`` in scenario ``spec["scenario"]`` and, if
+    ``spec["push_boundary"]``, by the nominal push boundary (ties: the lower metric)."""
+    metric, scenario = spec["minimise"], spec["scenario"]
+    nominal = [r for r in rows if r.stage == "nominal"]
+    budgets: dict[int, list[Row]] = {}
+    for r in nominal:
+        if r.scenario == scenario and r.status == "ok" and finite(r.metrics.get(metric)):
+            budgets.setdefault(int(r.metrics.get("n_vars_per_axis", 0)), []).append(r)
+    bounds = push_boundaries(nominal).get("nominal", {}) if spec["push_boundary"] else {}
+    out, winners = [], []
+    for n, brows in sorted(budgets.items()):
+        best = min(brows, key=lambda r: r.metrics[metric])
+        winners.append(best)
+        cands = [r for r in brows if r.design in bounds]
+        top = max(cands, key=lambda r: (bounds[r.design][0], -r.metrics[metric])) \
+            if cands else None
+        if top is not None and top not in winners:
+            winners.append(top)
+        out.append(Budget(n, len(brows), best, top))
+    refs = _reference_designs([r for r in nominal if r.scenario == scenario], spec["references"])
+    return Search(metric, scenario, out, bounds, winners, refs)
+
+
+# --- Pareto -----------------------------------------------------------------------------------
+def pareto_front(points: list[tuple[float, float]]) -> list[int]:
+    """Indices of the non-dominated points (both coordinates minimised), by increasing x."""
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+    front, best = [], float("inf")
+    for i in order:
+        if points[i][1] < best:
+            front.append(i)
+            best = points[i][1]
+    return front
+
+
+Series = dict[str, list[tuple[float, float, str]]]
+
+
+def _ranked_ok(rows: list[Row]) -> list[Row]:
+    return [r for r in rows if r.status == "ok" and finite(r.metrics.get(RANK_METRIC))]
+
+
+def nvars_series(rows: list[Row]) -> Series:
+    """Per "stage/scenario": (decision variables per axis, RANK_METRIC, design)."""
+    series: Series = {}
+    for r in _ranked_ok(rows):
+        nv = r.metrics.get("n_vars_per_axis", r.metrics.get("n_vars"))
+        if finite(nv):
+            series.setdefault(f"{r.stage}/{r.scenario}", []).append(
+                (nv, r.metrics[RANK_METRIC], r.design))
+    return series
+
+
+def c_time_series(rows: list[Row]) -> Series:
+    """Per "stage/scenario" of the other stages: (the design's C_STEP_METRIC from its codegen
+    row, RANK_METRIC, design); empty without codegen results."""
+    c_time = {r.design_hash: r.metrics[C_STEP_METRIC] for r in rows
+              if r.stage == "codegen" and r.status == "ok" and finite(r.metrics.get(C_STEP_METRIC))}
+    series: Series = {}
+    for r in _ranked_ok(rows):
+        if r.stage != "codegen" and r.design_hash in c_time:
+            series.setdefault(f"{r.stage}/{r.scenario}", []).append(
+                (c_time[r.design_hash], r.metrics[RANK_METRIC], r.design))
+    return series
+
+
+# --- traces and timings -----------------------------------------------------------------------
+@dataclass(frozen=True)
+class TraceSelection:
+    """The traced rows of one stage to draw; ``scenario`` names the scenario that picked the
+    best and the worst design when the stage has more than SMALL_STUDY designs (else None)."""
+
+    stage: str
+    rows: list[Row]
+    total: int
+    scenario: str | None
+
+
+def traces_to_draw(rows: list[Row], artifact: str) -> list[TraceSelection]:
+    """Per stage, the ok rows with a trace artifact: all of them for a small study, else those
+    of the best and the worst design by RANK_METRIC in the stage's first scenario."""
+    out = []
+    for stage, srows in by_stage([r for r in rows if artifact in r.artifacts
+                                  and r.status == "ok"]).items():
+        designs = list(dict.fromkeys(r.design for r in srows))
+        first = None
+        if len(designs) > SMALL_STUDY:
+            first = srows[0].scenario
+            order = ranked([r for r in srows if r.scenario == first])
+            designs = list(dict.fromkeys([order[0].design, order[-1].design]))
+        out.append(TraceSelection(stage, [r for r in srows if r.design in designs], len(srows),
+                                  first))
+    return out
+
+
+def timings(rows: list[Row]) -> dict:
+    """Where and how long the jobs ran: hosts, sum of wall times [s], first start to last
+    finish [s] (when known)."""
+    out = {"result hosts": ", ".join(sorted({r.host for r in rows if r.host})),
+           "design compute, sum of wall times [s]":
+               round(sum(r.wall_s for r in rows if finite(r.wall_s)), 2)}
+    starts = [r.started_at for r in rows if finite(r.started_at)]
+    ends = [r.finished_at for r in rows if finite(r.finished_at)]
+    if starts and ends:
+        out["first start .. last finish [s]"] = round(max(ends) - min(starts), 2)
+    return out
+
+
+def horizon_of(row: Row) -> float | None:
+    """The horizon [s] of a row's design schedule, or None if the design no longer loads."""
+    try:
+        return Design.from_dict(row.params).schedule.horizon
+    except Exception:  # noqa: BLE001 - the caller estimates it otherwise
+        return None
