@@ -80,6 +80,12 @@ def check_solver(solver: str, source: str = "<codegen>", key: str = "solver") ->
     return solver
 
 
+def default_solver(design: Design) -> str:
+    """The design's codegen.solver, else its plugin if it generates C, else daqp."""
+    return design.codegen.get("solver") or (
+        design.mpc.solver if design.mpc.solver in CODEGEN_PLUGINS else "daqp")
+
+
 def is_package(path: Path) -> bool:
     m = Path(path) / MARKER
     try:
