@@ -61,8 +61,9 @@ def main() -> None:
         print(f"2 workers: {w2:7.2f} s wall, designs' compute {compute2:7.2f} s, "
               f"overhead {(2 * w2 - compute2) / compute2 * 100:5.1f} % (of 2 x wall)")
         print(f"speed-up 2 vs 1 workers: {w1 / w2:.2f}x; worker utilisation "
-              f"{compute1 / w1 * 100:.0f} % / {compute2 / (2 * w2) * 100:.0f} %; a design's compute "
-              f"with 2 workers / with 1: {compute2 / compute1:.2f} (> 1: the cores are shared)")
+              f"{compute1 / w1 * 100:.0f} % / {compute2 / (2 * w2) * 100:.0f} %; a design's "
+              f"compute with 2 workers / with 1: {compute2 / compute1:.2f} (> 1: the cores are "
+              "shared)")
         if not args.no_dask:
             from distributed import LocalCluster
 

@@ -1,8 +1,11 @@
 """Bad input: one line naming the file and the key, exit status 2, no traceback."""
 
+import json
+import re
 import socket
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -100,11 +103,102 @@ def test_compare_unknown_table():
                           "no_such_table")
 
 
-def test_codegen_forwards_or_says_it_is_missing():
+CODEGEN_STUDY = GOOD + """
+[[designs]]
+name = "B"
+mpc.schedule = "uniform_80ms_x20"
+[[designs]]
+name = "D"
+mpc.schedule = "table2_3"
+"""
+
+
+def test_codegen_is_a_subcommand_with_its_options():
     res = run("codegen", "--help")
-    assert "Traceback" not in res.stderr
-    try:
-        import workbench.codegen  # noqa: F401
-    except ModuleNotFoundError:
-        assert res.returncode == 1
-        assert "not available" in res.stderr
+    assert res.returncode == 0, res.stderr
+    for option in ("--design", "--out", "--solver", "--force"):
+        assert option in res.stdout
+
+
+def test_codegen_unknown_design_lists_the_studys_designs(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(CODEGEN_STUDY)
+    res = run("codegen", str(path), "--design", "E", "--out", str(tmp_path / "o"))
+    assert_one_line_error(res, str(path), "design", "B, D", "'E'")
+    assert not (tmp_path / "o").exists()
+
+
+def test_codegen_missing_study_file(tmp_path):
+    res = run("codegen", str(tmp_path / "nope.toml"), "--design", "B", "--out",
+              str(tmp_path / "o"))
+    assert_one_line_error(res, "nope.toml", "file", "an existing study file")
+
+
+def test_codegen_solver_that_cannot_generate_c(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(CODEGEN_STUDY)
+    res = run("codegen", str(path), "--design", "B", "--out", str(tmp_path / "o"),
+              "--solver", "qpoases")
+    assert_one_line_error(res, "<command line>", "--solver", "daqp", "qpoases")
+
+
+def test_codegen_build_error_is_one_line(tmp_path, monkeypatch, capsys):
+    from workbench import codegen
+    from workbench.cli import main
+
+    def no_compiler(*args, **kwargs):
+        raise codegen.BuildError("no C compiler (cc) on PATH")
+
+    monkeypatch.setattr(codegen, "generate_package", no_compiler)
+    path = tmp_path / "s.toml"
+    path.write_text(CODEGEN_STUDY)
+    assert main(["codegen", str(path), "--design", "D", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["workbench codegen: no C compiler (cc) on PATH"]
+
+
+def test_codegen_solver_defaults_to_the_designs(tmp_path, monkeypatch, capsys):
+    from workbench import codegen
+    from workbench.cli import main
+
+    calls = []
+
+    def fake(design, out, solver, force=False):
+        calls.append((design.name, solver, force))
+        return codegen.Package(Path(out), solver, 3, {"ok": 2, "failed": 1}, 1, 3, 0, "")
+
+    monkeypatch.setattr(codegen, "generate_package", fake)
+    path = tmp_path / "s.toml"
+    path.write_text(CODEGEN_STUDY + '[[designs]]\nname = "Q"\nmpc.solver = "qrqp"\n'
+                    '[[designs]]\nname = "O"\nmpc.solver = "osqp"\n'
+                    '[[designs]]\nname = "G"\nmpc.solver = "osqp"\ncodegen.solver = "qrqp"\n')
+    for name in ("B", "Q", "O", "G"):
+        assert main(["codegen", str(path), "--design", name, "--out", str(tmp_path / name)]) == 0
+    assert main(["codegen", str(path), "--design", "Q", "--out", str(tmp_path / "x"),
+                 "--solver", "daqp", "--force"]) == 0
+    assert calls == [("B", "daqp", False), ("Q", "qrqp", False), ("O", "daqp", False),
+                     ("G", "qrqp", False), ("Q", "daqp", True)]
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first == (f"wrote {tmp_path / 'B'} (design B, daqp): 3 vectors (ok 2, failed 1; 1 "
+                     "with active ZMP rows); make test: 3 passed, 0 failed")
+
+
+def test_codegen_writes_a_tested_package_of_the_named_design(tmp_path):
+    path = tmp_path / "s.toml"
+    path.write_text(CODEGEN_STUDY)
+    out = tmp_path / "pkg"
+    res = run("codegen", str(path), "--design", "B", "--out", str(out), "--solver", "qrqp")
+    assert res.returncode == 0, res.stderr
+    m = re.fullmatch(rf"wrote {re.escape(str(out))} \(design B, qrqp\): (\d+) vectors \(ok (\d+), "
+                     r"fallback_terminal \d+, fallback_soft \d+, failed \d+; \d+ with active ZMP "
+                     r"rows\); make test: (\d+) passed, 0 failed", res.stdout.strip())
+    assert m, res.stdout
+    assert int(m.group(1)) >= 1000 and int(m.group(3)) == int(m.group(1))
+    meta = json.loads((out / "cpmpc_package.json").read_text())
+    assert meta["design_name"] == "B" and meta["solver"] == "qrqp"
+    assert meta["design"]["mpc.schedule"] == "uniform_80ms_x20"
+    # a non-empty directory that is not a package is replaced only with --force
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    res = run("codegen", str(path), "--design", "B", "--out", str(tmp_path / "other"))
+    assert_one_line_error(res, "out", "--force")

@@ -1,13 +1,13 @@
-"""The `workbench` command: run | report | compare | codegen. Thin: the work is in study/ and report/.
+"""The `workbench` command: run | report | compare | codegen. Thin: the work is in study/,
+report/ and codegen/.
 
 Bad input (`SpecError`) prints one line naming the file, the key and what was expected, and exits
-with status 2.
+with status 2; so does a C package that does not build (`workbench codegen: <reason>`).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from pathlib import Path
 
@@ -56,32 +56,24 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_codegen(argv: list[str]) -> int:
+def _cmd_codegen(args: argparse.Namespace) -> int:
+    from workbench import codegen
+    from workbench.study import resolve_design
+
+    if args.solver:
+        codegen.check_solver(args.solver, "<command line>", "--solver")
+    design = resolve_design(args.study, args.design)
+    solver = args.solver or codegen.default_solver(design)
     try:
-        codegen = importlib.import_module("workbench.codegen")
-    except ModuleNotFoundError as err:
-        if err.name != "workbench.codegen":
-            raise
-        print("workbench codegen: not available: the code generator (workbench/codegen.py) is "
-              "not part of this installation yet", file=sys.stderr)
-        return 1
-    entry = getattr(codegen, "main", None)
-    if entry is not None:
-        return int(entry(argv) or 0)
-    if not hasattr(codegen, "main_codegen"):
-        print("workbench codegen: not available: workbench.codegen has no main(argv) or "
-              "main_codegen()", file=sys.stderr)
-        return 1
-    parser = argparse.ArgumentParser(prog="workbench codegen",
-                                     description="C code of a study design's MPC step")
-    parser.add_argument("study", help="study TOML file")
-    parser.add_argument("--design", required=True, help="name of a [[designs]] entry")
-    parser.add_argument("--out", required=True, help="output directory of the C package")
-    parser.add_argument("--solver", help="code-generating QP plugin (default: the design's)")
-    parser.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
-    args = parser.parse_args(argv)
-    return int(codegen.main_codegen(args.study, args.design, args.out, args.solver,
-                                    args.force) or 0)
+        pkg = codegen.generate_package(design, args.out, solver, force=args.force)
+    except codegen.BuildError as err:
+        print(f"workbench codegen: {err}", file=sys.stderr)
+        return 2
+    counts = ", ".join(f"{k} {v}" for k, v in pkg.status_counts.items())
+    print(f"wrote {pkg.path} (design {design.name}, {pkg.solver}): {pkg.n_vectors} vectors "
+          f"({counts}; {pkg.n_active} with active ZMP rows); make test: {pkg.test_passed} passed, "
+          f"{pkg.test_failed} failed")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -109,8 +101,15 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--workers", type=int, help="local worker processes for --run")
     cmp_.set_defaults(func=_cmd_compare)
 
-    sub.add_parser("codegen", help="C code generation: the arguments go to workbench.codegen",
-                   add_help=False)
+    gen = sub.add_parser("codegen", help="C package of a study design's MPC step (built, tested)")
+    gen.add_argument("study", help="study TOML file")
+    gen.add_argument("--design", required=True, help="name of one of the study's designs")
+    gen.add_argument("--out", required=True, help="output directory of the C package")
+    gen.add_argument("--solver", help="code-generating QP plugin (default: the design's "
+                                      "codegen.solver, else its mpc.solver if it generates C, "
+                                      "else daqp)")
+    gen.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
+    gen.set_defaults(func=_cmd_codegen)
     return parser
 
 
@@ -118,8 +117,6 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the `workbench` console script; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
-        if argv[:1] == ["codegen"]:
-            return _cmd_codegen(argv[1:])
         args = build_parser().parse_args(argv)
         return args.func(args)
     except SpecError as err:
