@@ -14,7 +14,8 @@ import argparse
 import json
 
 from workbench.config import Design, Scenario
-from workbench.sim.fullbody import push_boundary, run_fullbody
+from workbench.sim.fullbody import run_fullbody
+from workbench.study.push_boundary import push_boundary
 
 DESIGN_D = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002,
             "walk.n_steps": 8, "walk.stride": 0.2, "robot.model": "talos"}

@@ -16,10 +16,23 @@ from __future__ import annotations
 import dartpy as dart
 import numpy as np
 
+from workbench.config.design import KEYS
 from workbench.errors import SpecError
 from workbench.sim.robot import RobotSpec, srdf_disabled_pairs
 
 GROUND_NAME = "ground"
+GROUND_THICKNESS = 0.1
+#: defaults of a world built without a design: the design keys' defaults
+DEFAULT_DT, DEFAULT_G = KEYS["sim.dt"][0], KEYS["model.g"][0]
+#: ankle damping [N m s/rad] per N m/rad of stiffness when a compliant ankle sets none
+ANKLE_DAMPING_RATIO = 0.05
+
+
+def _box_shapes(bn):
+    """The shape nodes of a body with a box collision shape."""
+    for sn in bn.getShapeNodes():
+        if sn.hasCollisionAspect() and isinstance(sn.getShape(), dart.dynamics.BoxShape):
+            yield sn
 
 
 def _corners(size):
@@ -28,31 +41,56 @@ def _corners(size):
 
 
 class DartWorld:
-    """The simulated robot. ``q`` in and out are pinocchio configurations (free flyer first)."""
+    """The simulated robot. ``q`` in and out are pinocchio configurations (free flyer first).
 
-    def __init__(self, spec: RobotSpec, km, dt=0.001, collide_all_links=False,
+    Args:
+        spec, km: the robot model and its kinematic model.
+        dt: time step [s]; g: gravity [m/s^2] (defaults: the design keys ``sim.dt``, ``model.g``).
+        collide_all_links: all links collide with the ground (default: the soles only).
+        self_collision: self-collision with the SRDF's disabled pairs (None: the model's).
+        ankle_stiffness, ankle_damping: compliant ankles [N m/rad, N m s/rad] (None: servo).
+        payload_kg, payload_body: mass added to a body (default the torso) in DART only [kg].
+    """
+
+    def __init__(self, spec: RobotSpec, km, dt=DEFAULT_DT, g=DEFAULT_G, collide_all_links=False,
                  self_collision=None, ankle_stiffness=None, ankle_damping=None, payload_kg=0.0,
                  payload_body=None):
         self.spec, self.km, self.dt = spec, km, dt
-        src = spec.source
         loader = dart.utils.DartLoader()
         for name, d in spec.packages.items():
             loader.addPackageDirectory(name, str(d))
         skel = loader.parseSkeleton(str(spec.urdf))
         if skel is None:
-            raise SpecError(src, "robot.urdf", "a URDF dartpy can load", str(spec.urdf))
+            raise SpecError(spec.source, "robot.urdf", "a URDF dartpy can load", str(spec.urdf))
         self.skel = skel
         self.ndof = skel.getNumDofs()
-        # --- name mapping pinocchio <-> DART (by joint name) ---
-        m = km.model
+        dart_names = self._map_joints()
+        self._find_bodies(collide_all_links)
+        self.payload_kg, self._payload_bn = float(payload_kg or 0.0), None
+        self._mass_model = float(skel.getMass())
+        if payload_kg:
+            bn = skel.getBodyNode(payload_body or spec.torso_frame)
+            bn.setMass(bn.getMass() + float(payload_kg))
+            self._payload_bn = bn
+        self._setup_actuation(dart_names, ankle_stiffness, ankle_damping)
+        self.world = self._make_world(g)
+        sc = spec.self_collision if self_collision is None else self_collision
+        if sc:
+            self._enable_self_collision()
+
+    def _map_joints(self) -> dict:
+        """Name mapping pinocchio <-> DART of the 1-dof joints; returns DART's dof name ->
+        index."""
+        skel, m, src = self.skel, self.km.model, self.spec.source
         pin_idx, dart_idx, names = [], [], []
         dart_names = {skel.getDof(i).getName(): i for i in range(6, self.ndof)}
-        for j in km.joint_names:
+        for j in self.km.joint_names:
             jt = m.joints[m.getJointId(j)]
             if jt.nq != 1:
                 continue
             if j not in dart_names:
-                raise SpecError(src, "robot.urdf", f"joint {j} in both pinocchio and DART models", j)
+                raise SpecError(src, "robot.urdf", f"joint {j} in both pinocchio and DART models",
+                                j)
             pin_idx.append(jt.idx_q)
             dart_idx.append(dart_names[j])
             names.append(j)
@@ -63,16 +101,19 @@ class DartWorld:
         self.pin_q_idx = np.array(pin_idx)                  # pinocchio q index of mapped joint k
         self.pin_v_idx = np.array([m.joints[m.getJointId(j)].idx_v for j in names])
         self.dart_idx = np.array(dart_idx)                  # DART dof index of mapped joint k
-        # --- bodies ---
+        return dart_names
+
+    def _find_bodies(self, collide_all_links: bool) -> None:
+        """The feet (with a box collision shape: the sole), the torso (push point); without
+        collide_all_links, only the feet keep their collision shapes."""
+        skel, spec, src = self.skel, self.spec, self.spec.source
         self.foot_bodies = {}
         for side, key, name in (("left", "feet.left_body", spec.left_foot_body),
                                 ("right", "feet.right_body", spec.right_foot_body)):
             bn = skel.getBodyNode(name)
             if bn is None:
                 raise SpecError(src, key, "a link of the URDF", name)
-            boxes = [sn for sn in bn.getShapeNodes()
-                     if sn.hasCollisionAspect() and isinstance(sn.getShape(), dart.dynamics.BoxShape)]
-            if not boxes:
+            if not list(_box_shapes(bn)):
                 raise SpecError(src, key, "a link with a box collision shape (the sole)", name)
             self.foot_bodies[side] = bn
         self.sole_shapes = {}
@@ -92,14 +133,13 @@ class DartWorld:
                         sn.removeCollisionAspect()
         self.torso = skel.getBodyNode(spec.torso_frame)
         if self.torso is None:
-            raise SpecError(src, "ik.torso_frame", "a link of the URDF (push point)", spec.torso_frame)
-        self.payload_kg, self._payload_bn = float(payload_kg or 0.0), None
-        self._mass_model = float(skel.getMass())
-        if payload_kg:
-            bn = skel.getBodyNode(payload_body or spec.torso_frame)
-            bn.setMass(bn.getMass() + float(payload_kg))
-            self._payload_bn = bn
-        # --- actuation ---
+            raise SpecError(src, "ik.torso_frame", "a link of the URDF (push point)",
+                            spec.torso_frame)
+
+    def _setup_actuation(self, dart_names: dict, ankle_stiffness, ankle_damping) -> None:
+        """SERVO joints; compliant ankles as passive springs; joints outside ik.joints held by
+        implicit springs at the posture when the model sets actuation.hold_stiffness."""
+        skel, spec = self.skel, self.spec
         for j in range(skel.getNumJoints()):
             jt = skel.getJoint(j)
             if jt.getNumDofs() > 0 and j > 0:
@@ -114,7 +154,7 @@ class DartWorld:
                 jt.setActuatorType(dart.dynamics.ActuatorType.PASSIVE)
                 dof.setSpringStiffness(float(ankle_stiffness))
                 dof.setDampingCoefficient(float(ankle_damping if ankle_damping is not None
-                                                else 0.05 * ankle_stiffness))
+                                                else ANKLE_DAMPING_RATIO * ankle_stiffness))
         self._servo_mask = np.ones(self.ndof, bool)
         self._servo_mask[:6] = False
         # joints the IK never moves: implicit joint springs at the posture (cheaper than servos)
@@ -133,19 +173,23 @@ class DartWorld:
                 self.held.append(i)
         if self.compliant:
             self._servo_mask[self.ankle_dofs] = False
-        # --- world ---
+
+    def _make_world(self, g: float):
+        """Gravity, time step, a 20 m x 20 m ground box with its top at z = 0, friction, the
+        model's collision detector, the ground and the robot."""
+        spec = self.spec
         world = dart.simulation.World()
-        world.setGravity([0.0, 0.0, -9.81])
-        world.setTimeStep(dt)
+        world.setGravity([0.0, 0.0, -g])
+        world.setTimeStep(self.dt)
         ground = dart.dynamics.Skeleton(GROUND_NAME)
         gj, gb = ground.createWeldJointAndBodyNodePair()
         gb.setName(GROUND_NAME)
-        sn = gb.createShapeNode(dart.dynamics.BoxShape([20.0, 20.0, 0.1]))
+        sn = gb.createShapeNode(dart.dynamics.BoxShape([20.0, 20.0, GROUND_THICKNESS]))
         sn.setName(GROUND_NAME)
         sn.createCollisionAspect()
         sn.createDynamicsAspect().setFrictionCoeff(spec.friction)
         tf = dart.math.Isometry3()
-        tf.set_translation([0.0, 0.0, -0.05])
+        tf.set_translation([0.0, 0.0, -GROUND_THICKNESS / 2])
         gj.setTransformFromParentBodyNode(tf)
         for bn in self.foot_bodies.values():
             for s in bn.getShapeNodes():
@@ -156,11 +200,8 @@ class DartWorld:
         if det is not None:
             world.getConstraintSolver().setCollisionDetector(getattr(dart.collision, det)())
         world.addSkeleton(ground)
-        world.addSkeleton(skel)
-        self.world = world
-        sc = spec.self_collision if self_collision is None else self_collision
-        if sc:
-            self._enable_self_collision()
+        world.addSkeleton(self.skel)
+        return world
 
     def _enable_self_collision(self):
         skel = self.skel
@@ -208,25 +249,13 @@ class DartWorld:
 
     def sole_lowest_z(self) -> float:
         """Lowest world z of the sole collision shapes' corners [m]."""
-        zmin = np.inf
-        for bn in self.foot_bodies.values():
-            for sn in bn.getShapeNodes():
-                if sn.hasCollisionAspect() and isinstance(sn.getShape(), dart.dynamics.BoxShape):
-                    T = sn.getWorldTransform()
-                    c = _corners(sn.getShape().getSize()) @ T.rotation().T + T.translation()
-                    zmin = min(zmin, float(c[:, 2].min()))
-        return zmin
+        return min(float(_world_corners(sn)[:, 2].min())
+                   for bn in self.foot_bodies.values() for sn in _box_shapes(bn))
 
     def sole_corner_z(self) -> dict:
         """Per foot: the four bottom-corner heights [m] of its sole box."""
-        out = {}
-        for side, bn in self.foot_bodies.items():
-            for sn in bn.getShapeNodes():
-                if sn.hasCollisionAspect() and isinstance(sn.getShape(), dart.dynamics.BoxShape):
-                    T = sn.getWorldTransform()
-                    c = _corners(sn.getShape().getSize()) @ T.rotation().T + T.translation()
-                    out[side] = np.sort(c[:, 2])[:4]
-        return out
+        return {side: np.sort(_world_corners(sn)[:, 2])[:4]
+                for side, bn in self.foot_bodies.items() for sn in _box_shapes(bn)}
 
     def place_on_ground(self):
         """Shift the base vertically so the lowest sole corner is at z = 0; returns the shift."""
@@ -300,13 +329,10 @@ class DartWorld:
         if not hasattr(self, "_boxes"):
             self._boxes, self._box_corners = {}, {}
             for side, bn in self.foot_bodies.items():
-                for sn in bn.getShapeNodes():
-                    if sn.hasCollisionAspect() and isinstance(sn.getShape(),
-                                                              dart.dynamics.BoxShape):
-                        self._boxes[side] = sn
-                        c = _corners(sn.getShape().getSize())
-                        self._box_corners[side] = c[c[:, 2] < 0]      # bottom face (the sole)
-                        break
+                sn = next(_box_shapes(bn))
+                self._boxes[side] = sn
+                c = _corners(sn.getShape().getSize())
+                self._box_corners[side] = c[c[:, 2] < 0]      # bottom face (the sole)
         return self._boxes
 
     def foot_poses(self):
@@ -354,6 +380,12 @@ class DartWorld:
 
     def step(self):
         self.world.step()
+
+
+def _world_corners(sn) -> np.ndarray:
+    """World corners (8, 3) [m] of a box shape node."""
+    T = sn.getWorldTransform()
+    return _corners(sn.getShape().getSize()) @ T.rotation().T + T.translation()
 
 
 def _quat_to_R(q):

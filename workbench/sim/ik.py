@@ -25,7 +25,8 @@ class KinematicModel:
         try:
             self.model = pin.buildModelFromUrdf(str(spec.urdf), pin.JointModelFreeFlyer())
         except Exception as e:  # noqa: BLE001 (pinocchio raises bare exceptions on bad URDF)
-            raise SpecError(src, "robot.urdf", "a URDF pinocchio can parse", f"{spec.urdf}: {e}") from None
+            raise SpecError(src, "robot.urdf", "a URDF pinocchio can parse",
+                            f"{spec.urdf}: {e}") from None
         m = self.model
         self.data = m.createData()
         self.joint_names = [m.names[i] for i in range(2, m.njoints)]  # skip universe, root
@@ -41,7 +42,8 @@ class KinematicModel:
                 raise SpecError(src, "ik.joints", f"joint names of {spec.urdf.name}", j)
         for j in spec.ankle_joints:
             if not m.existJointName(j):
-                raise SpecError(src, "actuation.ankle_joints", f"joint names of {spec.urdf.name}", j)
+                raise SpecError(src, "actuation.ankle_joints",
+                                f"joint names of {spec.urdf.name}", j)
         for j in spec.posture:
             if not m.existJointName(j):
                 key = "posture.joints" if j in spec.raw.get("posture", {}).get("joints", {}) \
@@ -86,7 +88,8 @@ class WholeBodyIK:
 
     def __init__(self, km: KinematicModel, w_foot=10.0, w_com=3.0, w_torso=0.3, damping=1e-6):
         self.km = km
-        self.w = np.r_[np.full(6, w_foot), np.full(6, w_foot), np.full(3, w_com), np.full(3, w_torso)]
+        self.w = np.r_[np.full(6, w_foot), np.full(6, w_foot), np.full(3, w_com),
+                       np.full(3, w_torso)]
         self.damping = damping
         self._J = np.zeros((18, km.model.nv))
         self._Jc = np.zeros((18, len(km.ik_v)))
@@ -158,11 +161,10 @@ class WholeBodyIK:
 
 def foot_pose(x, y, yaw, z) -> pin.SE3:
     """Sole placement with the sole flat at height z."""
-    c, s = np.cos(yaw), np.sin(yaw)
-    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-    return pin.SE3(R, np.array([x, y, z]))
+    return pin.SE3(yaw_rotation(yaw), np.array([x, y, z]))
 
 
 def yaw_rotation(yaw) -> np.ndarray:
+    """Rotation (3, 3) by yaw [rad] about the vertical."""
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])

@@ -12,6 +12,7 @@ the kinematic model is built (`workbench.sim.ik.KinematicModel`). Every problem 
 from __future__ import annotations
 
 import importlib.metadata as md
+import importlib.resources
 import pathlib
 import re
 import sys
@@ -21,9 +22,12 @@ from dataclasses import dataclass, field
 from workbench.errors import SpecError
 from workbench.tomlio import tomllib
 
-#: repository root (models/ lives there); used to resolve "talos" -> models/talos.toml
-REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]
-MODELS_DIR = REPO_ROOT / "models"
+#: the robot model files shipped with the package (package data ``workbench.models``: in the
+#: repository ``workbench/models`` links to the top-level ``models/``, a wheel holds the files);
+#: resolves a model name: "talos" -> MODELS_DIR / "talos.toml"
+MODELS_DIR = pathlib.Path(str(importlib.resources.files("workbench.models")))
+#: a package:// URI: (package, path inside the package)
+PACKAGE_URI = re.compile(r"^package://([^/]+)/(.*)$")
 
 
 @dataclass(frozen=True)
@@ -96,7 +100,7 @@ def resolve_model_path(model: str | pathlib.Path) -> pathlib.Path:
 
 
 def _resolve_uri(uri: str, packages: dict, base: pathlib.Path, src: str, key: str) -> pathlib.Path:
-    m = re.match(r"^package://([^/]+)/(.*)$", uri)
+    m = PACKAGE_URI.match(uri)
     if m:
         pkg, rest = m.groups()
         if pkg not in packages:
@@ -158,7 +162,8 @@ def _get(d: dict, dotted: str, src: str, kind, default=..., check=None, expected
     for p in parts:
         if not isinstance(cur, dict) or p not in cur:
             if default is ...:
-                raise _err(src, dotted, expected or f"a {kind.__name__ if isinstance(kind, type) else kind}")
+                name = kind.__name__ if isinstance(kind, type) else kind
+                raise _err(src, dotted, expected or f"a {name}")
             return default
         cur = cur[p]
     v = cur
@@ -180,7 +185,7 @@ def _get(d: dict, dotted: str, src: str, kind, default=..., check=None, expected
 
 
 def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
-    """Parse and validate a robot model file (a name under models/ or a path)."""
+    """Parse and validate a robot model file (a name of `MODELS_DIR` or a path)."""
     path = resolve_model_path(model)
     src = str(path)
     if not path.exists():
@@ -190,7 +195,10 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
     except tomllib.TOMLDecodeError as e:
         raise _err(src, "<file>", "valid TOML", str(e)) from None
     base = path.parent
-    pos = lambda v: v > 0
+
+    def pos(v):
+        return v > 0
+
     name = _get(raw, "robot.name", src, str)
     packages = _resolve_packages(raw.get("packages", {}), base, src)
     urdf = _resolve_uri(_get(raw, "robot.urdf", src, str), packages, base, src, "robot.urdf")
@@ -251,7 +259,8 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
         raise _err(src, "feet.zmp_margin", "less than half the foot width", spec.zmp_margin)
     act = _get(raw, "actuation.type", src, str, default="servo")
     if act != "servo":
-        raise _err(src, "actuation.type", "'servo' (joint velocity servo tracking 1 kHz targets)", act)
+        raise _err(src, "actuation.type", "'servo' (joint velocity servo tracking the IK targets)",
+                   act)
     return spec
 
 
@@ -260,11 +269,12 @@ def _check_meshes(urdf: pathlib.Path, packages: dict, src: str) -> None:
     text = urdf.read_text()
     missing = []
     for uri in sorted(set(re.findall(r'<mesh[^>]*filename="([^"]+)"', text))):
-        m = re.match(r"^package://([^/]+)/(.*)$", uri)
+        m = PACKAGE_URI.match(uri)
         if m:
             pkg, rest = m.groups()
             if pkg not in packages:
-                raise _err(src, "packages", f"an entry for package '{pkg}' used by {urdf.name}", pkg)
+                raise _err(src, "packages", f"an entry for package '{pkg}' used by {urdf.name}",
+                           pkg)
             if not (pathlib.Path(packages[pkg]) / rest).exists():
                 missing.append(uri)
         elif not (urdf.parent / uri).exists() and not pathlib.Path(uri).exists():

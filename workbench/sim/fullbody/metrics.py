@@ -1,0 +1,93 @@
+"""The trace and the metrics of a full-body run."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from workbench.model.reference import CPReference
+from workbench.model.walk import Walk
+from workbench.sim.common import SolveLog, cp_metrics
+
+#: ZMP tracking is also reported on averages over this window [s]: DART's rigid contacts
+#: chatter at 1 ms (single-tick ZMP jumps of ~15 mm that no controller can follow)
+ZMP_AVERAGE = 0.02
+#: a run ends standing when its COM is slower than this [m/s]
+STANDING_SPEED = 0.05
+
+#: recorded per tick: name -> shape of a row (x: COM (3,), feet: (left, right) x (x, y, yaw))
+_COLUMNS = {"x": (3,), "xi": (2,), "x_ref": (2,), "p": (2,), "p_meas": (2,), "p_sensor": (2,),
+            "fz": (2,), "zmp_margin": (), "feet": (2, 3)}
+
+
+class Recorder:
+    """Per-tick arrays of a run (NaN where not reached)."""
+
+    def __init__(self, n_ticks: int, dt: float):
+        self.t = np.arange(n_ticks + 1) * dt
+        self.rows = {k: np.full((n_ticks + 1, *shape), np.nan) for k, shape in _COLUMNS.items()}
+
+    def record(self, i: int, **values) -> None:
+        for k, v in values.items():
+            self.rows[k][i] = v
+
+    def trace(self, n: int, reference: CPReference, walk: Walk, log: SolveLog) -> dict:
+        """The trace of the first n ticks: t, xi, xi_ref, x (COM xy), com_z, x_ref (the COM
+        reference), p (desired ZMP), p_meas, p_sensor, p_ref, fz, zmp_margin, feet,
+        support_lo/hi and the solve log."""
+        ts = self.t[:n]
+        r = {k: v[:n] for k, v in self.rows.items()}
+        lo, hi = walk.bounds_of_true_polygon(ts)
+        return {"t": ts, "xi": r["xi"], "xi_ref": reference.xi(ts), "x": r["x"][:, :2],
+                "com_z": r["x"][:, 2], "x_ref": r["x_ref"], "p": r["p"], "p_meas": r["p_meas"],
+                "p_sensor": r["p_sensor"], "p_ref": reference.zmp(ts), "fz": r["fz"],
+                "zmp_margin": r["zmp_margin"], "feet": r["feet"], "support_lo": lo,
+                "support_hi": hi, **log.trace()}
+
+
+def zmp_tracking(p_d: np.ndarray, p_meas: np.ndarray, window: int) -> tuple[float, float]:
+    """RMS [m] of |p_d - p_meas| over the ticks with contact, and the same on moving averages
+    over `window` ticks (NaN where there is nothing to average)."""
+    zerr = p_d - p_meas
+    zok = np.all(np.isfinite(zerr), axis=1)
+    zn = np.linalg.norm(zerr[zok], axis=1)
+    w = np.ones(window) / window
+    zf = np.stack([np.convolve(np.where(zok, zerr[:, j], 0.0), w, "valid")
+                   / np.maximum(np.convolve(zok.astype(float), w, "valid"), 1e-9)
+                   for j in range(2)], axis=1) if len(zerr) >= window else np.zeros((0, 2))
+    zfn = np.linalg.norm(zf, axis=1)
+    rms = float(np.sqrt(np.mean(zn ** 2))) if len(zn) else float("nan")
+    return rms, float(np.sqrt(np.mean(zfn ** 2))) if len(zfn) else float("nan")
+
+
+def steps_completed(walk: Walk, t_end: float) -> int:
+    """Steps whose single support ended by t_end [s]."""
+    return sum(1 for k in range(1, walk.n_steps + 1)
+               if walk.step_start(k) + walk.t_step <= t_end)
+
+
+def fullbody_metrics(tr: dict, walk: Walk, log: SolveLog, solve_period: float, dt: float,
+                     fall: tuple | None, full_duration: float, final_speed: float) -> dict:
+    """Fall, CP and ZMP tracking, solve and walk metrics of a trace.
+
+    Args:
+        fall: (time [s], reason) of the fall, or None.
+        full_duration: the design's whole walk [s] (a run that stops earlier does not end
+            standing); final_speed: |COM velocity| [m/s] at the end.
+    """
+    sim_t = float(tr["t"][-1]) if len(tr["t"]) else 0.0
+    track, track_avg = zmp_tracking(tr["p"], tr["p_meas"], max(1, round(ZMP_AVERAGE / dt)))
+    fell = fall is not None
+    return {
+        "fell": fell,
+        "fall_time_s": float(fall[0]) if fell else None,
+        "fall_reason": fall[1] if fell else "",
+        **cp_metrics(tr["xi"], tr["xi_ref"]),
+        "zmp_track_rms_mm": track * 1e3,
+        "zmp_track_rms_20ms_mm": track_avg * 1e3,
+        **log.metrics(solve_period),
+        "steps_completed": steps_completed(walk, fall[0] if fell else sim_t + 1e-9),
+        "n_steps": int(walk.n_steps),
+        "ended_standing": bool(not fell and sim_t >= full_duration - 1e-6
+                               and final_speed < STANDING_SPEED),
+        "sim_time_s": sim_t,
+    }

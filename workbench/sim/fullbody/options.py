@@ -1,0 +1,90 @@
+"""Controller and simulation options of a full-body run: ``dart.<name>`` in a design,
+``<name>`` in a scenario's extra keys (the scenario wins)."""
+
+from __future__ import annotations
+
+from workbench.config import Design, Scenario
+from workbench.errors import SpecError
+
+#: option -> (default, description). Set as ``dart.<name>`` in a design or ``<name>`` in a
+#: scenario's extra keys (the scenario wins).
+OPTIONS = {
+    "zmp_gain": (5e-3, ("k_f of eq. (24): K = k_f m omega^2 [1/s or 1/s^2, see zmp_law]; "
+                        "'velocity' law: stable for k_f m < 1, ZMP error x 1/(1 + k_f m)")),
+    "zmp_leak": (1.0, "time constant [s] pulling the ZMP-control offset back to 0 (0 = none)"),
+    "com_ref": ("lipm", ("COM reference: 'lipm' (LIPM state synced to the measured COM) | "
+                         "'feedforward' (open-loop LIPM + eq. (24) offset)")),
+    "zmp_law": ("velocity", ("com_ref = 'lipm': where eq. (24)'s k_f m omega^2 (p - p_d) acts: "
+                             "'velocity' (v_d' += ..., rigid-robot form) | "
+                             "'position' (x_d' += ...)")),
+    "com_sync_tau": (0.05, ("com_ref = 'lipm': time constant [s] pulling the reference COM to "
+                            "the model COM of the measured configuration (0 = none)")),
+    "com_vsync_tau": (0.05, "same for the reference COM velocity [s] (0 = none)"),
+    "zmp_offset_max": (0.05, "bound on the ZMP-control COM offset [m]"),
+    "zmp_filter_hz": (10.0, "first-order low-pass of the measured ZMP [Hz] (0 = none)"),
+    "zmp_noise_mm": (0.0, "ZMP sensor noise, std per axis [mm]"),
+    "zmp_delay_ms": (0.0, "ZMP sensor delay [ms]"),
+    "zmp_period_ms": (1.0, "ZMP sensor sampling period [ms] (sample and hold)"),
+    "mismatch_z_com": (1.0, "MPC COM height = true COM height x this"),
+    "payload_kg": (0.0, "mass added to the torso in DART only (unknown to IK and MPC) [kg]"),
+    "ankle_stiffness": (0.0, "compliant ankles: joint spring [N m/rad] (0 = rigid servo)"),
+    "ankle_damping": (None, "ankle damping [N m s/rad] (default 5 % of the stiffness)"),
+    "push_duration": (0.1, "duration [s] over which a dv push is applied as a force"),
+    "ik_iters": (1, "Gauss-Newton iterations of the IK per tick"),
+    "seed": (0, "random seed of the sensor noise"),
+    "fall_com_drop": (0.25, "fall when the COM height drops by this much [m]"),
+    "fall_tilt_deg": (30.0, "fall when the torso tilts more than this [deg]"),
+    "fall_contact_ms": (100.0, "fall when the support foot bears < 5 % of the weight this long"),
+    "blowup_speed": (20.0, ("blow-up when the COM moves faster than this [m/s] or a joint "
+                            "faster than 5 x this [rad/s]")),
+    "duration": (None, "simulated time [s] (default: the whole walk)"),
+    "collide_all_links": (False, "all links collide with the ground (default: soles only)"),
+    "self_collision": (None, "self-collision with the SRDF's disabled pairs (default: model)"),
+}
+
+#: options that take one of a few words
+CHOICES = {"com_ref": ("lipm", "feedforward"), "zmp_law": ("velocity", "position")}
+#: options that are true, false or unset (None: the robot model decides)
+FLAGS = ("collide_all_links", "self_collision")
+NON_NEGATIVE = ("zmp_gain", "zmp_leak", "zmp_filter_hz", "zmp_noise_mm", "zmp_delay_ms",
+                "payload_kg", "ankle_stiffness", "com_sync_tau", "com_vsync_tau")
+POSITIVE = ("zmp_period_ms", "mismatch_z_com", "push_duration", "ik_iters")
+
+
+def default_options() -> dict:
+    """Every option at its default."""
+    return {k: v[0] for k, v in OPTIONS.items()}
+
+
+def _check_type(src: str, key: str, name: str, v) -> None:
+    if name in CHOICES:
+        if v not in CHOICES[name]:
+            raise SpecError(src, key, " or ".join(map(repr, CHOICES[name])), v)
+    elif name in FLAGS:
+        if v is not None and not isinstance(v, bool):
+            raise SpecError(src, key, "true or false", v)
+    elif v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+        raise SpecError(src, key, "a number", v)
+
+
+def resolve_options(design: Design, scenario: Scenario) -> dict:
+    """The options of a run: defaults, then the design's ``dart.*`` table, then the scenario's
+    extra keys of the same names (a scenario may carry keys of other stages: they are skipped).
+    Raises `SpecError` for an unknown ``dart.*`` key or a value of the wrong type or range."""
+    opts = default_options()
+    for src, table, prefix in ((design.source, design.dart, "dart."),
+                               ("<scenario>", scenario.extra, "")):
+        for k, v in table.items():
+            if k not in OPTIONS:
+                if prefix == "":
+                    continue
+                raise SpecError(src, prefix + k, "one of " + ", ".join(OPTIONS))
+            _check_type(src, prefix + k, k, v)
+            opts[k] = v
+    for k in NON_NEGATIVE:
+        if opts[k] < 0:
+            raise SpecError(design.source, "dart." + k, "a non-negative number", opts[k])
+    for k in POSITIVE:
+        if opts[k] <= 0:
+            raise SpecError(design.source, "dart." + k, "a positive number", opts[k])
+    return opts
