@@ -6,7 +6,14 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from workbench.model.dynamics import cp_discrete, cp_of, lipm_discrete, omega_of, propagate
+from workbench.model.dynamics import (
+    cp_discrete,
+    cp_of,
+    lipm_discrete,
+    lipm_discrete_xv,
+    omega_of,
+    propagate,
+)
 
 OMEGA = omega_of(9.81, 0.8)
 
@@ -22,6 +29,23 @@ def test_discretisation_matches_matrix_exponential(T):
     a, b = cp_discrete(OMEGA, T)  # eq. (11)
     assert a == pytest.approx(E[1, 1], rel=1e-13)
     assert b == pytest.approx(E[1, 2], rel=1e-12)
+
+
+@pytest.mark.parametrize("T", [0.001, 0.02, 0.3])
+def test_xv_discretisation_matches_matrix_exponential(T):
+    # eq. (3) as a first-order system in (x, x', p) with p constant: the state matrix
+    # [[0, 1, 0], [omega^2, 0, -omega^2], [0, 0, 0]]
+    omega = omega_of(9.81, 0.87)
+    Ac = np.array([[0.0, 1.0, 0.0], [omega**2, 0.0, -omega**2], [0.0, 0.0, 0.0]])
+    E = expm(Ac * T)
+    Ad, Bd = lipm_discrete_xv(omega, T)
+    assert np.allclose(Ad, E[:2, :2], rtol=1e-12, atol=1e-14)
+    assert np.allclose(Bd, E[:2, 2], rtol=1e-12, atol=1e-14)
+    # and it is the (x, xi) step of lipm_discrete seen through xi = x + x'/omega (eq. 6)
+    A2, B2 = lipm_discrete(omega, T)
+    C = np.array([[1.0, 0.0], [1.0, 1.0 / omega]])          # (x, x') -> (x, xi)
+    assert np.allclose(C @ Ad, A2 @ C, atol=1e-12)
+    assert np.allclose(C @ Bd, B2, atol=1e-12)
 
 
 def test_propagation_matches_fine_integration_of_lipm():

@@ -47,6 +47,20 @@ def lipm_discrete(omega: float, T: float) -> tuple[np.ndarray, np.ndarray]:
     return Ad, Bd
 
 
+def lipm_discrete_xv(omega: float, T: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact discretisation of the LIPM x'' = omega^2 (x - p) (eq. 3) in the coordinates
+    (x, x') for one axis: (Ad, Bd) with (x, x')_{k+1} = Ad (x, x')_k + Bd p_k, i.e.
+
+        x_{k+1} - p  = cosh(omega T) (x_k - p) + sinh(omega T) x'_k / omega
+        x'_{k+1}     = omega sinh(omega T) (x_k - p) + cosh(omega T) x'_k
+    """
+    ep, em = np.exp(omega * T), np.exp(-omega * T)
+    ch, sh = 0.5 * (ep + em), 0.5 * (ep - em)
+    Ad = np.array([[ch, sh / omega], [omega * sh, ch]])
+    Bd = np.array([1.0 - ch, -omega * sh])
+    return Ad, Bd
+
+
 def propagate(omega: float, x0, xi0, p, T: float):
     """COM and CP after holding the ZMP p for T [s] (exact, eqs. 7, 8, 22).
 

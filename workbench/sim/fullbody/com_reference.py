@@ -7,6 +7,8 @@ import math
 
 import numpy as np
 
+from workbench.model.dynamics import lipm_discrete_xv
+
 
 class _LIPMState:
     """The reference state (x_d, v_d) (2,) [m, m/s] and its exact LIPM step under p_d."""
@@ -14,15 +16,14 @@ class _LIPMState:
     def __init__(self, x0, dt: float, omega: float):
         self.x = np.array(x0, float)
         self.v = np.zeros(2)
-        self.dt, self.omega = dt, omega
-        ep, em = math.exp(omega * dt), math.exp(-omega * dt)
-        self._ch, self._sh = 0.5 * (ep + em), 0.5 * (ep - em)
+        self.dt = dt
+        self._A = lipm_discrete_xv(omega, dt)[0]
 
     def _lipm_step(self, p_d) -> None:
         """(x_d, v_d) <- exact step of x'' = omega^2 (x - p_d) over one tick (eq. 3)."""
+        (a_xx, a_xv), (a_vx, a_vv) = self._A
         e = self.x - p_d
-        self.x, self.v = (p_d + self._ch * e + self._sh * self.v / self.omega,
-                          self.omega * self._sh * e + self._ch * self.v)
+        self.x, self.v = p_d + a_xx * e + a_xv * self.v, a_vx * e + a_vv * self.v
 
 
 class COMReference(_LIPMState):
