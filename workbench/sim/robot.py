@@ -184,6 +184,24 @@ def _get(d: dict, dotted: str, src: str, kind, default=..., check=None, expected
     return v
 
 
+def _posture(raw: dict, posture_name: str, srdf: pathlib.Path | None, src: str) -> dict:
+    """Joint name -> position [rad]: the SRDF group_state ``posture.group_state`` (if any),
+    overridden by the table ``posture.joints``."""
+    posture = {}
+    if posture_name:
+        if srdf is None:
+            raise _err(src, "posture.group_state", "robot.srdf to be set to read a group_state")
+        posture.update(srdf_group_state(srdf, posture_name, src, "posture.group_state"))
+    over = raw.get("posture", {}).get("joints", {})
+    if not isinstance(over, dict):
+        raise _err(src, "posture.joints", "a table joint name -> position [rad]", over)
+    for j, v in over.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise _err(src, f"posture.joints.{j}", "a number [rad]", v)
+        posture[j] = float(v)
+    return posture
+
+
 def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
     """Parse and validate a robot model file (a name of `MODELS_DIR` or a path)."""
     path = resolve_model_path(model)
@@ -206,18 +224,7 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
     srdf = _resolve_uri(srdf_uri, packages, base, src, "robot.srdf") if srdf_uri else None
     _check_meshes(urdf, packages, src)
     posture_name = _get(raw, "posture.group_state", src, str, default="")
-    posture = {}
-    if posture_name:
-        if srdf is None:
-            raise _err(src, "posture.group_state", "robot.srdf to be set to read a group_state")
-        posture.update(srdf_group_state(srdf, posture_name, src, "posture.group_state"))
-    over = raw.get("posture", {}).get("joints", {})
-    if not isinstance(over, dict):
-        raise _err(src, "posture.joints", "a table joint name -> position [rad]", over)
-    for j, v in over.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise _err(src, f"posture.joints.{j}", "a number [rad]", v)
-        posture[j] = float(v)
+    posture = _posture(raw, posture_name, srdf, src)
     spec = RobotSpec(
         source=src,
         name=name,
