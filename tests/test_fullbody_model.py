@@ -146,7 +146,8 @@ def test_initial_pose_on_the_ground(talos):
     # the design got the robot's parameters
     assert S.design.values["model.z_com"] == spec.com_height
     assert S.design.values["walk.lateral"] == spec.lateral
-    assert S.design.values["model.foot_width"] == pytest.approx(spec.foot_width - 2 * spec.zmp_margin)
+    assert S.design.values["model.foot_width"] == pytest.approx(
+        spec.foot_width - 2 * spec.zmp_margin)
 
 
 def test_joint_mapping_pinocchio_dart(talos):

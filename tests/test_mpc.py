@@ -12,7 +12,8 @@ OMEGA = float(np.sqrt(9.81 / 0.8))
 NONUNIFORM = Schedule([
     {"control_period": 0.005, "control_samples": 2, "prediction_dt": 0.005, "q": [1, 3],
      "r": 0.2},
-    {"control_period": 0.03, "control_samples": 3, "prediction_dt": 0.015, "q": 2.0, "r": [1, 2, 3]},
+    {"control_period": 0.03, "control_samples": 3, "prediction_dt": 0.015, "q": 2.0,
+     "r": [1, 2, 3]},
     {"control_period": 0.2, "control_samples": 2, "prediction_dt": 0.02, "q": [5, 50], "r": 4.0},
 ], name="nonuniform")
 

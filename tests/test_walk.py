@@ -59,7 +59,9 @@ def test_double_support_box_contains_hull_and_hull_is_exact():
     assert all(np.min(np.linalg.norm(corners - v, axis=1)) < 1e-9 for v in hull)
     assert np.all(distance_outside(hull, box) < 1e-12)
     # a point in the box corner between the feet is outside the hull
-    area = lambda v: 0.5 * abs(np.dot(v[:, 0], np.roll(v[:, 1], 1)) - np.dot(v[:, 1], np.roll(v[:, 0], 1)))  # noqa: E731
+    def area(v):
+        return 0.5 * abs(np.dot(v[:, 0], np.roll(v[:, 1], 1))
+                         - np.dot(v[:, 1], np.roll(v[:, 0], 1)))
     assert area(hull) < area(box)
     c_hull = w.constraints([t], "hull")
     rng = np.random.default_rng(0)

@@ -8,6 +8,7 @@ import shutil
 import site
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -64,6 +65,10 @@ def test_installed_wheel_walks_with_its_own_robot_models(tmp_path):
     run(sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
         "-q", "-w", str(dist), str(src))
     (whl,) = dist.glob("cpmpc_workbench-*.whl")
+    # the package data of every layer: schedule tables, C templates, robot models
+    shipped = set(zipfile.ZipFile(whl).namelist())
+    assert {"workbench/config/tables/table2_3.toml", "workbench/codegen/templates/cpmpc.c",
+            "workbench/codegen/templates/Makefile.in", "workbench/models/talos.toml"} <= shipped
     run(sys.executable, "-m", "venv", "--without-pip", str(venv))
     py = venv / "bin" / "python"
     run(sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--no-index",

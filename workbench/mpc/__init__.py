@@ -21,5 +21,6 @@ from .solvers.casadi_conic import available as available_plugins
 from .status import FEAS_TOL, Status
 
 __all__ = ["CODEGEN_PLUGINS", "Controller", "FEAS_TOL", "FallbackSolver", "HorizonInputs",
-           "MPCController", "PLUGINS", "Plan", "RecordingController", "QPData", "QPProblem", "Solution", "Status",
-           "StepSolver", "available_plugins", "make_step_solver", "project_halfspaces"]
+           "MPCController", "PLUGINS", "Plan", "QPData", "QPProblem", "RecordingController",
+           "Solution", "Status", "StepSolver", "available_plugins", "make_step_solver",
+           "project_halfspaces"]

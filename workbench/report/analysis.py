@@ -63,7 +63,7 @@ def by_stage(rows: list[Row]) -> dict[str, list[Row]]:
 def _rank_key(r: Row):
     v = r.metrics.get(RANK_METRIC)
     lost = bool(r.metrics.get("diverged") or r.metrics.get("fell"))  # a lost walk ranks last
-    return (r.status != "ok", lost, not finite(v), v if finite(v) else 0.0, r.design)
+    return (not r.ok, lost, not finite(v), v if finite(v) else 0.0, r.design)
 
 
 def ranked(rows: list[Row]) -> list[Row]:
@@ -110,7 +110,7 @@ def schedules(rows: list[Row]) -> list[tuple[Row, Schedule | None, str | None]]:
 def survived(row: Row) -> bool:
     """The job ran and the walk neither diverged nor fell."""
     m = row.metrics
-    return row.status == "ok" and not m.get("diverged") and not m.get("fell")
+    return row.ok and not m.get("diverged") and not m.get("fell")
 
 
 def push_magnitude(scenario: dict, mass: float) -> float:
@@ -212,7 +212,7 @@ def search(rows: list[Row], spec: dict) -> Search:
     nominal = [r for r in rows if r.stage == "nominal"]
     budgets: dict[int, list[Row]] = {}
     for r in nominal:
-        if r.scenario == scenario and r.status == "ok" and finite(r.metrics.get(metric)):
+        if r.scenario == scenario and r.ok and finite(r.metrics.get(metric)):
             budgets.setdefault(int(r.metrics.get("n_vars_per_axis", 0)), []).append(r)
     bounds = push_boundaries(nominal).get("nominal", {}) if spec["push_boundary"] else {}
     out, winners = [], []
@@ -245,7 +245,7 @@ Series = dict[str, list[tuple[float, float, str]]]
 
 
 def _ranked_ok(rows: list[Row]) -> list[Row]:
-    return [r for r in rows if r.status == "ok" and finite(r.metrics.get(RANK_METRIC))]
+    return [r for r in rows if r.ok and finite(r.metrics.get(RANK_METRIC))]
 
 
 def nvars_series(rows: list[Row]) -> Series:
@@ -263,7 +263,7 @@ def c_time_series(rows: list[Row]) -> Series:
     """Per "stage/scenario" of the other stages: (the design's C_STEP_METRIC from its codegen
     row, RANK_METRIC, design); empty without codegen results."""
     c_time = {r.design_hash: r.metrics[C_STEP_METRIC] for r in rows
-              if r.stage == "codegen" and r.status == "ok" and finite(r.metrics.get(C_STEP_METRIC))}
+              if r.stage == "codegen" and r.ok and finite(r.metrics.get(C_STEP_METRIC))}
     series: Series = {}
     for r in _ranked_ok(rows):
         if r.stage != "codegen" and r.design_hash in c_time:
@@ -289,7 +289,7 @@ def traces_to_draw(rows: list[Row], artifact: str) -> list[TraceSelection]:
     of the best and the worst design by RANK_METRIC in the stage's first scenario."""
     out = []
     for stage, srows in by_stage([r for r in rows if artifact in r.artifacts
-                                  and r.status == "ok"]).items():
+                                  and r.ok]).items():
         designs = list(dict.fromkeys(r.design for r in srows))
         first = None
         if len(designs) > SMALL_STUDY:

@@ -208,13 +208,13 @@ def _rank_tables(rows: list[Row], doc: Document) -> None:
     for (stage, scenario), grows in an.groups(rows).items():
         cols = an.rank_columns(stage, grows)
         doc.h(3, f"stage {stage}, scenario {scenario}")
-        lines = [[i if r.status == "ok" else "-", r.design, r.status,
+        lines = [[i if r.ok else "-", r.design, r.status,
                   *[r.metrics.get(c) for c in cols]] for i, r in enumerate(an.ranked(grows), 1)]
         doc.table(["rank", "design", "status", *cols], lines)
 
 
 def _summary(rows: list[Row], meta: dict, store: Store, doc: Document) -> None:
-    ok = sum(r.status == "ok" for r in rows)
+    ok = sum(r.ok for r in rows)
     missing = len(meta["jobs"] or []) - len(rows)
     n_designs = len({r.design_hash for r in rows})
     doc.p(f"{len(rows)} results ({ok} ok, {len(rows) - ok} failed"
@@ -224,7 +224,7 @@ def _summary(rows: list[Row], meta: dict, store: Store, doc: Document) -> None:
 
 
 def _failures(rows: list[Row], doc: Document) -> None:
-    failures = [r for r in rows if r.status != "ok"]
+    failures = [r for r in rows if not r.ok]
     doc.h(2, "Failures")
     if failures:
         doc.table(["design", "stage", "scenario", "reason"],

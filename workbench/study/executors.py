@@ -31,7 +31,7 @@ from multiprocessing.connection import wait
 from pathlib import Path
 
 from workbench.errors import SpecError
-from workbench.study.result import JobResult, error_text
+from workbench.study.result import FAILED, JobResult, error_text
 from workbench.study.spec import Job
 
 OnResult = Callable[[Job, JobResult], None]
@@ -48,7 +48,7 @@ def execute_job(job: Job) -> JobResult:
 
         result = run_stage(job.params, job.stage, job.scenario_params, job.workdir)
     except Exception as err:  # noqa: BLE001 - e.g. the stages fail to import in this process
-        result = JobResult("failed", error=error_text(err))
+        result = JobResult(FAILED, error=error_text(err))
     if not result.wall_s:
         result = replace(result, wall_s=time.perf_counter() - t0)
     return result.stamped(started)

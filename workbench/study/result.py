@@ -15,8 +15,9 @@ from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-#: the statuses a job can end with; a design that diverges or falls is "ok" (a result)
-STATUSES = ("ok", "failed")
+#: the statuses a job can end with; a design that diverges or falls is OK (a result)
+OK, FAILED = "ok", "failed"
+STATUSES = (OK, FAILED)
 
 
 def json_safe(obj: Any) -> Any:
@@ -65,16 +66,16 @@ class JobResult:
 
     @property
     def ok(self) -> bool:
-        return self.status == "ok"
+        return self.status == OK
 
     @classmethod
     def success(cls, metrics: dict, artifacts: dict, wall_s: float) -> JobResult:
-        return cls("ok", json_safe(metrics), dict(artifacts), None, wall_s)
+        return cls(OK, json_safe(metrics), dict(artifacts), None, wall_s)
 
     @classmethod
     def failure(cls, reason: str, wall_s: float | None = None) -> JobResult:
         """A failed result with its reason, finished now on this host."""
-        return cls("failed", error=reason, wall_s=wall_s).stamped(
+        return cls(FAILED, error=reason, wall_s=wall_s).stamped(
             time.time() - (wall_s or 0.0))
 
     def stamped(self, started_at: float) -> JobResult:

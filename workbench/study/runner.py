@@ -17,7 +17,7 @@ from pathlib import Path
 
 import workbench
 from workbench.study.progress import Progress
-from workbench.study.result import JobResult
+from workbench.study.result import OK, JobResult
 from workbench.study.spec import Job, Study
 from workbench.study.store import Store
 
@@ -78,7 +78,7 @@ def plan(study: Study, store: Store, out_dir: str, retry_failed: bool) -> tuple[
     jobs = study.jobs(out_dir)
     status = store.status_of()
     todo = [
-        j for j in jobs if j.key not in status or (retry_failed and status[j.key] != "ok")
+        j for j in jobs if j.key not in status or (retry_failed and status[j.key] != OK)
     ]
     return jobs, todo
 

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from workbench.config import Design, Scenario
-from workbench.study.result import JobResult, error_text
+from workbench.study.result import FAILED, JobResult, error_text
 from workbench.study.traces import TRACE_ARTIFACT, TRACE_FILE, save_trace
 
 #: (design, scenario, workdir) -> (metrics, artifacts: name -> path relative to workdir)
@@ -35,13 +35,13 @@ def _codegen(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, d
 
 
 def _dart(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
-    from workbench.sim.fullbody import run_fullbody
+    from workbench.sim.fullbody import SETTINGS_FILE, run_fullbody
 
     res = run_fullbody(design, scenario, workdir)
     save_trace(res.trace, workdir / TRACE_FILE)
     artifacts = {TRACE_ARTIFACT: TRACE_FILE}
-    if (workdir / "fullbody_settings.json").exists():
-        artifacts["settings"] = "fullbody_settings.json"
+    if (workdir / SETTINGS_FILE).exists():
+        artifacts["settings"] = SETTINGS_FILE
     return res.metrics, artifacts
 
 
@@ -68,4 +68,4 @@ def run_stage(design: dict, stage: str, scenario: dict | None, workdir: str | Pa
         metrics, artifacts = STAGES[stage](d, sc, workdir)
         return JobResult.success(metrics, artifacts, time.perf_counter() - t0)
     except Exception as err:  # noqa: BLE001 - a failing design is a result, not a crash
-        return JobResult("failed", error=error_text(err), wall_s=time.perf_counter() - t0)
+        return JobResult(FAILED, error=error_text(err), wall_s=time.perf_counter() - t0)

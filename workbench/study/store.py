@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.errors import SpecError
-from workbench.study.result import JobResult, json_safe
+from workbench.study.result import OK, JobResult, json_safe
 
 DB_NAME = "results.sqlite"
 
@@ -68,6 +68,11 @@ class Row:
     @property
     def key(self) -> tuple[str, str, str]:
         return (self.design_hash, self.stage, self.scenario_hash)
+
+    @property
+    def ok(self) -> bool:
+        """Whether the job gave a result (a diverged or fallen design is still one)."""
+        return self.status == OK
 
 
 class Store:

@@ -55,7 +55,7 @@ metrics) and `run` (the loop). The push boundary (many runs) is study logic:
 
 from .options import OPTIONS, default_options, resolve_options
 from .preparation import Setup, design_for_robot, load_robot, prepare, robot_model_path
-from .run import make_world, run_fullbody
+from .run import SETTINGS_FILE, make_world, run_fullbody
 
-__all__ = ["OPTIONS", "Setup", "default_options", "design_for_robot", "load_robot",
+__all__ = ["OPTIONS", "SETTINGS_FILE", "Setup", "default_options", "design_for_robot", "load_robot",
            "make_world", "prepare", "resolve_options", "robot_model_path", "run_fullbody"]

@@ -26,6 +26,8 @@ from .preparation import Setup, load_robot, prepare
 from .sensor import ZMPSensor
 from .swing import SwingPlanner
 
+#: file a run writes into its work directory: the resolved robot model and options (JSON)
+SETTINGS_FILE = "fullbody_settings.json"
 #: the IK's first ticks (warm start from the initial configuration) do not count in ik_err_max
 IK_SETTLE = 0.005
 
@@ -127,7 +129,7 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         design: the design (``robot.model`` names the robot model file, default "talos"; its foot
             size, COM height, lateral distance and mass replace the design's).
         scenario: pushes and ``extra`` options (see `OPTIONS`).
-        workdir: if given, ``fullbody_settings.json`` is written there: the resolved robot
+        workdir: if given, `SETTINGS_FILE` is written there: the resolved robot
             model (file, URDF, feet, COM height, actuation) and controller options used (the
             trace is returned; the pipeline stores it).
         controller: factory ``(design the MPC believes, walk) -> Controller`` (default
@@ -185,4 +187,4 @@ def _write_settings(workdir: pathlib.Path, S: Setup, opts: dict, world: DartWorl
                           "walk.lateral")},
            "options": opts}
     workdir.mkdir(parents=True, exist_ok=True)
-    (workdir / "fullbody_settings.json").write_text(json.dumps(out, indent=1, default=str))
+    (workdir / SETTINGS_FILE).write_text(json.dumps(out, indent=1, default=str))
