@@ -8,6 +8,7 @@ with status 2; so does a C package that does not build (`workbench codegen: <rea
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -22,7 +23,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise SpecError("--workers", "workers", "an integer >= 1", args.workers)
     out = Path(args.out) if args.out else Path("reports") / study.name
-    for note in study.notes:
+    _use_cache_dir(args.cache_dir)
+    for note in (*study.notes, *_backend_notes(study)):
         print(f"note: {note}", file=sys.stderr)
     executor = make_executor(args.scheduler, args.workers)
     summary = run_study(study, out, executor, retry_failed=args.retry_failed,
@@ -37,6 +39,29 @@ def _cmd_run(args: argparse.Namespace) -> int:
         for path in write_report(out):
             print(path)
     return 0
+
+
+def _use_cache_dir(path: str | None) -> None:
+    """``--cache-dir``: the build cache of the compiled MPC for this run and its workers."""
+    if path:
+        from workbench.codegen.cache import ENV
+
+        os.environ[ENV] = str(Path(path).expanduser().resolve())
+
+
+def _backend_notes(study) -> list[str]:
+    """One line when designs asking for the compiled MPC will run the Python one here."""
+    from workbench.codegen.checks import BuildError, compiler
+
+    wanted = [d for d in study.designs if d.params.get("mpc.backend") != "python"]
+    if not wanted or not any(s.name in ("nominal", "dart") for s in study.stages):
+        return []
+    try:
+        compiler()
+    except BuildError as e:
+        return [f"{e}: the {len(wanted)} designs with mpc.backend = auto or c run the Python "
+                "MPC (the mpc_backend column says so)"]
+    return []
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -89,6 +114,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--retry-failed", action="store_true", help="run failed designs again")
     run.add_argument("--no-report", action="store_true", help="do not write the report")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--cache-dir", help="build cache of the compiled MPC (default "
+                     "$CPMPC_CACHE_DIR, else ~/.cache/cpmpc-workbench)")
     run.set_defaults(func=_cmd_run)
 
     rep = sub.add_parser("report", help="write report.md, report.html, results.csv of a study")

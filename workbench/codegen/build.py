@@ -101,8 +101,9 @@ def parse_heapcheck_output(text: str) -> int | None:
     return int(m.group(1)) if m else None
 
 
-def build_shared(pkg: Path, out: Path | None = None) -> Path:
-    """Compile the package's sources into a shared library for ctypes (PIC).
+def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = ()) -> Path:
+    """Compile the package's sources (and ``extra_sources`` of the same directory) into a
+    shared library for ctypes (PIC).
 
     The daqp package's static libdaqpstat.a is not position independent, so the shared build
     links the same DAQP from the wheel's libdaqp.so (rpath set).
@@ -114,7 +115,8 @@ def build_shared(pkg: Path, out: Path | None = None) -> Path:
            ).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
     cmd = cc.split() + ["-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
-                        *(str(pkg / s) for s in STEP_SOURCES), "-o", str(out)]
+                        *(str(pkg / s) for s in (*STEP_SOURCES, *extra_sources)),
+                        "-o", str(out)]
     if meta["solver"] == "daqp":
         cmd[1:1] = ["-I", str(pkg / "daqp" / "include")]
         cmd += [f"-L{CASADI_DIR}", "-ldaqp", f"-Wl,-rpath,{CASADI_DIR}"]

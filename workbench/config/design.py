@@ -60,6 +60,8 @@ KEYS: dict[str, tuple] = {
     "mpc.preview": (3, _ANY, "footprints previewed by the CP reference: integer or 'all'"),
     "mpc.solve_period": (None, _NUM, "re-solve period [s] (default: first control period)"),
     "mpc.slack_weight": (1e5, _NUM, "penalty of the soft-constraint fallback"),
+    "mpc.backend": ("auto", _STR, "auto | c | python: the compiled C step (cached build) or the "
+                    "Python one in the loops; auto picks the faster (workbench.codegen.loop)"),
     "sim.dt": (0.001, _NUM, "plant integration and metrics sampling [s]"),
     "sim.duration": (None, _NUM, "simulated time [s] (default: the whole walk)"),
     "sim.diverge_m": (0.5, _NUM, "CP error at which a run counts as diverged [m]"),
@@ -71,6 +73,7 @@ ENUMS = {
     "mpc.terminal": ("none", "weight", "hard"),
     "mpc.ds_polygon": ("box", "hull"),
     "mpc.solver": QP_PLUGINS,
+    "mpc.backend": ("auto", "c", "python"),
 }
 POSITIVE = {"model.g", "model.z_com", "model.mass", "model.foot_length", "model.foot_width",
             "walk.t_init", "walk.t_ss", "walk.lateral", "mpc.q_terminal", "mpc.solve_period",
@@ -117,7 +120,8 @@ class WalkSection:
 class MPCSection:
     """MPC options: the schedule spec, weight overrides q and r, terminal option, q_terminal,
     QP plugin and its options, double-support polygon, CP preview, solve_period [s] (resolved:
-    the schedule's first control period by default) and the soft fallback's slack weight."""
+    the schedule's first control period by default), the soft fallback's slack weight and the
+    backend of the loops (auto, c, python)."""
 
     schedule: object
     q: float | None
@@ -130,6 +134,7 @@ class MPCSection:
     preview: int | str
     solve_period: float
     slack_weight: float
+    backend: str
 
     @property
     def rows_per_sample(self) -> int:

@@ -210,6 +210,17 @@ class Walk:
             a[k], lb[k], ub[k] = cache[i]
         return Constraints(a, lb, ub)
 
+    def support_table(self, mode: str = "box") -> tuple:
+        """The ZMP rows of every phase, for a lookup by time elsewhere (e.g. in C).
+
+        Returns (starts (P,) [s], a (P, R, 2), lb (P, R), ub (P, R) [m]): phase j holds from
+        starts[j]; the rows of a time t are those of the last phase with starts[j] <= t (the
+        first phase before 0), as in `constraints`.
+        """
+        rows = [self._phase_rows(j, mode) for j in range(len(self._starts))]
+        return (self._starts.copy(), np.array([r[0] for r in rows]),
+                np.array([r[1] for r in rows]), np.array([r[2] for r in rows]))
+
     def _phase_rows(self, index: int, mode: str):
         feet = self.phase_feet(index)
         if mode == "box":

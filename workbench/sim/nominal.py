@@ -1,11 +1,11 @@
 """Closed loop of the CP-MPC on the nominal model (Sec. 4.1).
 
-The plant is the LIPM in (x, xi) coordinates (eqs. 7-8), integrated exactly every ``sim.dt``
-under the piecewise-constant ZMP. The MPC re-solves every ``mpc.solve_period`` (by default the
-first control period of its schedule) from the measured CP and holds its first ZMP until the next
-solve. Pushes are an instantaneous COM velocity change (the CP jumps by dv / omega) or a force
-over a duration (an extra COM acceleration F / m, equivalent to shifting the ZMP by
--F / (m omega^2)). Metrics are sampled every ``sim.dt``.
+The plant is the LIPM in (x, xi) coordinates (eqs. 7-8), integrated exactly under the
+piecewise-constant ZMP and sampled every ``sim.dt``. The MPC re-solves every
+``mpc.solve_period`` (by default the first control period of its schedule) from the measured CP
+and holds its first ZMP until the next solve. Pushes are an instantaneous COM velocity change
+(the CP jumps by dv / omega) or a force over a duration (an extra COM acceleration F / m,
+equivalent to shifting the ZMP by -F / (m omega^2)). Metrics are sampled every ``sim.dt``.
 """
 
 from __future__ import annotations
@@ -16,16 +16,46 @@ import numpy as np
 
 from ..config.design import Design
 from ..config.scenario import Scenario
-from ..model.dynamics import lipm_discrete, zmp_equivalent_of_force
+from ..model.dynamics import zmp_equivalent_of_force
 from ..mpc.controller import Controller, MPCController
 from .common import RunResult, SolveLog, cp_metrics, push_ticks
 
 __all__ = ["RunResult", "simulate_nominal"]
 
 
+def _events(n_ticks: int, per_solve: int, pushes, force: np.ndarray) -> np.ndarray:
+    """Ticks where something changes: solves, velocity pushes, force changes, the end."""
+    change = np.flatnonzero(np.any(np.diff(force, axis=0) != 0.0, axis=1)) + 1
+    ev = np.concatenate([np.arange(0, n_ticks, per_solve), list(pushes.dv), change, [n_ticks]])
+    return np.unique(ev[(ev >= 0) & (ev <= n_ticks)].astype(int))
+
+
+class _Flow:
+    """The exact (x, xi) flow under a constant ZMP (eqs. 7-8, 22) over 0 .. L ticks of dt,
+    with its coefficients cached per segment length."""
+
+    def __init__(self, omega: float, dt: float):
+        self.omega, self.dt, self._c = omega, dt, {}
+
+    def __call__(self, x0, xi0, pe, L: int):
+        """(x, xi) at ticks 0 .. L (L + 1 rows) from (x0, xi0) under the equivalent ZMP pe."""
+        c = self._c.get(L)
+        if c is None:
+            T = np.arange(L + 1)[:, None] * self.dt
+            ep, em = np.exp(self.omega * T), np.exp(-self.omega * T)
+            c = self._c[L] = (ep, em, 0.5 * (ep - em))
+        ep, em, sh = c
+        return pe + em * (x0 - pe) + sh * (xi0 - pe), pe + ep * (xi0 - pe)
+
+
 def simulate_nominal(design: Design, scenario: Scenario | None = None,
                      controller: Controller | None = None) -> RunResult:
     """Run the design's walk on the CP model.
+
+    Between two events (a solve, a push, the end) the ZMP and the push force are constant, so
+    the plant moves by its exact flow over the whole stretch at once (eqs. 7-8); the states are
+    those of the 1 ms ticks, and the run stops at the first tick whose CP error exceeds
+    ``sim.diverge_m`` (or is not finite).
 
     Args:
         design: the design.
@@ -42,8 +72,7 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     per_solve = int(round(design.mpc.solve_period / dt))
     pushes = push_ticks(scenario.pushes, dt, n_ticks)
     acc = pushes.force / float(design.model.mass)
-
-    (a_xx, a_xxi), (_, a_xixi) = lipm_discrete(omega, dt)[0]  # exact (x, xi) step, eqs. (7)-(8)
+    flow = _Flow(omega, dt)
     x = walk.footprints[0].center * 0.5 + walk.footprints[1].center * 0.5
     xi, p_prev, p = x.copy(), x.copy(), x.copy()
     ts = np.arange(n_ticks + 1) * dt
@@ -52,19 +81,22 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     xi_ref_all = ctrl.reference.xi(ts)
     diverge = float(design.sim.diverge_m)
     diverged, last = False, n_ticks
-    for i in range(n_ticks):
-        if i in pushes.dv:
-            xi = xi + pushes.dv[i] / omega
-        if i % per_solve == 0:
-            plan = ctrl.step(i * dt, xi, p_prev)
+    events = _events(n_ticks, per_solve, pushes, acc)
+    for i0, i1 in zip(events[:-1], events[1:]):
+        if i0 in pushes.dv:
+            xi = xi + pushes.dv[i0] / omega
+        if i0 % per_solve == 0:
+            plan = ctrl.step(i0 * dt, xi, p_prev)
             p = p_prev = np.asarray(plan.p, float)
             log.add(plan)
-        X[i], XI[i], Pz[i] = x, xi, p
-        if not np.all(np.isfinite(xi)) or np.linalg.norm(xi - xi_ref_all[i]) > diverge:
-            diverged, last = True, i
+        xs, xis = flow(x, xi, zmp_equivalent_of_force(p, acc[i0], omega), int(i1 - i0))
+        X[i0:i1], XI[i0:i1], Pz[i0:i1] = xs[:-1], xis[:-1], p
+        err = np.linalg.norm(xis[:-1] - xi_ref_all[i0:i1], axis=1)
+        bad = np.flatnonzero(~np.all(np.isfinite(xis[:-1]), axis=1) | (err > diverge))
+        if len(bad):
+            diverged, last = True, int(i0 + bad[0])
             break
-        pe = zmp_equivalent_of_force(p, acc[i], omega)
-        x, xi = pe + a_xx * (x - pe) + a_xxi * (xi - pe), pe + a_xixi * (xi - pe)
+        x, xi = xs[-1], xis[-1]
     else:
         X[n_ticks], XI[n_ticks], Pz[n_ticks] = x, xi, p
     n = last + 1

@@ -46,7 +46,8 @@ def execute_job(job: Job) -> JobResult:
     try:
         from workbench.study.stages import run_stage
 
-        result = run_stage(job.params, job.stage, job.scenario_params, job.workdir)
+        result = run_stage(job.params, job.stage, job.scenario_params, job.workdir,
+                           shares=job.shares)
     except Exception as err:  # noqa: BLE001 - e.g. the stages fail to import in this process
         result = JobResult(FAILED, error=error_text(err))
     if not result.wall_s:

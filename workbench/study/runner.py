@@ -12,6 +12,7 @@ import platform
 import socket
 import subprocess
 import sys
+from collections import Counter
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -73,13 +74,21 @@ class RunSummary:
     interrupted: bool = False
 
 
+#: stages whose walks run an MPC in the loop (they share a design's compiled build)
+MPC_STAGES = ("nominal", "dart")
+
+
 def plan(study: Study, store: Store, out_dir: str, retry_failed: bool) -> tuple[list, list]:
-    """All jobs of the study and those still to run."""
+    """All jobs of the study and those still to run, each to-do job knowing how many to-do
+    walks share its design's MPC build (one per design and stage: the dart stage's MPC has the
+    robot's numbers)."""
     jobs = study.jobs(out_dir)
     status = store.status_of()
     todo = [
         j for j in jobs if j.key not in status or (retry_failed and status[j.key] != OK)
     ]
+    shares = Counter((j.design_hash, j.stage) for j in todo if j.stage in MPC_STAGES)
+    todo = [replace(j, shares=shares.get((j.design_hash, j.stage), 1)) for j in todo]
     return jobs, todo
 
 

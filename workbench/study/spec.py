@@ -72,6 +72,9 @@ class Job:
     scenario_hash: str
     scenario_params: dict
     workdir: str
+    #: walks of this run that share the design's compiled MPC build (the auto backend counts
+    #: them; not part of the key)
+    shares: int = 1
 
     @property
     def key(self) -> tuple[str, str, str]:

@@ -1,7 +1,11 @@
 """The stage registry: what a study runs on each design (``nominal``, ``codegen``, ``dart``).
 
-`STAGES` maps a stage name to its runner ``(design, scenario, workdir) -> (metrics, artifacts)``;
-the study file is checked against it and `run_stage` (what the executors call) dispatches on it.
+`STAGES` maps a stage name to its runner ``(design, scenario, workdir, shares) -> (metrics,
+artifacts)``; the study file is checked against it and `run_stage` (what the executors call)
+dispatches on it. The nominal and dart stages run the design's MPC on the backend
+`workbench.codegen.loop.choose` picks (``mpc.backend``; ``shares`` is how many walks of the run
+share its build) and say which in the metrics ``mpc_backend``, ``mpc_backend_reason`` and
+``mpc_build_s``.
 `run_stage` never raises for a failing design: it returns a failed `JobResult` with the reason,
 so one bad design never loses the results of the others.
 """
@@ -16,33 +20,64 @@ from workbench.config import Design, Scenario
 from workbench.study.result import FAILED, JobResult, error_text
 from workbench.study.traces import TRACE_ARTIFACT, TRACE_FILE, save_trace
 
-#: (design, scenario, workdir) -> (metrics, artifacts: name -> path relative to workdir)
-Runner = Callable[[Design, Scenario, Path], tuple[dict, dict]]
+#: (design, scenario, workdir, shares) -> (metrics, artifacts: name -> path relative to workdir)
+Runner = Callable[[Design, Scenario, Path, int], tuple[dict, dict]]
 
 
-def _nominal(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
+class _Backend:
+    """The MPC backend of one job: the choice, and a controller factory recording its build."""
+
+    def __init__(self, design: Design, shares: int):
+        from workbench.codegen import loop
+
+        self.loop, self.choice, self.build_s = loop, loop.choose(design, n_walks=shares), 0.0
+
+    def factory(self):
+        """``(design, walk) -> Controller`` of the C backend, or None for the Python one."""
+        if self.choice.backend != "c":
+            return None
+
+        def make(design: Design, walk):
+            ctrl = self.loop.CompiledLoopController(design, walk)
+            self.build_s += ctrl.build.build_s if ctrl.build.built else 0.0
+            return ctrl
+        return make
+
+    def metrics(self) -> dict:
+        return {"mpc_backend": self.choice.backend, "mpc_backend_reason": self.choice.reason,
+                "mpc_build_s": self.build_s}
+
+
+def _nominal(design: Design, scenario: Scenario, workdir: Path, shares: int = 1
+             ) -> tuple[dict, dict]:
     from workbench.sim.nominal import simulate_nominal
 
-    res = simulate_nominal(design, scenario)
+    backend = _Backend(design, shares)
+    make = backend.factory()
+    ctrl = make(design, design.make_walk()) if make else None
+    res = simulate_nominal(design, scenario, controller=ctrl)
     save_trace(res.trace, workdir / TRACE_FILE)
-    return res.metrics, {TRACE_ARTIFACT: TRACE_FILE}
+    return {**res.metrics, **backend.metrics()}, {TRACE_ARTIFACT: TRACE_FILE}
 
 
-def _codegen(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
+def _codegen(design: Design, scenario: Scenario, workdir: Path, shares: int = 1
+             ) -> tuple[dict, dict]:
     from workbench import codegen
 
     return codegen.run_stage(design, scenario, workdir)
 
 
-def _dart(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
+def _dart(design: Design, scenario: Scenario, workdir: Path, shares: int = 1
+          ) -> tuple[dict, dict]:
     from workbench.sim.fullbody import SETTINGS_FILE, run_fullbody
 
-    res = run_fullbody(design, scenario, workdir)
+    backend = _Backend(design, shares)
+    res = run_fullbody(design, scenario, workdir, controller=backend.factory())
     save_trace(res.trace, workdir / TRACE_FILE)
     artifacts = {TRACE_ARTIFACT: TRACE_FILE}
     if (workdir / SETTINGS_FILE).exists():
         artifacts["settings"] = SETTINGS_FILE
-    return res.metrics, artifacts
+    return {**res.metrics, **backend.metrics()}, artifacts
 
 
 #: stage name -> runner, in the order the study file documents them
@@ -50,7 +85,8 @@ STAGES: dict[str, Runner] = {"nominal": _nominal, "codegen": _codegen, "dart": _
 
 
 def run_stage(design: dict, stage: str, scenario: dict | None, workdir: str | Path,
-              source: str = "<study>", base_dir: str | Path | None = None) -> JobResult:
+              source: str = "<study>", base_dir: str | Path | None = None,
+              shares: int = 1) -> JobResult:
     """Run one stage of one design (``Design.to_dict()`` form) in one scenario.
 
     ``source`` names the study file in errors; relative paths in the design (schedule files,
@@ -65,7 +101,7 @@ def run_stage(design: dict, stage: str, scenario: dict | None, workdir: str | Pa
         workdir.mkdir(parents=True, exist_ok=True)
         d = Design.from_dict(design, source, base_dir)
         sc = Scenario.from_dict(scenario, source)
-        metrics, artifacts = STAGES[stage](d, sc, workdir)
+        metrics, artifacts = STAGES[stage](d, sc, workdir, shares)
         return JobResult.success(metrics, artifacts, time.perf_counter() - t0)
     except Exception as err:  # noqa: BLE001 - a failing design is a result, not a crash
         return JobResult(FAILED, error=error_text(err), wall_s=time.perf_counter() - t0)

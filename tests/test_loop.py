@@ -1,0 +1,163 @@
+"""The compiled MPC step in the loops (mpc.backend = c): equal to the Python path over whole
+walks, its inputs computed in C equal to the Python ones, the build cache under concurrency and
+corruption, and the fall-back without a compiler."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench.codegen import loop
+from workbench.codegen.cache import MANIFEST, MARKER, BuildCache
+from workbench.config import Design, Scenario
+from workbench.errors import SpecError
+from workbench.mpc import MPCController
+from workbench.sim.nominal import simulate_nominal
+
+PUSH = Scenario.from_dict({"name": "push", "pushes": [
+    {"t": 1.7, "dv": [0.1, -0.15]}, {"t": 3.05, "force": [40.0, 60.0], "duration": 0.2}]})
+SHORT = {"walk.n_steps": 3, "walk.t_final": 0.5}
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    return BuildCache(tmp_path_factory.mktemp("loop") / "cache")
+
+
+@pytest.mark.parametrize("schedule", ["table1", "table2_3"])
+@pytest.mark.parametrize("scenario", [Scenario(), PUSH], ids=["nominal", "push"])
+def test_c_and_python_backends_walk_the_same(schedule, scenario, cache):
+    d = Design.from_dict({"mpc.schedule": schedule, **SHORT})
+    c = simulate_nominal(d, scenario, controller=loop.CompiledLoopController(d, cache=cache))
+    py = simulate_nominal(d, scenario, controller=MPCController(d))
+    for key in ("xi", "x", "p", "solve_P"):
+        assert c.trace[key].shape == py.trace[key].shape
+        assert np.max(np.abs(c.trace[key] - py.trace[key])) <= 1e-9, key
+    np.testing.assert_array_equal(c.trace["solve_status"], py.trace["solve_status"])
+    assert c.metrics["cp_err_rms_mm"] == pytest.approx(py.metrics["cp_err_rms_mm"], abs=1e-6)
+
+
+def test_hard_terminal_fallbacks_agree(cache):
+    # a large push: the hard terminal equality cannot hold, both paths fall back the same way
+    d = Design.from_dict({"mpc.schedule": "table1", "mpc.terminal": "hard", **SHORT})
+    big = Scenario.from_dict({"name": "big", "pushes": [{"t": 1.5, "dv": [0.5, 0.4]}]})
+    c = simulate_nominal(d, big, controller=loop.CompiledLoopController(d, cache=cache))
+    py = simulate_nominal(d, big)
+    assert np.any(py.trace["solve_status"] != 0)
+    np.testing.assert_array_equal(c.trace["solve_status"], py.trace["solve_status"])
+    assert np.max(np.abs(c.trace["p"] - py.trace["p"])) <= 1e-9
+
+
+def test_inputs_computed_in_c_equal_the_python_ones(cache, rng):
+    # a turning walk (rotated feet), exact hull in double support, preview of all footprints
+    d = Design.from_dict({"mpc.schedule": "table2_3", "walk.kind": "turning",
+                          "walk.yaw_per_step": 0.3, "mpc.ds_polygon": "hull",
+                          "mpc.preview": "all", **SHORT})
+    c, py = loop.CompiledLoopController(d, cache=cache), MPCController(d)
+    for t in np.concatenate([rng.uniform(0, d.duration, 40), [0.0, 0.9, 1.0, d.duration]]):
+        a, b = c.qp_inputs(t, np.zeros(2), np.zeros(2)), py.qp_inputs(t, np.zeros(2), np.zeros(2))
+        for x, y in zip(a, b):
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-12)
+
+
+def test_designs_that_differ_only_in_their_walk_share_one_build(cache):
+    a = Design.from_dict({"mpc.schedule": "uniform_80ms_x20", "walk.n_steps": 2})
+    b = a.with_updates(**{"walk.n_steps": 5, "walk.stride": 0.15, "walk.t_ss": 0.7})
+    first = loop.build_loop(a, cache=cache)
+    second = loop.build_loop(b, cache=cache)
+    assert second.path == first.path and not second.built
+    assert loop.cache_key(a.with_updates(**{"mpc.r": 0.5})) != loop.cache_key(a)  # another QP
+
+
+def _count_builds(root: str, log: str, key: str) -> None:
+    def build(tmp: Path):
+        with open(log, "a") as f:
+            f.write("built\n")
+        time.sleep(0.5)  # long enough for the other process to arrive during the build
+        (tmp / "lib.so").write_bytes(b"\x7fELF" + bytes(100))
+    BuildCache(root).get(key, build)
+
+
+def test_concurrent_builders_of_one_key_build_it_once(tmp_path):
+    root, log, key = tmp_path / "c", tmp_path / "builds.log", "ab" + "0" * 62
+    ctx = mp.get_context("spawn")
+    procs = [ctx.Process(target=_count_builds, args=(str(root), str(log), key)) for _ in range(3)]
+    for p in procs:
+        p.start()
+    for p in procs:
+        p.join(60)
+        assert p.exitcode == 0
+    assert log.read_text().count("built") == 1
+    assert BuildCache(root).lookup(key) is not None
+
+
+def test_a_corrupted_entry_is_detected_and_rebuilt(tmp_path):
+    d = Design.from_dict({"mpc.schedule": "uniform_80ms_x20", **SHORT})
+    cache = BuildCache(tmp_path / "c")
+    entry = loop.build_loop(d, cache=cache)
+    lib = entry.path / loop.LIBRARY
+    lib.write_bytes(lib.read_bytes()[: len(lib.read_bytes()) // 2])  # a half-written library
+    assert cache.lookup(loop.cache_key(d)) is None
+    again = loop.build_loop(d, cache=cache)
+    assert again.built and cache.valid(again.path)
+    (again.path / MANIFEST).write_text("{not json")  # a damaged manifest
+    third = loop.build_loop(d, cache=cache)
+    assert third.built
+    r = simulate_nominal(d, controller=loop.CompiledLoopController(d, cache=cache))
+    assert not r.metrics["diverged"] and r.metrics["failed_count"] == 0
+
+
+def test_the_cache_refuses_a_directory_it_did_not_create(tmp_path):
+    user = tmp_path / "thesis"
+    user.mkdir()
+    (user / "thesis.tex").write_text("mine")
+    with pytest.raises(SpecError, match="refusing to write there"):
+        BuildCache(user).get("cd" + "0" * 62, lambda tmp: (tmp / "x").write_text("x"))
+    assert sorted(p.name for p in user.iterdir()) == ["thesis.tex"]
+    ok = BuildCache(tmp_path / "new")
+    ok.get("cd" + "0" * 62, lambda tmp: (tmp / "x").write_text("x"))
+    assert (tmp_path / "new" / MARKER).is_file()
+
+
+def test_without_a_compiler_the_python_mpc_runs_and_says_why(monkeypatch, cache):
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    for backend in ("auto", "c"):
+        d = Design.from_dict({"mpc.schedule": "table1", "mpc.backend": backend, **SHORT})
+        choice = loop.choose(d, cache=cache)
+        assert choice.backend == "python" and "compiler" in choice.reason
+
+
+def test_c_backend_with_a_plugin_without_c_is_refused(cache):
+    d = Design.from_dict({"mpc.schedule": "table1", "mpc.backend": "c", "mpc.solver": "qpoases"},
+                         source="study.toml")
+    with pytest.raises(SpecError, match="mpc.backend"):
+        loop.choose(d, cache=cache)
+    auto = loop.choose(d.with_updates(**{"mpc.backend": "auto"}), cache=cache)
+    assert auto.backend == "python" and "qpoases" in auto.reason
+
+
+def test_auto_takes_c_when_the_build_pays_or_is_cached(tmp_path):
+    cache = BuildCache(tmp_path / "c")
+    d = Design.from_dict({"mpc.schedule": "uniform_80ms_x20", "walk.n_steps": 1,
+                          "walk.t_final": 0.2})
+    assert loop.choose(d, n_walks=1, cache=cache).backend == "python"  # 2 s of walk: no gain
+    many = loop.choose(d, n_walks=10_000, cache=cache)
+    assert many.backend == "c" and "saved" in many.reason
+    loop.build_loop(d, cache=cache)
+    assert loop.choose(d, n_walks=1, cache=cache).reason == "auto: the build is cached"
+
+
+def test_study_stage_reports_the_backend(tmp_path):
+    from workbench.study.stages import run_stage
+
+    d = {"mpc.schedule": "table1", "mpc.backend": "c", **SHORT}
+    r = run_stage(d, "nominal", None, tmp_path / "job")
+    assert r.ok, r.error
+    assert r.metrics["mpc_backend"] == "c" and r.metrics["mpc_backend_reason"] == "mpc.backend = c"
+    py = run_stage({**d, "mpc.backend": "python"}, "nominal", None, tmp_path / "job2")
+    assert py.metrics["mpc_backend"] == "python"
+    assert r.metrics["cp_err_rms_mm"] == pytest.approx(py.metrics["cp_err_rms_mm"], abs=1e-6)
