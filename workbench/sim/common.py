@@ -70,6 +70,12 @@ class SolveLog:
     def __len__(self) -> int:
         return len(self.t)
 
+    def truncate(self, t_max: float) -> None:
+        """Forget the solves after t_max [s] (a run that ended earlier than it solved)."""
+        k = sum(1 for t in self.t if t <= t_max + 1e-12)
+        for v in (self.t, self.P, self.tc, self.status, self.time):
+            del v[k:]
+
     def trace(self) -> dict:
         """The trace keys solve_t (k,), solve_P (k, M, 2), solve_tc (k, M), solve_status (k,)
         (`Status` codes) and solve_time (k,) [s]."""

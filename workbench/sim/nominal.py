@@ -31,21 +31,41 @@ def _events(n_ticks: int, per_solve: int, pushes, force: np.ndarray) -> np.ndarr
 
 
 class _Flow:
-    """The exact (x, xi) flow under a constant ZMP (eqs. 7-8, 22) over 0 .. L ticks of dt,
-    with its coefficients cached per segment length."""
+    """The exact (x, xi) flow under a constant ZMP (eqs. 7-8, 22), k ticks of dt after the
+    start of a stretch: e^{omega k dt}, e^{-omega k dt} and sinh(omega k dt)."""
 
     def __init__(self, omega: float, dt: float):
-        self.omega, self.dt, self._c = omega, dt, {}
+        self.omega, self.dt, self._end = omega, dt, {}
 
-    def __call__(self, x0, xi0, pe, L: int):
-        """(x, xi) at ticks 0 .. L (L + 1 rows) from (x0, xi0) under the equivalent ZMP pe."""
-        c = self._c.get(L)
+    def coefficients(self, k: np.ndarray):
+        T = (np.asarray(k) * self.dt)[..., None]
+        ep, em = np.exp(self.omega * T), np.exp(-self.omega * T)
+        return ep, em, 0.5 * (ep - em)
+
+    def end(self, x0, xi0, pe, L: int):
+        """(x, xi) L ticks after (x0, xi0) under the equivalent ZMP pe."""
+        c = self._end.get(L)
         if c is None:
-            T = np.arange(L + 1)[:, None] * self.dt
-            ep, em = np.exp(self.omega * T), np.exp(-self.omega * T)
-            c = self._c[L] = (ep, em, 0.5 * (ep - em))
+            c = self._end[L] = self.coefficients(L)
         ep, em, sh = c
         return pe + em * (x0 - pe) + sh * (xi0 - pe), pe + ep * (xi0 - pe)
+
+    def fill(self, segments: list, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The states (x, xi) and the applied ZMP p at every tick of the stretches
+        (i0, L, x0, xi0, pe, p), NaN after them; arrays of n + 1 rows."""
+        X, XI, Pz = (np.full((n + 1, 2), np.nan) for _ in range(3))
+        if not segments:
+            return X, XI, Pz
+        i0, L = (np.array([sg[j] for sg in segments], dtype=int) for j in (0, 1))
+        x0, xi0, pe, p = (np.array([sg[j] for sg in segments]) for j in (2, 3, 4, 5))
+        s = np.repeat(np.arange(len(segments)), L)
+        ticks = np.arange(L.sum()) - np.repeat(np.cumsum(L) - L, L) + i0[s]
+        ep, em, sh = self.coefficients(ticks - i0[s])
+        X[ticks] = pe[s] + em * (x0[s] - pe[s]) + sh * (xi0[s] - pe[s])
+        XI[ticks] = pe[s] + ep * (xi0[s] - pe[s])
+        Pz[ticks] = p[s]
+        X[i0], XI[i0] = x0, xi0  # the exact states at the starts
+        return X, XI, Pz
 
 
 def simulate_nominal(design: Design, scenario: Scenario | None = None,
@@ -72,15 +92,15 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     per_solve = int(round(design.mpc.solve_period / dt))
     pushes = push_ticks(scenario.pushes, dt, n_ticks)
     acc = pushes.force / float(design.model.mass)
+    shift = -zmp_equivalent_of_force(0.0, acc, omega)  # p - shift: the ZMP with the push force
     flow = _Flow(omega, dt)
     x = walk.footprints[0].center * 0.5 + walk.footprints[1].center * 0.5
     xi, p_prev, p = x.copy(), x.copy(), x.copy()
     ts = np.arange(n_ticks + 1) * dt
-    X, XI, Pz = (np.full((n_ticks + 1, 2), np.nan) for _ in range(3))
-    log = SolveLog()
+    log, segments = SolveLog(), []
     xi_ref_all = ctrl.reference.xi(ts)
-    diverge = float(design.sim.diverge_m)
-    diverged, last = False, n_ticks
+    lim = float(design.sim.diverge_m) ** 2
+    last, broke = n_ticks, False
     events = _events(n_ticks, per_solve, pushes, acc)
     for i0, i1 in zip(events[:-1], events[1:]):
         if i0 in pushes.dv:
@@ -89,16 +109,24 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
             plan = ctrl.step(i0 * dt, xi, p_prev)
             p = p_prev = np.asarray(plan.p, float)
             log.add(plan)
-        xs, xis = flow(x, xi, zmp_equivalent_of_force(p, acc[i0], omega), int(i1 - i0))
-        X[i0:i1], XI[i0:i1], Pz[i0:i1] = xs[:-1], xis[:-1], p
-        err = np.linalg.norm(xis[:-1] - xi_ref_all[i0:i1], axis=1)
-        bad = np.flatnonzero(~np.all(np.isfinite(xis[:-1]), axis=1) | (err > diverge))
-        if len(bad):
-            diverged, last = True, int(i0 + bad[0])
+        pe = p - shift[i0]
+        segments.append((i0, i1 - i0, x, xi, pe, p))
+        e = xi - xi_ref_all[i0]
+        if not e @ e <= lim:  # off its reference (or not finite) at this tick: the run ends
+            last, broke = int(i0), True
             break
-        x, xi = xs[-1], xis[-1]
+        x, xi = flow.end(x, xi, pe, i1 - i0)
     else:
-        X[n_ticks], XI[n_ticks], Pz[n_ticks] = x, xi, p
+        segments.append((n_ticks, 1, x, xi, x, p))  # the state at the end
+    X, XI, Pz = flow.fill(segments, n_ticks)
+    # the first tick off its reference inside a stretch ends the run there (later solves go)
+    checked = last + 1 if broke else n_ticks
+    e = XI[:checked] - xi_ref_all[:checked]
+    held = e[:, 0] ** 2 + e[:, 1] ** 2 <= lim  # False where not finite, too
+    diverged = not held.all()
+    if diverged:
+        last = int(np.argmin(held))
+        log.truncate(last * dt)
     n = last + 1
     ts, X, XI, Pz, xi_ref = ts[:n], X[:n], XI[:n], Pz[:n], xi_ref_all[:n]
     viol = walk.violation(ts, Pz)
