@@ -13,6 +13,8 @@ from the base height and torso tilt).
 
 from __future__ import annotations
 
+import math
+
 import dartpy as dart
 import numpy as np
 
@@ -287,35 +289,45 @@ class DartWorld:
         tangential forces at z=0 add no horizontal moment). Each contact is given to the foot
         whose sole shape it touches (by the collision shape's name, not by distance: a swing foot
         passing the stance foot is nearer to some of its corners)."""
-        res = self.world.getLastCollisionResult()
-        n = res.getNumContacts()
-        fz_tot, mx, my = 0.0, 0.0, 0.0
-        per = {"left": 0.0, "right": 0.0}
-        if n == 0:
-            return np.array([np.nan, np.nan]), 0.0, per
+        zx, zy, fz_tot, f_left, f_right = self.contact_zmp()
+        return np.array([zx, zy]), fz_tot, {"left": f_left, "right": f_right}
+
+    def contact_zmp(self) -> tuple[float, float, float, float, float]:
+        """`contact_state` as floats (ZMP x, y [m] (NaN without load), total, left and right
+        normal force [N]): the per-tick form, without arrays or dicts."""
+        nan = math.nan
+        contacts = self.world.getLastCollisionResult().getContacts()
+        fz_tot = mx = my = 0.0
+        f_left = f_right = 0.0
+        if not contacts:
+            return nan, nan, 0.0, 0.0, 0.0
         sides = self._contact_side
-        for i in range(n):
-            c = res.getContact(i)
+        for c in contacts:
             # the normal force on the robot is |f_z| whichever object DART lists first
             o1, o2 = c.collisionObject1, c.collisionObject2
             key = (id(o1), id(o2))
             hit = sides.get(key)
             if hit is None:     # names are slow to read: once per pair of collision objects
                 s1, s2 = o1.getShapeFrame().getName(), o2.getShapeFrame().getName()
-                hit = sides[key] = (self.sole_shapes.get(s2 if s1 == GROUND_NAME else s1),
+                side = self.sole_shapes.get(s2 if s1 == GROUND_NAME else s1)
+                hit = sides[key] = ({"left": 1, "right": 2}.get(side, 0),
                                     o1, o2)      # (the objects are kept: their ids stay valid)
             side = hit[0]
-            if side is None:                     # another link (collide_all_links) or self
+            if not side:                         # another link (collide_all_links) or self
                 continue
             fz = abs(c.force[2])
             p = c.point
             fz_tot += fz
             mx += p[0] * fz
             my += p[1] * fz
-            per[side] += fz
+            if side == 1:
+                f_left += fz
+            else:
+                f_right += fz
         if fz_tot <= 1e-6:
-            return np.array([np.nan, np.nan]), 0.0, per
-        return np.array([mx / fz_tot, my / fz_tot]), fz_tot, per
+            return nan, nan, 0.0, float(f_left), float(f_right)
+        return (float(mx / fz_tot), float(my / fz_tot), float(fz_tot), float(f_left),
+                float(f_right))
 
     def sole_footprints(self) -> dict:
         """Per foot: the (4, 2) ground projection of its sole box's bottom face corners [m]."""
@@ -324,6 +336,18 @@ class DartWorld:
             T = sn.getWorldTransform()
             out[side] = (self._box_corners[side] @ T.rotation().T + T.translation())[:, :2]
         return out
+
+    def sole_transforms(self) -> tuple:
+        """The world transforms (4, 4) of the sole boxes (left, right): what `sole_footprints`
+        reads, for recording every tick (`footprints_of`)."""
+        b = self._sole_boxes()
+        return b["left"].getWorldTransform().matrix(), b["right"].getWorldTransform().matrix()
+
+    def footprints_of(self, side: str, T: np.ndarray) -> np.ndarray:
+        """`sole_footprints` of one side from its sole box transforms T (n, 4, 4): (n, 4, 2)."""
+        self._sole_boxes()
+        c = self._box_corners[side]
+        return (np.einsum("kj,nij->nki", c, T[:, :3, :3]) + T[:, None, :3, 3])[..., :2]
 
     def _sole_boxes(self):
         if not hasattr(self, "_boxes"):
@@ -360,19 +384,23 @@ class DartWorld:
 
     # --- commands ---------------------------------------------------------------------------
     def command(self, q_ref, dq_ref):
-        """Servo velocity commands towards pinocchio (q_ref, dq_ref of the mapped joints)."""
+        """Servo velocity commands towards pinocchio (q_ref, dq_ref of the mapped joints):
+        ``dq_ref + servo_gain * (q_ref - q)`` on the servo joints, 0 elsewhere."""
         skel = self.skel
-        pos = skel.getPositions()
-        target = np.zeros(self.ndof)
-        target[self.dart_idx] = q_ref[self.pin_q_idx]
-        vel_ff = np.zeros(self.ndof)
-        vel_ff[self.dart_idx] = dq_ref
-        cmd = vel_ff + self.servo_gain * (target - pos)
-        cmd[~self._servo_mask] = 0.0
+        if not hasattr(self, "_cmd_k"):
+            servo = self._servo_mask[self.dart_idx]
+            self._cmd_k = np.flatnonzero(servo)                    # mapped joints with a servo
+            self._cmd_dart, self._cmd_pin = self.dart_idx[servo], self.pin_q_idx[servo]
+            ankle = {int(i): k for k, i in enumerate(self.dart_idx)}
+            self._ankle_pin = [int(self.pin_q_idx[ankle[int(i)]]) for i in self.ankle_dofs]
+        di = self._cmd_dart
+        cmd = np.zeros(self.ndof)
+        cmd[di] = dq_ref[self._cmd_k] + self.servo_gain * (q_ref[self._cmd_pin]
+                                                            - skel.getPositions()[di])
         skel.setCommands(cmd)
         if self.compliant:
-            for i in self.ankle_dofs:
-                skel.getDof(int(i)).setRestPosition(float(target[i]))
+            for i, k in zip(self.ankle_dofs, self._ankle_pin):
+                skel.getDof(int(i)).setRestPosition(float(q_ref[k]))
 
     def push(self, force_world):
         """External force [N] on the torso body origin for the next step."""

@@ -77,8 +77,36 @@ class KinematicModel:
                 d.oMf[self.fid_torso].rotation.copy(), com.copy())
 
 
+class _Reduced:
+    """The free flyer and the IK joints of a model as a pinocchio model of their own: the other
+    joints locked at a configuration (their bodies merged into their parents, so COM and frames
+    are those of the full model at that configuration), with the q / v index maps back."""
+
+    def __init__(self, km: KinematicModel, q_lock: np.ndarray):
+        m = km.model
+        keep = set(km.spec.ik_joints)
+        lock = [j for j in range(2, m.njoints) if m.names[j] not in keep]
+        self.model = mr = pin.buildReducedModel(m, lock, q_lock)
+        self.data = mr.createData()
+        names = [mr.names[j] for j in range(2, mr.njoints)]
+        self.q_idx = np.r_[np.arange(7), [m.joints[m.getJointId(n)].idx_q for n in names]]
+        self.v_idx = np.r_[np.arange(6), [m.joints[m.getJointId(n)].idx_v for n in names]]
+        locked = np.ones(m.nq, bool)
+        locked[self.q_idx] = False
+        self.locked_q = np.flatnonzero(locked)
+        self.q_lock = q_lock[self.locked_q].copy()
+        self.fid_left = mr.getFrameId(km.spec.left_sole)
+        self.fid_right = mr.getFrameId(km.spec.right_sole)
+        self.fid_torso = mr.getFrameId(km.spec.torso_frame)
+
+
 class WholeBodyIK:
     """Damped Gauss-Newton IK on COM (3), left sole (6), right sole (6), torso orientation (3).
+
+    `solve` works on the reduced model of the free flyer and the IK joints (`_Reduced`, built
+    at the first configuration whose other joints are all at the posture: then it is the same
+    problem, with 18 instead of 38 velocities for TALOS and no column selection); a
+    configuration whose other joints differ is solved on the full model.
 
     Args:
         km: the kinematic model.
@@ -96,32 +124,74 @@ class WholeBodyIK:
         self._e = np.zeros(18)
         self._dv = np.zeros(km.model.nv)
         self._damp = damping * np.eye(len(km.ik_v))
+        self._red: _Reduced | None = None
 
     def residual(self, q, com, left: pin.SE3, right: pin.SE3, torso_R, cols=None):
         """Task error (18,) [m, rad] and its Jacobian (18, nv) (or only the columns `cols`)."""
         km = self.km
-        m, d = km.model, km.data
+        J = self._J if cols is None else self._Jc
+        return self._residual(km.model, km.data, (km.fid_left, km.fid_right, km.fid_torso), q,
+                              com, left, right, torso_R, J,
+                              slice(None) if cols is None else cols)
+
+    def _residual(self, m, d, fids, q, com, left, right, torso_R, J, sel):
+        """`residual` on model m (data d, frame ids (left, right, torso)) into J."""
         pin.computeJointJacobians(m, d, q)
         pin.updateFramePlacements(m, d)
         Jcom = pin.jacobianCenterOfMass(m, d, False)    # from the joint Jacobians just computed
         e = self._e
-        J = self._J if cols is None else self._Jc
-        sel = slice(None) if cols is None else cols
-        for k, (fid, target) in enumerate(((km.fid_left, left), (km.fid_right, right))):
+        for k, (fid, target) in enumerate(((fids[0], left), (fids[1], right))):
             err = target.actInv(d.oMf[fid])          # M_target^-1 M
             e[6 * k:6 * k + 6] = pin.log6(err).vector
             J[6 * k:6 * k + 6] = pin.Jlog6(err) @ pin.getFrameJacobian(m, d, fid, pin.LOCAL)[:, sel]
         e[12:15] = d.com[0] - com
         J[12:15] = Jcom[:, sel]
-        er = torso_R.T @ d.oMf[km.fid_torso].rotation
+        er = torso_R.T @ d.oMf[fids[2]].rotation
         e[15:18] = pin.log3(er)
-        J[15:18] = pin.Jlog3(er) @ pin.getFrameJacobian(m, d, km.fid_torso, pin.LOCAL)[3:6, sel]
+        J[15:18] = pin.Jlog3(er) @ pin.getFrameJacobian(m, d, fids[2], pin.LOCAL)[3:6, sel]
         return e, J
+
+    def _reduced_for(self, q0) -> _Reduced | None:
+        """The reduced model if q0's non-IK joints are at its locks (built at the first q0)."""
+        if self._red is None:
+            self._red = _Reduced(self.km, np.asarray(q0, float))
+        red = self._red
+        return red if (q0[red.locked_q] == red.q_lock).all() else None
 
     def solve(self, q0, com, left, right, torso_R, iters=2, tol=1e-7, final_check=True):
         """A few Gauss-Newton steps from q0; returns (q, task error norm).
 
         With final_check False the norm is the one before the last step (one evaluation less)."""
+        red = self._reduced_for(q0)
+        if red is None:
+            return self._solve_full(q0, com, left, right, torso_R, iters, tol, final_check)
+        m, d, w, J = red.model, red.data, self.w, self._Jc
+        fids = (red.fid_left, red.fid_right, red.fid_torso)
+        qr = q0[red.q_idx]
+        nrm = np.inf
+        moved = converged = False
+        for _ in range(iters):
+            e, Js = self._residual(m, d, fids, qr, com, left, right, torso_R, J, slice(None))
+            nrm = float(np.sqrt(e @ e))
+            if nrm < tol:
+                converged = True
+                break
+            Js *= w[:, None]
+            H = Js.T @ Js
+            H += self._damp
+            qr = pin.integrate(m, qr, -np.linalg.solve(H, Js.T @ (w * e)))
+            moved = True
+        if not moved:
+            return q0, nrm
+        if final_check and not converged:
+            e, _ = self._residual(m, d, fids, qr, com, left, right, torso_R, J, slice(None))
+            nrm = float(np.sqrt(e @ e))
+        out = q0.copy()
+        out[red.q_idx] = qr
+        return out, nrm
+
+    def _solve_full(self, q0, com, left, right, torso_R, iters, tol, final_check):
+        """`solve` on the full model (the IK joints' columns)."""
         km = self.km
         q = q0
         iv = km.ik_v

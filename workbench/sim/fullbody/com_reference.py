@@ -11,19 +11,39 @@ from workbench.model.dynamics import lipm_discrete_xv
 
 
 class _LIPMState:
-    """The reference state (x_d, v_d) (2,) [m, m/s] and its exact LIPM step under p_d."""
+    """The reference state (x_d, v_d) [m, m/s] and its exact LIPM step under p_d; per axis in
+    floats (``_x``, ``_v``: the per-tick arithmetic without small arrays)."""
 
     def __init__(self, x0, dt: float, omega: float):
-        self.x = np.array(x0, float)
-        self.v = np.zeros(2)
+        self._x = (float(x0[0]), float(x0[1]))
+        self._v = (0.0, 0.0)
         self.dt = dt
-        self._A = lipm_discrete_xv(omega, dt)[0]
+        (a_xx, a_xv), (a_vx, a_vv) = lipm_discrete_xv(omega, dt)[0]
+        self._A = (float(a_xx), float(a_xv), float(a_vx), float(a_vv))
 
-    def _lipm_step(self, p_d) -> None:
+    @property
+    def x(self) -> np.ndarray:
+        """x_d (2,) [m]."""
+        return np.array(self._x)
+
+    @property
+    def v(self) -> np.ndarray:
+        """v_d (2,) [m/s]."""
+        return np.array(self._v)
+
+    def _lipm_step(self, pdx: float, pdy: float) -> None:
         """(x_d, v_d) <- exact step of x'' = omega^2 (x - p_d) over one tick (eq. 3)."""
-        (a_xx, a_xv), (a_vx, a_vv) = self._A
-        e = self.x - p_d
-        self.x, self.v = p_d + a_xx * e + a_xv * self.v, a_vx * e + a_vv * self.v
+        a_xx, a_xv, a_vx, a_vv = self._A
+        (x, y), (vx, vy) = self._x, self._v
+        ex, ey = x - pdx, y - pdy
+        self._x = (pdx + a_xx * ex + a_xv * vx, pdy + a_xx * ey + a_xv * vy)
+        self._v = (a_vx * ex + a_vv * vx, a_vx * ey + a_vv * vy)
+
+    def update(self, p, p_d, c_model=None) -> np.ndarray:
+        """One tick on (2,) arrays (see `update_xy`); returns the COM reference (2,) [m]."""
+        c = (None, None) if c_model is None else c_model
+        return np.array(self.update_xy(float(p[0]), float(p[1]), float(p_d[0]),
+                                       float(p_d[1]), c[0], c[1]))
 
 
 class COMReference(_LIPMState):
@@ -47,23 +67,27 @@ class COMReference(_LIPMState):
         self._bv = dt / vsync_tau if vsync_tau > 0 else 0.0
         self._c_prev = None
 
-    def update(self, p, p_d, c_model) -> np.ndarray:
-        """One tick from the measured ZMP p, the desired ZMP p_d and the COM c_model (2,) the
-        controller's model computes for the measured configuration; returns x_d (2,) [m]."""
+    def update_xy(self, px, py, pdx, pdy, cx, cy) -> tuple[float, float]:
+        """One tick from the measured ZMP p, the desired ZMP p_d and the COM c [m] the
+        controller's model computes for the measured configuration; returns x_d [m]."""
         if self._c_prev is None:
-            self._c_prev = c_model
+            self._c_prev = (cx, cy)
+        (x, y), (vx, vy), (ux, uy) = self._x, self._v, self._c_prev
+        bx, bv, dt = self._bx, self._bv, self.dt
         # the reference state follows the measured COM state ...
-        self.x = self.x + self._bx * (c_model - self.x)
-        self.v = self.v + self._bv * ((c_model - self._c_prev) / self.dt - self.v)
-        self._c_prev = c_model
+        x, y = x + bx * (cx - x), y + bx * (cy - y)
+        vx, vy = vx + bv * ((cx - ux) / dt - vx), vy + bv * ((cy - uy) / dt - vy)
+        self._c_prev = (cx, cy)
         # ... the ZMP controller (eq. 24) corrects it from the measured ZMP ...
+        k = dt * self.gain
         if self.on_velocity:
-            self.v = self.v + self.dt * self.gain * (p - p_d)
+            vx, vy = vx + k * (px - pdx), vy + k * (py - pdy)
         else:
-            self.x = self.x + self.dt * self.gain * (p - p_d)
+            x, y = x + k * (px - pdx), y + k * (py - pdy)
+        self._x, self._v = (x, y), (vx, vy)
         # ... and the LIPM (eq. 3) with the desired ZMP moves it one tick (exact)
-        self._lipm_step(p_d)
-        return self.x.copy()
+        self._lipm_step(pdx, pdy)
+        return self._x
 
 
 class FeedforwardReference(_LIPMState):
@@ -81,17 +105,25 @@ class FeedforwardReference(_LIPMState):
         super().__init__(x0, dt, omega)
         self.gain, self.offset_max = gain, offset_max
         self._leak = 1.0 / leak_tau if leak_tau > 0 else 0.0
-        self.dx = np.zeros(2)
+        self._dx = (0.0, 0.0)
 
-    def update(self, p, p_d, c_model=None) -> np.ndarray:
-        """One tick (the measured COM is not used); returns x_d + dx (2,) [m]."""
-        self._lipm_step(p_d)
-        dx = self.dx + self.dt * (self.gain * (p - p_d) - self._leak * self.dx)
-        nd = math.hypot(dx[0], dx[1])
+    @property
+    def dx(self) -> np.ndarray:
+        """The eq. (24) offset (2,) [m]."""
+        return np.array(self._dx)
+
+    def update_xy(self, px, py, pdx, pdy, cx=None, cy=None) -> tuple[float, float]:
+        """One tick (the measured COM is not used); returns x_d + dx [m]."""
+        self._lipm_step(pdx, pdy)
+        (dx, dy), dt, g, lk = self._dx, self.dt, self.gain, self._leak
+        dx, dy = dx + dt * (g * (px - pdx) - lk * dx), dy + dt * (g * (py - pdy) - lk * dy)
+        nd = math.hypot(dx, dy)
         if nd > self.offset_max:
-            dx *= self.offset_max / nd
-        self.dx = dx
-        return self.x + dx
+            s = self.offset_max / nd
+            dx, dy = dx * s, dy * s
+        self._dx = (dx, dy)
+        x, y = self._x
+        return x + dx, y + dy
 
 
 def make_com_reference(opts: dict, x0, dt: float, omega: float, mass: float):

@@ -14,33 +14,57 @@ ZMP_AVERAGE = 0.02
 #: a run ends standing when its COM is slower than this [m/s]
 STANDING_SPEED = 0.05
 
-#: recorded per tick: name -> shape of a row (x: COM (3,), feet: (left, right) x (x, y, yaw))
-_COLUMNS = {"x": (3,), "xi": (2,), "x_ref": (2,), "p": (2,), "p_meas": (2,), "p_sensor": (2,),
-            "fz": (2,), "zmp_margin": (), "feet": (2, 3)}
+#: recorded per tick, in the loop: name -> width of its columns in `Recorder.measured` (COM x
+#: (3,), CP, measured ZMP, normal forces (left, right)) and `Recorder.control` (the sensor's ZMP,
+#: the desired ZMP, the COM reference)
+MEASURED = {"x": 3, "xi": 2, "p_meas": 2, "fz": 2}
+CONTROL = {"p_sensor": 2, "p": 2, "x_ref": 2}
+
+
+def _columns(widths: dict) -> dict:
+    out, k = {}, 0
+    for name, w in widths.items():
+        out[name] = slice(k, k + w)
+        k += w
+    return out
 
 
 class Recorder:
-    """Per-tick arrays of a run (NaN where not reached)."""
+    """Per-tick arrays of a run (NaN where not reached). The loop writes a whole row of
+    `measured` and of `control` per tick (one assignment each), which feet are in contact and
+    their sole box transforms (for the ZMP margin, computed after the loop), and the sampled
+    sole poses (`feet_at[i]`: the sample tick i holds, -1 before the first)."""
 
     def __init__(self, n_ticks: int, dt: float):
-        self.t = np.arange(n_ticks + 1) * dt
-        self.rows = {k: np.full((n_ticks + 1, *shape), np.nan) for k, shape in _COLUMNS.items()}
-
-    def record(self, i: int, **values) -> None:
-        for k, v in values.items():
-            self.rows[k][i] = v
+        n = n_ticks + 1
+        self.t = np.arange(n) * dt
+        self.measured = np.full((n, sum(MEASURED.values())), np.nan)
+        self.control = np.full((n, sum(CONTROL.values())), np.nan)
+        self.contact = np.zeros((n, 2), bool)
+        self.sole_T = np.zeros((n, 2, 4, 4))
+        self.feet_samples: list = []
+        self.feet_at = np.full(n, -1)
+        self.zmp_margin = np.full(n, np.nan)
 
     def trace(self, n: int, reference: CPReference, walk: Walk, log: SolveLog) -> dict:
         """The trace of the first n ticks: t, xi, xi_ref, x (COM xy), com_z, x_ref (the COM
-        reference), p (desired ZMP), p_meas, p_sensor, p_ref, fz, zmp_margin, feet,
-        support_lo/hi and the solve log."""
+        reference), p (desired ZMP), p_meas, p_sensor, p_ref, fz, zmp_margin, feet (left,
+        right) x (x, y, yaw), support_lo/hi and the solve log."""
         ts = self.t[:n]
-        r = {k: v[:n] for k, v in self.rows.items()}
+        r = {k: np.ascontiguousarray(self.measured[:n, c]) for k, c in _columns(MEASURED).items()}
+        r.update({k: np.ascontiguousarray(self.control[:n, c])
+                  for k, c in _columns(CONTROL).items()})
+        feet = np.full((n, 2, 3), np.nan)
+        at = self.feet_at[:n]
+        if self.feet_samples:
+            smp = np.array([(f["left"][[0, 1, 3]], f["right"][[0, 1, 3]])
+                            for f in self.feet_samples])
+            feet[at >= 0] = smp[at[at >= 0]]
         lo, hi = walk.bounds_of_true_polygon(ts)
         return {"t": ts, "xi": r["xi"], "xi_ref": reference.xi(ts), "x": r["x"][:, :2],
                 "com_z": r["x"][:, 2], "x_ref": r["x_ref"], "p": r["p"], "p_meas": r["p_meas"],
                 "p_sensor": r["p_sensor"], "p_ref": reference.zmp(ts), "fz": r["fz"],
-                "zmp_margin": r["zmp_margin"], "feet": r["feet"], "support_lo": lo,
+                "zmp_margin": self.zmp_margin[:n], "feet": feet, "support_lo": lo,
                 "support_hi": hi, **log.trace()}
 
 

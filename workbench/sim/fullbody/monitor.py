@@ -44,24 +44,40 @@ class FallMonitor:
         self.v_max = float(opts["blowup_speed"])
         self.f_min = LOW_CONTACT_FRACTION * weight
         self._low = 0
+        self._bodies = None
 
     def check(self, world: DartWorld, com, com_v, per_foot: dict, ph: Phase) -> str:
         """The fall reason of this tick ("" while standing): "nan", "blowup", "com_height",
         "torso_tilt" or "lost_contact". com, com_v: DART's COM (3,) [m, m/s]; per_foot:
         normal force of each foot [N]; ph: the walk's phase (its feet are the support)."""
-        pos, vel = world.skel.getPositions(), world.skel.getVelocities()
-        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        sides = {f.side for f in ph.feet}
+        return self.check_fast(world, com, com_v, per_foot["left"], per_foot["right"],
+                               "left" in sides, "right" in sides)
+
+    def check_fast(self, world: DartWorld, com, com_v, f_left: float, f_right: float,
+                   left_support: bool, right_support: bool) -> str:
+        """`check` with the feet's normal forces [N] and which of them the phase stands on."""
+        skel = world.skel
+        pos, vel = skel.getPositions(), skel.getVelocities()
+        if not math.isfinite(pos.sum() + vel.sum()) and not (
+                np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
             return "nan"
+        vx, vy, vz = com_v
         if (np.abs(vel[6:]).max() > self.v_max * JOINT_BLOWUP_FACTOR
-                or np.linalg.norm(com_v) > self.v_max):
+                or math.sqrt(vx * vx + vy * vy + vz * vz) > self.v_max):
             return "blowup"
         if com[2] < self.z_min:
             return "com_height"
-        base = world.skel.getRootBodyNode().getWorldTransform().rotation()
-        if (_tilt(world.torso.getWorldTransform().rotation()) > self.tilt_max
-                or _tilt(base) > self.tilt_max):
-            return "torso_tilt"
-        f_sup = sum(per_foot[f.side] for f in ph.feet)
+        if self._bodies is None:
+            self._bodies = (world.torso, skel.getRootBodyNode())
+        for bn in self._bodies:                     # the torso, then the base
+            if _tilt(bn.getWorldTransform().rotation()) > self.tilt_max:
+                return "torso_tilt"
+        f_sup = 0.0
+        if left_support:
+            f_sup += f_left
+        if right_support:
+            f_sup += f_right
         self._low = self._low + 1 if f_sup < self.f_min else 0
         return "lost_contact" if self._low > self.contact_ticks else ""
 
@@ -70,7 +86,10 @@ class SupportMetrics:
     """Foot slip (stance sole vs where its support phase began) and the ZMP margin (signed
     distance, positive inside, of the measured ZMP to the edge of the support polygon of the
     feet in contact now: the hull of their sole boxes' ground projections at this tick's
-    poses)."""
+    poses).
+
+    The slip is sampled in the loop (`feet`); the margin is computed after the loop from the
+    recorded ZMP, contact and sole box transforms of every tick (`margins`)."""
 
     def __init__(self, dt: float):
         self.slip_every = max(1, round(SLIP_PERIOD / dt))
@@ -80,34 +99,63 @@ class SupportMetrics:
         self._anchors: dict = {}
         self._phase = -1
         self._tick = 0
-        self._key, self._pts, self._hull, self._rows = None, None, None, None
 
-    def feet(self, world: DartWorld, phase_index: int, ph: Phase) -> dict:
-        """World (x, y, z, yaw) of each sole (sampled every `SLIP_PERIOD` and at each phase
-        change); updates the slip of the support soles."""
+    def feet(self, world: DartWorld, phase_index: int, ph: Phase) -> dict | None:
+        """World (x, y, z, yaw) of each sole when sampled this tick (every `SLIP_PERIOD` and
+        at each phase change; None otherwise); updates the slip of the support soles."""
+        out = None
         if phase_index != self._phase or self._tick % self.slip_every == 0:
-            self._feet = world.foot_poses()
+            self._feet = out = world.foot_poses()
             if phase_index != self._phase:
                 self._anchors = {f.side: self._feet[f.side][:2].copy() for f in ph.feet}
                 self._phase = phase_index
             for side, a in self._anchors.items():
                 self.slip_max = max(self.slip_max, float(np.hypot(*(self._feet[side][:2] - a))))
         self._tick += 1
-        return self._feet
+        return out
 
-    def margin(self, world: DartWorld, zmp, per_foot: dict) -> float:
-        """ZMP margin [m] of this tick (NaN without contact)."""
-        key = tuple(s for s in SIDES if per_foot[s] > 0.0)
-        if not key or not math.isfinite(zmp[0]):
-            return math.nan
-        soles = world.sole_footprints()
-        pts = np.vstack([soles[s] for s in key])
-        if self._key != key or np.abs(pts - self._pts).max() > POLYGON_TOL:
-            self._key, self._pts = key, pts
-            self._hull = convex_hull(pts)
-            self._rows = halfplanes(self._hull)
-        mg = float(np.min(self._rows[1] - self._rows[0] @ zmp))
-        if mg < 0.0:
-            mg = -float(distance_outside(zmp, self._hull)[0])
-        self.margin_min = min(self.margin_min, mg)
-        return mg
+    def margins(self, world: DartWorld, zmp: np.ndarray, contact: np.ndarray,
+                T: np.ndarray) -> np.ndarray:
+        """ZMP margin [m] of every tick (NaN without contact) from the measured ZMP (n, 2), the
+        feet in contact (n, 2) bool (left, right) and the sole box transforms (n, 2, 4, 4)
+        (read where the foot is in contact); sets `margin_min`.
+
+        The polygon of a tick is the hull of the soles in contact, rebuilt when that set changes
+        or a sole corner moved by more than `POLYGON_TOL` since the last rebuild."""
+        n = len(zmp)
+        out = np.full(n, np.nan)
+        ok = contact.any(axis=1) & np.isfinite(zmp[:, 0])
+        idx = np.flatnonzero(ok)
+        if not len(idx):
+            return out
+        pts = {s: world.footprints_of(s, T[idx, k]) for k, s in enumerate(SIDES)}
+        code = contact[idx] @ np.array([1, 2])           # 1 left, 2 right, 3 both
+        allpts = np.concatenate([pts["left"], pts["right"]], axis=1)     # (m, 8, 2)
+        mg = np.empty(len(idx))
+        j = 0
+        while j < len(idx):
+            key = code[j]
+            sel = np.r_[0:4] if key == 1 else np.r_[4:8] if key == 2 else np.r_[0:8]
+            ref = allpts[j, sel]
+            # the next rebuild: the contact set changes or a corner moves beyond the tolerance
+            k = j + 1
+            while k < len(idx):
+                e = min(len(idx), k + 256)
+                moved = (code[k:e] != key) | (np.abs(allpts[k:e][:, sel] - ref).max(axis=(1, 2))
+                                               > POLYGON_TOL)
+                if moved.any():
+                    k += int(np.argmax(moved))
+                    break
+                k = e
+            hull = convex_hull(ref)
+            nrm, b = halfplanes(hull)
+            z = zmp[idx[j:k]]
+            m = np.min(b[None, :] - z @ nrm.T, axis=1)
+            neg = m < 0.0
+            if neg.any():
+                m[neg] = -distance_outside(z[neg], hull)
+            mg[j:k] = m
+            j = k
+        out[idx] = mg
+        self.margin_min = float(mg.min())
+        return out

@@ -11,7 +11,6 @@ from collections.abc import Callable
 import numpy as np
 
 from workbench.config import Design, Scenario
-from workbench.model.dynamics import cp_of
 from workbench.model.walk import Walk
 from workbench.mpc import MPCController, Status
 from workbench.mpc.controller import Controller
@@ -42,6 +41,14 @@ def make_world(design: Design, opts: dict) -> DartWorld:
                      ankle_damping=opts["ankle_damping"], payload_kg=opts["payload_kg"])
 
 
+#: the parts of a run's loop that are timed (metrics ``time_<part>_s``): physics (servo
+#: commands, push, DART step), ik (sole targets and the IK), com_ref, mpc (the controller's
+#: step), measure (COM, contacts, sole transforms, CP), monitor (fall check, foot slip),
+#: record (sensor model and the trace rows); after the loop, metrics (ZMP margin, trace and
+#: metrics). What the loop's wall time has beyond these is ``time_rest_s``.
+TIMED = ("physics", "ik", "com_ref", "mpc", "measure", "monitor", "record")
+
+
 class _Loop:
     """The parts of one run and the loop that ticks them."""
 
@@ -53,8 +60,10 @@ class _Loop:
         self.per_solve = max(1, round(float(dmpc.mpc.solve_period) / dt))
         self.ik_iters, self.ik_settle = int(opts["ik_iters"]), round(IK_SETTLE / dt)
         mass = world.skel.getMass()                             # DART's (with the payload)
-        self.push_force = push_ticks(scenario.pushes, dt, n_ticks + 1,
-                                     dv_as_force=(mass, float(opts["push_duration"]))).force
+        force = push_ticks(scenario.pushes, dt, n_ticks + 1,
+                           dv_as_force=(mass, float(opts["push_duration"]))).force
+        self.push_at = {int(i): [float(force[i, 0]), float(force[i, 1]), 0.0]
+                        for i in np.flatnonzero(np.any(force != 0.0, axis=1))}
         self.c0 = c0 = world.com()[0][:2].copy()
         self.sensor = ZMPSensor.from_options(opts, c0, dt)
         # the controller's mass: the payload is unknown to it
@@ -65,59 +74,119 @@ class _Loop:
         self.log, self.rec = SolveLog(), Recorder(n_ticks, dt)
         self.fall: tuple | None = None
         self.ik_err_max = 0.0
-        self.times = {"physics": 0.0, "ik": 0.0, "mpc": 0.0}
+        self.times = dict.fromkeys(TIMED, 0.0)
+        self.n_monitored = 0            # ticks that passed the fall check (their support data)
+
+    def zmp_margins(self) -> None:
+        """The ZMP margin of every monitored tick into the recorder (after the loop)."""
+        rec, n = self.rec, self.n_monitored
+        zmp = rec.measured[:n, 5:7]
+        rec.zmp_margin[:n] = self.support.margins(self.world, zmp, rec.contact[:n],
+                                                  rec.sole_T[:n])
 
     def run(self) -> int:
-        """Tick until the end or a fall; returns the number of ticks recorded."""
-        world, S, rec, times, dt = self.world, self.S, self.rec, self.times, self.world.dt
-        q_ref, p_d = S.q0.copy(), self.c0.copy()
-        z_com, pin_idx = S.spec.com_height, world.pin_q_idx
+        """Tick until the end or a fall; returns the number of ticks recorded.
+
+        Longer than 80 lines because the tick is one sequence (measure, monitor, MPC, COM
+        reference, IK, physics) on local names, each part timed: split into calls, the calls
+        cost what this loop was made to save."""
+        world, S, rec, dt = self.world, self.S, self.rec, self.world.dt
+        skel, ik, swing, falls, support = world.skel, S.ik, self.swing, self.falls, self.support
+        sensor, com_ref, ctrl, log = self.sensor, self.com_ref, self.ctrl, self.log
+        q_ref = S.q0.copy()
+        pdx, pdy = float(self.c0[0]), float(self.c0[1])
+        z_com, pin_idx, omega, per_solve = S.spec.com_height, world.pin_q_idx, self.omega, \
+            self.per_solve
+        ik_iters, ik_settle, push_at = self.ik_iters, self.ik_settle, self.push_at
+        payload = world.payload_kg != 0.0
+        # the walk's phase of every tick, and which feet each phase stands on
+        ph_idx = np.maximum(S.walk.phase_index(rec.t), 0).tolist()
+        support_of: dict = {}
+        measured, control, contact, sole_T = rec.measured, rec.control, rec.contact, rec.sole_T
+        feet_at, feet_samples = rec.feet_at, rec.feet_samples
+        t_phys = t_ik = t_com = t_mpc = t_meas = t_mon = t_rec = 0.0
+        pc = time.perf_counter
+        failed = Status.FAILED
         i = 0
-        for i in range(self.n_ticks + 1):
-            t = i * dt
-            # ---- measure ----
-            c, cv = world.com()
-            zmp, _, per = world.contact_state()
-            xi = cp_of(c[:2], cv[:2], self.omega)
-            rec.record(i, x=c, xi=xi, p_meas=zmp, fz=(per["left"], per["right"]))
-            ph_i, ph = self.swing.phase(t)
-            reason = self.falls.check(world, c, cv, per, ph)
-            if reason:
-                self.fall = (t, reason)
-                return max(i, 1)
-            feet = self.support.feet(world, ph_i, ph)
-            rec.record(i, feet=(feet["left"][[0, 1, 3]], feet["right"][[0, 1, 3]]),
-                       zmp_margin=self.support.margin(world, zmp, per))
-            p = self.sensor.update(zmp)
-            # ---- MPC ----
-            if i % self.per_solve == 0:
-                tm = time.perf_counter()
-                plan = self.ctrl.step(t, xi, p_d)
-                times["mpc"] += time.perf_counter() - tm
-                if plan.status != Status.FAILED and np.all(np.isfinite(plan.p)):
-                    p_d = np.asarray(plan.p, float)
-                self.log.add(plan)
-            # ---- COM reference and IK towards the next tick's targets ----
-            tk = time.perf_counter()
-            xc = self.com_ref.update(p, p_d, world.model_com(c))
-            q_new, err = S.ik.solve(q_ref, np.array([xc[0], xc[1], z_com]),
-                                    *self.swing.targets(t + dt, ph), iters=self.ik_iters,
-                                    final_check=False)
-            if i > self.ik_settle:
-                self.ik_err_max = max(self.ik_err_max, err)
-            v_ref = (q_new[pin_idx] - q_ref[pin_idx]) / dt
-            q_ref = q_new
-            times["ik"] += time.perf_counter() - tk
-            rec.record(i, p_sensor=p, p=p_d, x_ref=xc)
-            # ---- physics ----
-            tp = time.perf_counter()
-            world.command(q_ref, v_ref)
-            f = self.push_force[i]
-            if f.any():
-                world.push([f[0], f[1], 0.0])
-            world.step()
-            times["physics"] += time.perf_counter() - tp
-        return i + 1
+        try:
+            for i in range(self.n_ticks + 1):
+                t = i * dt
+                # ---- measure ----
+                t0 = pc()
+                c, cv = skel.getCOM(), skel.getCOMLinearVelocity()
+                zx, zy, _, f_left, f_right = world.contact_zmp()
+                cx, cy = float(c[0]), float(c[1])
+                xix, xiy = cx + float(cv[0]) / omega, cy + float(cv[1]) / omega
+                if f_left > 0.0 or f_right > 0.0:
+                    T = sole_T[i]
+                    T[0], T[1] = world.sole_transforms()
+                    contact[i] = (f_left > 0.0, f_right > 0.0)
+                measured[i] = (cx, cy, c[2], xix, xiy, zx, zy, f_left, f_right)
+                # ---- monitor ----
+                t1 = pc()
+                pi = ph_idx[i]
+                ph = swing.phase_of(pi, t)
+                sup = support_of.get(pi)
+                if sup is None:
+                    sides = {f.side for f in ph.feet}
+                    sup = support_of[pi] = ("left" in sides, "right" in sides)
+                reason = falls.check_fast(world, c, cv, f_left, f_right, *sup)
+                if reason:
+                    self.fall = (t, reason)
+                    self.n_monitored = i
+                    t_meas += t1 - t0
+                    t_mon += pc() - t1
+                    return max(i, 1)
+                feet = support.feet(world, pi, ph)
+                if feet is not None:
+                    feet_samples.append(feet)
+                feet_at[i] = len(feet_samples) - 1
+                # ---- sensor ----
+                t2 = pc()
+                px, py = sensor.update_xy(zx, zy)
+                # ---- MPC ----
+                t3 = pc()
+                if i % per_solve == 0:
+                    plan = ctrl.step(t, np.array((xix, xiy)), np.array((pdx, pdy)))
+                    p = plan.p
+                    if plan.status != failed and math.isfinite(p[0]) and math.isfinite(p[1]):
+                        pdx, pdy = float(p[0]), float(p[1])
+                    log.add(plan)
+                # ---- COM reference and IK towards the next tick's targets ----
+                t4 = pc()
+                if payload:
+                    cx, cy = world.model_com(c)
+                xcx, xcy = com_ref.update_xy(px, py, pdx, pdy, float(cx), float(cy))
+                t5 = pc()
+                q_new, err = ik.solve(q_ref, np.array((xcx, xcy, z_com)),
+                                      *swing.targets(t + dt, ph), iters=ik_iters,
+                                      final_check=False)
+                if i > ik_settle and err > self.ik_err_max:
+                    self.ik_err_max = err
+                v_ref = (q_new[pin_idx] - q_ref[pin_idx]) / dt
+                q_ref = q_new
+                t6 = pc()
+                control[i] = (px, py, pdx, pdy, xcx, xcy)
+                # ---- physics ----
+                t7 = pc()
+                world.command(q_ref, v_ref)
+                f = push_at.get(i)
+                if f is not None:
+                    world.push(f)
+                world.step()
+                t8 = pc()
+                t_meas += t1 - t0
+                t_mon += t2 - t1
+                t_rec += (t3 - t2) + (t7 - t6)
+                t_mpc += t4 - t3
+                t_com += t5 - t4
+                t_ik += t6 - t5
+                t_phys += t8 - t7
+            self.n_monitored = i + 1
+            return i + 1
+        finally:
+            self.times.update(physics=t_phys, ik=t_ik, com_ref=t_com, mpc=t_mpc,
+                              measure=t_meas, monitor=t_mon, record=t_rec)
 
 
 def run_fullbody(design: Design, scenario: Scenario | None = None,
@@ -152,11 +221,14 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     loop = _Loop(S, world, ctrl, opts, scenario, n_ticks)
     t_loop0 = time.perf_counter()
     n = loop.run()
-    t_end = time.perf_counter()
+    t_loop1 = time.perf_counter()
+    loop.zmp_margins()
     tr = loop.rec.trace(n, ctrl.reference, S.walk, loop.log)
     m = fullbody_metrics(tr, S.walk, loop.log, float(S.design_mpc.mpc.solve_period), world.dt,
                          loop.fall, S.design.duration, float(np.linalg.norm(world.com()[1][:2])))
+    t_end = time.perf_counter()
     sim_t, wall, loop_wall = m["sim_time_s"], t_end - t_wall0, t_end - t_loop0
+    rest = (t_loop1 - t_loop0) - sum(loop.times.values())
     m.update({
         "zmp_margin_min_mm": loop.support.margin_min * 1e3
         if math.isfinite(loop.support.margin_min) else float("nan"),
@@ -167,6 +239,8 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         "rtf_with_setup": sim_t / wall if wall > 0 else float("nan"),
         "time_setup_s": t_loop0 - t_wall0,
         **{f"time_{k}_s": v for k, v in loop.times.items()},
+        "time_metrics_s": t_end - t_loop1,
+        "time_rest_s": rest,
         "robot": S.spec.name,
         "z_com": S.spec.com_height,
         "mass_kg": float(world.skel.getMass()),

@@ -24,15 +24,15 @@ class ZMPSensor:
 
     def __init__(self, p0, dt: float, delay: float = 0.0, period: float = 0.0,
                  noise: float = 0.0, filter_hz: float = 0.0, seed: int = 0):
-        p0 = np.array(p0, float)
-        self._hist = deque([p0.copy()] * (round(delay / dt) + 1), maxlen=round(delay / dt) + 1)
+        p0 = (float(p0[0]), float(p0[1]))
+        self._hist = deque([p0] * (round(delay / dt) + 1), maxlen=round(delay / dt) + 1)
         self._period_n = max(1, round(period / dt))
         self._noise = noise
         self._rng = np.random.default_rng(seed)
         self._alpha = 1.0 - math.exp(-2 * math.pi * filter_hz * dt) if filter_hz > 0 else 1.0
-        self._held = p0.copy()
+        self._held = p0
         self._tick = 0
-        self.value = p0.copy()
+        self._v = p0
 
     @classmethod
     def from_options(cls, opts: dict, p0, dt: float) -> ZMPSensor:
@@ -45,10 +45,27 @@ class ZMPSensor:
     def update(self, zmp) -> np.ndarray:
         """Feed this tick's true ZMP (2,) [m] (NaN without contact: the last finite one is
         kept); returns the filtered measurement (2,) [m]."""
-        self._hist.append(zmp if np.all(np.isfinite(zmp)) else self._hist[-1])
-        if self._tick % self._period_n == 0:
-            self._held = self._hist[0] + (self._rng.normal(0.0, self._noise, 2)
-                                          if self._noise > 0 else 0.0)
-        self._tick += 1
-        self.value = self.value + self._alpha * (self._held - self.value)
+        self.update_xy(float(zmp[0]), float(zmp[1]))
         return self.value
+
+    def update_xy(self, x: float, y: float) -> tuple[float, float]:
+        """`update` on floats (the per-tick form); returns the measurement (x, y) [m]."""
+        hist = self._hist
+        hist.append((x, y) if math.isfinite(x) and math.isfinite(y) else hist[-1])
+        if self._tick % self._period_n == 0:
+            hx, hy = hist[0]
+            if self._noise > 0:
+                n = self._rng.normal(0.0, self._noise, 2)
+                hx, hy = float(hx + n[0]), float(hy + n[1])
+            self._held = (hx, hy)
+        self._tick += 1
+        hx, hy = self._held
+        vx, vy = self._v
+        a = self._alpha
+        self._v = v = (vx + a * (hx - vx), vy + a * (hy - vy))
+        return v
+
+    @property
+    def value(self) -> np.ndarray:
+        """The last measurement (2,) [m]."""
+        return np.array(self._v)

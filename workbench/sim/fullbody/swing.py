@@ -45,6 +45,13 @@ class SwingPlanner:
             self._phases[i] = self.walk.phase(t)
         return i, self._phases[i]
 
+    def phase_of(self, i: int, t: float) -> Phase:
+        """The phase of index i (>= 0) that contains t [s] (cached by index)."""
+        ph = self._phases.get(i)
+        if ph is None:
+            ph = self._phases[i] = self.walk.phase(t)
+        return ph
+
     def targets(self, t: float, ph: Phase) -> tuple:
         """(left sole SE3, right sole SE3, torso rotation (3, 3)) at t [s] in phase ph: the
         torso faces the mean yaw of the soles."""
