@@ -1,10 +1,23 @@
-"""Full-body benchmark: the 11 s walk of design D on TALOS in DART.
+"""Full-body benchmark: the 11 s walk of design D on TALOS in DART, old path against new.
 
-Prints the real-time factor, the time split (physics / IK / MPC / rest) and whether the walk
-completes, without and with the lateral push of 9 N s (90 N for 0.1 s on the torso at 2 s).
+Runs, side by side in one invocation (each walk in a fresh worker process, interleaved per
+scenario), without and with the lateral push of 9 N s (90 N for 0.1 s on the torso at 2 s):
 
-    .venv/bin/python benchmarks/bench_fullbody.py            # both runs
+* ``old``: today's path, the package as of ``--old-rev`` (default `OLD_REV`, the tree before the
+  fast loop; exported with ``git archive``) with the Python MPC step;
+* ``new/python``: this tree's loop with the Python MPC step;
+* ``new/c``: this tree's loop with the compiled C step of the dart run's MPC design (a daqp
+  package built once, passed as the ``controller`` factory of `run_fullbody`).
+
+It prints, per run, whether the walk completes, the real-time factor and the time split
+(physics / IK / COM reference / MPC / rest, and what "rest" is made of on the new path), then
+the ratios: controller time / physics time, and RTF new / RTF old. The RTF here is simulated
+time / (wall time - setup): the loop and the metrics after it, the same definition for every
+path.
+
+    .venv/bin/python benchmarks/bench_fullbody.py            # both scenarios, three paths
     .venv/bin/python benchmarks/bench_fullbody.py --no-push  # nominal only
+    .venv/bin/python benchmarks/bench_fullbody.py --paths new/c --duration 3
     .venv/bin/python benchmarks/bench_fullbody.py --ablation # + the pushed walk with the previous
                                                              #   open-loop COM reference etc.
     .venv/bin/python benchmarks/bench_fullbody.py --boundary # + push boundary (bisection, ~6 min)
@@ -12,11 +25,16 @@ completes, without and with the lateral push of 9 N s (90 N for 0.1 s on the tor
 
 import argparse
 import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
 
-from workbench.config import Design, Scenario
-from workbench.sim.fullbody import run_fullbody
-from workbench.study.push_boundary import push_boundary
-
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+#: the tree before the fast full-body loop (issue 10): "today's path"
+OLD_REV = "a565735"
+PATHS = ("old", "new/python", "new/c")
 DESIGN_D = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002,
             "walk.n_steps": 8, "walk.stride": 0.2, "robot.model": "talos"}
 PUSH = {"name": "push9Ns", "pushes": [{"t": 2.0, "force": [0, 90], "duration": 0.1}]}
@@ -26,17 +44,119 @@ ABLATION = {
     "LIPM reference, no sync": {"com_sync_tau": 0.0, "com_vsync_tau": 0.0},
     "synced reference, no eq. (24)": {"zmp_gain": 0.0},
 }
+#: what "rest" was on the old path (the loop's wall time outside physics, IK + COM reference
+#: and MPC), measured with perf_counter splits of its loop (3 s of the walk, us per 1 ms tick)
+OLD_REST = """\
+"rest" on the old path (perf_counter splits of its loop, us per 1 ms tick, 3 s of the walk):
+  fall monitor 64 (getPositions/getVelocities, isfinite, norms, two body transforms),
+  ZMP margin 62 (both sole footprints from DART, vstack, hull test every tick),
+  contact ZMP 32 (a dict per tick, a contact loop of numpy scalars),
+  trace recording 18 (Recorder.record with keyword dicts, fancy-indexed foot rows),
+  sensor 16 (deque of arrays, 2-vector numpy ops), walk phase lookup 10 (searchsorted per
+  tick), COM 9, foot poses 5, MPC bookkeeping (plan checks, solve log).
+The new loop: 2-vectors as floats, one trace row per tick, the phase of every tick looked up
+before the loop, the ZMP margin computed after the loop from the recorded sole transforms
+(same polygon-rebuild rule), the fall check on a finite-sum fast path, every part timed."""
+
+
+def design():
+    from workbench.config import Design
+    return Design.from_dict(DESIGN_D, source="benchmarks/bench_fullbody.py")
+
+
+def scenario_dict(name: str, duration: float | None) -> dict:
+    sc = {"nominal": {"name": "nominal"}, "push": PUSH}.get(name)
+    if sc is None:
+        sc = {**PUSH, **ABLATION[name]}
+    return {**sc, **({"duration": duration} if duration else {})}
+
+
+# ---- worker: one walk, metrics as JSON on the last line of stdout -------------------------
+def worker(path: str, scenario: dict, pkg: str | None) -> None:
+    import workbench
+    from workbench.config import Scenario
+    from workbench.sim.fullbody import run_fullbody
+    controller = None
+    if path == "new/c":
+        from workbench.codegen import CompiledController, CompiledLibrary
+        lib = CompiledLibrary(pathlib.Path(pkg))
+        controller = lambda d, w: CompiledController(d, pkg, lib)    # noqa: E731
+    m = run_fullbody(design(), Scenario.from_dict(scenario), controller=controller).metrics
+    m["workbench_file"] = workbench.__file__
+    print(json.dumps(m, default=str))
+
+
+def build_package(out: pathlib.Path) -> pathlib.Path:
+    """The daqp package of the MPC design a dart run of design D uses (built once)."""
+    from workbench.codegen import generate_package
+    from workbench.config import Scenario
+    from workbench.sim.fullbody import prepare, resolve_options
+    d = design()
+    d_mpc = prepare(d, resolve_options(d, Scenario())).design_mpc
+    return generate_package(d_mpc, out / "pkg_D", "daqp", n_vectors=200).path
+
+
+def export_old(rev: str, out: pathlib.Path) -> pathlib.Path:
+    """The package `workbench` as of rev, exported into out (with its robot models)."""
+    dest = out / "old"
+    dest.mkdir()
+    tar = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "workbench", "models"],
+                         check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=tar, check=True)
+    link = dest / "workbench" / "models"
+    if link.is_symlink() or not link.exists():
+        link.unlink(missing_ok=True)
+        link.symlink_to(dest / "models")
+    return dest
+
+
+def run_worker(path: str, scenario: dict, pkg, old_tree) -> dict:
+    env = dict(os.environ)
+    if path == "old":
+        # the exported tree first on the path (ahead of any editable install of this tree)
+        env["PYTHONPATH"] = os.pathsep.join([str(old_tree), env.get("PYTHONPATH", "")])
+    cmd = [sys.executable, __file__, "--worker", path, "--scenario-json", json.dumps(scenario)]
+    if pkg:
+        cmd += ["--pkg", str(pkg)]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
+    if r.returncode != 0:
+        raise RuntimeError(f"{path} worker failed:\n{r.stderr[-3000:]}")
+    m = json.loads(r.stdout.strip().splitlines()[-1])
+    expect = old_tree if path == "old" else ROOT
+    if not pathlib.Path(m["workbench_file"]).resolve().is_relative_to(pathlib.Path(expect)):
+        raise RuntimeError(f"{path} imported {m['workbench_file']}, not the tree under test")
+    return m
+
+
+# ---- report ------------------------------------------------------------------------------
+def split(m: dict) -> dict:
+    """Physics, IK, COM reference, MPC, rest [s] of a run (old runs time IK and COM reference
+    together: reported as IK)."""
+    busy = m["wall_s"] - m["time_setup_s"]
+    s = {"physics": m["time_physics_s"], "ik": m["time_ik_s"],
+         "com_ref": m.get("time_com_ref_s", 0.0), "mpc": m["time_mpc_s"]}
+    s["rest"] = busy - sum(s.values())
+    s["controller"] = busy - s["physics"]
+    s["rtf"] = m["sim_time_s"] / busy if busy > 0 else float("nan")
+    return s
 
 
 def report(name, m):
-    rest = m["wall_s"] - m["time_setup_s"] - m["time_physics_s"] - m["time_ik_s"] - m["time_mpc_s"]
+    s = split(m)
     print(f"[{name}] fell={m['fell']} reason={m['fall_reason'] or '-'} "
           f"fall_t={m['fall_time_s']} steps={m['steps_completed']}/{m['n_steps']} "
-          f"ended_standing={m['ended_standing']}")
-    print(f"[{name}] sim {m['sim_time_s']:.3f} s, wall {m['wall_s']:.2f} s: RTF {m['rtf']:.2f} "
-          f"(loop), {m['rtf_with_setup']:.2f} (with setup)")
-    print(f"[{name}] split: setup {m['time_setup_s']:.2f} s, physics {m['time_physics_s']:.2f} s,"
-          f" IK+COM ref {m['time_ik_s']:.2f} s, MPC {m['time_mpc_s']:.2f} s, rest {rest:.2f} s")
+          f"ended_standing={m['ended_standing']} ik_err_max {m['ik_err_max_mm']:.3f} mm")
+    print(f"[{name}] sim {m['sim_time_s']:.3f} s, wall {m['wall_s']:.2f} s (setup "
+          f"{m['time_setup_s']:.2f} s): RTF {s['rtf']:.2f}")
+    com = f"COM ref {s['com_ref']:.2f} s" if "time_com_ref_s" in m else "(COM ref in IK)"
+    print(f"[{name}] split: physics {s['physics']:.2f} s, IK {s['ik']:.2f} s, {com}, "
+          f"MPC {s['mpc']:.2f} s, rest {s['rest']:.2f} s; controller / physics "
+          f"{s['controller'] / s['physics']:.2f}")
+    if "time_measure_s" in m:
+        print(f"[{name}] rest: measure {m['time_measure_s']:.2f} s, monitor "
+              f"{m['time_monitor_s']:.2f} s, sensor+record {m['time_record_s']:.2f} s, "
+              f"metrics after the loop {m['time_metrics_s']:.2f} s, untimed "
+              f"{m['time_rest_s']:.2f} s")
     print(f"[{name}] CP err rms {m['cp_err_rms_mm']:.1f} mm max {m['cp_err_max_mm']:.1f} mm, "
           f"ZMP track rms {m['zmp_track_rms_mm']:.1f} mm ({m['zmp_track_rms_20ms_mm']:.1f} mm "
           f"on 20 ms averages), ZMP margin min "
@@ -45,31 +165,60 @@ def report(name, m):
           f"fallbacks {m['fallback_count']}")
 
 
+def compare(label: str, res: dict) -> dict:
+    """Ratios of one scenario's runs: controller / physics of each, RTF of each over old."""
+    out = {}
+    old = res.get("old")
+    for p, m in res.items():
+        s = split(m)
+        out[p] = {"controller_over_physics": s["controller"] / s["physics"], "rtf": s["rtf"]}
+        line = f"[{label}] {p}: controller / physics {s['controller'] / s['physics']:.2f}"
+        if old is not None and p != "old":
+            r = s["rtf"] / split(old)["rtf"]
+            out[p]["rtf_over_old"] = r
+            line += f", RTF {p} / RTF old {r:.2f}"
+        print(line)
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--no-push", action="store_true")
     ap.add_argument("--boundary", action="store_true")
     ap.add_argument("--ablation", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--paths", default=",".join(PATHS),
+                    help=f"comma-separated subset of {', '.join(PATHS)}")
+    ap.add_argument("--old-rev", default=OLD_REV, help="git revision of the old path")
+    ap.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
+    ap.add_argument("--scenario-json", help=argparse.SUPPRESS)
+    ap.add_argument("--pkg", help=argparse.SUPPRESS)
     a = ap.parse_args()
-    d = Design.from_dict(DESIGN_D, source="benchmarks/bench_fullbody.py")
+    if a.worker:
+        return worker(a.worker, json.loads(a.scenario_json), a.pkg)
+    paths = [p for p in a.paths.split(",") if p]
+    if unknown := set(paths) - set(PATHS):
+        ap.error(f"unknown paths {sorted(unknown)}")
+    scenarios = ["nominal"] + ([] if a.no_push else ["push"])
+    scenarios += list(ABLATION) if a.ablation else []
     out = {}
-    m = run_fullbody(d, Scenario()).metrics
-    report("nominal", m)
-    out["nominal"] = m
-    if not a.no_push:
-        m = run_fullbody(d, Scenario.from_dict(PUSH)).metrics
-        report("push 9 N s", m)
-        out["push"] = m
-    if a.ablation:
-        for name, ex in ABLATION.items():
-            m = run_fullbody(d, Scenario.from_dict({**PUSH, **ex})).metrics
-            report(f"push 9 N s, {name}", m)
-            out[f"push, {name}"] = m
+    with tempfile.TemporaryDirectory(prefix="bench_fullbody_") as tmp:
+        tmp = pathlib.Path(tmp)
+        old_tree = export_old(a.old_rev, tmp) if "old" in paths else None
+        pkg = build_package(tmp) if "new/c" in paths else None
+        print(OLD_REST)
+        for sc in scenarios:
+            res = {}
+            for p in paths:
+                res[p] = m = run_worker(p, scenario_dict(sc, a.duration), pkg, old_tree)
+                report(f"{sc}, {p}", m)
+            out[sc] = {"runs": res, "ratios": compare(sc, res)}
     if a.boundary:
+        from workbench.study.push_boundary import push_boundary
         # the whole walk: a large push can end in a fall seconds later (-y, 18.75 N s: at 7.9 s)
         for name, u in (("lateral +y", (0, 1)), ("forward +x", (1, 0)), ("lateral -y", (0, -1))):
-            b = push_boundary(d, u, t_push=2.0, duration=0.1, lo=0.0, hi=30.0, tol=0.25,
+            b = push_boundary(design(), u, t_push=2.0, duration=0.1, lo=0.0, hi=30.0, tol=0.25,
                               sim_duration=None)
             print(f"[boundary {name}] survives {b['impulse_Ns']} N s, falls at "
                   f"{b.get('fall_impulse_Ns')} N s; runs {b['runs']}")

@@ -137,16 +137,15 @@ class WholeBodyIK:
     def _residual(self, m, d, fids, q, com, left, right, torso_R, J, sel):
         """`residual` on model m (data d, frame ids (left, right, torso)) into J."""
         pin.computeJointJacobians(m, d, q)
-        pin.updateFramePlacements(m, d)
         Jcom = pin.jacobianCenterOfMass(m, d, False)    # from the joint Jacobians just computed
         e = self._e
         for k, (fid, target) in enumerate(((fids[0], left), (fids[1], right))):
-            err = target.actInv(d.oMf[fid])          # M_target^-1 M
+            err = target.actInv(pin.updateFramePlacement(m, d, fid))     # M_target^-1 M
             e[6 * k:6 * k + 6] = pin.log6(err).vector
             J[6 * k:6 * k + 6] = pin.Jlog6(err) @ pin.getFrameJacobian(m, d, fid, pin.LOCAL)[:, sel]
         e[12:15] = d.com[0] - com
         J[12:15] = Jcom[:, sel]
-        er = torso_R.T @ d.oMf[fids[2]].rotation
+        er = torso_R.T @ pin.updateFramePlacement(m, d, fids[2]).rotation
         e[15:18] = pin.log3(er)
         J[15:18] = pin.Jlog3(er) @ pin.getFrameJacobian(m, d, fids[2], pin.LOCAL)[3:6, sel]
         return e, J
