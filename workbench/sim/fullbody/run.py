@@ -87,7 +87,7 @@ class _Loop:
     def run(self) -> int:
         """Tick until the end or a fall; returns the number of ticks recorded.
 
-        Longer than 80 lines because the tick is one sequence (measure, monitor, MPC, COM
+        It is longer than 80 lines because the tick is one sequence (measure, monitor, MPC, COM
         reference, IK, physics) on local names, each part timed: split into calls, the calls
         cost what this loop was made to save."""
         world, S, rec, dt = self.world, self.S, self.rec, self.world.dt

@@ -1,0 +1,214 @@
+"""The fast per-tick parts of a full-body run against independent computations: the IK on the
+reduced model, the float sensor and COM references, the ZMP margin after the loop, the fall
+check's fast path (no simulation of a walk: fast tests)."""
+
+import math
+from collections import deque
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from workbench.config import Design
+from workbench.model.dynamics import lipm_discrete_xv
+from workbench.model.polygons import convex_hull, distance_outside, halfplanes
+from workbench.sim.fullbody import default_options, prepare
+from workbench.sim.fullbody.com_reference import COMReference, FeedforwardReference
+from workbench.sim.fullbody.monitor import POLYGON_TOL, FallMonitor, SupportMetrics
+from workbench.sim.fullbody.sensor import ZMPSensor
+from workbench.sim.ik import foot_pose, yaw_rotation
+
+D = {"mpc.schedule": "table2_3", "mpc.solve_period": 0.002, "walk.n_steps": 2,
+     "robot.model": "talos"}
+
+
+@pytest.fixture(scope="module")
+def setup():
+    from workbench.sim.dart_world import DartWorld
+    d = Design.from_dict(D, source="test")
+    S = prepare(d)
+    return S, DartWorld(S.spec, S.km)
+
+
+def _targets(S, k):
+    """A few IK targets around the initial stance: COM shifted, swing sole lifted."""
+    rng = np.random.default_rng(k)
+    lat = S.spec.lateral / 2
+    com = np.r_[rng.uniform(-0.03, 0.03, 2), S.spec.com_height - rng.uniform(0, 0.01)]
+    left = foot_pose(rng.uniform(-0.05, 0.05), lat, rng.uniform(-0.1, 0.1),
+                     S.sole_z + rng.uniform(0, 0.04))
+    right = foot_pose(0.0, -lat, 0.0, S.sole_z)
+    return com, left, right, yaw_rotation(rng.uniform(-0.05, 0.05))
+
+
+def test_reduced_ik_is_the_full_ik(setup):
+    S, _ = setup
+    ik = S.ik
+    for k in range(5):
+        tg = _targets(S, k)
+        q_red, e_red = ik.solve(S.q0, *tg, iters=3)
+        q_full, e_full = ik._solve_full(S.q0, *tg, iters=3, tol=1e-7, final_check=True)
+        assert np.abs(q_red - q_full).max() < 1e-10
+        assert e_red == pytest.approx(e_full, rel=1e-6, abs=1e-12)
+        # converged IK: the task error is that of the full model at the returned q
+        q_conv, e_conv = ik.solve(S.q0, *tg, iters=30)
+        assert e_conv < 1e-6
+        assert np.linalg.norm(ik.error(q_conv, *tg)) == pytest.approx(e_conv, abs=1e-12)
+        assert np.abs(q_conv - ik._solve_full(S.q0, *tg, 30, 1e-7, True)[0]).max() < 1e-9
+    # the one-iteration form of the loop reports the error before its step
+    tg = _targets(S, 9)
+    e0 = np.linalg.norm(ik.error(S.q0, *tg))
+    assert ik.solve(S.q0, *tg, iters=1, final_check=False)[1] == pytest.approx(e0, rel=1e-12)
+
+
+def test_ik_with_a_non_ik_joint_off_the_posture_uses_the_full_model(setup):
+    S, _ = setup
+    ik, km = S.ik, S.km
+    j = next(n for n in km.joint_names if n.startswith("arm_"))
+    q = S.q0.copy()
+    q[km.idx_q(j)] += 0.2
+    tg = _targets(S, 3)
+    q1, e1 = ik.solve(q, *tg, iters=3)
+    q2, e2 = ik._solve_full(q, *tg, iters=3, tol=1e-7, final_check=True)
+    assert np.array_equal(q1, q2) and e1 == e2
+    assert q1[km.idx_q(j)] == q[km.idx_q(j)]
+    # and the reduced model was not used: it would hold the arm at the posture
+    com = pin.centerOfMass(km.model, km.data, q1)
+    assert np.linalg.norm(com - tg[0]) < 1e-3
+
+
+class _ArraySensor:
+    """The sensor model written on arrays, as it was before the float form."""
+
+    def __init__(self, p0, dt, delay, period, noise, filter_hz, seed):
+        p0 = np.array(p0, float)
+        n = round(delay / dt) + 1
+        self.hist = deque([p0.copy()] * n, maxlen=n)
+        self.period_n = max(1, round(period / dt))
+        self.noise, self.rng = noise, np.random.default_rng(seed)
+        self.alpha = 1.0 - math.exp(-2 * math.pi * filter_hz * dt) if filter_hz > 0 else 1.0
+        self.held, self.tick, self.value = p0.copy(), 0, p0.copy()
+
+    def update(self, zmp):
+        self.hist.append(zmp if np.all(np.isfinite(zmp)) else self.hist[-1])
+        if self.tick % self.period_n == 0:
+            self.held = self.hist[0] + (self.rng.normal(0.0, self.noise, 2)
+                                        if self.noise > 0 else 0.0)
+        self.tick += 1
+        self.value = self.value + self.alpha * (self.held - self.value)
+        return self.value
+
+
+@pytest.mark.parametrize("kw", [dict(delay=0.0, period=0.001, noise=0.0, filter_hz=10.0),
+                                dict(delay=0.005, period=0.003, noise=0.002, filter_hz=20.0),
+                                dict(delay=0.002, period=0.001, noise=0.0, filter_hz=0.0)])
+def test_float_sensor_is_the_array_sensor_bit_for_bit(kw):
+    rng = np.random.default_rng(1)
+    a = ZMPSensor([0.01, -0.02], 0.001, seed=4, **kw)
+    b = _ArraySensor([0.01, -0.02], 0.001, seed=4, **kw)
+    for i in range(300):
+        z = rng.normal(0, 0.05, 2) if i % 17 else np.array([np.nan, np.nan])
+        v = a.update_xy(float(z[0]), float(z[1]))
+        assert v == tuple(b.update(z))
+    assert np.array_equal(a.value, b.value)
+
+
+def test_float_com_references_are_the_array_formulas_bit_for_bit():
+    dt, omega, gain = 0.001, 3.36, 5e-3 * 90 * 3.36 ** 2
+    (a_xx, a_xv), (a_vx, a_vv) = lipm_discrete_xv(omega, dt)[0]
+    rng = np.random.default_rng(2)
+    for law in ("velocity", "position"):
+        ref = COMReference([0.01, 0.02], dt, omega, gain, law, 0.05, 0.04)
+        x, v, c_prev = np.array([0.01, 0.02]), np.zeros(2), None
+        for _ in range(200):
+            p, p_d, c = rng.normal(0, 0.05, (3, 2))
+            c_prev = c if c_prev is None else c_prev
+            x = x + dt / 0.05 * (c - x)
+            v = v + dt / 0.04 * ((c - c_prev) / dt - v)
+            c_prev = c
+            if law == "velocity":
+                v = v + dt * gain * (p - p_d)
+            else:
+                x = x + dt * gain * (p - p_d)
+            e = x - p_d
+            x, v = p_d + a_xx * e + a_xv * v, a_vx * e + a_vv * v
+            got = ref.update_xy(*map(float, (*p, *p_d, *c)))
+            assert got == tuple(x)
+        assert np.array_equal(ref.v, v)
+    ff = FeedforwardReference([0.0, 0.0], dt, omega, gain, 1.0, 0.01)
+    x, v, dx = np.zeros(2), np.zeros(2), np.zeros(2)
+    for _ in range(300):
+        p, p_d = rng.normal(0, 0.2, (2, 2))
+        e = x - p_d
+        x, v = p_d + a_xx * e + a_xv * v, a_vx * e + a_vv * v
+        dx = dx + dt * (gain * (p - p_d) - 1.0 * dx)
+        nd = math.hypot(dx[0], dx[1])
+        if nd > 0.01:
+            dx *= 0.01 / nd
+        assert ff.update_xy(*map(float, (*p, *p_d))) == tuple(x + dx)
+
+
+def test_zmp_margins_after_the_loop(setup):
+    """The margins computed after the loop from recorded sole transforms: the signed distance
+    to the hull of the soles in contact (exact while the soles stay put; the polygon rebuilt
+    once a corner moves by more than POLYGON_TOL)."""
+    S, w = setup
+    rng = np.random.default_rng(3)
+    n = 120
+    q = S.q0.copy()
+    zmp = rng.uniform(-0.2, 0.2, (n, 2))
+    zmp[7] = np.nan
+    contact = np.ones((n, 2), bool)
+    contact[40:60, 0] = False          # right foot only
+    contact[60:70, 1] = False          # left foot only
+    contact[80] = False                # no contact
+    T = np.zeros((n, 2, 4, 4))
+    soles = []
+    for i in range(n):
+        if i == 90:                    # the base moves by 0.5 mm: the soles move with it
+            q[0] += 5e-4
+        w.set_configuration(q)
+        T[i] = w.sole_transforms()
+        soles.append(w.sole_footprints())
+    sm = SupportMetrics(0.001)
+    mg = sm.margins(w, zmp, contact, T)
+    for i in range(n):
+        key = [s for s, c in zip(("left", "right"), contact[i]) if c]
+        if not key or not np.isfinite(zmp[i, 0]):
+            assert np.isnan(mg[i])
+            continue
+        hull = convex_hull(np.vstack([soles[i][s] for s in key]))
+        nrm, b = halfplanes(hull)
+        inside = float(np.min(b - nrm @ zmp[i]))
+        expect = inside if inside >= 0 else -float(distance_outside(zmp[i], hull)[0])
+        assert mg[i] == pytest.approx(expect, abs=1e-12), i
+    assert sm.margin_min == pytest.approx(np.nanmin(mg))
+    # a move below the tolerance keeps the polygon: the margin is that of the old soles
+    T2 = T.copy()
+    T2[100:, :, 0, 3] += 0.5 * POLYGON_TOL
+    mg2 = SupportMetrics(0.001).margins(w, zmp, contact, T2)
+    assert np.array_equal(mg2[100:], mg[100:])
+
+
+def test_fall_check_fast_path(setup):
+    S, w = setup
+    opts = default_options()
+    mon = FallMonitor(opts, S.spec.com_height, 900.0, 0.001)
+    w.set_configuration(S.q0)
+    c, cv = np.asarray(w.skel.getCOM()), np.zeros(3)
+    assert mon.check_fast(w, c, cv, 450.0, 450.0, True, True) == ""
+    assert mon.check_fast(w, c, np.array([0.0, 30.0, 0.0]), 450.0, 450.0, True, True) \
+        == "blowup"
+    assert mon.check_fast(w, c - [0, 0, 0.3], cv, 450.0, 450.0, True, True) == "com_height"
+    vel = np.zeros(w.ndof)
+    vel[10] = np.nan
+    w.skel.setVelocities(vel)
+    assert mon.check_fast(w, c, cv, 450.0, 450.0, True, True) == "nan"
+    vel[10] = np.inf
+    w.skel.setVelocities(vel)
+    assert mon.check_fast(w, c, cv, 450.0, 450.0, True, True) == "nan"
+    w.skel.setVelocities(np.zeros(w.ndof))
+    # the support foot unloaded for longer than fall_contact_ms
+    for _ in range(mon.contact_ticks):
+        assert mon.check_fast(w, c, cv, 900.0, 0.0, False, True) == ""
+    assert mon.check_fast(w, c, cv, 900.0, 0.0, False, True) == "lost_contact"
