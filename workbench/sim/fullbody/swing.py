@@ -4,9 +4,10 @@ sole on a smooth arc from lift-off to touchdown at the planned times."""
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from workbench.model.walk import Footprint, Phase, Walk
-from workbench.sim.ik import foot_pose, yaw_rotation
+from workbench.sim.ik import yaw_rotation
 
 #: fraction of single support at each end during which the swing sole only moves up or down
 SWING_VERTICAL = 0.1
@@ -37,6 +38,8 @@ class SwingPlanner:
         self.walk, self.clearance, self.sole_z = walk, clearance, sole_z
         self._phases: dict[int, Phase] = {}
         self._poses: dict = {}
+        self._rot: dict = {}
+        self._ds: dict = {}
 
     def phase(self, t: float) -> tuple[int, Phase]:
         """(index, phase) of the walk at t [s] (index >= 0; cached by index)."""
@@ -54,31 +57,38 @@ class SwingPlanner:
 
     def targets(self, t: float, ph: Phase) -> tuple:
         """(left sole SE3, right sole SE3, torso rotation (3, 3)) at t [s] in phase ph: the
-        torso faces the mean yaw of the soles."""
+        torso faces the mean yaw of the soles (constant in double support: cached by phase)."""
         z = self.sole_z
-        if ph.kind == "ss":
-            st = ph.feet[0]
-            k = ph.index // 2
-            a, b = self.walk.footprints[k - 1], self.walk.footprints[k + 1]
-            sw = swing_target(t, ph.t_start, ph.t_end, a, b, self.clearance, z)
-            tgt = {st.side: (st.x, st.y, z, st.yaw), a.side: sw}
-        else:
-            tgt = {f.side: (f.x, f.y, z, f.yaw) for f in ph.feet}
+        if ph.kind != "ss":
+            out = self._ds.get(ph.index)
+            if out is None:
+                tgt = {f.side: (f.x, f.y, z, f.yaw) for f in ph.feet}
+                left, right = tgt["left"], tgt["right"]
+                out = self._ds[ph.index] = (self._pose(left), self._pose(right),
+                                            self._yaw(0.5 * (left[3] + right[3])))
+            return out
+        st = ph.feet[0]
+        k = ph.index // 2
+        a, b = self.walk.footprints[k - 1], self.walk.footprints[k + 1]
+        sw = swing_target(t, ph.t_start, ph.t_end, a, b, self.clearance, z)
+        tgt = {st.side: (st.x, st.y, z, st.yaw), a.side: sw}
         left, right = tgt["left"], tgt["right"]
         return self._pose(left), self._pose(right), self._yaw(0.5 * (left[3] + right[3]))
 
     def _pose(self, tgt: tuple):
-        """SE3 of a sole target (x, y, z, yaw), cached for the (constant) stance targets."""
+        """SE3 of a sole target (x, y, z, yaw) (= `foot_pose`), cached for the (constant)
+        stance targets; the rotation is cached by yaw."""
         M = self._poses.get(tgt)
         if M is None:
-            M = foot_pose(tgt[0], tgt[1], tgt[3], tgt[2])
+            M = pin.SE3(self._yaw(tgt[3]), np.array([tgt[0], tgt[1], tgt[2]]))
             if len(self._poses) < POSE_CACHE:
                 self._poses[tgt] = M
         return M
 
     def _yaw(self, yaw: float) -> np.ndarray:
-        key = ("yaw", yaw)
-        R = self._poses.get(key)
+        R = self._rot.get(yaw)
         if R is None:
-            R = self._poses[key] = yaw_rotation(yaw)
+            R = yaw_rotation(yaw)
+            if len(self._rot) < POSE_CACHE:
+                self._rot[yaw] = R
         return R
