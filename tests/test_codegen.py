@@ -1,5 +1,5 @@
 """C code generation: packages built with their own Makefile, agreement with Python, fallback
-statuses in C, no heap in the step, refusals. Needs a C compiler, make and objcopy."""
+statuses in C, no heap in the step, refusals. Needs a C compiler and make."""
 
 from __future__ import annotations
 
@@ -165,10 +165,7 @@ def test_documented_example_compiles_and_matches_python(pkg, tmp_path):
     assert make(p.path, "libcpmpc.a")[0] == 0
     ex = tmp_path / "example.c"
     ex.write_text(_doc_example())
-    cmd = ["cc", "-I", str(p.path), str(ex), str(p.path / "libcpmpc.a")]
-    if p.solver == "daqp":
-        cmd += ["-no-pie", "-I", str(p.path / "daqp" / "include"),
-                str(p.path / "daqp" / "libdaqpstat.a")]
+    cmd = ["cc", "-I", str(p.path), str(ex), str(p.path / "libcpmpc.a")]  # DAQP inside
     subprocess.run(cmd + ["-lm", "-o", str(tmp_path / "example")], check=True)
     out = subprocess.run([str(tmp_path / "example")], capture_output=True, text=True,
                          check=True).stdout

@@ -68,7 +68,8 @@ def test_installed_wheel_walks_with_its_own_robot_models(tmp_path):
     # the package data of every layer: schedule tables, C templates, robot models
     shipped = set(zipfile.ZipFile(whl).namelist())
     assert {"workbench/config/tables/table2_3.toml", "workbench/codegen/templates/cpmpc.c",
-            "workbench/codegen/templates/Makefile.in", "workbench/models/talos.toml"} <= shipped
+            "workbench/codegen/templates/Makefile.in", "workbench/codegen/daqp/api.c",
+            "workbench/codegen/daqp/LICENSE", "workbench/models/talos.toml"} <= shipped
     run(sys.executable, "-m", "venv", "--without-pip", str(venv))
     py = venv / "bin" / "python"
     run(sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--no-index",

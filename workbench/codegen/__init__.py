@@ -11,10 +11,12 @@
 * ``cpmpc.c/.h`` (``templates/``): the step with the fallback chain of `workbench.mpc.fallback`
   done in C (the codes of `workbench.mpc.Status`, never an unflagged ZMP), static buffers only;
   ``cpmpc_ref.c``: the CP reference over the horizon from footprints + timing. For daqp,
-  CasADi's generated call runs DAQP's ``setup_daqp``/``free_daqp_*`` (malloc/free) on every
-  solve: the package's ``daqp/libdaqpstat.a`` is the wheel's static DAQP (MIT) with
-  malloc/calloc/realloc/free renamed by objcopy to a bump allocator on a static arena that
-  the step rewinds before each QP, so the numbers are those of the unchanged DAQP code;
+  the package carries DAQP's unchanged C sources (MIT, ``daqp/``, the version whose headers
+  the casadi wheel ships, see ``workbench/codegen/daqp/README.md``), compiled by
+  ``cpmpc_daqp.c`` for any target; CasADi's generated call runs DAQP's
+  ``setup_daqp``/``free_daqp_*`` (malloc/free) on every solve, and ``cpmpc_daqp.c`` defines
+  malloc/calloc/realloc/free, in DAQP's code only, to a bump allocator on a static arena that
+  the step rewinds before each QP;
 * ``test_vectors.bin``: >= n_vectors ticks of real closed-loop runs of the design (nominal and
   pushed) with the Python solution (cold solve, status), plus crossed-bound and NaN ticks
   that exercise the fallback statuses;
@@ -24,9 +26,9 @@
 * ``README.md`` (API, units) and ``cpmpc_package.json`` (what it is, for refusing foreign dirs).
 
 The package is written to a temporary directory, built and tested there with ``make test``, and
-renamed into place only when it passed. `build_shared` compiles the same sources into a shared
-library that `CompiledLibrary` loads with ctypes (for daqp against the wheel's ``libdaqp.so``,
-since the static DAQP library is not position independent); `CompiledStep` is that step as a
+renamed into place only when it passed. `build_shared` compiles the same sources (DAQP's
+included) into a shared library that `CompiledLibrary` loads with ctypes; `CompiledStep` is that
+step as a
 `workbench.mpc.solvers.StepSolver` and `CompiledController` puts it in the closed loop of
 `workbench.sim.nominal.simulate_nominal`.
 
@@ -36,7 +38,7 @@ Modules, one job each (imports: model, config, mpc, sim; never study):
   `compiler`), `BuildError`, the package marker;
 * `emit`: the CasADi functions and every C source, header and rendered template;
 * `vectors`: the closed-loop test vectors and their file format;
-* `build`: make, objcopy, the shared build and what the C programs print;
+* `build`: make, the shared build and what the C programs print;
 * `package`: `generate_package` and `Package` (the atomic write);
 * `library`: `CompiledLibrary` (ctypes), `verify_package`, `CompiledStep`, `CompiledController`;
 * `stage`: the study stage `run_stage` and `compare_metrics`.
@@ -44,10 +46,10 @@ Modules, one job each (imports: model, config, mpc, sim; never study):
 
 from .build import (
     CASADI_DIR,
+    DAQP_DIR,
     build_shared,
     daqp_arena_bytes,
     make,
-    noheap_daqp,
     parse_bench_output,
     parse_heapcheck_output,
     parse_test_output,
@@ -74,7 +76,7 @@ __all__ = ["BuildError", "CASADI_DIR", "CompiledController", "CompiledLibrary", 
            "GENERATOR", "MARKER", "PACKAGE_FORMAT", "Package", "TEMPLATES", "TEMPLATE_FILES",
            "TIMING_KEYS", "VECTORS", "build_shared", "check_inputs", "check_out_dir",
            "check_solver", "check_solver_options", "collect_vectors", "compare_metrics",
-           "compiler", "daqp_arena_bytes", "default_scenarios", "default_solver",
-           "generate_package", "is_package", "make", "noheap_daqp",
+           "compiler", "DAQP_DIR", "daqp_arena_bytes", "default_scenarios", "default_solver",
+           "generate_package", "is_package", "make",
            "parse_bench_output", "parse_heapcheck_output", "parse_test_output", "read_vectors",
            "run_stage", "verify_package", "write_sources", "write_vectors"]

@@ -1,4 +1,4 @@
-"""Building a package: subprocesses (make, objcopy, the compiler) and reading what they print.
+"""Building a package: subprocesses (make, the compiler) and reading what they print.
 
 Every failure is a `BuildError` of one line (the first error line of the tool's output).
 """
@@ -6,7 +6,6 @@ Every failure is a `BuildError` of one line (the first error line of the tool's 
 from __future__ import annotations
 
 import json
-import os
 import re
 import shutil
 import subprocess
@@ -17,10 +16,19 @@ import casadi as ca
 
 from .checks import MARKER, BuildError, compiler
 
-#: the CasADi installation (its DAQP headers, static and shared libraries)
+#: the CasADi installation
 CASADI_DIR = Path(ca.__file__).parent
-#: the C sources of the step (what `build_shared` compiles; the Makefile's library)
+#: DAQP's C sources and headers (MIT, its LICENSE beside them), copied into daqp packages
+DAQP_DIR = Path(__file__).parent / "daqp"
+#: the C sources of the step of every package (what `build_shared` compiles; the library)
 STEP_SOURCES = ("cpmpc.c", "cpmpc_ref.c", "cpmpc_gen.c", "cpmpc_data.c")
+#: the translation unit that compiles DAQP's sources (daqp packages only)
+DAQP_UNIT = "cpmpc_daqp.c"
+
+
+def step_sources(solver: str) -> tuple[str, ...]:
+    """The C sources of the step of a package of this plugin (daqp: DAQP's unit too)."""
+    return STEP_SOURCES + ((DAQP_UNIT,) if solver == "daqp" else ())
 
 
 def _run(cmd, cwd, what: str, timeout: float = 600) -> str:
@@ -54,17 +62,6 @@ def daqp_arena_bytes(n: int, m: int) -> int:
     the vectors, with alignment slack. The test program fails if the arena ever overflows."""
     doubles = n * (m - n) + n * (n + 1) // 2 + (n + 2) * (n + 3) // 2 + 4 * m + 12 * (n + 2)
     return 8 * doubles + 64 * 40
-
-
-def noheap_daqp(src: Path, dst: Path) -> None:
-    """Copy DAQP's static library with malloc/calloc/realloc/free renamed to cpmpc_daqp_*."""
-    objcopy = shutil.which(os.environ.get("OBJCOPY", "objcopy"))
-    if objcopy is None:
-        raise BuildError("objcopy not found (install binutils): needed to take DAQP off the heap")
-    cmd = [objcopy]
-    for f in ("malloc", "calloc", "realloc", "free"):
-        cmd += ["--redefine-sym", f"{f}=cpmpc_daqp_{f}"]
-    _run(cmd + [str(src), str(dst)], dst.parent, "objcopy of libdaqpstat.a")
 
 
 def parse_test_output(text: str) -> tuple[int, int]:
@@ -102,21 +99,22 @@ def parse_heapcheck_output(text: str) -> int | None:
 
 
 def build_shared(pkg: Path, out: Path | None = None) -> Path:
-    """Compile the package's sources into a shared library for ctypes (PIC).
-
-    The daqp package's static libdaqpstat.a is not position independent, so the shared build
-    links the same DAQP from the wheel's libdaqp.so (rpath set).
-    """
+    """Compile the package's sources into a shared library for ctypes (PIC), DAQP included
+    (from the package's own sources: the same code as ``make``)."""
     pkg = Path(pkg).resolve()  # the compiler runs inside the package: paths must be absolute
     meta = json.loads((pkg / MARKER).read_text())
     cc = compiler()
     out = (Path(out) if out else Path(tempfile.mkdtemp(prefix="cpmpc_so_")) / "libcpmpc.so"
            ).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
+    objs = []
+    if meta["solver"] == "daqp":  # DAQP's unit at its own level, as the Makefile does
+        objs = [str(out.with_name(out.stem + "_daqp.o"))]
+        _run(cc.split() + ["-O3", "-fPIC", "-I", str(pkg), "-c", str(pkg / DAQP_UNIT), "-o",
+                           objs[0]], pkg, "shared library build (DAQP)")
     cmd = cc.split() + ["-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
-                        *(str(pkg / s) for s in STEP_SOURCES), "-o", str(out)]
-    if meta["solver"] == "daqp":
-        cmd[1:1] = ["-I", str(pkg / "daqp" / "include")]
-        cmd += [f"-L{CASADI_DIR}", "-ldaqp", f"-Wl,-rpath,{CASADI_DIR}"]
+                        *(str(pkg / s) for s in STEP_SOURCES), *objs, "-o", str(out)]
     _run(cmd + ["-lm"], pkg, "shared library build")
+    for o in objs:
+        Path(o).unlink(missing_ok=True)
     return out

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..mpc import MPCController, QPProblem, Status
 from ..mpc.status import FEAS_TOL, c_status_defines, c_tolerance_defines
-from .build import CASADI_DIR, STEP_SOURCES, daqp_arena_bytes, noheap_daqp
+from .build import DAQP_DIR, DAQP_UNIT, daqp_arena_bytes, step_sources
 from .checks import GENERATOR, BuildError
 
 TEMPLATES = Path(__file__).parent / "templates"
@@ -149,8 +149,8 @@ def placeholders(ctrl: MPCController, solver: str) -> dict[str, str]:
             "@NP@": str(pb.Np), "@R@": str(pb.R), "@NR@": str(pb.n_rows),
             "@NTERM@": str(pb.n_term), "@STATUS_DEFINES@": "\n".join(c_status_defines()),
             **{f"@CPMPC_{s.name}@": str(int(s)) for s in Status},
-            "@FEAS_TOL@": repr(FEAS_TOL), "@SOURCES@": " ".join(STEP_SOURCES),
-            "@OBJECTS@": " ".join(s.replace(".c", ".o") for s in STEP_SOURCES)}
+            "@FEAS_TOL@": repr(FEAS_TOL), "@SOURCES@": " ".join(step_sources(solver)),
+            "@OBJECTS@": " ".join(s.replace(".c", ".o") for s in step_sources(solver))}
 
 
 def solver_section(text: str, solver: str) -> str:
@@ -169,12 +169,14 @@ def render(template: str, sub: dict[str, str], solver: str) -> str:
 
 
 def copy_daqp(d: Path) -> None:
-    """DAQP's headers, licence and its static library taken off the heap into d/daqp."""
-    shutil.copytree(CASADI_DIR / "include" / "daqp", d / "daqp" / "include" / "daqp")
-    noheap_daqp(CASADI_DIR / "libdaqpstat.a", d / "daqp" / "libdaqpstat.a")
-    lic = CASADI_DIR / "include" / "licenses" / "daqp-external" / "LICENSE"
-    if lic.exists():
-        shutil.copy(lic, d / "daqp" / "LICENSE")
+    """DAQP's C sources, headers and licence into d/daqp (one flat directory: the generated
+    code's ``<daqp/api.h>`` resolves with ``-I.``, DAQP's own ``"api.h"`` beside its sources),
+    and the unit `DAQP_UNIT` that compiles them with their heap calls on the static arena."""
+    (d / "daqp").mkdir()
+    for f in sorted(DAQP_DIR.iterdir()):
+        if f.suffix in (".c", ".h") or f.name == "LICENSE":
+            shutil.copy(f, d / "daqp" / f.name)
+    shutil.copy(TEMPLATES / DAQP_UNIT, d / DAQP_UNIT)
 
 
 def write_sources(ctrl: MPCController, d: Path) -> dict:

@@ -70,9 +70,9 @@ static int rows_hold(const casadi_real* a_nz, const casadi_real* x, const casadi
 #ifdef CPMPC_SOLVER_DAQP
 /* ---------------- DAQP without the heap --------------------------------------------------------
  * CasADi's generated DAQP call runs setup_daqp / free_daqp_* on every solve, which malloc and
- * free the DAQP workspace. The package's daqp/libdaqpstat.a is the wheel's library with its
- * malloc/calloc/realloc/free references renamed (objcopy --redefine-sym) to the functions
- * below: a bump allocator on a static arena, rewound before each QP solve. */
+ * free the DAQP workspace. cpmpc_daqp.c compiles DAQP's sources with malloc/calloc/realloc/
+ * free defined (preprocessor) to the functions below: a bump allocator on a static arena,
+ * rewound before each QP solve. */
 #include <stddef.h>
 static union { double d; long long l; void* p; unsigned char b[CPMPC_DAQP_ARENA]; } arena;
 static size_t arena_top = 0, arena_high = 0;
