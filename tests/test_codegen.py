@@ -98,6 +98,29 @@ def test_independent_python_solve_agrees(pkg, lib):
         assert np.max(np.abs(P - ref.P)) <= 1e-9
 
 
+def test_warm_started_step_equals_cold_and_python_with_rotated_rows(pkg, lib):
+    """The daqp step starts each main QP from the previous tick's working set: against a
+    cold start (cpmpc_reset) and a fresh Python solve, also when the rows turn from tick to
+    tick (a rotated polygon: A changes, the workspace refactorises)."""
+    d, p = pkg
+    ctrl = MPCController(d, plugin=p.solver)
+    rng = np.random.default_rng(3)
+    for k, t in enumerate(np.linspace(0.4, 8.0, 40)):
+        xi = ctrl.reference.xi([t])[0] + rng.normal(0, 0.02, 2)
+        inp = list(ctrl.qp_inputs(t, xi, ctrl.reference.zmp([t])[0]))
+        if k % 3 == 2:  # rows turned by a small angle about their own sample's box
+            th = rng.uniform(-0.3, 0.3)
+            rot = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+            inp[3] = inp[3] @ rot.T
+        st_w, P_w = lib.step(*inp)
+        lib.lib.cpmpc_reset()
+        st_c, P_c = lib.step(*inp)
+        ctrl.solver.reset()
+        ref = ctrl.solver.solve(*inp)
+        assert st_w == st_c == ref.status, t
+        assert np.max(np.abs(P_w - P_c)) <= 1e-12 and np.max(np.abs(P_w - ref.P)) <= 1e-9, t
+
+
 def test_c_reference_matches_python(pkg, lib):
     d, p = pkg
     ctrl = MPCController(d, plugin=p.solver)

@@ -57,6 +57,7 @@ class CompiledLibrary:
         self.lib.cpmpc_unconstrained.argtypes = [d] * 4
         self.lib.cpmpc_last_n_qp.restype = ctypes.c_int
         self.lib.cpmpc_static_bytes.restype = ctypes.c_ulong
+        self.lib.cpmpc_reset.restype = None
         self.lib.cpmpc_reference.argtypes = [ctypes.c_void_p, ctypes.c_double, d]
         self._walk = ctypes.c_void_p.in_dll(self.lib, "cpmpc_design_walk")
         v = read_vectors(self.pkg / VECTORS)
@@ -126,7 +127,9 @@ class CompiledStep:
         return Solution(P, Status(st), self.lib.last_n_qp, time.perf_counter() - t0)
 
     def reset(self) -> None:
-        """Nothing to forget: the C step starts cold."""
+        """Forget the previous tick: the next main QP starts cold (``cpmpc_reset``; daqp
+        warm-starts from the last working set otherwise, with the same plan to rounding)."""
+        self.lib.lib.cpmpc_reset()
 
 
 def CompiledController(design: Design, pkg, lib: CompiledLibrary | None = None) -> MPCController:

@@ -95,11 +95,90 @@ void* cpmpc_daqp_realloc(void* old, size_t n) {
   return p;
 }
 void cpmpc_daqp_free(void* p) { (void)p; }
-#define ARENA_REWIND() (arena_top = 0)
+/* the arena below arena_base holds the persistent workspace of the warm main QP */
+static size_t arena_base = 0;
+#define ARENA_REWIND() (arena_top = arena_base)
 #define ARENA_BYTES sizeof arena
+
+/* ---------------- the main QP, warm-started -----------------------------------------------
+ * The same QP as CasADi's generated DAQP call (H, g, A, the bounds, equality rows marked
+ * active and immutable, DAQP's default settings), on a DAQP workspace that persists across
+ * ticks: the Cholesky factor of H (constant) is computed once, M = A R^-1 again only when A
+ * changes (rotated support polygons), and the working set and its LDL factors of the previous
+ * tick's optimum are where the next solve starts (DAQP's dual active set iterates from any
+ * dual feasible working set to the unique optimum of the strictly convex QP: the plan equals
+ * the cold solve's up to rounding). After a failed solve, a change of A or of the equality
+ * rows, the working set starts from the equalities only, as a cold solve. */
+#include <daqp/api.h>
+#include <daqp/daqp.h>
+#include <daqp/utils.h>
+#include <daqp/auxiliary.h>
+static DAQPWorkspace w_work;
+static DAQPProblem w_qp;
+static DAQPSettings w_set;
+static c_float w_H[NV * NV], w_A[NA * NV], w_An[NA * NV], w_bl[NV + NA], w_bu[NV + NA], w_f[NV];
+static int w_sense[NV + NA], w_sn[NV + NA];
+static int w_ready = 0, w_warm = 0;
+
+static int warm_setup(void) {
+  int i;
+  for (i = 0; i < NV * NV; ++i) w_H[i] = cpmpc_h_dense[i];
+  w_qp.n = NV; w_qp.m = NV + NA; w_qp.ms = NV;
+  w_qp.H = w_H; w_qp.f = w_f; w_qp.A = w_A; w_qp.blower = w_bl; w_qp.bupper = w_bu;
+  w_qp.sense = w_sense;
+  daqp_default_settings(&w_set);
+  w_work.settings = &w_set;
+  arena_base = 0; arena_top = 0;
+  if (setup_daqp(&w_qp, &w_work, 0) < 0) { arena_top = 0; return 0; }
+  arena_base = arena_top;
+  w_ready = 1;
+  return 1;
+}
+
+static int solve_main_warm(const casadi_real* lba, const casadi_real* uba, casadi_real* x) {
+  int i, c, k, cold, ex, mask;
+  if (!well_posed(lba, uba, NA)) return 0;
+  memset(w_An, 0, sizeof w_An);
+  for (c = 0; c < NV; ++c)  /* DAQP's A: dense, row-major */
+    for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
+      w_An[cpmpc_a_row[k] * NV + c] = q_a[k];
+  cold = !w_warm;
+  for (i = 0; i < NV; ++i) w_sn[i] = 0;
+  for (i = 0; i < NA; ++i) {
+    w_sn[NV + i] = lba[i] == uba[i] ? 5 : 0;  /* as CasADi's call marks them */
+    if (!w_sn[NV + i] && uba[i] - lba[i] < w_set.zero_tol) cold = 1;  /* DAQP would mark it */
+  }
+  for (i = 0; i < NV; ++i) { w_bl[i] = -INFINITY; w_bu[i] = INFINITY; w_f[i] = q_g[i]; }
+  for (i = 0; i < NA; ++i) { w_bl[NV + i] = lba[i]; w_bu[NV + i] = uba[i]; }
+  mask = UPDATE_v + UPDATE_d;
+  if (!w_ready || memcmp(w_An, w_A, sizeof w_A) != 0) { mask += UPDATE_M; cold = 1; }
+  if (memcmp(w_sn, w_sense, sizeof w_sense) != 0) cold = 1;
+  w_warm = 0;
+  memcpy(w_A, w_An, sizeof w_A);
+  memcpy(w_sense, w_sn, sizeof w_sense);
+  if (!w_ready) {
+    if (!warm_setup()) return 0;
+  } else {
+    if (cold) mask += UPDATE_sense;
+    if (update_ldp(mask, &w_work) < 0) return 0;
+    if (cold) {
+      reset_daqp_workspace(&w_work);
+      if (activate_constraints(&w_work) < 0) return 0;
+    }
+  }
+  ex = daqp_ldp(&w_work);
+  if (ex > 0) ldp2qp_solution(&w_work);
+  if (ex != EXIT_OPTIMAL) return 0;
+  for (i = 0; i < NV; ++i) x[i] = w_work.x[i];
+  w_warm = 1;
+  return 1;
+}
+#define WARM_STATIC_BYTES (sizeof w_work + sizeof w_qp + sizeof w_set + sizeof w_H + sizeof w_A \
+  + sizeof w_An + sizeof w_bl + sizeof w_bu + sizeof w_f + sizeof w_sense + sizeof w_sn)
 #else
 #define ARENA_REWIND() ((void)0)
 #define ARENA_BYTES 0
+#define WARM_STATIC_BYTES 0
 static size_t arena_high = 0;
 static int arena_overflow = 0;
 #endif
@@ -134,7 +213,7 @@ static int solve_soft(casadi_real* x) {
   return cpmpc_qp_soft(g_arg, g_res, g_iw, g_w, mem_soft) == 0;
 }
 #define SOLVER_STATIC_BYTES (sizeof q_cost + sizeof q_lam_a + sizeof q_lam_x + sizeof s_cost \
-  + sizeof s_lam_a + sizeof s_lam_x + ARENA_BYTES)
+  + sizeof s_lam_a + sizeof s_lam_x + ARENA_BYTES + WARM_STATIC_BYTES)
 
 
 int cpmpc_init(void) {
@@ -184,8 +263,13 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
   g_res[0] = q_g; g_res[1] = q_a; g_res[2] = q_lba; g_res[3] = q_uba;
   cpmpc_qp_data(g_arg, g_res, g_iw, g_w, 0);
   g_n_qp = 1;
+#ifdef CPMPC_SOLVER_DAQP
+  if (solve_main_warm(q_lba, q_uba, q_x) && all_finite(q_x, NV) &&
+      rows_hold(q_a, q_x, q_lba, q_uba, NA)) {
+#else
   if (solve_main(q_lba, q_uba, q_x) && all_finite(q_x, NV) &&
       rows_hold(q_a, q_x, q_lba, q_uba, NA)) {
+#endif
     x = q_x; status = CPMPC_OK;
   }
 #if CPMPC_NTERM > 0
@@ -236,6 +320,12 @@ int cpmpc_unconstrained(const double xi[2], const double p_prev[2],
 }
 
 int cpmpc_last_n_qp(void) { return g_n_qp; }
+
+void cpmpc_reset(void) {
+#ifdef CPMPC_SOLVER_DAQP
+  w_warm = 0;  /* the next main QP starts from the equality rows only, as a cold solve */
+#endif
+}
 
 unsigned long cpmpc_solver_heap_high_water(void) { return (unsigned long)arena_high; }
 int cpmpc_solver_arena_overflow(void) { return arena_overflow; }

@@ -33,6 +33,8 @@
  *                                        time t [s] of a walk (footprints + timing), no Python
  *   int cpmpc_init(void)                 optional (the first step calls it); no allocation
  *   int cpmpc_last_n_qp(void)            QPs solved by the last step (1..3)
+ *   void cpmpc_reset(void)               forget the previous tick (daqp: the next main QP
+ *                                        starts cold instead of from the last working set)
  *   unsigned long cpmpc_static_bytes(void)  static memory the step uses [bytes]
  *   unsigned long cpmpc_solver_heap_high_water(void)  daqp: most of its static arena used so
  *                                        far (the rest of cpmpc_static_bytes is fixed) [bytes]
@@ -83,6 +85,7 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
 int cpmpc_unconstrained(const double xi[2], const double p_prev[2],
                         const double xi_ref[2 * CPMPC_NP], double P[2 * CPMPC_M]);
 int cpmpc_last_n_qp(void);
+void cpmpc_reset(void);
 unsigned long cpmpc_static_bytes(void);
 unsigned long cpmpc_solver_heap_high_water(void);
 int cpmpc_solver_arena_overflow(void);
