@@ -52,8 +52,9 @@ def main(argv=None):
         c = CompiledLoopController(d, cache=cache)
         build = time.perf_counter() - t0
         for sc in (None, PUSH):
-            wp, rp = _median_wall(lambda: simulate_nominal(d, sc, MPCController(d)), args.repeat)
-            wc, rc = _median_wall(lambda: simulate_nominal(d, sc, c), args.repeat)
+            wp, rp = _median_wall(lambda d=d, sc=sc: simulate_nominal(d, sc, MPCController(d)),
+                                  args.repeat)
+            wc, rc = _median_wall(lambda d=d, sc=sc, c=c: simulate_nominal(d, sc, c), args.repeat)
             dxi = float(np.max(np.abs(rc.trace["xi"] - rp.trace["xi"])))
             label = name + ("+push" if sc else "")
             print(f"{label:6} {rp.metrics['n_solves']:6d} {wp:9.3f} {1 / wp:8.2f} {wc:7.3f} "
