@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.codegen import loop
+from workbench.codegen import loop, loop_build
 from workbench.codegen.cache import MANIFEST, MARKER, BuildCache
 from workbench.config import Design, Scenario
 from workbench.errors import SpecError
@@ -64,13 +64,37 @@ def test_inputs_computed_in_c_equal_the_python_ones(cache, rng):
             np.testing.assert_allclose(x, y, rtol=0, atol=1e-12)
 
 
-def test_designs_that_differ_only_in_their_walk_share_one_build(cache):
+def test_designs_of_one_qp_shape_share_one_compiled_library(cache):
     a = Design.from_dict({"mpc.schedule": "uniform_80ms_x20", "walk.n_steps": 2})
-    b = a.with_updates(**{"walk.n_steps": 5, "walk.stride": 0.15, "walk.t_ss": 0.7})
-    first = loop.build_loop(a, cache=cache)
-    second = loop.build_loop(b, cache=cache)
-    assert second.path == first.path and not second.built
-    assert loop.cache_key(a.with_updates(**{"mpc.r": 0.5})) != loop.cache_key(a)  # another QP
+    first = loop_build.build_loop(a, cache=cache)
+    # another walk: the same numbers and library, nothing built
+    walk = loop_build.build_loop(a.with_updates(**{"walk.n_steps": 5, "walk.t_ss": 0.7}),
+                                 cache=cache)
+    assert walk.library_dir == first.library_dir and walk.build_s == 0.0
+    # other weights and another omega: other numbers, the same library (its numbers are data)
+    other = a.with_updates(**{"mpc.r": 0.5, "model.z_com": 0.9})
+    assert loop_build.design_key(other) != loop_build.design_key(a)
+    again = loop_build.build_loop(other, cache=cache)
+    assert again.library_dir == first.library_dir
+    assert not np.allclose(again.numbers["h_nz"], first.numbers["h_nz"])
+    # another shape (the hard terminal rows): another library
+    hard = loop_build.build_loop(a.with_updates(**{"mpc.terminal": "hard"}), cache=cache)
+    assert hard.library_dir != first.library_dir
+    # and the shared library walks each design as its own Python path does
+    for d in (a, other):
+        c = simulate_nominal(d, PUSH, controller=loop.CompiledLoopController(d, cache=cache))
+        assert np.max(np.abs(c.trace["xi"] - simulate_nominal(d, PUSH).trace["xi"])) <= 1e-9
+
+
+def test_controllers_of_one_library_alternate_in_one_process(cache):
+    a = Design.from_dict({"mpc.schedule": "table1", **SHORT})
+    b = a.with_updates(**{"mpc.r": 2.0})
+    ca, cb = (loop.CompiledLoopController(d, cache=cache) for d in (a, b))
+    assert ca.lib is cb.lib
+    first = simulate_nominal(a, PUSH, controller=ca)
+    simulate_nominal(b, PUSH, controller=cb)
+    again = simulate_nominal(a, PUSH, controller=ca)
+    np.testing.assert_array_equal(first.trace["p"], again.trace["p"])
 
 
 def _count_builds(root: str, log: str, key: str) -> None:
@@ -98,15 +122,14 @@ def test_concurrent_builders_of_one_key_build_it_once(tmp_path):
 def test_a_corrupted_entry_is_detected_and_rebuilt(tmp_path):
     d = Design.from_dict({"mpc.schedule": "uniform_80ms_x20", **SHORT})
     cache = BuildCache(tmp_path / "c")
-    entry = loop.build_loop(d, cache=cache)
-    lib = entry.path / loop.LIBRARY
+    build = loop_build.build_loop(d, cache=cache)
+    lib = build.library_dir / loop_build.LIBRARY
     lib.write_bytes(lib.read_bytes()[: len(lib.read_bytes()) // 2])  # a half-written library
-    assert cache.lookup(loop.cache_key(d)) is None
-    again = loop.build_loop(d, cache=cache)
-    assert again.built and cache.valid(again.path)
-    (again.path / MANIFEST).write_text("{not json")  # a damaged manifest
-    third = loop.build_loop(d, cache=cache)
-    assert third.built
+    assert not loop_build.library_cached(d, cache=cache)
+    again = loop_build.build_loop(d, cache=cache)
+    assert again.build_s > 0 and cache.valid(again.library_dir)
+    (again.library_dir / MANIFEST).write_text("{not json")  # a damaged manifest
+    assert loop_build.build_loop(d, cache=cache).build_s > 0
     r = simulate_nominal(d, controller=loop.CompiledLoopController(d, cache=cache))
     assert not r.metrics["diverged"] and r.metrics["failed_count"] == 0
 
@@ -147,7 +170,7 @@ def test_auto_takes_c_when_the_build_pays_or_is_cached(tmp_path):
     assert loop.choose(d, n_walks=1, cache=cache).backend == "python"  # 2 s of walk: no gain
     many = loop.choose(d, n_walks=10_000, cache=cache)
     assert many.backend == "c" and "saved" in many.reason
-    loop.build_loop(d, cache=cache)
+    loop_build.build_loop(d, cache=cache)
     assert loop.choose(d, n_walks=1, cache=cache).reason == "auto: the build is cached"
 
 

@@ -86,7 +86,7 @@ def test_failing_and_timed_out_designs_are_recorded_and_the_others_go_on(tmp_pat
         extra='[[designs]]\nname = "ok"\n[[designs]]\nname = "bad"\n'
               'mpc.solver_options = { bogus_option = 1 }\n'
               '[[designs]]\nname = "slow"\nwalk.n_steps = 40\n'
-              'mpc.schedule = "uniform_40ms_x40"\n'))
+              'mpc.schedule = "uniform_40ms_x40"\nmpc.backend = "python"\n'))
     out = tmp_path / "out"
     summary = run_study(study, out, LocalExecutor(2), progress=False)
     assert (summary.ran, summary.ok, summary.failed) == (6, 2, 4)

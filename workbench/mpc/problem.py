@@ -167,6 +167,11 @@ class QPProblem:
         A[self.A_rc] = out[ng:ng + nnz]
         return QPData(out[:ng], A, out[ng + nnz:ng + nnz + nc].copy(), out[ng + nnz + nc:].copy())
 
+    def affine_map(self) -> tuple[np.ndarray, np.ndarray]:
+        """(J, c): the tick's (g, nonzeros of A, lba, uba) = J flat + c, flat the parameters in
+        the order and layout of `numeric` (xi, p_prev, xi_ref, con_a, con_lb, con_ub)."""
+        return self._affine_J, self._affine_c
+
     def A_dm(self, A: np.ndarray) -> ca.DM:
         """A dense A of this problem as a CasADi DM of its sparsity."""
         return ca.DM(self.A_sparsity, A[self.A_rc])

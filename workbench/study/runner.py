@@ -74,21 +74,34 @@ class RunSummary:
     interrupted: bool = False
 
 
-#: stages whose walks run an MPC in the loop (they share a design's compiled build)
+#: stages whose walks run an MPC in the loop (they share the compiled build of a QP shape)
 MPC_STAGES = ("nominal", "dart")
+
+
+def _shapes(study: Study, jobs: list[Job]) -> dict[str, tuple]:
+    """design hash -> the QP shape of its MPC (the compiled builds are per shape)."""
+    from workbench.codegen.loop_build import shape_of
+    from workbench.config import Design
+
+    out = {}
+    for j in jobs:
+        if j.stage in MPC_STAGES and j.design_hash not in out:
+            out[j.design_hash] = shape_of(Design.from_dict(j.params, study.path))
+    return out
 
 
 def plan(study: Study, store: Store, out_dir: str, retry_failed: bool) -> tuple[list, list]:
     """All jobs of the study and those still to run, each to-do job knowing how many to-do
-    walks share its design's MPC build (one per design and stage: the dart stage's MPC has the
-    robot's numbers)."""
+    walks share its MPC's compiled build (all walks of designs of one QP shape)."""
     jobs = study.jobs(out_dir)
     status = store.status_of()
     todo = [
         j for j in jobs if j.key not in status or (retry_failed and status[j.key] != OK)
     ]
-    shares = Counter((j.design_hash, j.stage) for j in todo if j.stage in MPC_STAGES)
-    todo = [replace(j, shares=shares.get((j.design_hash, j.stage), 1)) for j in todo]
+    shape = _shapes(study, todo)
+    shares = Counter(shape[j.design_hash] for j in todo if j.stage in MPC_STAGES)
+    todo = [replace(j, shares=shares[shape[j.design_hash]]) if j.stage in MPC_STAGES else j
+            for j in todo]
     return jobs, todo
 
 

@@ -39,7 +39,7 @@ class _Backend:
 
         def make(design: Design, walk):
             ctrl = self.loop.CompiledLoopController(design, walk)
-            self.build_s += ctrl.build.build_s if ctrl.build.built else 0.0
+            self.build_s += ctrl.build_s
             return ctrl
         return make
 

@@ -327,6 +327,15 @@ void cpmpc_reset(void) {
 #endif
 }
 
+/* the QP's numbers changed (a shared build of workbench.codegen.loop switched designs): the
+ * next main QP sets its solver up again, H factored anew */
+void cpmpc_reload(void) {
+#ifdef CPMPC_SOLVER_DAQP
+  w_ready = 0;
+  w_warm = 0;
+#endif
+}
+
 unsigned long cpmpc_solver_heap_high_water(void) { return (unsigned long)arena_high; }
 int cpmpc_solver_arena_overflow(void) { return arena_overflow; }
 

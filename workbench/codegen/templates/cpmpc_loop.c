@@ -2,8 +2,8 @@
  *
  * Written by workbench.codegen.loop (template). Per tick: the CP reference over the horizon
  * (cpmpc_reference), the support rows of each control sample looked up in a table of the walk's
- * phases, then cpmpc_step. The walk and its phase table are data (set by the caller), so one
- * build serves every walk of the same QP. The same inputs as workbench.mpc.HorizonInputs:
+ * phases, then cpmpc_step. The design's numbers (cpmpc_rt.h), the walk and its phase table are
+ * data set by the caller, so one build serves every design of the same QP shape. The same inputs as workbench.mpc.HorizonInputs:
  * the rows of a control sample are those of the last phase starting at or before its start
  * time t + cpmpc_control_starts[i] (the first phase before that). No heap. */
 #include "cpmpc.h"
@@ -29,11 +29,12 @@ static int phase_of(const cpmpc_supports* s, double t) {
   return lo;
 }
 
-/* the step's inputs at time t [s]; 0, or -1 if the walk is too long for the C reference */
-int cpmpc_loop_inputs(const cpmpc_walk* w, const cpmpc_supports* s, double t,
-                      double xi_ref[2 * CPMPC_NP], double con_a[2 * CPMPC_NR],
+/* the step's inputs at time t [s] (of the design in use); 0, or -1 if the walk is too long */
+int cpmpc_loop_inputs(const cpmpc_rt_design* d, const cpmpc_walk* w, const cpmpc_supports* s,
+                      double t, double xi_ref[2 * CPMPC_NP], double con_a[2 * CPMPC_NR],
                       double con_lb[CPMPC_NR], double con_ub[CPMPC_NR]) {
   int i, r;
+  cpmpc_rt_use(d);
   if (cpmpc_reference(w, t, xi_ref) != 0) return -1;
   for (i = 0; i < CPMPC_M; ++i) {
     int j = phase_of(s, t + cpmpc_control_starts[i]);
@@ -48,11 +49,12 @@ int cpmpc_loop_inputs(const cpmpc_walk* w, const cpmpc_supports* s, double t,
   return 0;
 }
 
-/* one tick: the status of cpmpc_step, or -1 (walk too long for the C reference) */
-int cpmpc_loop_tick(const cpmpc_walk* w, const cpmpc_supports* s, double t, const double xi[2],
-                    const double p_prev[2], double p[2], double P[2 * CPMPC_M]) {
+/* one tick of design d: the status of cpmpc_step, or -1 (walk too long for the C reference) */
+int cpmpc_loop_tick(const cpmpc_rt_design* d, const cpmpc_walk* w, const cpmpc_supports* s,
+                    double t, const double xi[2], const double p_prev[2], double p[2],
+                    double P[2 * CPMPC_M]) {
   static double xi_ref[2 * CPMPC_NP], con_a[2 * CPMPC_NR], con_lb[CPMPC_NR], con_ub[CPMPC_NR];
-  if (cpmpc_loop_inputs(w, s, t, xi_ref, con_a, con_lb, con_ub) != 0) return -1;
+  if (cpmpc_loop_inputs(d, w, s, t, xi_ref, con_a, con_lb, con_ub) != 0) return -1;
   return cpmpc_step(xi, p_prev, xi_ref, con_a, con_lb, con_ub, p, P);
 }
 

@@ -1,0 +1,224 @@
+"""The cached builds of the compiled MPC step that the simulation loops use (`loop`).
+
+Two kinds of cache entries (`cache.BuildCache`):
+
+* **shape builds** (``libcpmpc_loop.so``): the step sources of one QP *shape* (control samples,
+  prediction samples, rows per sample, terminal rows, the sparsity of H, A and the soft A, the
+  plugin and its options) plus ``cpmpc_loop.c`` (a whole tick in C) and ``cpmpc_rt.c`` (the QP
+  data from run-time numbers), compiled into one shared library; no test vectors, no ``make
+  test``. Keyed by that shape, the longest walk its C reference holds, the CasADi version, the
+  compiler and the source of the code generator itself;
+* **design numbers** (``numbers.npz``): what a design of that shape adds at run time: H, the
+  affine map of the tick's QP data, the schedule's times, omega, the slack weight. Keyed by the
+  design's QP (schedule rows with their weights, omega, rows per sample, terminal option, slack
+  weight, plugin, options).
+
+So every design of one shape shares one compiled library (in `schedule_sweep`, 40 schedules
+share 9), and designs that differ only in their walk, pushes or simulation settings share their
+numbers too. The robot package (`package.generate_package`) compiles the numbers in and stays
+the one that verifies C against Python on its vectors; the loop path is held to the Python path
+by the tests (whole walks within 1e-9 m).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..config import Design
+from ..model.walk import Walk
+from ..mpc import MPCController, QPProblem
+from .build import build_shared
+from .cache import BuildCache, stable_key
+from .checks import GENERATOR, MARKER, BuildError, compiler
+from .emit import TEMPLATES, c_array, config_header, generate_c, write_sources
+
+LIBRARY = "libcpmpc_loop.so"
+NUMBERS = "numbers.npz"
+#: the loop's own sources (templates) compiled with the step's
+LOOP_SOURCES = ("cpmpc_loop.c", "cpmpc_rt.c")
+RT_HEADER = "cpmpc_rt.h"
+#: longest walk the C reference of a shape build holds (steps): the package's
+#: CPMPC_REF_MAX_SEGMENTS = max(256, n_steps + 2); longer walks get a build of their own
+REF_STEPS = 254
+FORMAT = 2
+_CODE = [Path(__file__).parent, Path(__file__).parents[1] / "mpc"]
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """SHA-256 of the code generator's own source, templates and DAQP sources."""
+    h = hashlib.sha256()
+    for root in _CODE:
+        for p in sorted(root.rglob("*")):
+            if p.is_file() and p.suffix in (".py", ".c", ".h", ".in"):
+                h.update(p.relative_to(root).as_posix().encode())
+                h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+@functools.lru_cache(maxsize=8)
+def _compiler_version(cc: str) -> str:
+    try:
+        out = subprocess.run(cc.split() + ["--version"], capture_output=True, text=True,
+                             timeout=30, check=False).stdout
+    except OSError as e:
+        raise BuildError(f"C compiler {cc!r}: {e}") from None
+    return f"{cc}: {(out.splitlines() or ['?'])[0]}"
+
+
+def ref_steps(walk: Walk) -> int:
+    """Steps the C reference of the shape build of this walk must hold."""
+    return max(REF_STEPS, walk.n_steps)
+
+
+def shape_of(design: Design) -> tuple:
+    """The QP shape of a design, without building its QP (the runner counts jobs by it)."""
+    s, m = design.schedule, design.mpc
+    return (s.n_vars_per_axis, s.n_pred, m.rows_per_sample, m.terminal == "hard", m.solver,
+            json.dumps(m.solver_options, sort_keys=True))
+
+
+def design_key(design: Design, walk: Walk | None = None) -> dict:
+    """What a design's run-time numbers depend on."""
+    m = design.mpc
+    walk = walk or design.make_walk()
+    return {"generator": GENERATOR, "format": FORMAT, "what": "numbers",
+            "rows": design.schedule.to_dict()["rows"], "omega": repr(design.omega),
+            "rows_per_sample": m.rows_per_sample, "terminal": m.terminal,
+            "slack_weight": repr(float(m.slack_weight)), "plugin": m.solver,
+            "options": m.solver_options, "ref_steps": ref_steps(walk), "code": code_fingerprint()}
+
+
+def _sparsity(sp: ca.Sparsity) -> str:
+    text = json.dumps([sp.size1(), sp.size2(), list(sp.colind()), list(sp.row())])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _shape(problem: QPProblem, design: Design, walk: Walk) -> dict:
+    """The compiler-independent part of the shape key of a design's QP."""
+    m = design.mpc
+    return {"M": problem.M, "Np": problem.Np, "R": problem.R, "n_term": problem.n_term,
+            "H": _sparsity(problem.H.sparsity()), "A": _sparsity(problem.A_sparsity),
+            "A_soft": _sparsity(problem.A_soft_sparsity), "plugin": m.solver,
+            "options": m.solver_options, "ref_steps": ref_steps(walk)}
+
+
+def shape_key(shape: dict) -> dict:
+    """Everything a shape build's C depends on."""
+    return {"generator": GENERATOR, "format": FORMAT, "what": "shape build", **shape,
+            "casadi": ca.__version__, "compiler": _compiler_version(compiler()),
+            "code": code_fingerprint()}
+
+
+def _csr(J: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rows, cols = np.nonzero(J)  # row-major order
+    rowptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=J.shape[0]))])
+    return rowptr.astype(np.int32), cols.astype(np.int32), J[rows, cols]
+
+
+def numbers_of(problem: QPProblem) -> dict[str, np.ndarray]:
+    """The run-time numbers of a design (the fields of ``cpmpc_rt_design``)."""
+    J, c = problem.affine_map()
+    rowptr, col, val = _csr(J)
+    sched = problem.schedule
+    return {"h_dense": np.array(problem.H).T.ravel(), "h_nz": np.array(problem.H.nonzeros()),
+            "hs_nz": np.array(problem.H_soft.nonzeros()), "hinv": np.linalg.inv(problem.H_np),
+            "control_starts": sched.control_starts(), "pred_times": sched.prediction_times(),
+            "omega": np.array(problem.omega), "slack_weight": np.array(problem.slack_weight),
+            "j_rowptr": rowptr, "j_col": col, "j_val": val, "j_c": c, "n_flat": np.array(
+                J.shape[1])}
+
+
+def _problem(design: Design) -> QPProblem:
+    m = design.mpc
+    return QPProblem(design.schedule, design.omega, m.rows_per_sample, m.terminal,
+                     m.slack_weight)
+
+
+def _runtime_config(text: str) -> str:
+    """The package's ``cpmpc_config.h`` with its numbers replaced by the run-time ones."""
+    drop = ("#define CPMPC_SLACK_WEIGHT ", "#define CPMPC_OMEGA ", "extern const double cpmpc_h_")
+    lines = [ln for ln in text.splitlines() if not ln.startswith(drop)]
+    end = max(i for i, ln in enumerate(lines) if ln.startswith("#endif"))
+    return "\n".join(lines[:end] + [f'#include "{RT_HEADER}"'] + lines[end:]) + "\n"
+
+
+def _shape_data(problem: QPProblem) -> str:
+    """``cpmpc_data.c`` of a shape build: only the sparsity patterns (the rest is run time)."""
+    A, As = problem.A_sparsity, problem.A_soft_sparsity
+    return "\n".join([f"/* cpmpc_data.c - sparsity of a shared loop build ({GENERATOR}) */",
+                      '#include "cpmpc.h"', '#include "cpmpc_config.h"', "",
+                      c_array("casadi_int", "cpmpc_a_colind", A.colind()),
+                      c_array("casadi_int", "cpmpc_a_row", A.row()),
+                      c_array("casadi_int", "cpmpc_as_colind", As.colind()),
+                      c_array("casadi_int", "cpmpc_as_row", As.row()), ""])
+
+
+def _build_shape(design: Design, walk: Walk, tmp: Path) -> dict:
+    """Write and compile the shape build of a design's QP into ``tmp/LIBRARY``."""
+    src = tmp / "src"
+    src.mkdir()
+    ctrl = MPCController(design, walk)  # the conic solvers as the Python step has them
+    write_sources(ctrl, src)           # templates, DAQP, headers; REF_MAX_SEGMENTS from walk
+    step, problem = ctrl.solver, ctrl.solver.problem
+    sz = generate_c([problem.soft_a_function(), step.qp.main, step.qp.soft], src, step.qp.plugin)
+    (src / "cpmpc_config.h").write_text(_runtime_config(config_header(ctrl, step.qp.plugin, sz)))
+    (src / "cpmpc_data.c").write_text(_shape_data(problem))
+    for name in (*LOOP_SOURCES, RT_HEADER):
+        shutil.copy(TEMPLATES / name, src / name)
+    (src / MARKER).write_text(json.dumps({"generator": GENERATOR, "solver": step.qp.plugin}))
+    build_shared(src, tmp / LIBRARY, extra_sources=LOOP_SOURCES)
+    shutil.rmtree(src)
+    return {"example_design": design.name}
+
+
+@dataclass(frozen=True)
+class LoopBuild:
+    """A design's loop build: its numbers, the shape library's directory, and the time this
+    call spent building [s] (0 when both were cached)."""
+
+    numbers: dict
+    library_dir: Path
+    build_s: float
+
+
+def _numbers_entry(design: Design, walk: Walk, cache: BuildCache):
+    def build(tmp: Path) -> dict:
+        problem = _problem(design)
+        np.savez(tmp / NUMBERS, **numbers_of(problem))
+        return {"shape": _shape(problem, design, walk)}
+    return cache.get(stable_key(design_key(design, walk)), build,
+                     meta={"key_data": design_key(design, walk)})
+
+
+def library_cached(design: Design, walk: Walk | None = None,
+                   cache: BuildCache | None = None) -> bool:
+    """Whether the shape build of the design's QP is cached (its numbers are made now if
+    missing: they cost a QP build, no compilation)."""
+    walk, cache = walk or design.make_walk(), cache or BuildCache()
+    num = _numbers_entry(design, walk, cache)
+    shape = json.loads((num.path / "manifest.json").read_text())["shape"]
+    return cache.lookup(stable_key(shape_key(shape))) is not None
+
+
+def build_loop(design: Design, walk: Walk | None = None, cache: BuildCache | None = None
+               ) -> LoopBuild:
+    """The design's numbers and its shape build, from the cache or built now."""
+    walk, cache = walk or design.make_walk(), cache or BuildCache()
+    num = _numbers_entry(design, walk, cache)
+    shape = json.loads((num.path / "manifest.json").read_text())["shape"]
+    key = shape_key(shape)
+    lib = cache.get(stable_key(key), lambda tmp: _build_shape(design, walk, tmp),
+                    meta={"key_data": key})
+    with np.load(num.path / NUMBERS) as z:
+        numbers = {k: z[k] for k in z.files}
+    return LoopBuild(numbers, lib.path, num.build_s + lib.build_s)
