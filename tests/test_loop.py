@@ -86,6 +86,18 @@ def test_designs_of_one_qp_shape_share_one_compiled_library(cache):
         assert np.max(np.abs(c.trace["xi"] - simulate_nominal(d, PUSH).trace["xi"])) <= 1e-9
 
 
+def test_a_new_controller_at_a_freed_ones_address_sets_the_solver_up_again(cache):
+    # jobs in one worker: the next design's numbers may sit where the last one's were
+    designs = [Design.from_dict({"mpc.schedule": s, **SHORT}) for s in
+               ("table1", "table1", "table2_3")]
+    designs[1] = designs[1].with_updates(**{"mpc.r": 5.0})
+    for d in designs * 2:
+        c = loop.CompiledLoopController(d, cache=cache)
+        got = simulate_nominal(d, PUSH, controller=c).trace["p"]
+        del c
+        assert np.max(np.abs(got - simulate_nominal(d, PUSH).trace["p"])) <= 1e-9
+
+
 def test_controllers_of_one_library_alternate_in_one_process(cache):
     a = Design.from_dict({"mpc.schedule": "table1", **SHORT})
     b = a.with_updates(**{"mpc.r": 2.0})

@@ -15,6 +15,7 @@ walk and its phase table passed as data.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -104,7 +105,8 @@ class _Supports(ctypes.Structure):
 class _Design(ctypes.Structure):
     """``cpmpc_rt_design`` (cpmpc_rt.h): pointers into the numbers' arrays."""
 
-    _fields_ = [("h_dense", ctypes.c_void_p), ("h_nz", ctypes.c_void_p),
+    _fields_ = [("generation", ctypes.c_long), ("h_dense", ctypes.c_void_p),
+                ("h_nz", ctypes.c_void_p),
                 ("hs_nz", ctypes.c_void_p), ("hinv", ctypes.c_void_p),
                 ("control_starts", ctypes.c_void_p), ("pred_times", ctypes.c_void_p),
                 ("omega", ctypes.c_double), ("slack_weight", ctypes.c_double),
@@ -113,6 +115,9 @@ class _Design(ctypes.Structure):
 
 
 _LIBRARIES: dict[Path, LoopLibrary] = {}
+#: a new number for every controller's numbers: the C side sets its solver up again when the
+#: design in use changes, and a freed controller's address can be the next one's
+_GENERATIONS = itertools.count()
 
 
 class LoopLibrary:
@@ -173,9 +178,9 @@ class CompiledLoopController:
                                        else float) for k, v in numbers.items()}
         self._numbers = arr
         ptr = {k: v.ctypes.data for k, v in arr.items()}
-        self._design = _Design(ptr["h_dense"], ptr["h_nz"], ptr["hs_nz"], ptr["hinv"],
-                               ptr["control_starts"], ptr["pred_times"], float(numbers["omega"]),
-                               float(numbers["slack_weight"]), len(arr["j_c"]),
+        self._design = _Design(next(_GENERATIONS), ptr["h_dense"], ptr["h_nz"], ptr["hs_nz"],
+                               ptr["hinv"], ptr["control_starts"], ptr["pred_times"],
+                               float(numbers["omega"]), float(numbers["slack_weight"]), len(arr["j_c"]),
                                int(numbers["n_flat"]), ptr["j_rowptr"], ptr["j_col"],
                                ptr["j_val"], ptr["j_c"])
         self._dp = ctypes.addressof(self._design)

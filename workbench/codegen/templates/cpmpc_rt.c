@@ -52,8 +52,10 @@ int cpmpc_lfb(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi
 }
 
 void cpmpc_rt_use(const cpmpc_rt_design* d) {
-  if (d != cpmpc_rt) {
+  static long generation = -1;
+  if (d != cpmpc_rt || d->generation != generation) {
     cpmpc_rt = d;
+    generation = d->generation;
     cpmpc_reload();
   }
 }

@@ -10,6 +10,7 @@
 #define CPMPC_RT_H
 
 typedef struct {
+  long generation;               /* unique per design set (an address can be reused) */
   const double* h_dense;         /* H, dense column-major (NV x NV) */
   const double* h_nz;            /* H's nonzeros in its sparsity */
   const double* hs_nz;           /* the soft QP's Hessian's nonzeros */
@@ -31,7 +32,8 @@ int cpmpc_qp_data(const casadi_real** arg, casadi_real** res, casadi_int* iw, ca
                   int mem);
 int cpmpc_lfb(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w,
               int mem);
-/* make d the design of the next steps (the solver is set up again when it changes) */
+/* make d the design of the next steps (the solver is set up again when it changes: another
+ * address or another generation) */
 void cpmpc_rt_use(const cpmpc_rt_design* d);
 void cpmpc_reload(void);
 
