@@ -98,25 +98,35 @@ def parse_heapcheck_output(text: str) -> int | None:
     return int(m.group(1)) if m else None
 
 
-def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = ()) -> Path:
+def compile_daqp(pkg: Path, obj: Path) -> Path:
+    """DAQP's unit of a package compiled (PIC) at its own level, as the Makefile does."""
+    _run(compiler().split() + ["-O3", "-fPIC", "-I", str(Path(pkg).resolve()), "-c",
+                               str(Path(pkg).resolve() / DAQP_UNIT), "-o", str(obj)],
+         pkg, "shared library build (DAQP)")
+    return obj
+
+
+def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = (),
+                 daqp_object: Path | None = None) -> Path:
     """Compile the package's sources (and ``extra_sources`` of the same directory) into a
     shared library for ctypes (PIC), DAQP included (from the package's own sources: the same
-    code as ``make``)."""
+    code as ``make``; ``daqp_object``: that unit compiled already, e.g. cached)."""
     pkg = Path(pkg).resolve()  # the compiler runs inside the package: paths must be absolute
     meta = json.loads((pkg / MARKER).read_text())
     cc = compiler()
     out = (Path(out) if out else Path(tempfile.mkdtemp(prefix="cpmpc_so_")) / "libcpmpc.so"
            ).resolve()
     out.parent.mkdir(parents=True, exist_ok=True)
-    objs = []
-    if meta["solver"] == "daqp":  # DAQP's unit at its own level, as the Makefile does
-        objs = [str(out.with_name(out.stem + "_daqp.o"))]
-        _run(cc.split() + ["-O3", "-fPIC", "-I", str(pkg), "-c", str(pkg / DAQP_UNIT), "-o",
-                           objs[0]], pkg, "shared library build (DAQP)")
+    objs, scratch = [], []
+    if meta["solver"] == "daqp":
+        if daqp_object is None:
+            daqp_object = compile_daqp(pkg, out.with_name(out.stem + "_daqp.o"))
+            scratch.append(daqp_object)
+        objs.append(str(daqp_object))
     cmd = cc.split() + ["-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
                         *(str(pkg / s) for s in (*STEP_SOURCES, *extra_sources)), *objs,
                         "-o", str(out)]
     _run(cmd + ["-lm"], pkg, "shared library build")
-    for o in objs:
+    for o in scratch:
         Path(o).unlink(missing_ok=True)
     return out

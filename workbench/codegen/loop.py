@@ -32,7 +32,7 @@ from .checks import BuildError, compiler
 from .loop_build import LIBRARY, build_loop, library_cached
 
 #: estimates of the auto choice [us per MPC tick, s per build] (this machine class; `choose`)
-PY_TICK_US, PY_TICK_US_PER_VAR, C_TICK_US, BUILD_S = 150.0, 5.0, 25.0, 1.5
+PY_TICK_US, PY_TICK_US_PER_VAR, C_TICK_US, BUILD_S = 150.0, 12.0, 25.0, 0.6
 
 
 @dataclass(frozen=True)
@@ -180,7 +180,8 @@ class CompiledLoopController:
         ptr = {k: v.ctypes.data for k, v in arr.items()}
         self._design = _Design(next(_GENERATIONS), ptr["h_dense"], ptr["h_nz"], ptr["hs_nz"],
                                ptr["hinv"], ptr["control_starts"], ptr["pred_times"],
-                               float(numbers["omega"]), float(numbers["slack_weight"]), len(arr["j_c"]),
+                               float(numbers["omega"]), float(numbers["slack_weight"]),
+                               len(arr["j_c"]),
                                int(numbers["n_flat"]), ptr["j_rowptr"], ptr["j_col"],
                                ptr["j_val"], ptr["j_c"])
         self._dp = ctypes.addressof(self._design)

@@ -36,12 +36,13 @@ import numpy as np
 from ..config import Design
 from ..model.walk import Walk
 from ..mpc import MPCController, QPProblem
-from .build import build_shared
+from .build import DAQP_UNIT, build_shared, compile_daqp
 from .cache import BuildCache, stable_key
 from .checks import GENERATOR, MARKER, BuildError, compiler
 from .emit import TEMPLATES, c_array, config_header, generate_c, write_sources
 
 LIBRARY = "libcpmpc_loop.so"
+DAQP_OBJECT = "daqp.o"
 NUMBERS = "numbers.npz"
 #: the loop's own sources (templates) compiled with the step's
 LOOP_SOURCES = ("cpmpc_loop.c", "cpmpc_rt.c")
@@ -163,7 +164,21 @@ def _shape_data(problem: QPProblem) -> str:
                       c_array("casadi_int", "cpmpc_as_row", As.row()), ""])
 
 
-def _build_shape(design: Design, walk: Walk, tmp: Path) -> dict:
+def _daqp_object(src: Path, cache: BuildCache) -> Path:
+    """DAQP's unit compiled once per compiler and code (no design in it), from the cache."""
+    key = {"generator": GENERATOR, "format": FORMAT, "what": "daqp object",
+           "compiler": _compiler_version(compiler()), "code": code_fingerprint()}
+
+    def build(tmp: Path) -> None:
+        shutil.copy(src / DAQP_UNIT, tmp / DAQP_UNIT)
+        shutil.copytree(src / "daqp", tmp / "daqp")
+        compile_daqp(tmp, tmp / DAQP_OBJECT)
+        (tmp / DAQP_UNIT).unlink()
+        shutil.rmtree(tmp / "daqp")
+    return cache.get(stable_key(key), build, meta={"key_data": key}).path / DAQP_OBJECT
+
+
+def _build_shape(design: Design, walk: Walk, tmp: Path, cache: BuildCache) -> dict:
     """Write and compile the shape build of a design's QP into ``tmp/LIBRARY``."""
     src = tmp / "src"
     src.mkdir()
@@ -176,7 +191,8 @@ def _build_shape(design: Design, walk: Walk, tmp: Path) -> dict:
     for name in (*LOOP_SOURCES, RT_HEADER):
         shutil.copy(TEMPLATES / name, src / name)
     (src / MARKER).write_text(json.dumps({"generator": GENERATOR, "solver": step.qp.plugin}))
-    build_shared(src, tmp / LIBRARY, extra_sources=LOOP_SOURCES)
+    daqp = _daqp_object(src, cache) if step.qp.plugin == "daqp" else None
+    build_shared(src, tmp / LIBRARY, extra_sources=LOOP_SOURCES, daqp_object=daqp)
     shutil.rmtree(src)
     return {"example_design": design.name}
 
@@ -217,7 +233,7 @@ def build_loop(design: Design, walk: Walk | None = None, cache: BuildCache | Non
     num = _numbers_entry(design, walk, cache)
     shape = json.loads((num.path / "manifest.json").read_text())["shape"]
     key = shape_key(shape)
-    lib = cache.get(stable_key(key), lambda tmp: _build_shape(design, walk, tmp),
+    lib = cache.get(stable_key(key), lambda tmp: _build_shape(design, walk, tmp, cache),
                     meta={"key_data": key})
     with np.load(num.path / NUMBERS) as z:
         numbers = {k: z[k] for k in z.files}
