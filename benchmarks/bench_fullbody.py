@@ -6,8 +6,10 @@ scenario), without and with the lateral push of 9 N s (90 N for 0.1 s on the tor
 * ``old``: today's path, the package as of ``--old-rev`` (default `OLD_REV`, the tree before the
   fast loop; exported with ``git archive``) with the Python MPC step;
 * ``new/python``: this tree's loop with the Python MPC step;
-* ``new/c``: this tree's loop with the compiled C step of the dart run's MPC design (a daqp
-  package built once, passed as the ``controller`` factory of `run_fullbody`).
+* ``new/c``: this tree's loop with the compiled C step of the dart run's MPC design: the loop
+  build of ``mpc.backend = "c"`` (`workbench.codegen.loop`, built once into a temporary cache
+  before the runs), whose whole tick is one C call, as the ``controller`` factory of
+  `run_fullbody`.
 
 It prints, per run, whether the walk completes, the real-time factor and the time split
 (physics / IK / COM reference / MPC / rest, and what "rest" is made of on the new path), then
@@ -78,22 +80,25 @@ def worker(path: str, scenario: dict, pkg: str | None) -> None:
     from workbench.sim.fullbody import run_fullbody
     controller = None
     if path == "new/c":
-        from workbench.codegen import CompiledController, CompiledLibrary
-        lib = CompiledLibrary(pathlib.Path(pkg))
-        controller = lambda d, w: CompiledController(d, pkg, lib)    # noqa: E731
+        from workbench.codegen.loop import controller_factory
+        controller = controller_factory()
     m = run_fullbody(design(), Scenario.from_dict(scenario), controller=controller).metrics
     m["workbench_file"] = workbench.__file__
     print(json.dumps(m, default=str))
 
 
-def build_package(out: pathlib.Path) -> pathlib.Path:
-    """The daqp package of the MPC design a dart run of design D uses (built once)."""
-    from workbench.codegen import generate_package
+def build_loop(out: pathlib.Path) -> str:
+    """The loop build of the MPC design a dart run of design D uses, in a cache of its own
+    that the workers inherit (built once, before any timed run)."""
+    from workbench.codegen import loop_build
+    from workbench.codegen.cache import ENV
     from workbench.config import Scenario
     from workbench.sim.fullbody import prepare, resolve_options
+    os.environ[ENV] = str(out / "cache")
     d = design()
-    d_mpc = prepare(d, resolve_options(d, Scenario())).design_mpc
-    return generate_package(d_mpc, out / "pkg_D", "daqp", n_vectors=200).path
+    S = prepare(d, resolve_options(d, Scenario()))
+    loop_build.build_loop(S.design_mpc, S.walk)
+    return os.environ[ENV]
 
 
 def export_old(rev: str, out: pathlib.Path) -> pathlib.Path:
@@ -206,7 +211,7 @@ def main():
     with tempfile.TemporaryDirectory(prefix="bench_fullbody_") as tmp:
         tmp = pathlib.Path(tmp)
         old_tree = export_old(a.old_rev, tmp) if "old" in paths else None
-        pkg = build_package(tmp) if "new/c" in paths else None
+        pkg = build_loop(tmp) if "new/c" in paths else None
         print(OLD_REST)
         for sc in scenarios:
             res = {}
