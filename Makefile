@@ -21,7 +21,7 @@ test: venv
 
 bench: venv
 	$(BIN)/python benchmarks/bench_plugins.py
-	taskset -c 0 $(BIN)/python benchmarks/bench_walk.py
+	taskset -c 0 $(BIN)/python benchmarks/bench_walk.py --cold
 	$(BIN)/python benchmarks/bench_codegen.py --designs C,D,Dh
 	taskset -c 0 $(BIN)/python benchmarks/bench_fullbody.py
 	$(BIN)/python benchmarks/bench_runner.py
