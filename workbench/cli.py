@@ -1,4 +1,4 @@
-"""The `workbench` command: run | report | compare | codegen. Thin: the work is in study/,
+"""The `workbench` command: run | report | compare | codegen | list. Thin: the work is in study/,
 report/ and codegen/.
 
 Bad input (`SpecError`) prints one line naming the file, the key and what was expected, and exits
@@ -23,6 +23,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.workers < 1:
         raise SpecError("--workers", "workers", "an integer >= 1", args.workers)
     out = Path(args.out) if args.out else Path("reports") / study.name
+    if args.dry_run:
+        return _dry_run(study, out)
     _use_cache_dir(args.cache_dir)
     for note in (*study.notes, *_backend_notes(study)):
         print(f"note: {note}", file=sys.stderr)
@@ -62,6 +64,47 @@ def _backend_notes(study) -> list[str]:
         return [f"{e}: the {len(wanted)} designs with mpc.backend = auto or c run the Python "
                 "MPC (the mpc_backend column says so)"]
     return []
+
+
+def _dry_run(study, out: Path) -> int:
+    """``run --dry-run``: print how the study expands; nothing runs, nothing is written."""
+    from workbench.report.plan import dry_run_text
+
+    print(dry_run_text(study, str(out)))
+    return 0
+
+
+def _cmd_list(args: argparse.Namespace) -> int:
+    """``list TOPIC``: the keys, schedules, plugins, studies or robot models."""
+    from workbench.report.catalog import listing
+
+    print(listing(args.topic, args.dir))
+    return 0
+
+
+def _add_list(sub) -> None:
+    from workbench.report.catalog import TOPICS
+
+    lst = sub.add_parser("list", help="what the tool knows: " + ", ".join(TOPICS))
+    lst.add_argument("topic", choices=TOPICS, help="keys (design, dart.*, codegen.*: type, "
+                     "default, unit, meaning), schedules (named tables), plugins (QP solvers), "
+                     "studies (study files of --dir), models (robot models)")
+    lst.add_argument("--dir", default="studies", help="where `list studies` looks "
+                     "(default studies/)")
+    lst.set_defaults(func=_cmd_list)
+
+
+class _Version(argparse.Action):
+    """``--version``: the package version and git commit, computed only when asked."""
+
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, help="print the version and exit")
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from workbench.study.runner import project_version
+
+        print(f"workbench {project_version()}")
+        parser.exit()
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
@@ -104,6 +147,7 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="workbench", description="Design workbench for Capture-Point MPC walking controllers")
+    parser.add_argument("--version", action=_Version)
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run a study (resumes; only what is missing runs)")
@@ -116,6 +160,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.add_argument("--cache-dir", help="build cache of the compiled MPC (default "
                      "$CPMPC_CACHE_DIR, else ~/.cache/cpmpc-workbench)")
+    run.add_argument("--dry-run", action="store_true", help="print the expanded designs x "
+                     "stages x scenarios and the job count; run nothing")
     run.set_defaults(func=_cmd_run)
 
     rep = sub.add_parser("report", help="write report.md, report.html, results.csv of a study")
@@ -137,6 +183,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "else daqp)")
     gen.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
     gen.set_defaults(func=_cmd_codegen)
+    _add_list(sub)
     return parser
 
 

@@ -98,6 +98,7 @@ def generate_package(design: Design, out_dir, solver: str | None = FALLBACK_SOLV
     solver, out_dir = check_inputs(design, out_dir, solver, force, verify)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    tmp.chmod(0o755)  # mkdtemp makes it 0700, which the package would keep
     try:
         pkg = _write(design, solver, tmp, n_vectors, verify, scenarios)
         _move_into_place(tmp, out_dir)

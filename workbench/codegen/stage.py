@@ -22,6 +22,13 @@ BENCH_METRICS = {"c_step_median_us": "step_median_us", "c_step_p99_us": "step_p9
                  "c_unconstrained_median_us": "unconstrained_median_us",
                  "c_step_ok_p99_us": "step_ok_p99_us", "c_static_bytes": "static_bytes"}
 
+#: ``codegen.<key>`` of a design -> (default, type, description): the keys this stage reads
+KEYS = {
+    "solver": (None, "string", "QP plugin to generate C for (default: mpc.solver if it "
+               "generates C, else daqp in `workbench codegen`; the stage needs one)"),
+    "n_vectors": (1000, "integer", "test vectors of the package, verified against Python"),
+}
+
 
 def compare_metrics(a: dict, b: dict, rtol: float = 1e-6, atol: float = 1e-6) -> list[str]:
     """Keys whose values differ (timings ignored)."""
@@ -52,7 +59,7 @@ def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, 
     solver = default_solver(design, fallback=None)
     workdir = Path(workdir)
     pkg = generate_package(design, workdir / "package", solver, force=True,
-                           n_vectors=int(design.codegen.get("n_vectors", 1000)))
+                           n_vectors=int(design.codegen.get("n_vectors", KEYS["n_vectors"][0])))
     lib = CompiledLibrary(pkg.path, build_shared(pkg.path, workdir / "build" / SHARED_LIBRARY))
     ver = verify_package(pkg.path, lib)
     bench, heap = _measure_c(pkg.path)

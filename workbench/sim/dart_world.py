@@ -14,6 +14,10 @@ from the base height and torso tilt).
 from __future__ import annotations
 
 import math
+import os
+import re
+import sys
+import tempfile
 
 import dartpy as dart
 import numpy as np
@@ -28,6 +32,40 @@ GROUND_THICKNESS = 0.1
 DEFAULT_DT, DEFAULT_G = KEYS["sim.dt"][0], KEYS["model.g"][0]
 #: ankle damping [N m s/rad] per N m/rad of stiffness when a compliant ankle sets none
 ANKLE_DAMPING_RATIO = 0.05
+#: DART's warning on a body of zero mass (TALOS's camera frames: massless links on fixed joints)
+ZERO_MASS = re.compile(r"zero mass .*? set to BodyNode \[([^\]]+)\]")
+
+
+def _parse_quietly(loader, urdf: str):
+    """`loader.parseSkeleton(urdf)` without DART's zero-mass warnings for links welded to their
+    parent (frames such as TALOS's ``rgbd_*_frame``: they carry no dynamics, DART's warning is
+    for moving bodies). DART writes to the C++ stderr, so file descriptor 2 is captured during
+    the parse; every other line is written back to stderr unchanged."""
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile(mode="w+b") as cap:
+        os.dup2(cap.fileno(), 2)
+        try:
+            skel = loader.parseSkeleton(urdf)
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+        cap.seek(0)
+        text = cap.read().decode(errors="replace")
+    keep = [ln for ln in text.splitlines(keepends=True) if not _welded_massless(skel, ln)]
+    if keep:
+        sys.stderr.write("".join(keep))
+        sys.stderr.flush()
+    return skel
+
+
+def _welded_massless(skel, line: str) -> bool:
+    """Whether `line` is DART's zero-mass warning on a body whose parent joint is fixed."""
+    m = ZERO_MASS.search(line)
+    if m is None or skel is None:
+        return False
+    bn = skel.getBodyNode(m.group(1))
+    return bn is not None and bn.getParentJoint().getType() == "WeldJoint"
 
 
 def _box_shapes(bn):
@@ -61,7 +99,7 @@ class DartWorld:
         loader = dart.utils.DartLoader()
         for name, d in spec.packages.items():
             loader.addPackageDirectory(name, str(d))
-        skel = loader.parseSkeleton(str(spec.urdf))
+        skel = _parse_quietly(loader, str(spec.urdf))
         if skel is None:
             raise SpecError(spec.source, "robot.urdf", "a URDF dartpy can load", str(spec.urdf))
         self.skel = skel

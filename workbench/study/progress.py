@@ -67,3 +67,23 @@ class Progress:
         if self.enabled and self.tty:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def plural(n: int, word: str) -> str:
+    """``"1 design"``, ``"2 designs"``."""
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
+def expansion(study) -> str:
+    """How a study expands, with counts that read right: ``"1 design x 1 stage x 2 scenarios =
+    2 jobs"``, or, when the stages run different scenarios, ``"3 designs x (nominal on 2
+    scenarios + codegen on 1 scenario) = 9 jobs"``."""
+    n_scen = len(study.scenarios)
+    per_design = sum(len(st.scenarios) for st in study.stages)
+    jobs = plural(len(study.designs) * per_design, "job")
+    if all(len(st.scenarios) == n_scen for st in study.stages):
+        return (f"{plural(len(study.designs), 'design')} x {plural(len(study.stages), 'stage')}"
+                f" x {plural(n_scen, 'scenario')} = {jobs}")
+    stages = " + ".join(f"{st.name} on {plural(len(st.scenarios), 'scenario')}"
+                        for st in study.stages)
+    return f"{plural(len(study.designs), 'design')} x ({stages}) = {jobs}"

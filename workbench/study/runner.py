@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 import workbench
-from workbench.study.progress import Progress
+from workbench.study.progress import Progress, expansion
 from workbench.study.result import OK, JobResult
 from workbench.study.spec import Job, Study
 from workbench.study.store import Store
@@ -130,8 +130,7 @@ def run_study(
         )
         summary = RunSummary(out_dir, len(jobs), len(jobs) - len(todo))
         if progress:
-            print(f"study {study.name}: {len(study.designs)} designs x {len(study.stages)} "
-                  f"stages x {len(study.scenarios)} scenarios = {len(jobs)} jobs -> {out_dir} "
+            print(f"study {study.name}: {expansion(study)} -> {out_dir} "
                   f"({executor.describe()})", file=sys.stderr)
         bar = Progress(len(todo), skipped=summary.skipped, enabled=progress)
         bar.start()

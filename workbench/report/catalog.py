@@ -1,0 +1,143 @@
+"""`workbench list`: what the tool knows, read from the one place that defines each fact.
+
+* keys: the design keys (`workbench.config.design.KEYS`), the full-body options ``dart.*``
+  (`workbench.sim.fullbody.OPTIONS`) and the codegen stage's ``codegen.*``
+  (`workbench.codegen.stage.KEYS`): type, default, unit (the ``[...]`` of the description) and
+  the description;
+* schedules: the named tables (`workbench.config.schedule.named_tables`);
+* plugins: the QP plugins a design may name, whether this CasADi loads them and generates C;
+* studies: the study files of a directory (default ``studies/``);
+* models: the robot model files shipped with the package (`workbench.sim.robot.MODELS_DIR`).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import tomllib
+
+#: a unit in a description: ``[m]``, ``[1/s]``, ``[N m s/rad]`` (no commas: ``[x, y, yaw]`` is not)
+_UNIT = re.compile(r"\[([A-Za-z0-9/^%. ]+)\]")
+TOPICS = ("keys", "schedules", "plugins", "studies", "models")
+
+
+def unit_of(description: str) -> str:
+    """The first bracketed unit of a description, or ``""``."""
+    m = _UNIT.search(description)
+    return m.group(1) if m else ""
+
+
+def _dart_type(name: str, default) -> str:
+    from workbench.sim.fullbody.options import CHOICES, FLAGS
+
+    if name in CHOICES:
+        return "string"
+    if name in FLAGS:
+        return "boolean"
+    return "number"
+
+
+def key_rows() -> list[dict]:
+    """Every key a design accepts: key, type, default, unit, description."""
+    from workbench.codegen.stage import KEYS as CODEGEN
+    from workbench.config.design import KEYS
+    from workbench.sim.fullbody.options import OPTIONS
+
+    rows = [dict(key=k, type=t, default=d, description=s) for k, (d, t, s) in KEYS.items()]
+    rows += [dict(key=f"dart.{k}", type=_dart_type(k, d), default=d, description=s)
+             for k, (d, s) in OPTIONS.items()]
+    rows += [dict(key=f"codegen.{k}", type=t, default=d, description=s)
+             for k, (d, t, s) in CODEGEN.items()]
+    for r in rows:
+        r["unit"] = unit_of(r["description"])
+    return rows
+
+
+def schedule_rows() -> list[dict]:
+    """The named schedule tables: name, variables per axis, horizon [s], description."""
+    from workbench.config.schedule import load_schedule, named_tables
+
+    out = []
+    for name in named_tables():
+        s = load_schedule(name)
+        out.append(dict(name=name, n_vars_per_axis=s.n_vars_per_axis, horizon_s=s.horizon,
+                        description=s.description))
+    return out
+
+
+def plugin_rows() -> list[dict]:
+    """The QP plugins: name, whether this CasADi build loads it, whether it generates C."""
+    from workbench.codegen.checks import CODEGEN_PLUGINS
+    from workbench.config.design import QP_PLUGINS
+    from workbench.mpc.solvers.casadi_conic import available
+
+    loads = set(available())
+    return [dict(name=p, loads=p in loads, generates_c=p in CODEGEN_PLUGINS) for p in QP_PLUGINS]
+
+
+def study_rows(directory: str | Path = "studies") -> list[dict]:
+    """The study files of `directory`: file, name, description (read, not expanded)."""
+    out = []
+    for p in sorted(Path(directory).glob("*.toml")):
+        try:
+            head = tomllib.loads(p.read_text()).get("study", {})
+        except (OSError, tomllib.TOMLDecodeError) as err:
+            head = {"description": f"(unreadable: {type(err).__name__})"}
+        out.append(dict(file=str(p), name=head.get("name", ""),
+                        description=head.get("description", "")))
+    return out
+
+
+def model_rows() -> list[dict]:
+    """The robot model files shipped with the package: name, file, URDF."""
+    from workbench.sim.robot import MODELS_DIR
+
+    out = []
+    for p in sorted(MODELS_DIR.glob("*.toml")):
+        robot = tomllib.loads(p.read_text()).get("robot", {})
+        out.append(dict(name=p.stem, file=str(p), urdf=robot.get("urdf", "")))
+    return out
+
+
+def _show(v) -> str:
+    if v is None:
+        return "unset"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return repr(v)
+    return str(v)
+
+
+def _columns(rows: list[list[str]]) -> list[str]:
+    """Rows of cells as left-aligned columns (the last one not padded)."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]) - 1)]
+    return ["  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[-1] for r in rows]
+
+
+def listing(topic: str, studies_dir: str | Path = "studies") -> str:
+    """The text `workbench list TOPIC` prints."""
+    if topic == "keys":
+        rows = [["key", "type", "default", "unit", "description"]]
+        rows += [[r["key"], r["type"], _show(r["default"]), r["unit"] or "-", r["description"]]
+                 for r in key_rows()]
+    elif topic == "schedules":
+        rows = [["name", "vars/axis", "horizon [s]", "description"]]
+        rows += [[r["name"], str(r["n_vars_per_axis"]), f"{r['horizon_s']:.3f}",
+                  r["description"]] for r in schedule_rows()]
+    elif topic == "plugins":
+        rows = [["plugin", "loads here", "generates C"]]
+        rows += [[r["name"], "yes" if r["loads"] else "no", "yes" if r["generates_c"] else "no"]
+                 for r in plugin_rows()]
+    elif topic == "studies":
+        rows = [["file", "name", "description"]]
+        rows += [[r["file"], r["name"], r["description"]] for r in study_rows(studies_dir)]
+        if len(rows) == 1:
+            return f"no study files (*.toml) in {studies_dir}"
+    elif topic == "models":
+        rows = [["name", "urdf", "file"]]
+        rows += [[r["name"], r["urdf"], r["file"]] for r in model_rows()]
+    else:
+        raise ValueError(f"unknown topic {topic!r}, expected one of {', '.join(TOPICS)}")
+    return "\n".join(_columns(rows))
