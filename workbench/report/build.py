@@ -22,6 +22,7 @@ from workbench.report.figures import (
     push_boundary_figure,
     qp_solution_figure,
 )
+from workbench.report.verdict import verdict
 from workbench.study.store import Row, Store
 from workbench.study.traces import TRACE_ARTIFACT, load_trace
 
@@ -137,15 +138,17 @@ def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> No
 
 
 def _pareto(rows: list[Row], fig_dir: Path, doc: Document) -> None:
-    series = an.nvars_series(rows)
+    """The Pareto figures the rows can draw, under their heading (none: no heading)."""
+    series, c_series = an.nvars_series(rows), an.c_time_series(rows)
+    if series or c_series:
+        doc.h(2, "Pareto figures")
     if series:
         png = pareto_figure(series, "decision variables per axis", "CP error rms [mm]",
                             fig_dir / "pareto_nvars.png")
         doc.img(png, "CP tracking error against the number of decision variables per axis "
                      "(lines: Pareto fronts)")
-    series = an.c_time_series(rows)
-    if series:
-        png = pareto_figure(series, f"C solve time [us] ({an.C_STEP_METRIC})",
+    if c_series:
+        png = pareto_figure(c_series, f"C solve time [us] ({an.C_STEP_METRIC})",
                             "CP error rms [mm]", fig_dir / "pareto_c_time.png", logx=True)
         doc.img(png, "CP tracking error against the C solve time of the generated code")
 
@@ -213,6 +216,16 @@ def _rank_tables(rows: list[Row], doc: Document) -> None:
         doc.table(["rank", "design", "status", *cols], lines)
 
 
+def _verdict(rows: list[Row], doc: Document) -> None:
+    """The verdict (`verdict.verdict`): one paragraph a question, winner, numbers and why."""
+    answers = verdict(rows)
+    doc.h(2, "Verdict")
+    if not answers:
+        doc.p("No question to answer: fewer than two designs have results to compare.")
+    for a in answers:
+        doc.p(f"{a.question}: {a.winner}. {a.numbers}. Why: {a.why}")
+
+
 def _summary(rows: list[Row], meta: dict, store: Store, doc: Document) -> None:
     ok = sum(r.ok for r in rows)
     missing = len(meta["jobs"] or []) - len(rows)
@@ -252,6 +265,8 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document
     rows = store.rows([tuple(j[:3]) for j in jobs]) if jobs else store.rows()
     doc = Document(f"Study {meta['study_name']}")
     _summary(rows, meta, store, doc)
+    _verdict(rows, doc)
+    doc.toc()
     doc.h(2, "Ranked metrics")
     doc.p(f"Ranked by {an.RANK_METRIC} (RMS CP tracking error); lengths in mm, times in us.")
     _rank_tables(rows, doc)
@@ -261,7 +276,6 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document
     _push_boundary(rows, fig_dir, doc)
     if meta["search"]:
         _search(rows, meta["search"], doc)
-    doc.h(2, "Pareto figures")
     _pareto(rows, fig_dir, doc)
     doc.h(2, "CP and ZMP")
     _figures(rows, out_dir, fig_dir, doc)
