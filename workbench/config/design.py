@@ -14,6 +14,7 @@ a solver: the QP plugin names are the vocabulary `QP_PLUGINS`, implemented by `w
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 
@@ -75,10 +76,37 @@ ENUMS = {
     "mpc.solver": QP_PLUGINS,
     "mpc.backend": ("auto", "c", "python"),
 }
-POSITIVE = {"model.g", "model.z_com", "model.mass", "model.foot_length", "model.foot_width",
-            "walk.t_init", "walk.t_ss", "walk.lateral", "mpc.q_terminal", "mpc.solve_period",
-            "mpc.slack_weight", "sim.dt", "sim.duration", "sim.diverge_m", "mpc.r"}
-NON_NEGATIVE = {"walk.t_ds", "walk.t_final", "walk.stride", "mpc.q"}
+#: dotted key -> (low, high, open_low): the plausible range of a number, checked by
+#: `Design.from_dict` (``open_low``: the low bound itself is excluded). The ranges catch unit
+#: mistakes (periods in ms, times beyond any walk, speeds no biped survives); they are written
+#: once, here, and listed in studies/README.md.
+RANGES: dict[str, tuple] = {
+    "model.g": (1.0, 30.0, False),
+    "model.z_com": (0.1, 3.0, False),
+    "model.mass": (1.0, 1000.0, False),
+    "model.foot_length": (0.02, 1.0, False),
+    "model.foot_width": (0.02, 1.0, False),
+    "walk.stride": (0.0, 1.5, False),
+    "walk.lateral": (0.0, 1.5, True),
+    "walk.yaw_per_step": (-math.pi / 2, math.pi / 2, False),
+    "walk.t_init": (0.0, 10.0, True),
+    "walk.t_ds": (0.0, 5.0, False),
+    "walk.t_ss": (0.0, 5.0, True),
+    "walk.t_final": (0.0, 20.0, False),
+    "mpc.q": (0.0, 1e9, False),
+    "mpc.r": (0.0, 1e9, True),
+    "mpc.q_terminal": (0.0, 1e12, True),
+    "mpc.solve_period": (0.0, 1.0, True),
+    "mpc.slack_weight": (0.0, 1e12, True),
+    "sim.dt": (0.0, 0.1, True),
+    "sim.duration": (0.0, 1000.0, True),
+    "sim.diverge_m": (0.0, 100.0, True),
+}
+#: size limits (refused at once, before any work): steps of a walk, footprints of an explicit
+#: walk; the schedule's limits are `workbench.config.schedule.LIMITS`.
+MAX_STEPS = 200
+#: the largest footprint coordinate of an explicit walk [m]
+MAX_COORD = 1000.0
 
 
 # --- typed sections ------------------------------------------------------------------------
@@ -198,18 +226,32 @@ def _read_values(d: dict, source) -> dict:
     return values
 
 
+def range_text(key: str) -> str:
+    """``"in (0, 5] s"``: the documented range of a key (its unit from the description)."""
+    lo, hi, open_low = RANGES[key]
+    unit = re.search(r"\[([^\]]+)\]", KEYS[key][2])
+    kind = "positive " if lo > 0 or (lo == 0 and open_low) else (
+        "non-negative " if lo == 0 else "")
+    return (f"a {kind}number in {'(' if open_low else '['}{lo:g}, {hi:g}]"
+            + (f" [{unit.group(1)}]" if unit else ""))
+
+
 def _check_values(values: dict, source) -> None:
     for key, allowed in ENUMS.items():
         if values[key] not in allowed:
             raise SpecError(source, key, "one of " + ", ".join(allowed), values[key])
-    for key in POSITIVE:
-        if values[key] is not None and values[key] <= 0:
-            raise SpecError(source, key, "a positive number", values[key])
-    for key in NON_NEGATIVE:
-        if values[key] is not None and values[key] < 0:
-            raise SpecError(source, key, "a non-negative number", values[key])
-    if values["walk.n_steps"] < 1:
-        raise SpecError(source, "walk.n_steps", "an integer >= 1", values["walk.n_steps"])
+    for key, (lo, hi, open_low) in RANGES.items():
+        v = values[key]
+        if v is not None and (v < lo or v > hi or (open_low and v == lo)):
+            raise SpecError(source, key, range_text(key), v)
+    n = values["walk.n_steps"]
+    if not 1 <= n <= MAX_STEPS:
+        raise SpecError(source, "walk.n_steps", f"an integer in [1, {MAX_STEPS}] (the limit "
+                        "of steps of a walk)", n)
+    fp = values["walk.footprints"]
+    if isinstance(fp, list) and len(fp) > MAX_STEPS + 2:
+        raise SpecError(source, "walk.footprints", f"at most {MAX_STEPS + 2} footprints (the "
+                        "limit of steps of a walk)", f"a list of {len(fp)}")
     pv = values["mpc.preview"]
     if pv != "all" and (isinstance(pv, bool) or not isinstance(pv, int) or pv < 1):
         raise SpecError(source, "mpc.preview", "a positive integer or 'all'", pv)
@@ -309,6 +351,11 @@ class Design:
                     isinstance(f, list) and len(f) == 3 for f in fp):
                 raise SpecError(self.source, "walk.footprints",
                                 "a list of at least 3 [x, y, yaw] footprints", fp)
+            for i, f in enumerate(fp):
+                if not all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                           and math.isfinite(x) and abs(x) <= MAX_COORD for x in f):
+                    raise SpecError(self.source, f"walk.footprints[{i}]", "[x, y, yaw] finite "
+                                    f"numbers of magnitude at most {MAX_COORD:g} [m, m, rad]", f)
             sides = ["right", "left"] if w.first == "left" else ["left", "right"]
             feet = tuple(Footprint(float(f[0]), float(f[1]), float(f[2]), sides[i % 2])
                          for i, f in enumerate(fp))

@@ -9,9 +9,19 @@ velocity change ``dv = [x, y]`` [m/s] or a force ``force = [x, y]`` [N] held for
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from ..errors import SpecError
+
+#: the plausible ranges of a push, checked by `Scenario.from_dict` (a velocity change beyond
+#: 3 m/s or a force beyond 10 kN is a unit mistake; no biped survives either); the push time
+#: is checked against the walk's simulated time by the study (`push_outside`)
+PUSH_LIMITS = {"dv": 3.0, "force": 10000.0, "duration": 5.0}
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
 @dataclass(frozen=True)
@@ -54,22 +64,40 @@ class Scenario:
                 raise SpecError(source, f"{key}.{sorted(unknown)[0]}", "one of t, dv, force, "
                                 "duration")
             t = p.get("t")
-            if isinstance(t, bool) or not isinstance(t, (int, float)) or t < 0:
-                raise SpecError(source, f"{key}.t", "a time >= 0 [s]", t)
+            if not _finite(t) or t < 0:
+                raise SpecError(source, f"{key}.t", "a finite time >= 0 [s]", t)
             if ("dv" in p) == ("force" in p):
                 raise SpecError(source, key, "exactly one of dv [m/s] or force [N]", p)
             vec_key = "dv" if "dv" in p else "force"
             vec = p[vec_key]
-            if not (isinstance(vec, list) and len(vec) == 2 and all(
-                    isinstance(x, (int, float)) and not isinstance(x, bool) for x in vec)):
-                raise SpecError(source, f"{key}.{vec_key}", "a list [x, y] of two numbers", vec)
+            lim = PUSH_LIMITS[vec_key]
+            unit = "m/s" if vec_key == "dv" else "N"
+            if not (isinstance(vec, list) and len(vec) == 2 and all(_finite(x) for x in vec)):
+                raise SpecError(source, f"{key}.{vec_key}", "a list [x, y] of two numbers "
+                                "(finite)", vec)
+            if any(abs(x) > lim for x in vec):
+                raise SpecError(source, f"{key}.{vec_key}", f"components in [-{lim:g}, {lim:g}] "
+                                f"[{unit}]", vec)
             dur = p.get("duration", 0.0)
-            if vec_key == "force" and (not isinstance(dur, (int, float)) or dur <= 0):
-                raise SpecError(source, f"{key}.duration", "a positive duration [s]", dur)
+            dlim = PUSH_LIMITS["duration"]
+            if vec_key == "force" and (not _finite(dur) or not 0 < dur <= dlim):
+                raise SpecError(source, f"{key}.duration",
+                                f"a positive duration in (0, {dlim:g}] [s]", dur)
+            if vec_key == "dv" and "duration" in p:
+                raise SpecError(source, f"{key}.duration", "no duration for a dv push (it is "
+                                "instantaneous)", dur)
             pushes.append(Push(float(t), tuple(map(float, vec)) if vec_key == "dv" else None,
                                tuple(map(float, vec)) if vec_key == "force" else None,
                                float(dur)))
         return cls(name, tuple(pushes), d)
+
+    def push_outside(self, duration: float) -> str | None:
+        """The key of the first push not inside the simulated time [0, duration) s (a force's
+        end too), or None."""
+        for i, p in enumerate(self.pushes):
+            if p.t >= duration or p.t + p.duration > duration + 1e-9:
+                return f"scenario {self.name}.pushes[{i}].t"
+        return None
 
     def to_dict(self) -> dict:
         out = {"name": self.name, "pushes": []}

@@ -30,6 +30,12 @@ from ..model.polygons import HULL_ROWS
 
 TABLE_DIR = Path(__file__).parent / "tables"
 ROW_KEYS = ("control_period", "control_samples", "prediction_dt", "q", "r")
+#: the limits of a schedule, refused at once (a control period of 40 meant as 40 ms is refused
+#: by the first): a control period and a prediction sampling time at most 1 s, a horizon at
+#: most 10 s, at most 500 control samples (variables per axis) and 2000 prediction samples
+LIMITS = {"period_s": 1.0, "horizon_s": 10.0, "control_samples": 500, "prediction_samples": 2000}
+#: the largest weight q or r (larger ones are unit mistakes and ruin the QP's conditioning)
+MAX_WEIGHT = 1e9
 
 
 def _is_number(v) -> bool:
@@ -72,6 +78,7 @@ class Schedule:
         self.rows = tuple(_parse_row(r, i, source) for i, r in enumerate(rows))
         if not self.rows:
             raise SpecError(source, "rows", "at least one row")
+        _check_limits(self.rows, source)
         self.control_periods = np.concatenate(
             [np.full(r.control_samples, r.control_period) for r in self.rows])
         self.prediction_dts = np.concatenate(
@@ -178,18 +185,25 @@ def _parse_row(row, i: int, source: str) -> Row:
         if k not in row:
             raise SpecError(source, f"{key}.{k}", "a value (missing)")
     tc, n, dt = row["control_period"], row["control_samples"], row["prediction_dt"]
-    if not _is_number(tc) or tc <= 0:
-        raise SpecError(source, f"{key}.control_period", "a positive duration [s]", tc)
-    if not _is_number(dt) or dt <= 0:
-        raise SpecError(source, f"{key}.prediction_dt", "a positive duration [s]", dt)
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise SpecError(source, f"{key}.control_samples", "a positive integer", n)
+    lim = LIMITS["period_s"]
+    if not _is_number(tc) or not 0 < tc <= lim:
+        raise SpecError(source, f"{key}.control_period",
+                        f"a positive duration in (0, {lim:g}] [s]", tc)
+    if not _is_number(dt) or not 0 < dt <= lim:
+        raise SpecError(source, f"{key}.prediction_dt",
+                        f"a positive duration in (0, {lim:g}] [s]", dt)
+    if not isinstance(n, int) or isinstance(n, bool) or not 1 <= n <= LIMITS["control_samples"]:
+        raise SpecError(source, f"{key}.control_samples", "a positive integer in [1, "
+                        f"{LIMITS['control_samples']}] (the limit of control samples)", n)
     ratio = tc / dt
     if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
         raise SpecError(source, f"{key}.control_period",
                         f"a multiple of prediction_dt = {dt} s", tc)
     m = int(round(ratio))
     n_pred = n * m
+    if n_pred > LIMITS["prediction_samples"]:
+        raise SpecError(source, f"{key}.control_samples", "at most "
+                        f"{LIMITS['prediction_samples']} prediction samples (the limit)", n_pred)
     q = row.get("q", 1.0)
     if _is_number(q):
         q = [float(q)] * n_pred
@@ -214,11 +228,26 @@ def _parse_row(row, i: int, source: str) -> Row:
         r = [float(v) for v in r]
     else:
         raise SpecError(source, f"{key}.r", "a number or a list of numbers", r)
-    if any(v < 0 for v in q):
-        raise SpecError(source, f"{key}.q", "non-negative weights", q)
-    if any(v <= 0 for v in r):
-        raise SpecError(source, f"{key}.r", "positive weights (r > 0 keeps the QP convex)", r)
+    if any(v < 0 or v > MAX_WEIGHT for v in q):
+        raise SpecError(source, f"{key}.q", f"non-negative weights at most {MAX_WEIGHT:g}", q)
+    if any(v <= 0 or v > MAX_WEIGHT for v in r):
+        raise SpecError(source, f"{key}.r", "positive weights (r > 0 keeps the QP convex) at "
+                        f"most {MAX_WEIGHT:g}", r)
     return Row(float(tc), n, float(dt), tuple(q), tuple(r))
+
+
+def _check_limits(rows: tuple, source: str) -> None:
+    """Refuse a schedule beyond `LIMITS` in all (its rows are each within them)."""
+    n_ctrl = sum(r.control_samples for r in rows)
+    n_pred = sum(r.n_pred for r in rows)
+    horizon = sum(r.duration for r in rows)
+    for what, v, lim in (("control samples", n_ctrl, LIMITS["control_samples"]),
+                         ("prediction samples", n_pred, LIMITS["prediction_samples"])):
+        if v > lim:
+            raise SpecError(source, "rows", f"at most {lim} {what} in all (the limit)", v)
+    if horizon > LIMITS["horizon_s"] + 1e-9:
+        raise SpecError(source, "rows", f"a horizon of at most {LIMITS['horizon_s']:g} s (the "
+                        "limit)", round(horizon, 9))
 
 
 # --- constructors of schedule families ------------------------------------------------------

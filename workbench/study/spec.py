@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import re
 from dataclasses import dataclass, field
@@ -41,6 +42,8 @@ class DesignPoint:
     name: str
     params: dict
     hash: str
+    #: simulated time of the design's walk [s] (pushes must lie inside it)
+    duration: float = field(default=0.0, compare=False)
 
 
 @dataclass(frozen=True)
@@ -133,6 +136,22 @@ def _axis_values(values: Any, source: str, key: str) -> Any:
     return out
 
 
+#: the keys of a random axis's distribution table (`workbench.study.sweep`)
+DISTRIBUTION_KEYS = {"low", "high", "log", "integer"}
+
+
+def _flat_axes(axes: dict, prefix: str = "") -> dict:
+    """Random axes flattened to dotted keys, distribution tables {low, high, ...} kept whole."""
+    out = {}
+    for k, v in axes.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict) and v and not set(v) <= DISTRIBUTION_KEYS and not is_free(key):
+            out.update(_flat_axes(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
 def _sweep_points(raw: Any, source: str) -> list[dict[str, AxisValue]]:
     if raw is None:
         return [{}]
@@ -143,14 +162,36 @@ def _sweep_points(raw: Any, source: str) -> list[dict[str, AxisValue]]:
     for i, block in enumerate(blocks):
         where = "sweep" if not isinstance(raw, list) else f"sweep[{i}]"
         if isinstance(block, dict) and isinstance(block.get("axes"), dict):
-            axes = flatten(block["axes"])
-            _check_keys(axes, source, f"{where}.axes.")
             kind = block.get("kind", "grid")
+            axes = _flat_axes(block["axes"]) if kind == "random" else flatten(block["axes"])
+            _check_keys(axes, source, f"{where}.axes.")
             if kind != "random":
                 axes = {k: _axis_values(v, source, f"{where}.axes.{k}") for k, v in axes.items()}
             block = {**block, "axes": axes}
+        _check_sweep_size(block, len(points), source, where)
         points.extend(expand_sweep(block, source, where))
     return points
+
+
+#: the most sweep points of one study (all sweep tables together), refused before expansion
+MAX_POINTS = 5000
+
+
+def _check_sweep_size(block: Any, before: int, source: str, where: str) -> None:
+    """Refuse a sweep table whose points would exceed `MAX_POINTS`, without expanding it."""
+    if not isinstance(block, dict) or not isinstance(block.get("axes"), dict):
+        return
+    kind = block.get("kind", "grid")
+    if kind == "random":
+        n, key = block.get("samples"), f"{where}.samples"
+        if not isinstance(n, int) or isinstance(n, bool):
+            return
+    else:
+        lens = [len(v) for v in block["axes"].values() if isinstance(v, list)]
+        n, key = (math.prod(lens) if kind == "grid" else max(lens, default=0)), f"{where}.axes"
+    if before + n > MAX_POINTS:
+        raise SpecError(source, key, f"at most {MAX_POINTS} sweep points in all (the limit)",
+                        before + n)
 
 
 def _design_name(prefix: str | None, point: dict[str, AxisValue]) -> str:
@@ -186,7 +227,7 @@ def _make_design(flat: dict, source: str, origin: dict[str, str], base_dir: Path
     model = params.get("robot.model")
     if isinstance(model, str) and not os.path.isabs(model) and (base_dir / model).exists():
         params["robot.model"] = str((base_dir / model).resolve())
-    return DesignPoint(design.name, params, stable_hash(hashed))
+    return DesignPoint(design.name, params, stable_hash(hashed), design.duration)
 
 
 def _scenarios(raw: Any, source: str) -> tuple[ScenarioPoint, ...]:
@@ -332,6 +373,46 @@ def _designs(raw: dict, study_name: str, source: str,
     return tuple(designs), tuple(notes)
 
 
+#: the robot of a dart stage when a design names none (`workbench.sim.fullbody.preparation`'s
+#: DEFAULT_ROBOT; not imported here: that module loads DART)
+DEFAULT_ROBOT = "talos"
+
+
+def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint, ...],
+                stages: tuple[StageSpec, ...], source: str) -> None:
+    """What the jobs need, checked before any runs: every push inside the simulated time of
+    every design it is run on, the robot model files of a dart stage (and the URDF/SRDF they
+    name), a C compiler for a codegen stage."""
+    by_name = {s.name: Scenario.from_dict(s.params, source) for s in scenarios}
+    for st in stages:
+        for sname in st.scenarios:
+            for d in designs:
+                key = by_name[sname].push_outside(d.duration)
+                if key is not None:
+                    raise SpecError(source, key, f"a push inside the simulated time [0, "
+                                    f"{d.duration:g}) s of design {d.name}",
+                                    by_name[sname].to_dict()["pushes"])
+    names = [s.name for s in stages]
+    if "dart" in names:
+        from workbench.sim.robot import load_robot_spec
+
+        for model in sorted({d.params.get("robot.model") or DEFAULT_ROBOT for d in designs}):
+            try:
+                load_robot_spec(model)
+            except SpecError as err:
+                where = "" if err.key == "robot.model" else f" ({err.source}: {err.key})"
+                raise SpecError(source, "robot.model", f"{err.expected} for the dart stage"
+                                + where, err.got if err.got is not None else model) from None
+    if "codegen" in names:
+        from workbench.codegen.checks import BuildError, compiler
+
+        try:
+            compiler()
+        except BuildError as err:
+            raise SpecError(source, "study.stages", "a C compiler for the codegen stage",
+                            str(err)) from None
+
+
 def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
     """Parse and expand a study given as TOML text; `source` names it in errors."""
     study_dir = study_dir or Path(".")
@@ -345,12 +426,14 @@ def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
     head, name, description, timeout = _head(raw, source)
     designs, notes = _designs(raw, name, source, study_dir)
     scenarios = _scenarios(raw.get("scenarios"), source)
+    stages = _stages(head.get("stages"), scenarios, source)
+    _check_jobs(designs, scenarios, stages, source)
     return Study(
         name=name,
         path=source,
         text=text,
         description=description,
-        stages=_stages(head.get("stages"), scenarios, source),
+        stages=stages,
         timeout_s=timeout,
         designs=designs,
         scenarios=scenarios,
