@@ -2,7 +2,8 @@
 report/ and codegen/.
 
 Bad input (`SpecError`) prints one line naming the file, the key and what was expected, and exits
-with status 2; so does a C package that does not build (`workbench codegen: <reason>`).
+with status 2; so does a C package that does not build (`workbench codegen: <reason>`). `run`
+exits 0 when every job gave a result, 1 when a job failed (README, "Exit status").
 """
 
 from __future__ import annotations
@@ -18,11 +19,13 @@ from workbench.errors import SpecError
 def _cmd_run(args: argparse.Namespace) -> int:
     from workbench.report import write_report
     from workbench.study import load_study, make_executor, run_study
+    from workbench.study.store import check_out_dir
 
     study = load_study(args.study)
     if args.workers is not None and args.workers < 1:
         raise SpecError("--workers", "workers", "an integer >= 1", args.workers)
     out = Path(args.out) if args.out else Path("reports") / study.name
+    check_out_dir(out)  # at once; run_study checks again under the directory's lock
     _use_cache_dir(args.cache_dir)
     for note in (*study.notes, *_backend_notes(study)):
         print(f"note: {note}", file=sys.stderr)
@@ -38,7 +41,20 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if not args.no_report:
         for path in write_report(out):
             print(path)
-    return 0
+    return _failure_status(summary)
+
+
+def _failure_status(summary) -> int:
+    """Exit status of a finished run: 0 if every job gave a result (a fallen or diverged
+    walk is one), else 1 after a last line counting the failed jobs with the first reasons."""
+    if not summary.failures:
+        return 0
+    first = "; ".join(f"{name}: {' '.join(str(why).split())[:200]}"
+                      for name, why in summary.failures[:3])
+    more = f"; ... ({len(summary.failures) - 3} more)" if len(summary.failures) > 3 else ""
+    print(f"{len(summary.failures)} of {summary.total} jobs failed: {first}{more}",
+          file=sys.stderr)
+    return 1
 
 
 def _use_cache_dir(path: str | None) -> None:

@@ -13,14 +13,14 @@ import socket
 import subprocess
 import sys
 from collections import Counter
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import workbench
 from workbench.study.progress import Progress
 from workbench.study.result import OK, JobResult
 from workbench.study.spec import Job, Study
-from workbench.study.store import Store
+from workbench.study.store import OutDirLock, Store, check_out_dir
 
 
 def project_version() -> str:
@@ -72,6 +72,9 @@ class RunSummary:
     ok: int = 0
     failed: int = 0
     interrupted: bool = False
+    #: every job of the study whose stored result failed (this run's or an earlier one's):
+    #: ("design / stage / scenario", the error)
+    failures: list = field(default_factory=list)
 
 
 #: stages whose walks run an MPC in the loop (they share the compiled build of a QP shape)
@@ -112,9 +115,13 @@ def run_study(
     retry_failed: bool = False,
     progress: bool = True,
 ) -> RunSummary:
-    """Run what is missing of `study` into `out_dir` (its SQLite store) with `executor`."""
+    """Run what is missing of `study` into `out_dir` (its SQLite store) with `executor`.
+
+    Refuses (SpecError) an output directory this tool did not create and one another run is
+    using, before any job starts."""
     out_dir = str(out_dir)
-    with Store(out_dir) as store:
+    check_out_dir(out_dir)
+    with OutDirLock(out_dir), Store(out_dir) as store:
         store.claim(study.name)
         jobs, todo = plan(study, store, out_dir, retry_failed)
         version = project_version()
@@ -153,4 +160,6 @@ def run_study(
             summary.interrupted = True
         finally:
             bar.finish()
+        summary.failures = [(f"{r.design} / {r.stage} / {r.scenario}", r.error or r.status)
+                            for r in store.rows([j.key for j in jobs]) if not r.ok]
     return summary

@@ -4,12 +4,23 @@ The database lives in the study's output directory (`results.sqlite`). It is ope
 and every result is its own committed transaction, so a killed process loses no finished result.
 Rows are keyed by (design hash, stage, scenario hash): renaming a design or reordering axes does
 not rerun anything, a changed parameter does.
+
+An output directory is this tool's: `check_out_dir` refuses a file, and a non-empty directory
+that holds neither a store, nor the lock file of a run (`LOCK_NAME`), nor only a report of this
+tool (the committed reports, kept without their database). `OutDirLock` is the one run of a
+directory at a time: an exclusive `fcntl.flock` on `LOCK_NAME`, which names its holder (PID,
+host, start time); a killed run holds no lock any more, so its lock file is taken over.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
+import os
+import re
+import socket
 import sqlite3
+import time
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +30,88 @@ from workbench.errors import SpecError
 from workbench.study.result import OK, JobResult, json_safe
 
 DB_NAME = "results.sqlite"
+#: the lock file of a run in its output directory (also what marks the directory as a study's)
+LOCK_NAME = ".workbench-run.lock"
+#: what a report of this tool writes (a directory of only these, with a report.md of this tool,
+#: is a study directory whose database was not kept)
+REPORT_FILES = {"report.md", "report.html", "results.csv", "figures", "runs"}
+_OUR_REPORT = re.compile(r"# Study [A-Za-z0-9_.-]+\n\n\d+ results .*generated .* from "
+                         + re.escape(DB_NAME))
+
+
+def _is_our_report(out_dir: Path) -> bool:
+    names = {p.name for p in out_dir.iterdir()}
+    if not names <= REPORT_FILES or "report.md" not in names:
+        return False
+    try:
+        with open(out_dir / "report.md", encoding="utf-8") as f:
+            head = f.read(600)
+    except (OSError, UnicodeDecodeError):
+        return False
+    return _OUR_REPORT.match(head) is not None
+
+
+def check_out_dir(out_dir: str | Path, source: str = "--out") -> None:
+    """Refuse an output directory that is a file, or a non-empty directory this tool did not
+    create (no store, no run lock, not only a report of this tool): its files are the user's."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise SpecError(source, "out", "a directory (it is a file)", str(out_dir))
+    if not out_dir.is_dir():
+        return
+    try:
+        names = sorted(p.name for p in out_dir.iterdir())
+    except OSError as err:
+        raise SpecError(source, "out", "a readable directory", f"{out_dir}: "
+                        f"{err.strerror}") from None
+    if not names or DB_NAME in names or LOCK_NAME in names or _is_our_report(out_dir):
+        return
+    shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+    raise SpecError(source, "out", "a new or empty directory, or a study directory of this "
+                    f"tool (this one holds other files: {shown}; choose another --out)",
+                    str(out_dir))
+
+
+class OutDirLock:
+    """The exclusive lock of a run on its output directory (a context manager).
+
+    Raises SpecError at once, naming the holder, when another process holds it. The lock file
+    stays (it is tiny and marks the directory); a lock left by a killed process is free.
+    """
+
+    def __init__(self, out_dir: str | Path):
+        self.path = Path(out_dir) / LOCK_NAME
+        self.fd: int | None = None
+
+    def __enter__(self) -> OutDirLock:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 4096, 0).decode("utf-8", "replace").strip()
+            os.close(fd)
+            try:
+                who = json.loads(holder)
+                text = (f"PID {who.get('pid')} on {who.get('host')} since "
+                        f"{who.get('started')}")
+            except (ValueError, AttributeError):
+                text = "another process"
+            raise SpecError(str(self.path.parent), "out", "a directory no other run is using "
+                            f"(it is in use by {text}; wait for it or choose another --out)"
+                            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, json.dumps({"generator": "workbench.study", "pid": os.getpid(),
+                                  "host": socket.gethostname(),
+                                  "started": time.strftime("%Y-%m-%d %H:%M:%S")}).encode(), 0)
+        self.fd = fd
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.fd is not None:
+            fcntl.flock(self.fd, fcntl.LOCK_UN)
+            os.close(self.fd)
+            self.fd = None
 
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -85,10 +178,18 @@ class Store:
             raise SpecError(str(self.out_dir), DB_NAME, "a study output directory holding results")
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.db = sqlite3.connect(self.path, timeout=30.0)
-        self.db.execute("PRAGMA journal_mode=WAL")
-        self.db.execute("PRAGMA synchronous=NORMAL")
-        self.db.executescript(SCHEMA)
-        self.db.commit()
+        try:
+            self.db.execute("PRAGMA journal_mode=WAL")
+            self.db.execute("PRAGMA synchronous=NORMAL")
+            self.db.executescript(SCHEMA)
+            self.db.commit()
+            if self.db.execute("PRAGMA quick_check").fetchone()[0] != "ok":
+                raise sqlite3.DatabaseError("quick_check failed")
+        except sqlite3.DatabaseError as err:
+            self.db.close()
+            raise SpecError(str(self.path), DB_NAME, "an intact SQLite results store (it is "
+                            f"damaged: {err}; move it aside to rerun every job, or restore a "
+                            "copy; it is not replaced)") from None
 
     def close(self) -> None:
         self.db.close()
