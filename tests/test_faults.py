@@ -194,3 +194,71 @@ def test_damaged_store_is_reported_not_replaced(tmp_path):
     db.write_bytes(b"not a database at all" * 100)
     one_line_error(run("report", str(out)), "results.sqlite", "damaged")
     assert load_study(path).designs  # (the study itself is fine)
+
+
+# --- C packages --------------------------------------------------------------------------------
+def codegen_design():
+    from workbench.config import Design
+
+    return Design.from_dict({"name": "B", "mpc.schedule": "uniform_80ms_x20",
+                             "walk.n_steps": 2}, "test_faults")
+
+
+def test_codegen_force_never_replaces_a_foreign_folder(tmp_path):
+    from workbench import codegen
+
+    thesis = tmp_path / "thesis"
+    (thesis / "keep").mkdir(parents=True)
+    (thesis / "thesis.tex").write_text("\\documentclass{article}")
+    for force in (False, True):
+        with pytest.raises(SpecError) as e:
+            codegen.generate_package(codegen_design(), thesis, "qrqp", force=force)
+        assert "thesis.tex" in str(e.value) and "--force replaces only" in str(e.value)
+    assert (thesis / "thesis.tex").read_text() == "\\documentclass{article}"
+    assert (thesis / "keep").is_dir() and list(tmp_path.iterdir()) == [thesis]
+    # the command: one line, exit 2, the folder untouched
+    path = tmp_path / "s.toml"
+    path.write_text('[study]\nname = "s"\n[[designs]]\nname = "B"\n'
+                    'mpc.schedule = "uniform_80ms_x20"\n')
+    res = run("codegen", str(path), "--design", "B", "--out", str(thesis), "--force")
+    one_line_error(res, str(thesis), "thesis.tex", "--force replaces only")
+    assert sorted(p.name for p in thesis.iterdir()) == ["keep", "thesis.tex"]
+    # --out at a file, and under a file: one line, exit 2
+    f = tmp_path / "notes.txt"
+    f.write_text("x")
+    one_line_error(run("codegen", str(path), "--design", "B", "--out", str(f), "--force"),
+                   "it is a file")
+    one_line_error(run("codegen", str(path), "--design", "B", "--out", str(f / "pkg")),
+                   "is a file")
+    assert f.read_text() == "x"
+
+
+def test_package_failing_its_test_is_kept_with_the_failing_vector(tmp_path, monkeypatch):
+    """One expected output moved by 0.25 m: make test fails on that vector; the package is
+    kept beside the target, the error names the vector, its tag and the difference."""
+    from workbench import codegen
+    from workbench.codegen import package
+
+    real = package.write_vectors
+    bad = {}
+
+    def shifted(path, vec):
+        k = len(vec["P"]) // 2
+        vec["P"][k, 0] += 0.25
+        bad.update(k=k, tag=vec["tags"][k])
+        real(path, vec)
+
+    monkeypatch.setattr(package, "write_vectors", shifted)
+    out = tmp_path / "pkg"
+    with pytest.raises(codegen.BuildError) as e:
+        codegen.generate_package(codegen_design(), out, "qrqp", n_vectors=40)
+    msg = str(e.value)
+    assert "\n" not in msg and not out.exists()
+    (kept,) = [p for p in tmp_path.iterdir() if p.name.startswith("pkg.failed-")]
+    assert f"kept in {kept}" in msg
+    assert f"first failing vector {bad['k']} (tag {bad['tag']})" in msg
+    assert "1 failed" in msg and "0.25 m" in msg
+    # the kept package is whole: its vectors, sources and the test's output
+    assert (kept / "test_vectors.bin").exists() and (kept / "cpmpc.c").exists()
+    assert f"vector {bad['k']}:" in (kept / "make_test.log").read_text()
+    assert not [p for p in tmp_path.iterdir() if ".tmp-" in p.name]

@@ -151,7 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--solver", help="code-generating QP plugin (default: the design's "
                                       "codegen.solver, else its mpc.solver if it generates C, "
                                       "else daqp)")
-    gen.add_argument("--force", action="store_true", help="overwrite a non-empty --out")
+    gen.add_argument("--force", action="store_true", help="replace a previous package at "
+                     "--out (only a package of this tool is ever replaced, with or without it)")
     gen.set_defaults(func=_cmd_codegen)
     return parser
 

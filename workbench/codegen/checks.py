@@ -76,13 +76,25 @@ def is_package(path: Path) -> bool:
 
 
 def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None:
-    """Refuse a file, or a non-empty directory that is not a package unless `force`."""
+    """Refuse a file, a path under a file, or a non-empty directory that is not a package of
+    this generator (its `MARKER`), with or without `force`: only a package is ever replaced."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise SpecError(source, "out", "a directory path (it is a file)", str(out_dir))
-    if out_dir.is_dir() and any(out_dir.iterdir()) and not is_package(out_dir) and not force:
-        raise SpecError(source, "out", "a new or empty directory, or a previous package "
-                        "(use --force to replace it)", str(out_dir))
+    above = next((p for p in out_dir.parents if p.exists()), None)
+    if above is not None and not above.is_dir():
+        raise SpecError(source, "out", f"a path under a directory ({above} is a file)",
+                        str(out_dir))
+    try:
+        names = sorted(p.name for p in out_dir.iterdir()) if out_dir.is_dir() else []
+    except OSError as err:
+        raise SpecError(source, "out", "a readable directory", f"{out_dir}: "
+                        f"{err.strerror}") from None
+    if names and not is_package(out_dir):
+        shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
+        raise SpecError(source, "out", "a new or empty directory, or a previous package of "
+                        f"this tool ({MARKER}); --force replaces only such a package, never "
+                        f"other files (this one holds {shown})", str(out_dir))
 
 
 def check_inputs(design: Design, out_dir, solver: str | None, force: bool,

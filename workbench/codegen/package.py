@@ -1,11 +1,18 @@
 """`generate_package`: write, build and test a package in a temporary directory, then rename it
-into place (atomically: a failure leaves what was there before, and no temporary directory)."""
+into place (atomically: a failure leaves what was there before, and no temporary directory).
+
+A package that builds but fails its own test (`make test`: a vector where C and Python differ,
+a crash of the test program) is not deleted: it is kept beside the target as
+``<out>.failed-<timestamp>/`` with the test's output in `TEST_LOG`, and the error names that
+directory and the first failing vector (index, tag, status, difference)."""
 
 from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
+import subprocess
 import tempfile
 import time
 from dataclasses import dataclass, replace
@@ -16,14 +23,22 @@ import numpy as np
 
 from ..config import Design, Scenario
 from ..mpc import MPCController, Status
-from .build import make, parse_test_output
-from .checks import FALLBACK_SOLVER, GENERATOR, MARKER, BuildError, check_inputs
+from .build import make
+from .checks import FALLBACK_SOLVER, GENERATOR, MARKER, BuildError, check_inputs, compiler
 from .emit import write_sources
 from .vectors import VECTORS, collect_vectors, write_vectors
 
 PACKAGE_FORMAT = 1
 #: the tag of every vector, one JSON list (a package file beside the vectors)
 TAGS = "vector_tags.json"
+#: the output of ``make test`` in a package kept after its test failed
+TEST_LOG = "make_test.log"
+
+
+class TestFailed(BuildError):
+    """The package built but its own test failed; the package directory is worth keeping."""
+
+    __test__ = False  # not a pytest test class
 
 
 @dataclass(frozen=True)
@@ -50,15 +65,40 @@ def _metadata(design: Design, solver: str, vec: dict, counts: dict, info: dict) 
             "generated": time.strftime("%Y-%m-%dT%H:%M:%S")}
 
 
+def _first_failure(d: Path, text: str) -> str:
+    """``vector 12 (tag soft-fallback ...): status 2 (expected 2), max |P - P_python| = 0.164 m``
+    from the test's output, with the vector's tag; or the test's last error line."""
+    m = re.search(r"^vector (\d+): (.*)$", text, re.MULTILINE)
+    if not m:
+        lines = [ln.strip() for ln in text.splitlines()
+                 if re.search(r"error|Error|overflow|failed|Segmentation|Abort", ln)]
+        return lines[0] if lines else "(no output)"
+    try:
+        tag = json.loads((d / TAGS).read_text())[int(m.group(1))]
+    except (OSError, ValueError, IndexError):
+        tag = "?"
+    return f"first failing vector {m.group(1)} (tag {tag}): {m.group(2).strip()}"
+
+
 def _test(d: Path) -> tuple[int, int, str]:
-    """``make test`` in d (then ``make clean``): passed, failed, output; BuildError if any
-    vector failed."""
-    out = make(d, "test")
-    passed, failed = parse_test_output(out)
-    if failed:
-        raise BuildError(f"make test: {passed} passed, {failed} failed")
-    make(d, "clean")
-    return passed, failed, out
+    """Build then ``make test`` in d (then ``make clean``): passed, failed, output. BuildError if
+    it does not build; `TestFailed` (the test's output in d / TEST_LOG) if the test fails."""
+    make(d, "cpmpc_test")
+    try:
+        r = subprocess.run(["make", "-s", f"CC={compiler()}", "test"], cwd=d, text=True,
+                           capture_output=True, timeout=600, check=False)
+        out, code = r.stdout, r.returncode
+        text = r.stdout + "\n" + r.stderr
+    except subprocess.TimeoutExpired:
+        out, code, text = "", None, "make test: timed out after 600 s"
+    m = re.search(r"(\d+) passed, (\d+) failed", out)
+    if code == 0 and m and int(m.group(2)) == 0:
+        make(d, "clean")
+        return int(m.group(1)), 0, out
+    (d / TEST_LOG).write_text(text)
+    counts = f"{m.group(1)} passed, {m.group(2)} failed" if m else (
+        "timed out" if code is None else f"exit {code}")
+    raise TestFailed(f"make test: {counts}; {_first_failure(d, text)}")
 
 
 def _move_into_place(tmp: Path, out_dir: Path) -> None:
@@ -91,9 +131,10 @@ def generate_package(design: Design, out_dir, solver: str | None = FALLBACK_SOLV
                      scenarios: list[Scenario] | None = None) -> Package:
     """Write, build and test the C package of a design in out_dir (atomically).
 
-    Raises SpecError (non-generatable plugin, out_dir not a package and not force, bad design
-    options) before doing any work, BuildError (compiler missing, build or test failing) with
-    nothing left at out_dir but what was there before.
+    Raises SpecError (non-generatable plugin, out_dir a file or a directory that is not a
+    package of this generator, bad design options) before doing any work, BuildError (compiler
+    missing, build or test failing) with nothing left at out_dir but what was there before;
+    a package that fails its test (`TestFailed`) is kept as ``<out>.failed-<timestamp>``.
     """
     solver, out_dir = check_inputs(design, out_dir, solver, force, verify)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -101,7 +142,22 @@ def generate_package(design: Design, out_dir, solver: str | None = FALLBACK_SOLV
     try:
         pkg = _write(design, solver, tmp, n_vectors, verify, scenarios)
         _move_into_place(tmp, out_dir)
+    except TestFailed as err:
+        kept = _keep_failed(tmp, out_dir)
+        raise TestFailed(f"{err}; the package is kept in {kept} ({TEST_LOG})") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return replace(pkg, path=out_dir)
+
+
+def _keep_failed(tmp: Path, out_dir: Path) -> Path:
+    """Rename a package that failed its test to ``<out>.failed-<timestamp>`` beside out_dir."""
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    kept = out_dir.parent / f"{out_dir.name}.failed-{stamp}"
+    n = 1
+    while kept.exists():
+        n += 1
+        kept = out_dir.parent / f"{out_dir.name}.failed-{stamp}-{n}"
+    tmp.rename(kept)
+    return kept
