@@ -51,7 +51,7 @@ def study_error(tmp_path, base="", push="{ t = 2.0, dv = [0.0, 0.1] }", stages="
 # --- ranges ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("key,value,words", [
     ("walk.t_ss", 800.0, "(0, 5] [s]"),          # seconds meant as ms: ran until the timeout
-    ("walk.t_init", 0.0, "(0, 10] [s]"),
+    ("walk.t_init", 0.0, "(0, 60] [s]"),
     ("model.z_com", 80.0, "[0.1, 3] [m]"),       # cm meant as m
     ("sim.dt", 1.0, "(0, 0.1] [s]"),
     ("walk.stride", 20.0, "[0, 1.5] [m]"),
@@ -262,3 +262,9 @@ def test_random_sweep_of_the_readme_loads(tmp_path):
     rs = [d.params["mpc.r"] for d in designs]
     assert all(0.01 <= r <= 10.0 for r in rs) and len(set(rs)) == 20
     assert {d.params["mpc.terminal"] for d in designs} == {"none", "weight"}
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "-1.0", "1e9"])
+def test_job_timeout_finite_and_bounded(value):
+    msg = refused(parse_study, f'[study]\nname = "x"\ntimeout_s = {value}\n', SRC)
+    assert "study.timeout_s" in msg and "a week" in msg

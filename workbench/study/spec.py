@@ -25,6 +25,8 @@ from workbench.study.stages import STAGES
 from workbench.study.sweep import AxisValue, expand_sweep
 from workbench.tomlio import tomllib
 
+#: the longest job timeout a study may set [s]
+MAX_TIMEOUT_S = 7 * 86400.0
 TOP_LEVEL = ("study", "base", "designs", "sweep", "scenarios", "search")
 STUDY_KEYS = ("name", "description", "stages", "timeout_s")
 
@@ -320,9 +322,11 @@ def _head(raw: dict, source: str) -> tuple[dict, str, str, float | None]:
         raise SpecError(source, "study.description", "a string", description)
     timeout = head.get("timeout_s")
     if timeout is not None and (
-        isinstance(timeout, bool) or not isinstance(timeout, (int, float)) or timeout <= 0
+        isinstance(timeout, bool) or not isinstance(timeout, (int, float))
+        or not 0 < timeout <= MAX_TIMEOUT_S
     ):
-        raise SpecError(source, "study.timeout_s", "a positive number of seconds", timeout)
+        raise SpecError(source, "study.timeout_s", f"a positive number of seconds, at most "
+                        f"{MAX_TIMEOUT_S:g} (a week)", timeout)
     return head, name, description, float(timeout) if timeout is not None else None
 
 
