@@ -233,7 +233,19 @@ def _summary(rows: list[Row], meta: dict, store: Store, doc: Document) -> None:
     doc.p(f"{len(rows)} results ({ok} ok, {len(rows) - ok} failed"
           + (f", {missing} not run yet" if missing > 0 else "")
           + f") of {n_designs} designs; generated {time.strftime('%Y-%m-%d %H:%M:%S')} "
-          f"from {store.path.name}.")
+          f"from {store.path.name}." + _wall_time(rows))
+
+
+def _wall_time(rows: list[Row]) -> str:
+    """" Ran in X s wall ..." from the stored job times (builds of the compiled MPC included),
+    or "" when the rows carry no times."""
+    t = [(r.started_at, r.finished_at) for r in rows if r.started_at and r.finished_at]
+    if not t:
+        return ""
+    wall = max(b for _, b in t) - min(a for a, _ in t)
+    busy = sum(b - a for a, b in t)
+    return (f" Wall time {wall:.1f} s from the first job's start to the last one's finish "
+            f"({busy:.1f} s of job time; a resumed study counts its pause too).")
 
 
 def _failures(rows: list[Row], doc: Document) -> None:
