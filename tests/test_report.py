@@ -51,6 +51,13 @@ def test_report_from_a_stored_study(tmp_path):
     assert "Unknown option: bogus_option" in md                # failures with their reason
     assert 'name = "report_test"' in md                        # the study spec
     assert "cpu" in md and "project version" in md            # the machine
+    # the study's wall time, from the stored job times (here: one run, both workers busy)
+    from workbench.study import Store
+
+    with Store(out) as store:
+        stored = store.rows()
+    wall = max(r.finished_at for r in stored) - min(r.started_at for r in stored)
+    assert f"Wall time {wall:.1f} s from the first job's start" in md
     for fig in ("pareto_nvars.png", "cpzmp_nominal_A_nominal.png", "cpzmp_nominal_C_push.png"):
         assert f"figures/{fig}" in md
         assert (out / "figures" / fig).read_bytes()[:4] == b"\x89PNG"
