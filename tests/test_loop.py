@@ -196,3 +196,11 @@ def test_study_stage_reports_the_backend(tmp_path):
     py = run_stage({**d, "mpc.backend": "python"}, "nominal", None, tmp_path / "job2")
     assert py.metrics["mpc_backend"] == "python"
     assert r.metrics["cp_err_rms_mm"] == pytest.approx(py.metrics["cp_err_rms_mm"], abs=1e-6)
+
+
+def test_the_dependency_free_qrqp_step_walks_the_same(cache):
+    d = Design.from_dict({"mpc.schedule": "table1", "mpc.solver": "qrqp", **SHORT})
+    c = simulate_nominal(d, PUSH, controller=loop.CompiledLoopController(d, cache=cache))
+    py = simulate_nominal(d, PUSH)
+    assert np.max(np.abs(c.trace["p"] - py.trace["p"])) <= 1e-9
+    np.testing.assert_array_equal(c.trace["solve_status"], py.trace["solve_status"])
