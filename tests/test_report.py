@@ -44,17 +44,19 @@ def test_report_from_a_stored_study(tmp_path):
     md = (out / "report.md").read_text()
     html = (out / "report.html").read_text()
 
-    assert "| rank | design | status | cp_err_rms_mm" in md
+    assert "| rank | design | status | CP error rms [mm]" in md  # units in the headers
+    assert "CP error rms [mm] = `cp_err_rms_mm`" in md        # the metric's name below
     assert "stage nominal, scenario push" in md
     assert "| A | uniform_40ms_x40 | 40x40 |" in md          # schedule tables side by side
     assert "| C | table1 | 10x1, 40x2, 80x4, 160x1, 320x1 |" in md
     assert "Unknown option: bogus_option" in md                # failures with their reason
     assert 'name = "report_test"' in md                        # the study spec
     assert "cpu" in md and "project version" in md            # the machine
-    for fig in ("pareto_nvars.png", "cpzmp_nominal_A_nominal.png", "cpzmp_nominal_C_push.png"):
+    for fig in ("pareto_nvars.png", "pareto_smoothness.png", "cpzmp_nominal_A_nominal.png",
+                "cpzmp_nominal_C_push.png"):
         assert f"figures/{fig}" in md
         assert (out / "figures" / fig).read_bytes()[:4] == b"\x89PNG"
-    assert html.count("data:image/png;base64,") == 5          # pareto + 2 designs x 2 scenarios
+    assert html.count("data:image/png;base64,") == 6          # 2 pareto + 2 designs x 2 scen.
     assert "<img" in html and "src='figures/" not in html      # self-contained
 
     with open(out / "results.csv") as f:

@@ -230,9 +230,11 @@ def search(rows: list[Row], spec: dict) -> Search:
 
 
 # --- Pareto -----------------------------------------------------------------------------------
-def pareto_front(points: list[tuple[float, float]]) -> list[int]:
-    """Indices of the non-dominated points (both coordinates minimised), by increasing x."""
-    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+def pareto_front(points: list[tuple[float, float]], maximise_x: bool = False) -> list[int]:
+    """Indices of the non-dominated points (both coordinates minimised, or x maximised), by
+    increasing x (by decreasing x when it is maximised)."""
+    sx = -1.0 if maximise_x else 1.0
+    order = sorted(range(len(points)), key=lambda i: (sx * points[i][0], points[i][1]))
     front, best = [], float("inf")
     for i in order:
         if points[i][1] < best:
@@ -270,6 +272,73 @@ def c_time_series(rows: list[Row]) -> Series:
             series.setdefault(f"{r.stage}/{r.scenario}", []).append(
                 (c_time[r.design_hash], r.metrics[RANK_METRIC], r.design))
     return series
+
+
+def smoothness_series(rows: list[Row]) -> Series:
+    """Per "stage/scenario": (zmp_rate_rms, RANK_METRIC, design)."""
+    series: Series = {}
+    for r in _ranked_ok(rows):
+        if finite(r.metrics.get("zmp_rate_rms")):
+            series.setdefault(f"{r.stage}/{r.scenario}", []).append(
+                (r.metrics["zmp_rate_rms"], r.metrics[RANK_METRIC], r.design))
+    return series
+
+
+def push_series(rows: list[Row]) -> Series:
+    """Per push-boundary key ("stage" or "stage +y", `push_boundaries`): (the design's push
+    boundary [m/s], its mean RANK_METRIC over the stage's unpushed scenarios, design); designs
+    without an unpushed result are left out."""
+    series: Series = {}
+    for key, by_design in push_boundaries(rows).items():
+        stage = key.split()[0]
+        for design, (boundary, _) in by_design.items():
+            track = [r.metrics[RANK_METRIC] for r in _ranked_ok(rows) if r.stage == stage
+                     and r.design == design and not r.scenario_params.get("pushes")]
+            if track:
+                series.setdefault(key, []).append((boundary, sum(track) / len(track), design))
+    return series
+
+
+@dataclass(frozen=True)
+class ParetoPlot:
+    """One Pareto figure: CP tracking (y) against `axis` (x), one series a stage/scenario."""
+
+    axis: str  # the metric on x
+    xlabel: str
+    series: Series
+    maximise_x: bool  # the better end of x is its largest value (the push boundary)
+    logx: bool
+    name: str  # file stem
+    caption: str
+
+
+def varies(series: Series, rel: float = 1e-9) -> bool:
+    """Whether the x values of the series' points differ (beyond `rel` relative)."""
+    xs = [x for pts in series.values() for x, _, _ in pts]
+    return len(xs) > 1 and max(xs) - min(xs) > rel * max(1.0, abs(max(xs)))
+
+
+def pareto_plots(rows: list[Row]) -> list[ParetoPlot]:
+    """The Pareto figures over the axes that vary in the study: CP tracking against
+    smoothness (ZMP rate), push boundary, C step time and decision variables, each only when
+    its x values differ between the points (no figure for an axis the study holds fixed)."""
+    candidates = [
+        ParetoPlot("zmp_rate_rms", "ZMP rate rms [m/s] (zmp_rate_rms)", smoothness_series(rows),
+                   False, False, "pareto_smoothness",
+                   "CP tracking error against ZMP smoothness (lines: Pareto fronts)"),
+        ParetoPlot("push_boundary", "push boundary [m/s] (larger is better)", push_series(rows),
+                   True, False, "pareto_push_boundary",
+                   "CP tracking error (unpushed scenarios, mean) against the push boundary "
+                   "(lines: Pareto fronts)"),
+        ParetoPlot(C_STEP_METRIC, f"C solve time [us] ({C_STEP_METRIC})", c_time_series(rows),
+                   False, True, "pareto_c_time",
+                   "CP tracking error against the C solve time of the generated code"),
+        ParetoPlot("n_vars_per_axis", "decision variables per axis", nvars_series(rows),
+                   False, False, "pareto_nvars",
+                   "CP tracking error against the number of decision variables per axis "
+                   "(lines: Pareto fronts)"),
+    ]
+    return [p for p in candidates if varies(p.series)]
 
 
 # --- traces and timings -----------------------------------------------------------------------

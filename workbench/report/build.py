@@ -22,6 +22,7 @@ from workbench.report.figures import (
     push_boundary_figure,
     qp_solution_figure,
 )
+from workbench.report.units import column
 from workbench.report.verdict import verdict
 from workbench.study.store import Row, Store
 from workbench.study.traces import TRACE_ARTIFACT, load_trace
@@ -138,19 +139,17 @@ def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> No
 
 
 def _pareto(rows: list[Row], fig_dir: Path, doc: Document) -> None:
-    """The Pareto figures the rows can draw, under their heading (none: no heading)."""
-    series, c_series = an.nvars_series(rows), an.c_time_series(rows)
-    if series or c_series:
+    """The Pareto figures over the axes that vary (`analysis.pareto_plots`), under their
+    heading (none: no heading)."""
+    plots = an.pareto_plots(rows)
+    if plots:
         doc.h(2, "Pareto figures")
-    if series:
-        png = pareto_figure(series, "decision variables per axis", "CP error rms [mm]",
-                            fig_dir / "pareto_nvars.png")
-        doc.img(png, "CP tracking error against the number of decision variables per axis "
-                     "(lines: Pareto fronts)")
-    if c_series:
-        png = pareto_figure(c_series, f"C solve time [us] ({an.C_STEP_METRIC})",
-                            "CP error rms [mm]", fig_dir / "pareto_c_time.png", logx=True)
-        doc.img(png, "CP tracking error against the C solve time of the generated code")
+        doc.p("CP error rms [mm] (y, lower is better) against each axis on which the study's "
+              "designs differ; every point is labelled with its design.")
+    for p in plots:
+        png = pareto_figure(p.series, p.xlabel, "CP error rms [mm]", fig_dir / f"{p.name}.png",
+                            logx=p.logx, maximise_x=p.maximise_x)
+        doc.img(png, p.caption)
 
 
 def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document) -> None:
@@ -187,7 +186,7 @@ def _search(rows: list[Row], spec: dict, doc: Document) -> None:
           f"(decision variables per axis) minimises {s.metric} in scenario '{s.scenario}'"
           + (", and the push-boundary winner maximises the push boundary" if s.bounds else "")
           + ".")
-    head = ["vars/axis", "candidates", f"best by {s.metric}", s.metric]
+    head = ["vars/axis", "candidates", f"best by {s.metric}", column(s.metric)]
     if s.bounds:
         head += ["best by push boundary", "boundary [m/s]"]
     doc.table(head, lines)
@@ -199,7 +198,7 @@ def _search(rows: list[Row], spec: dict, doc: Document) -> None:
         f"{ref} = {r.design}" for ref, r in s.references if r is not None)
           + "), with their metrics:")
     headers, table = schedule_rows(an.schedules(shown))
-    extra = [s.metric] + (["push boundary [m/s]"] if s.bounds else [])
+    extra = [column(s.metric)] + (["push boundary [m/s]"] if s.bounds else [])
     for line, r in zip(table, shown):
         line.append(r.metrics.get(s.metric))
         if s.bounds:
@@ -213,7 +212,7 @@ def _rank_tables(rows: list[Row], doc: Document) -> None:
         doc.h(3, f"stage {stage}, scenario {scenario}")
         lines = [[i if r.ok else "-", r.design, r.status,
                   *[r.metrics.get(c) for c in cols]] for i, r in enumerate(an.ranked(grows), 1)]
-        doc.table(["rank", "design", "status", *cols], lines)
+        doc.table(["rank", "design", "status", *[column(c) for c in cols]], lines)
 
 
 def _verdict(rows: list[Row], doc: Document) -> None:
@@ -268,7 +267,9 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document
     _verdict(rows, doc)
     doc.toc()
     doc.h(2, "Ranked metrics")
-    doc.p(f"Ranked by {an.RANK_METRIC} (RMS CP tracking error); lengths in mm, times in us.")
+    doc.p(f"Ranked by {an.RANK_METRIC} (RMS CP tracking error); units in the headers, the "
+          "metric names of docs/results.md under each table (in report.html: hover a header; "
+          "click one to sort).")
     _rank_tables(rows, doc)
     _failures(rows, doc)
     doc.h(2, "Schedule tables")

@@ -15,17 +15,18 @@ from workbench.report.analysis import pareto_front
 
 
 def pareto_figure(series: dict[str, list[tuple[float, float, str]]], xlabel: str,
-                  ylabel: str, path: Path, logx: bool = False) -> Path:
-    """Scatter of (x, y, label) per series with each series' Pareto front drawn and labelled."""
+                  ylabel: str, path: Path, logx: bool = False, maximise_x: bool = False) -> Path:
+    """Scatter of (x, y, label) per series with each series' Pareto front drawn; every point
+    labelled (y minimised; x minimised, or maximised with `maximise_x`)."""
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
     for name, pts in series.items():
         xy = [(x, y) for x, y, _ in pts]
         sc = ax.scatter([p[0] for p in xy], [p[1] for p in xy], s=18, alpha=0.7, label=name)
-        front = pareto_front(xy)
+        front = pareto_front(xy, maximise_x)
         ax.plot([xy[i][0] for i in front], [xy[i][1] for i in front], "-",
                 color=sc.get_facecolor()[0], lw=1)
-        for i in front[:8]:
-            ax.annotate(pts[i][2], xy[i], fontsize=6, xytext=(3, 3), textcoords="offset points")
+        for (x, y), (_, _, label) in zip(xy, pts):
+            ax.annotate(label, (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
     if logx:
         ax.set_xscale("log")
     ax.set_xlabel(xlabel)
