@@ -23,7 +23,7 @@ def design(**kw):
 
 @pytest.fixture(scope="module")
 def walk3():
-    """Three steps (two forward + the closing step), 0.5 s standing at the end."""
+    """Three steps (n_steps = 2 forward + the closing step), 0.5 s standing at the end."""
     d = design(**{"walk.n_steps": 2, "walk.t_final": 0.5})
     return d, run_fullbody(d, Scenario())
 
@@ -64,7 +64,9 @@ def test_short_walk_design_D(walk3):
     walk = prepare(d).walk          # the walk with the robot's lateral distance
     assert walk.footprints[1].y == pytest.approx(0.085)
     assert not m["fell"], m["fall_reason"]
-    assert m["steps_completed"] == m["n_steps"] == 3
+    assert m["steps_completed"] == m["n_steps"] == 2 and m["closing_step_completed"]
+    assert m["n_steps_closing"] == 1 and m["n_vars_per_axis"] == d.schedule.n_vars_per_axis
+    assert m["n_vars"] == 2 * m["n_vars_per_axis"]
     assert m["ended_standing"]
     assert m["failed_count"] == 0 and m["n_solves"] == pytest.approx(len(tr["t"]) / 2, abs=1)
     # the soles end on the last two footprints (independent of the controller's bookkeeping)
@@ -119,7 +121,7 @@ def test_push_inside_boundary_is_recovered(walk3):
     r = run_fullbody(d, sc)
     m = r.metrics
     assert not m["fell"], m["fall_reason"]
-    assert m["steps_completed"] == 3 and m["ended_standing"]
+    assert m["steps_completed"] == 2 and m["closing_step_completed"] and m["ended_standing"]
     # the push did act: the CP left the unpushed trajectory towards +y
     n = min(len(r.trace["t"]), len(r0.trace["t"]))
     dxi = r.trace["xi"][:n, 1] - r0.trace["xi"][:n, 1]
@@ -146,7 +148,8 @@ def test_issue_push_9Ns_lateral_at_2s_is_survived(walk3):
     r = run_fullbody(d, Scenario.from_dict(ISSUE_PUSH))
     m = r.metrics
     assert not m["fell"], (m["fall_reason"], m["fall_time_s"])
-    assert m["steps_completed"] == m["n_steps"] == 3 and m["ended_standing"]
+    assert m["steps_completed"] == m["n_steps"] == 2 and m["closing_step_completed"]
+    assert m["ended_standing"]
     assert m["cp_err_max_mm"] < 80
     # the push did act: the CP left the unpushed trajectory towards +y by centimetres
     n = min(len(r.trace["t"]), len(r0.trace["t"]))
@@ -181,6 +184,6 @@ def test_push_far_outside_is_a_fall_not_a_crash():
     assert m["fell"] is True
     assert m["fall_reason"] in ("torso_tilt", "com_height", "lost_contact", "blowup", "nan")
     assert 2.0 < m["fall_time_s"] < 4.0
-    assert m["steps_completed"] < 3
+    assert not m["closing_step_completed"] and m["steps_completed"] <= m["n_steps"] == 2
     assert len(r.trace["t"]) == pytest.approx(m["fall_time_s"] / 0.001, abs=2)
     assert np.isfinite(m["cp_err_max_mm"])

@@ -251,3 +251,35 @@ def test_pareto_front_against_brute_force(maximise_x):
     xs = [pts[i][0] for i in an.pareto_front(pts, maximise_x)]
     assert xs == sorted(xs, reverse=maximise_x)
     assert math.isclose(pts[an.pareto_front(pts, True)[0]][0], 0.3)
+
+
+# --- counts as the user wrote them ----------------------------------------------------------
+def test_step_counts_and_qp_size_of_full_body_rows_documented():
+    """``n_steps`` is the user's, the closing step apart; the QP size of a dart row is the
+    nominal stage's; and docs/results.md documents every one of these columns."""
+    import importlib.util
+    from pathlib import Path
+
+    from workbench.config import Design
+    from workbench.sim.fullbody.metrics import qp_size, step_counts
+
+    d = Design.from_dict({"mpc.schedule": "table1", "walk.n_steps": 2, "walk.t_final": 0.5})
+    walk = d.make_walk()
+    assert len(walk.footprints) == 2 + 2 + 1  # two initial feet, two steps, the closing one
+    done = step_counts(walk, walk.duration + 1e-9)
+    assert done == {"steps_completed": 2, "n_steps": 2, "n_steps_closing": 1,
+                    "closing_step_completed": True}
+    # at the end of the first step's single support: one step walked, the closing one not
+    one = step_counts(walk, walk.t_init + walk.t_step + 1e-9)
+    assert one["steps_completed"] == 1 and not one["closing_step_completed"]
+    assert step_counts(walk, 0.0)["steps_completed"] == 0
+    size = qp_size(d)
+    assert size == {"n_vars": 18, "n_vars_per_axis": 9,  # table1: 9 control samples
+                    "n_constraints": d.schedule.n_constraints(d.mpc.ds_polygon, d.mpc.terminal),
+                    "horizon_s": pytest.approx(0.89)}
+    spec = importlib.util.spec_from_file_location(
+        "results_doc", Path(__file__).with_name("test_results_doc.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    missing = [k for k in (*done, *size) if k not in mod.documented()]
+    assert not missing

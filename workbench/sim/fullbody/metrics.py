@@ -84,19 +84,46 @@ def zmp_tracking(p_d: np.ndarray, p_meas: np.ndarray, window: int) -> tuple[floa
 
 
 def steps_completed(walk: Walk, t_end: float) -> int:
-    """Steps whose single support ended by t_end [s]."""
+    """Timed steps (the closing step included) whose single support ended by t_end [s]."""
     return sum(1 for k in range(1, walk.n_steps + 1)
                if walk.step_start(k) + walk.t_step <= t_end)
 
 
+#: every walk ends with one closing step (feet together) after the steps the user asked for
+#: (`walk.n_steps`, or the footprints f_2 .. f_n of a footprints walk)
+N_CLOSING = 1
+
+
+def step_counts(walk: Walk, t_end: float) -> dict:
+    """The steps as the user wrote them: ``n_steps`` (without the closing step),
+    ``steps_completed`` of those, and the closing step apart (``n_steps_closing``,
+    ``closing_step_completed``)."""
+    done = steps_completed(walk, t_end)
+    n = walk.n_steps - N_CLOSING
+    return {"steps_completed": min(done, n), "n_steps": int(n), "n_steps_closing": N_CLOSING,
+            "closing_step_completed": bool(done > n)}
+
+
+def qp_size(design) -> dict:
+    """The size of the design's QP, as the nominal stage reports it: decision variables (both
+    axes, per axis), constraint rows, horizon [s]."""
+    sched = design.schedule
+    return {"n_vars": sched.n_vars, "n_vars_per_axis": sched.n_vars_per_axis,
+            "n_constraints": sched.n_constraints(design.mpc.ds_polygon, design.mpc.terminal),
+            "horizon_s": sched.horizon}
+
+
 def fullbody_metrics(tr: dict, walk: Walk, log: SolveLog, solve_period: float, dt: float,
-                     fall: tuple | None, full_duration: float, final_speed: float) -> dict:
+                     fall: tuple | None, full_duration: float, final_speed: float,
+                     design=None) -> dict:
     """Fall, CP and ZMP tracking, solve and walk metrics of a trace.
 
     Args:
         fall: (time [s], reason) of the fall, or None.
         full_duration: the design's whole walk [s] (a run that stops earlier does not end
             standing); final_speed: |COM velocity| [m/s] at the end.
+        design: the design the MPC ran (with the robot's numbers), for the QP's size
+            (`qp_size`); None leaves it out.
     """
     sim_t = float(tr["t"][-1]) if len(tr["t"]) else 0.0
     track, track_avg = zmp_tracking(tr["p"], tr["p_meas"], max(1, round(ZMP_AVERAGE / dt)))
@@ -109,8 +136,8 @@ def fullbody_metrics(tr: dict, walk: Walk, log: SolveLog, solve_period: float, d
         "zmp_track_rms_mm": track * 1e3,
         "zmp_track_rms_20ms_mm": track_avg * 1e3,
         **log.metrics(solve_period),
-        "steps_completed": steps_completed(walk, fall[0] if fell else sim_t + 1e-9),
-        "n_steps": int(walk.n_steps),
+        **step_counts(walk, fall[0] if fell else sim_t + 1e-9),
+        **(qp_size(design) if design is not None else {}),
         "ended_standing": bool(not fell and sim_t >= full_duration - 1e-6
                                and final_speed < STANDING_SPEED),
         "sim_time_s": sim_t,

@@ -225,7 +225,8 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     loop.zmp_margins()
     tr = loop.rec.trace(n, ctrl.reference, S.walk, loop.log)
     m = fullbody_metrics(tr, S.walk, loop.log, float(S.design_mpc.mpc.solve_period), world.dt,
-                         loop.fall, S.design.duration, float(np.linalg.norm(world.com()[1][:2])))
+                         loop.fall, S.design.duration, float(np.linalg.norm(world.com()[1][:2])),
+                         design=S.design_mpc)
     t_end = time.perf_counter()
     sim_t, wall, loop_wall = m["sim_time_s"], t_end - t_wall0, t_end - t_loop0
     rest = (t_loop1 - t_loop0) - sum(loop.times.values())
