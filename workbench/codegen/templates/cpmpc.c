@@ -53,7 +53,8 @@ static int well_posed(const casadi_real* lb, const casadi_real* ub, int n) {
   return 1;
 }
 
-/* rows 0..nrow-1 of A x (A in CasADi column-compressed form) within [lb - tol, ub + tol] */
+/* rows 0..nrow-1 of A x (A in CasADi column-compressed form) within [lb - tol, ub + tol];
+ * a NaN row (a NaN in con_a) holds nowhere, as in Python */
 static int rows_hold(const casadi_real* a_nz, const casadi_real* x, const casadi_real* lb,
                      const casadi_real* ub, int nrow) {
   static casadi_real ax[NA];
@@ -63,7 +64,7 @@ static int rows_hold(const casadi_real* a_nz, const casadi_real* x, const casadi
     for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
       ax[cpmpc_a_row[k]] += a_nz[k] * x[c];
   for (k = 0; k < nrow; ++k)
-    if (ax[k] < lb[k] - CPMPC_FEAS_TOL || ax[k] > ub[k] + CPMPC_FEAS_TOL) return 0;
+    if (!(ax[k] >= lb[k] - CPMPC_FEAS_TOL && ax[k] <= ub[k] + CPMPC_FEAS_TOL)) return 0;
   return 1;
 }
 
@@ -234,7 +235,10 @@ static void project_first(const double p_prev[2], const double* a, const double*
       if (nn == 0) continue;
       y0 = p0 + corr[k][0]; y1 = p1 + corr[k][1];
       v = a0 * y0 + a1 * y1;
-      c = v < lb[k] ? lb[k] : (v > ub[k] ? ub[k] : v);
+      /* numpy's clip, min(max(v, lb), ub), also for a row with lb > ub (then ub); a NaN
+       * bound is no bound */
+      c = v < lb[k] ? lb[k] : v;
+      c = c > ub[k] ? ub[k] : c;
       if (isnan(v)) c = v;
       z0 = y0 - a0 * ((v - c) / nn); z1 = y1 - a1 * ((v - c) / nn);
       corr[k][0] = y0 - z0; corr[k][1] = y1 - z1;
