@@ -1,15 +1,19 @@
-"""Faults (issue 11), beyond tests/test_faults.py: a Dask worker killed mid-job."""
+"""Faults (issue 11), beyond tests/test_faults.py: a Dask worker killed mid-job, an output
+directory that stops taking writes (read-only or full) mid-run."""
 
 from __future__ import annotations
 
 import os
 import signal
+import sqlite3
 import threading
 import time
 
 import pytest
 
-from workbench.study import DaskExecutor, Store, parse_study, run_study
+from workbench.cli import main
+from workbench.errors import SpecError
+from workbench.study import DaskExecutor, LocalExecutor, Store, parse_study, run_study
 
 STUDY = """
 [study]
@@ -109,3 +113,56 @@ def test_dask_job_killing_its_worker_twice_is_recorded_failed_and_the_study_comp
     for r in failed.values():
         assert r.status == "failed" and "KilledWorker" in r.error, r.error
     assert all(r.status == "ok" for r in rows.values() if r.design_hash not in failed)
+
+
+# --- an output directory that stops taking writes --------------------------------------------
+SHORT = STUDY.replace("walk.n_steps = 12", "walk.n_steps = 1\nwalk.t_final = 0.5")
+
+
+def fail_writes_after(monkeypatch, n: int, message: str) -> list:
+    """Store.put commits n results, then raises what SQLite raises on a read-only or full
+    disk."""
+    real_put, committed = Store.put, []
+
+    def put(self, job, result, version):
+        if len(committed) == n:
+            raise sqlite3.OperationalError(message)
+        real_put(self, job, result, version)
+        committed.append(job.design)
+    monkeypatch.setattr(Store, "put", put)
+    return committed
+
+
+@pytest.mark.parametrize("message", ["attempt to write a readonly database",
+                                     "database or disk is full"])
+def test_output_dir_unwritable_mid_run_one_line_and_committed_results_survive(
+        tmp_path, monkeypatch, message):
+    study = parse_study(SHORT, "ro.toml")
+    out = tmp_path / "out"
+    committed = fail_writes_after(monkeypatch, 2, message)
+    with pytest.raises(SpecError) as e:
+        run_study(study, out, LocalExecutor(1), progress=False)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith(f"{out}: --out: ") and message in msg, msg
+    assert "the 2 results committed before are kept" in msg, msg
+    monkeypatch.undo()
+    with Store(out) as store:
+        rows = store.rows()
+    assert sorted(r.design for r in rows) == sorted(committed) and len(rows) == 2
+    assert all(r.status == "ok" for r in rows)
+    # writable again: the run finishes what is missing, nothing lost, nothing repeated
+    summary = run_study(study, out, LocalExecutor(1), progress=False)
+    assert (summary.skipped, summary.ran, summary.failed) == (2, 1, 0)
+    with Store(out) as store:
+        assert sorted(r.design for r in store.rows()) == ["A", "B", "C"]
+
+
+def test_cli_output_dir_read_only_mid_run_exits_2_with_one_line(tmp_path, monkeypatch, capsys):
+    path = tmp_path / "ro.toml"
+    path.write_text(SHORT)
+    fail_writes_after(monkeypatch, 1, "attempt to write a readonly database")
+    code = main(["run", str(path), "--out", str(tmp_path / "out"), "--workers", "1",
+                 "--quiet"])
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert code == 2 and len(err) == 1 and "Traceback" not in err[0], err
+    assert "readonly database" in err[0] and "1 results committed" in err[0], err

@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 import platform
 import socket
+import sqlite3
 import subprocess
 import sys
 from collections import Counter
@@ -17,6 +18,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import workbench
+from workbench.errors import SpecError
 from workbench.study.progress import Progress, expansion
 from workbench.study.result import OK, JobResult
 from workbench.study.spec import Job, Study
@@ -108,6 +110,15 @@ def plan(study: Study, store: Store, out_dir: str, retry_failed: bool) -> tuple[
     return jobs, todo
 
 
+def unwritable(out_dir: str, err: BaseException, committed: int) -> SpecError:
+    """The one-line error of an output directory that stopped taking writes mid-run."""
+    what = str(err).splitlines()[0] if str(err) else type(err).__name__
+    return SpecError(out_dir, "--out", "a writable output directory with free space (writing "
+                     f"failed: {what}); the {committed} results committed before are kept in "
+                     "its store: make it writable or free space and run again, finished jobs "
+                     "are not repeated")
+
+
 def run_study(
     study: Study,
     out_dir: str | os.PathLike,
@@ -157,6 +168,8 @@ def run_study(
             executor.run(todo, study.timeout_s, on_result)
         except KeyboardInterrupt:
             summary.interrupted = True
+        except (OSError, sqlite3.OperationalError) as err:  # read-only or full mid-run
+            raise unwritable(out_dir, err, summary.skipped + summary.ran) from None
         finally:
             bar.finish()
         summary.failures = [(f"{r.design} / {r.stage} / {r.scenario}", r.error or r.status)
