@@ -166,3 +166,46 @@ def test_cli_output_dir_read_only_mid_run_exits_2_with_one_line(tmp_path, monkey
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert code == 2 and len(err) == 1 and "Traceback" not in err[0], err
     assert "readonly database" in err[0] and "1 results committed" in err[0], err
+
+
+def test_real_read_only_file_system_one_line_results_kept(tmp_path):
+    """On a tmpfs of a private mount namespace (root): a run, the file system remounted
+    read-only, a second run refused in one line (exit 2), remounted writable, the rest runs."""
+    import shutil
+    import subprocess
+    import sys
+
+    if shutil.which("unshare") is None or os.geteuid() != 0:
+        pytest.skip("needs unshare and root (a private mount namespace with a tmpfs)")
+    probe = subprocess.run(["unshare", "-m", "sh", "-c", f"mount -t tmpfs tmpfs {tmp_path}"],
+                           capture_output=True, text=True, check=False)
+    if probe.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here: " + probe.stderr.strip()[:200])
+    one = tmp_path / "one.toml"
+    one.write_text(SHORT.split("[[designs]]\nname = \"B\"")[0])
+    three = tmp_path / "three.toml"
+    three.write_text(SHORT)
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    wb = f"{sys.executable} -m workbench.cli run"
+    out = mnt / "out"
+    script = f"""set -u
+mount -t tmpfs -o size=16m tmpfs {mnt}
+{wb} {one} --out {out} --workers 1 --quiet; echo "rc=$?"
+mount -o remount,ro {mnt}
+{wb} {three} --out {out} --workers 1 --quiet; echo "rc=$?"
+mount -o remount,rw {mnt}
+{wb} {three} --out {out} --workers 1 --quiet; echo "rc=$?"
+{sys.executable} -c "
+from workbench.study import Store
+with Store('{out}') as s: print('rows', sorted((r.design, r.status) for r in s.rows()))"
+"""
+    r = subprocess.run(["unshare", "-m", "sh", "-c", script], capture_output=True, text=True,
+                       timeout=300, check=False)
+    assert [ln for ln in r.stdout.splitlines() if ln.startswith("rc=")] == \
+        ["rc=0", "rc=2", "rc=0"], r.stdout + r.stderr
+    err = [ln for ln in r.stderr.splitlines() if ln.startswith("error")]
+    assert len(err) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert err[0].startswith(f"error: {out}: --out: ") and "Read-only file system" in err[0]
+    assert "ran 2 (2 ok, 0 failed), 1 already stored" in r.stderr  # nothing lost or repeated
+    assert "rows [('A', 'ok'), ('B', 'ok'), ('C', 'ok')]" in r.stdout, r.stdout

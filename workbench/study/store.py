@@ -84,8 +84,13 @@ class OutDirLock:
         self.fd: int | None = None
 
     def __enter__(self) -> OutDirLock:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as err:  # a read-only or full file system, no permission
+            raise SpecError(str(self.path.parent), "--out", "a writable output directory "
+                            f"(cannot create its lock file: {err.strerror}); the results in it "
+                            "are kept") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
@@ -185,6 +190,11 @@ class Store:
             self.db.commit()
             if self.db.execute("PRAGMA quick_check").fetchone()[0] != "ok":
                 raise sqlite3.DatabaseError("quick_check failed")
+        except sqlite3.OperationalError as err:  # read-only or full, not damaged
+            self.db.close()
+            raise SpecError(str(self.out_dir), "--out", "a writable output directory with free "
+                            f"space (opening its store failed: {err}); the results in it are "
+                            "kept") from None
         except sqlite3.DatabaseError as err:
             self.db.close()
             raise SpecError(str(self.path), DB_NAME, "an intact SQLite results store (it is "
