@@ -165,3 +165,13 @@ def test_status_codes_and_labels_round_trip():
     assert all(Status.of(s.label) is s and Status.of(int(s)) is s for s in Status)
     with pytest.raises(ValueError, match="unknown status"):
         Status.of("broken")
+
+
+def test_the_held_zmp_ignores_a_nan_bound_as_the_c_step_does():
+    from workbench.mpc import project_halfspaces
+
+    a = np.array([[1.0, 0.0], [0.0, 1.0]])
+    p = project_halfspaces([0.3, 0.3], a, [-0.1, np.nan], [0.1, 0.05])
+    np.testing.assert_allclose(p, [0.1, 0.05], atol=1e-12)  # row 2 keeps its upper bound
+    p = project_halfspaces([0.3, -0.3], a, [-0.1, np.nan], [0.1, np.nan])
+    np.testing.assert_allclose(p, [0.1, -0.3], atol=1e-12)  # row 2 unbounded

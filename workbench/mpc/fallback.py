@@ -23,8 +23,14 @@ from .status import PROJECTION_ITERS, Status
 
 
 def project_halfspaces(p, a, lb, ub, iters: int = PROJECTION_ITERS) -> np.ndarray:
-    """Project the point p (2,) onto {lb <= a p <= ub} (rows of a (R, 2)) by Dykstra's method."""
+    """Project the point p (2,) onto {lb <= a p <= ub} (rows of a (R, 2)) by Dykstra's method.
+
+    A NaN bound is no bound (as in the generated C, whose comparisons ignore it); a crossed row
+    (lb > ub) clips to ub, as ``np.clip`` and the C do.
+    """
     p = np.asarray(p, float).copy()
+    lb = np.where(np.isnan(lb), -np.inf, np.asarray(lb, float))
+    ub = np.where(np.isnan(ub), np.inf, np.asarray(ub, float))
     corr = np.zeros((len(a), 2))
     for _ in range(iters):
         for k, (ak, lo, hi) in enumerate(zip(a, lb, ub)):
