@@ -162,9 +162,8 @@ def test_solver_options_stay_with_their_plugin():
 
 def test_status_codes_and_labels_round_trip():
     assert [int(s) for s in Status] == [0, 1, 2, 3]
-    assert all(Status.of(s.label) is s and Status.of(int(s)) is s for s in Status)
-    with pytest.raises(ValueError, match="unknown status"):
-        Status.of("broken")
+    assert all(Status[s.label.upper()] is s and Status(int(s)) is s for s in Status)
+    assert [s.label for s in Status] == ["ok", "fallback_terminal", "fallback_soft", "failed"]
 
 
 def test_the_held_zmp_ignores_a_nan_bound_as_the_c_step_does():

@@ -70,9 +70,10 @@ def _use_cache_dir(path: str | None) -> None:
 def _backend_notes(study) -> list[str]:
     """One line when designs asking for the compiled MPC will run the Python one here."""
     from workbench.codegen.checks import BuildError, compiler
+    from workbench.study.runner import MPC_STAGES
 
     wanted = [d for d in study.designs if d.params.get("mpc.backend") != "python"]
-    if not wanted or not any(s.name in ("nominal", "dart") for s in study.stages):
+    if not wanted or not any(s.name in MPC_STAGES for s in study.stages):
         return []
     try:
         compiler()

@@ -24,11 +24,10 @@ import numpy as np
 
 from ..config import Design
 from ..errors import SpecError
-from ..model.reference import CPReference
 from ..model.walk import Walk
-from ..mpc import CODEGEN_PLUGINS, Plan, Status
+from ..mpc import HorizonInputs, Plan, Status
 from .cache import BuildCache
-from .checks import BuildError, compiler
+from .checks import BuildError, check_solver, check_solver_options, compiler
 from .loop_build import LIBRARY, build_loop, library_cached
 
 #: estimates of the auto choice [us per MPC tick, s per build] (this machine class; `choose`)
@@ -45,12 +44,12 @@ class Choice:
 
 def _c_blocker(design: Design) -> tuple[str, bool] | None:
     """Why this design's MPC cannot run compiled here (and whether it is only the missing
-    compiler), or None."""
-    m = design.mpc
-    if m.solver not in CODEGEN_PLUGINS:
-        return f"plugin {m.solver} generates no C (only {', '.join(CODEGEN_PLUGINS)})", False
-    if m.solver == "daqp" and m.solver_options:
-        return "daqp's C step takes no solver options", False
+    compiler), or None: the package's own checks of plugin, options and compiler."""
+    try:
+        check_solver(design.mpc.solver, design.source, "mpc.solver")
+        check_solver_options(design, design.mpc.solver)
+    except SpecError as e:
+        return str(e), False
     try:
         compiler()
     except BuildError as e:
@@ -165,8 +164,8 @@ class CompiledLoopController:
         if (lib.M, lib.Np, lib.R) != (sched.n_vars_per_axis, sched.n_pred, m.rows_per_sample):
             raise ValueError("the loop library was built for another QP shape")
         self.lib = lib
-        self.reference = CPReference(self.walk, design.omega, m.preview)
-        self.t_control = sched.control_starts()
+        inputs = HorizonInputs(design, self.walk)  # the reference and times the Python path has
+        self.reference, self.t_control = inputs.reference, inputs.t_control
         self._set_design(build.numbers)
         self._set_walk(m.ds_polygon, m.preview)
         self._xi, self._pp = np.zeros(2), np.zeros(2)

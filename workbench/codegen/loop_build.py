@@ -81,13 +81,6 @@ def ref_steps(walk: Walk) -> int:
     return max(REF_STEPS, walk.n_steps)
 
 
-def shape_of(design: Design) -> tuple:
-    """The QP shape of a design, without building its QP (the runner counts jobs by it)."""
-    s, m = design.schedule, design.mpc
-    return (s.n_vars_per_axis, s.n_pred, m.rows_per_sample, m.terminal == "hard", m.solver,
-            json.dumps(m.solver_options, sort_keys=True))
-
-
 def design_key(design: Design, walk: Walk | None = None) -> dict:
     """What a design's run-time numbers depend on."""
     m = design.mpc
@@ -137,12 +130,6 @@ def numbers_of(problem: QPProblem) -> dict[str, np.ndarray]:
             "omega": np.array(problem.omega), "slack_weight": np.array(problem.slack_weight),
             "j_rowptr": rowptr, "j_col": col, "j_val": val, "j_c": c, "n_flat": np.array(
                 J.shape[1])}
-
-
-def _problem(design: Design) -> QPProblem:
-    m = design.mpc
-    return QPProblem(design.schedule, design.omega, m.rows_per_sample, m.terminal,
-                     m.slack_weight)
 
 
 def _runtime_config(text: str) -> str:
@@ -209,7 +196,7 @@ class LoopBuild:
 
 def _numbers_entry(design: Design, walk: Walk, cache: BuildCache):
     def build(tmp: Path) -> dict:
-        problem = _problem(design)
+        problem = QPProblem.for_design(design)
         np.savez(tmp / NUMBERS, **numbers_of(problem))
         return {"shape": _shape(problem, design, walk)}
     return cache.get(stable_key(design_key(design, walk)), build,

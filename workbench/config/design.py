@@ -13,6 +13,7 @@ a solver: the QP plugin names are the vocabulary `QP_PLUGINS`, implemented by `w
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import dataclass, field, fields
@@ -339,6 +340,15 @@ class Design:
     def omega(self) -> float:
         """LIPM natural frequency [1/s] of the design's model (eq. 3)."""
         return self.model.omega
+
+    @property
+    def qp_shape(self) -> tuple:
+        """What fixes the structure of the MPC's QP (one compiled build serves every design of
+        one shape): control samples, prediction samples, rows per sample, hard terminal rows,
+        the plugin and its options; not the numbers (weights, sampling times, omega)."""
+        s, m = self.schedule, self.mpc
+        return (s.n_vars_per_axis, s.n_pred, m.rows_per_sample, m.terminal == "hard", m.solver,
+                json.dumps(m.solver_options, sort_keys=True))
 
     def make_walk(self) -> Walk:
         """The design's `Walk` (footprints and timing)."""

@@ -79,6 +79,12 @@ class QPProblem:
         self.slack_weight = float(slack_weight)
         self._build()
 
+    @classmethod
+    def for_design(cls, design) -> QPProblem:
+        """The QP of a `workbench.config.Design` (its schedule, omega and MPC options)."""
+        m = design.mpc
+        return cls(design.schedule, design.omega, m.rows_per_sample, m.terminal, m.slack_weight)
+
     # --- the symbolic QP -----------------------------------------------------------------
     def _build(self) -> None:
         M, Np, R, sched = self.M, self.Np, self.R, self.schedule

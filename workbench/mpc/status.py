@@ -33,17 +33,6 @@ class Status(IntEnum):
     def is_fallback(self) -> bool:
         return self in (Status.FALLBACK_TERMINAL, Status.FALLBACK_SOFT)
 
-    @classmethod
-    def of(cls, value: int | str | Status) -> Status:
-        """A status from its code or its label; ValueError for anything else."""
-        if isinstance(value, str):
-            try:
-                return cls[value.upper()]
-            except KeyError:
-                raise ValueError(f"unknown status {value!r}, expected one of "
-                                 + ", ".join(s.label for s in cls)) from None
-        return cls(int(value))
-
 
 def c_status_defines() -> list[str]:
     """``#define CPMPC_OK 0`` ... : the status codes of the generated C API (``cpmpc.h``)."""

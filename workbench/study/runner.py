@@ -83,18 +83,6 @@ class RunSummary:
 MPC_STAGES = ("nominal", "dart")
 
 
-def _shapes(study: Study, jobs: list[Job]) -> dict[str, tuple]:
-    """design hash -> the QP shape of its MPC (the compiled builds are per shape)."""
-    from workbench.codegen.loop_build import shape_of
-    from workbench.config import Design
-
-    out = {}
-    for j in jobs:
-        if j.stage in MPC_STAGES and j.design_hash not in out:
-            out[j.design_hash] = shape_of(Design.from_dict(j.params, study.path))
-    return out
-
-
 def plan(study: Study, store: Store, out_dir: str, retry_failed: bool) -> tuple[list, list]:
     """All jobs of the study and those still to run, each to-do job knowing how many to-do
     walks share its MPC's compiled build (all walks of designs of one QP shape)."""
@@ -103,7 +91,7 @@ def plan(study: Study, store: Store, out_dir: str, retry_failed: bool) -> tuple[
     todo = [
         j for j in jobs if j.key not in status or (retry_failed and status[j.key] != OK)
     ]
-    shape = _shapes(study, todo)
+    shape = {d.hash: d.qp_shape for d in study.designs}
     shares = Counter(shape[j.design_hash] for j in todo if j.stage in MPC_STAGES)
     todo = [replace(j, shares=shares[shape[j.design_hash]]) if j.stage in MPC_STAGES else j
             for j in todo]

@@ -46,6 +46,8 @@ class DesignPoint:
     hash: str
     #: simulated time of the design's walk [s] (pushes must lie inside it)
     duration: float = field(default=0.0, compare=False)
+    #: `Design.qp_shape`: the designs of one shape share a compiled MPC build
+    qp_shape: tuple = field(default=(), compare=False)
 
 
 @dataclass(frozen=True)
@@ -229,7 +231,8 @@ def _make_design(flat: dict, source: str, origin: dict[str, str], base_dir: Path
     model = params.get("robot.model")
     if isinstance(model, str) and not os.path.isabs(model) and (base_dir / model).exists():
         params["robot.model"] = str((base_dir / model).resolve())
-    return DesignPoint(design.name, params, stable_hash(hashed), design.duration)
+    return DesignPoint(design.name, params, stable_hash(hashed), design.duration,
+                       design.qp_shape)
 
 
 def _scenarios(raw: Any, source: str) -> tuple[ScenarioPoint, ...]:

@@ -60,8 +60,7 @@ def _python(design, plugin: str | None = None):
     plugin = plugin or m.solver
     # the design's options are for its own plugin: never forward them to another one
     options = m.solver_options if plugin == m.solver else {}
-    problem = QPProblem(design.schedule, design.omega, m.rows_per_sample, m.terminal,
-                        m.slack_weight)
+    problem = QPProblem.for_design(design)
     return FallbackSolver(problem, ConicQP(problem, plugin, options))
 
 
