@@ -23,6 +23,7 @@ from ..errors import SpecError
 from ..model.dynamics import omega_of
 from ..model.walk import DEFAULTS as WALK
 from ..model.walk import Footprint, Walk, turning_walk
+from .adapt import check_adapt, check_crossing
 from .keys import FREE_SECTIONS, flatten, suggest
 from .schedule import Schedule, load_schedule
 
@@ -64,6 +65,25 @@ KEYS: dict[str, tuple] = {
     "mpc.slack_weight": (1e5, _NUM, "penalty of the soft-constraint fallback"),
     "mpc.backend": ("auto", _STR, "auto | c | python: the compiled C step (cached build) or the "
                     "Python one in the loops; auto picks the faster (workbench.codegen.loop)"),
+    "mpc.adapt": ("none", _STR, "none | location | location_timing: the next footprints "
+                  "(and the touchdown time) become MPC variables (workbench.mpc.adapt)"),
+    "mpc.adapt_steps": (2, _INT, "footprints adapted ahead, K (location modes)"),
+    "mpc.adapt_weight": (10.0, _ANY, "penalty of a footprint's deviation from the plan "
+                         "[1/m^2]: a number, or a list of K (one per adapted footprint)"),
+    "mpc.adapt_deviation_max": (0.4, _NUM, "largest deviation of a footprint from the plan, "
+                                "per axis [m]"),
+    "mpc.step_length_min": (-0.3, _NUM, "kinematic region: footprint centre along the x of "
+                            "the foot it follows, at least [m]"),
+    "mpc.step_length_max": (0.5, _NUM, "kinematic region: ... at most [m] (TALOS-sized legs)"),
+    "mpc.step_width_min": (0.15, _NUM, "kinematic region: lateral distance from the foot it "
+                           "follows, toward its own side, at least [m] (no leg crossing)"),
+    "mpc.step_width_max": (0.45, _NUM, "kinematic region: ... at most [m]"),
+    "mpc.t_ss_min": (0.3, _NUM, "location_timing: shortest single support of a step [s]"),
+    "mpc.t_ss_max": (1.2, _NUM, "location_timing: longest single support of a step [s]"),
+    "mpc.adapt_time_weight": (1.0, _NUM, "location_timing: penalty of a touchdown time change "
+                              "from the plan [1/s^2]"),
+    "mpc.nlp_solver": ("ipopt", _STR, "location_timing: ipopt | sqpmethod (CasADi nlpsol)"),
+    "mpc.nlp_options": ({}, _ANY, "location_timing: options merged into the NLP solver's"),
     "sim.dt": (0.001, _NUM, "plant integration and metrics sampling [s]"),
     "sim.duration": (None, _NUM, "simulated time [s] (default: the whole walk)"),
     "sim.diverge_m": (0.5, _NUM, "CP error at which a run counts as diverged [m]"),
@@ -76,6 +96,8 @@ ENUMS = {
     "mpc.ds_polygon": ("box", "hull"),
     "mpc.solver": QP_PLUGINS,
     "mpc.backend": ("auto", "c", "python"),
+    "mpc.adapt": ("none", "location", "location_timing"),
+    "mpc.nlp_solver": ("ipopt", "sqpmethod"),
 }
 #: dotted key -> (low, high, open_low): the plausible range of a number, checked by
 #: `Design.from_dict` (``open_low``: the low bound itself is excluded). The ranges catch unit
@@ -99,6 +121,14 @@ RANGES: dict[str, tuple] = {
     "mpc.q_terminal": (0.0, 1e12, True),
     "mpc.solve_period": (0.0, 1.0, True),
     "mpc.slack_weight": (0.0, 1e12, True),
+    "mpc.adapt_deviation_max": (0.0, 2.0, False),
+    "mpc.step_length_min": (-1.5, 1.5, False),
+    "mpc.step_length_max": (-1.5, 1.5, False),
+    "mpc.step_width_min": (0.0, 1.5, False),
+    "mpc.step_width_max": (0.0, 1.5, False),
+    "mpc.t_ss_min": (0.0, 5.0, True),
+    "mpc.t_ss_max": (0.0, 5.0, True),
+    "mpc.adapt_time_weight": (0.0, 1e9, False),
     "sim.dt": (0.0, 0.1, True),
     "sim.duration": (0.0, 1000.0, True),
     "sim.diverge_m": (0.0, 100.0, True),
@@ -149,8 +179,9 @@ class WalkSection:
 class MPCSection:
     """MPC options: the schedule spec, weight overrides q and r, terminal option, q_terminal,
     QP plugin and its options, double-support polygon, CP preview, solve_period [s] (resolved:
-    the schedule's first control period by default), the soft fallback's slack weight and the
-    backend of the loops (auto, c, python)."""
+    the schedule's first control period by default), the soft fallback's slack weight, the
+    backend of the loops (auto, c, python) and the step adaptation (``adapt*``, the kinematic
+    region ``step_*``, the single-support bounds ``t_ss_*``, the NLP solver; see KEYS)."""
 
     schedule: object
     q: float | None
@@ -164,6 +195,24 @@ class MPCSection:
     solve_period: float
     slack_weight: float
     backend: str
+    adapt: str = "none"
+    adapt_steps: int = 2
+    adapt_weight: object = 10.0
+    adapt_deviation_max: float = 0.4
+    step_length_min: float = -0.3
+    step_length_max: float = 0.5
+    step_width_min: float = 0.15
+    step_width_max: float = 0.45
+    t_ss_min: float = 0.3
+    t_ss_max: float = 1.2
+    adapt_time_weight: float = 1.0
+    nlp_solver: str = "ipopt"
+    nlp_options: dict = field(default_factory=dict)
+
+    def adapt_weights(self) -> tuple:
+        """The deviation penalty of each of the K adapted footprints [1/m^2]."""
+        w = self.adapt_weight
+        return tuple(float(x) for x in (w if isinstance(w, list) else [w] * self.adapt_steps))
 
     @property
     def rows_per_sample(self) -> int:
@@ -315,9 +364,12 @@ class Design:
                          solve_period=sched.first_period if sp is None else sp),
             sim=_section(SimSection, values, "sim"))
         try:
-            design.make_walk()
+            walk = design.make_walk()
         except ValueError as e:
             raise SpecError(source, "walk", f"a consistent walk ({e})") from None
+        if values["walk.kind"] == "footprints":
+            check_crossing(walk, source)
+        check_adapt(values, walk, source)
         return design
 
     @property

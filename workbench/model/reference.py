@@ -45,46 +45,68 @@ class CPReference:
         zmp = np.zeros((n + 2, 2))
         zmp[1 : n + 1] = [f[k].center for k in range(1, n + 1)]
         zmp[n + 1] = 0.5 * (f[n].center + f[n + 1].center)
-        # per window start j: the ZMP points (segment 0's depends on its own window) and xi_ini
-        self._zmp = np.repeat(zmp[None], n + 2, axis=0)
-        self._xi_ini = np.zeros((n + 2, n + 2, 2))
-        self._last = np.zeros(n + 2, dtype=int)
-        for j in range(n + 2):
-            self._build_window(j)
+        self._last = np.array([self._window_end(j) for j in range(n + 2)], dtype=int)
+        self._zmp, self._xi_ini = self._windows(zmp, self.rest)
+        self._coef = None
 
-    def _build_window(self, j: int):
+    def _window_end(self, j: int) -> int:
         n1 = self.n_segments - 1
-        last = n1 if self.preview == "all" else min(j + self.preview, n1)
-        self._last[j] = last
-        p, xi_ini = self._zmp[j], self._xi_ini[j]
-        xi_ini[last] = p[last]
-        for i in range(last - 1, max(j, 1) - 1, -1):
-            decay = np.exp(-self.omega * self.seg_len[i])
-            xi_ini[i] = p[i] + (xi_ini[i + 1] - p[i]) * decay
-        if j == 0:
-            decay = np.exp(-self.omega * self.seg_len[0])
-            p[0] = (self.rest - decay * xi_ini[1]) / (1.0 - decay)
-            xi_ini[0] = self.rest
-        # segments after `last` (outside the preview) keep the stop point
-        xi_ini[last + 1 :] = p[last]
+        return n1 if self.preview == "all" else min(j + self.preview, n1)
+
+    def _windows(self, zmp: np.ndarray, rest: np.ndarray):
+        """The ZMP points and xi_ini of every window start j, (n+2, n+2, D) each, from the
+        segments' ZMP points (n+2, D) and the rest point (D,): D = 2 for coordinates, or the
+        number of footprints for the coefficients of the linear map (`jacobian`)."""
+        zmp = np.repeat(zmp[None], self.n_segments, axis=0)
+        xi_ini = np.zeros_like(zmp)
+        for j in range(self.n_segments):
+            last, p, x = self._last[j], zmp[j], xi_ini[j]
+            x[last] = p[last]
+            for i in range(last - 1, max(j, 1) - 1, -1):
+                decay = np.exp(-self.omega * self.seg_len[i])
+                x[i] = p[i] + (x[i + 1] - p[i]) * decay
+            if j == 0:
+                decay = np.exp(-self.omega * self.seg_len[0])
+                p[0] = (rest - decay * x[1]) / (1.0 - decay)
+                x[0] = rest
+            # segments after `last` (outside the preview) keep the stop point
+            x[last + 1 :] = p[last]
+        return zmp, xi_ini
 
     def segment(self, t) -> np.ndarray:
         """Segment index of each time (vectorised)."""
         i = np.searchsorted(self.seg_start, np.asarray(t, float), side="right") - 1
         return np.clip(i, 0, self.n_segments - 1)
 
-    def _eval(self, ts, t_now):
+    def _eval(self, ts, t_now, zmp=None, xi_ini=None):
+        zmp = self._zmp if zmp is None else zmp
+        xi_ini = self._xi_ini if xi_ini is None else xi_ini
         ts = np.atleast_1d(np.asarray(ts, float))
         j = self.segment(ts if t_now is None else np.full(ts.shape, float(t_now)))
         i = np.maximum(self.segment(ts), j)
         last = self._last[j]
         stop = i >= last
         i = np.minimum(i, last)
-        p = self._zmp[j, i]
+        p = zmp[j, i]
         dt = np.maximum(ts - self.seg_start[i], 0.0)
         growth = np.where(stop, 0.0, np.exp(self.omega * np.where(stop, 0.0, dt)))
-        xi = p + growth[:, None] * (self._xi_ini[j, i] - p)
+        xi = p + growth[:, None] * (xi_ini[j, i] - p)
         return xi, p
+
+    def jacobian(self, ts, t_now: float | None = None) -> np.ndarray:
+        """The reference as a linear map of the footprint centres: J (K, n+2) with
+        ``xi(ts, t_now) = J @ walk.centers()`` (the same J for x and y). The backward
+        recursion of Sec. 3.5 is linear in the ZMP points, which are footprint centres (the
+        final one their midpoint, the rest point too), so J depends on the timing only."""
+        if self._coef is None:
+            n = self.walk.n_steps
+            S = np.zeros((n + 2, n + 2))
+            S[np.arange(1, n + 1), np.arange(1, n + 1)] = 1.0
+            S[n + 1, [n, n + 1]] = 0.5
+            rest = np.zeros(n + 2)
+            rest[:2] = 0.5
+            self._coef = self._windows(S, rest)
+        return self._eval(ts, t_now, *self._coef)[0]
 
     def xi(self, ts, t_now: float | None = None) -> np.ndarray:
         """Reference CP (n, 2) [m] at times ts [s].

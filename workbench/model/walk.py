@@ -8,6 +8,10 @@ A walk is a footprint sequence f_0 .. f_{n+1} with timing:
   on f_k while the swing foot travels from f_{k-1} to f_{k+1};
 * after step n the robot stands on {f_n, f_{n+1}} (feet side by side) for ``t_final``.
 
+A walk may give each step its own single support (``t_ss_steps``, n durations): a controller
+that adapts step timing (`workbench.mpc.adapt`) moves a touchdown by changing the single support
+of the step before it, and every later phase moves with it.
+
 Phases are indexed 0 (initial DS), 2k-1 (DS of step k), 2k (SS of step k), 2n+1 (final DS).
 
 `DEFAULTS` is the walk "paper-forward" of SCENARIOS.md; the design keys ``walk.*`` and
@@ -91,6 +95,8 @@ class Walk:
     t_final: float = DEFAULTS["t_final"]
     foot_length: float = DEFAULTS["foot_length"]
     foot_width: float = DEFAULTS["foot_width"]
+    t_ss_steps: tuple | None = None
+    check_overlap: bool = field(default=True, repr=False, compare=False)
     _starts: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -103,13 +109,20 @@ class Walk:
             if getattr(self, name) < 0:
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         n = self.n_steps
+        ss = self.single_supports
+        if len(ss) != n or not all(np.isfinite(ss)) or min(ss) <= 0:
+            raise ValueError(f"t_ss_steps must be {n} positive durations, got {self.t_ss_steps}")
         # phase start times: 0, then per step k: DS start, SS start; then final DS
-        starts = [0.0]
+        # (uniform steps: t_init + k t_step, exactly as the paper's timing is written)
+        uniform = self.t_ss_steps is None
+        starts, t0 = [0.0], self.t_init
         for k in range(1, n + 1):
-            t0 = self.t_init + (k - 1) * self.t_step
             starts += [t0, t0 + self.t_ds]
-        starts.append(self.t_init + n * self.t_step)
+            t0 = self.t_init + k * self.t_step if uniform else t0 + self.t_ds + ss[k - 1]
+        starts.append(t0)
         object.__setattr__(self, "_starts", np.array(starts))
+        if not self.check_overlap:
+            return
         for i in range(len(self.footprints) - 1):
             a, b = (f.corners(self.foot_length, self.foot_width)
                     for f in self.footprints[i:i + 2])
@@ -125,20 +138,51 @@ class Walk:
 
     @property
     def t_step(self) -> float:
+        """Nominal step duration t_ds + t_ss [s] (a step's own: `step_end` - `step_start`)."""
         return self.t_ds + self.t_ss
+
+    @property
+    def single_supports(self) -> tuple:
+        """Single support duration of each step 1..n [s]."""
+        if self.t_ss_steps is None:
+            return (float(self.t_ss),) * self.n_steps
+        return tuple(float(x) for x in self.t_ss_steps)
 
     @property
     def t_end_of_steps(self) -> float:
         """Time at which the last step ends and the final double support starts [s]."""
-        return self.t_init + self.n_steps * self.t_step
+        return float(self._starts[-1])
 
     @property
     def duration(self) -> float:
         return self.t_end_of_steps + self.t_final
 
     def step_start(self, k: int) -> float:
-        """Start time of step k = 1..n [s]."""
-        return self.t_init + (k - 1) * self.t_step
+        """Start time of step k = 1..n [s] (the touchdown of footprint f_k for k >= 2)."""
+        return float(self._starts[2 * k - 1])
+
+    def step_end(self, k: int) -> float:
+        """End time of step k = 1..n [s] (the touchdown of footprint f_{k+1})."""
+        return float(self._starts[2 * k + 1])
+
+    def touchdown(self, f: int) -> float:
+        """Time at which footprint f is on the ground [s] (0 for the initial feet f_0, f_1)."""
+        return 0.0 if f <= 1 else float(self._starts[2 * f - 1])
+
+    def with_plan(self, centers: dict | None = None, t_ss_steps=None) -> Walk:
+        """This walk with some footprints moved (f -> (x, y), yaw and side kept) and/or the
+        single supports replaced: the walk as an adapting controller executes it (no overlap
+        check: its own kinematic region keeps the feet apart)."""
+        fp = list(self.footprints)
+        for f, c in (centers or {}).items():
+            fp[f] = Footprint(float(c[0]), float(c[1]), fp[f].yaw, fp[f].side)
+        ss = self.t_ss_steps if t_ss_steps is None else tuple(float(x) for x in t_ss_steps)
+        return Walk(tuple(fp), self.t_init, self.t_ds, self.t_ss, self.t_final,
+                    self.foot_length, self.foot_width, ss, check_overlap=False)
+
+    def centers(self) -> np.ndarray:
+        """Footprint centres (n + 2, 2) [m]."""
+        return np.array([f.center for f in self.footprints])
 
     def phase_index(self, t) -> np.ndarray:
         """Phase index of each time (vectorised); phases with zero length are skipped."""

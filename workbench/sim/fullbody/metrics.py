@@ -86,7 +86,7 @@ def zmp_tracking(p_d: np.ndarray, p_meas: np.ndarray, window: int) -> tuple[floa
 def steps_completed(walk: Walk, t_end: float) -> int:
     """Timed steps (the closing step included) whose single support ended by t_end [s]."""
     return sum(1 for k in range(1, walk.n_steps + 1)
-               if walk.step_start(k) + walk.t_step <= t_end)
+               if walk.step_end(k) <= t_end)
 
 
 #: every walk ends with one closing step (feet together) after the steps the user asked for
