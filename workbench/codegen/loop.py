@@ -72,6 +72,9 @@ def choose(design: Design, n_walks: int = 1, cache: BuildCache | None = None,
     m = design.mpc
     if m.backend == "python":
         return Choice("python", "mpc.backend = python")
+    if m.adapt != "none":
+        return Choice("python", f"mpc.adapt = {m.adapt}: the compiled loop does not adapt "
+                      "steps, the Python MPC runs")
     blocker = _c_blocker(design)
     if blocker is not None:
         why, no_compiler = blocker

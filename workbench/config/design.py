@@ -68,7 +68,7 @@ KEYS: dict[str, tuple] = {
     "mpc.adapt": ("none", _STR, "none | location | location_timing: the next footprints "
                   "(and the touchdown time) become MPC variables (workbench.mpc.adapt)"),
     "mpc.adapt_steps": (2, _INT, "footprints adapted ahead, K (location modes)"),
-    "mpc.adapt_weight": (10.0, _ANY, "penalty of a footprint's deviation from the plan "
+    "mpc.adapt_weight": (100.0, _ANY, "penalty of a footprint's deviation from the plan "
                          "[1/m^2]: a number, or a list of K (one per adapted footprint)"),
     "mpc.adapt_deviation_max": (0.4, _NUM, "largest deviation of a footprint from the plan, "
                                 "per axis [m]"),
@@ -197,7 +197,7 @@ class MPCSection:
     backend: str
     adapt: str = "none"
     adapt_steps: int = 2
-    adapt_weight: object = 10.0
+    adapt_weight: object = 100.0
     adapt_deviation_max: float = 0.4
     step_length_min: float = -0.3
     step_length_max: float = 0.5

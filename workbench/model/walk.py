@@ -189,14 +189,18 @@ class Walk:
         t = np.asarray(t, float)
         return np.searchsorted(self._starts, t, side="right") - 1
 
-    def phase_feet(self, index: int) -> tuple:
-        n, f = self.n_steps, self.footprints
+    def phase_feet_index(self, index: int) -> tuple:
+        """Indices of the footprints on the ground in a phase."""
+        n = self.n_steps
         if index <= 0:
-            return (f[0], f[1])
+            return (0, 1)
         if index >= 2 * n + 1:
-            return (f[n], f[n + 1])
+            return (n, n + 1)
         k = (index + 1) // 2
-        return (f[k - 1], f[k]) if index % 2 == 1 else (f[k],)
+        return (k - 1, k) if index % 2 == 1 else (k,)
+
+    def phase_feet(self, index: int) -> tuple:
+        return tuple(self.footprints[i] for i in self.phase_feet_index(index))
 
     def phase(self, t: float) -> Phase:
         """The support phase at time t [s]."""
@@ -282,6 +286,26 @@ class Walk:
         ub = np.full(HULL_ROWS, INACTIVE)
         a[: len(n)], ub[: len(n)] = n, b
         return a, np.full(HULL_ROWS, -INACTIVE), ub
+
+    def row_attribution(self, index: int, mode: str = "box") -> tuple:
+        """Which footprint each bound of a phase's ZMP rows moves with (for footprints that
+        move, `workbench.mpc.adapt`): (feet, w_lo (R, F), w_hi (R, F)) with feet the phase's
+        footprint indices. A bound moves with the foot whose corners attain it, half each on a
+        tie (an edge of the hull from one foot to the other); inactive bounds move with none.
+        A shift d_f of footprint f moves a row's upper bound by ``w_hi[r, f] (a_r . d_f)``
+        (exactly while the same corners attain it)."""
+        feet = self.phase_feet_index(index)
+        a, lb, ub = self._phase_rows(index, mode)
+        vals = np.stack([self.footprints[f].corners(self.foot_length, self.foot_width) @ a.T
+                         for f in feet])  # (F, 4, R)
+        w = []
+        for ext, bound in ((vals.min(axis=1), lb), (vals.max(axis=1), ub)):
+            best = ext.min(axis=0) if bound is lb else ext.max(axis=0)
+            hit = (np.abs(ext - best) <= 1e-9).T.astype(float)  # (R, F)
+            hit /= hit.sum(axis=1, keepdims=True)
+            hit[np.abs(bound) >= INACTIVE] = 0.0
+            w.append(hit)
+        return feet, w[0], w[1]
 
     def violation(self, ts, p) -> np.ndarray:
         """Distance [m] of ZMPs p (K, 2) outside the true support polygon at times ts (K,)."""

@@ -93,6 +93,16 @@ class MPCController:
                     sol.solve_time, sol.n_qp)
 
 
+def make_controller(design, walk=None, plugin: str | None = None):
+    """The Python MPC of a design: `MPCController`, or the adapting one of
+    `workbench.mpc.adapt_controller` when ``mpc.adapt`` is not "none"."""
+    if design.mpc.adapt != "none":
+        from .adapt_controller import AdaptiveController
+
+        return AdaptiveController(design, walk, plugin)
+    return MPCController(design, walk, plugin)
+
+
 class RecordingController:
     """A controller that records the step solver's parameters of every tick it solves.
 

@@ -6,6 +6,11 @@ piecewise-constant ZMP and sampled every ``sim.dt``. The MPC re-solves every
 and holds its first ZMP until the next solve. Pushes are an instantaneous COM velocity change
 (the CP jumps by dv / omega) or a force over a duration (an extra COM acceleration F / m,
 equivalent to shifting the ZMP by -F / (m omega^2)). Metrics are sampled every ``sim.dt``.
+
+An adapting controller (``mpc.adapt``, `workbench.mpc.adapt_controller`) re-plans the walk
+while it runs: the feet land where and when its plan says, the run is checked against the CP
+reference of the walk as executed so far, and the metrics (support polygons, CP reference) are
+those of the walk as it was executed.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ import numpy as np
 from ..config.design import Design
 from ..config.scenario import Scenario
 from ..model.dynamics import zmp_equivalent_of_force
-from ..mpc.controller import Controller, MPCController
+from ..mpc.controller import Controller, make_controller
 from .common import RunResult, SolveLog, cp_metrics, push_ticks
 
 __all__ = ["RunResult", "simulate_nominal"]
@@ -80,13 +85,14 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     Args:
         design: the design.
         scenario: pushes (default: none).
-        controller: a `Controller` (default ``MPCController(design)``, the Python step; a
-            controller on a compiled C step fits here too).
+        controller: a `Controller` (default `make_controller`: the Python step, adapting
+            or not as the design says; a controller on a compiled C step fits here too).
     """
     t_wall = time.perf_counter()
     scenario = scenario or Scenario()
     walk = design.make_walk()
-    ctrl = controller if controller is not None else MPCController(design, walk)
+    ctrl = controller if controller is not None else make_controller(design, walk)
+    adaptive = getattr(ctrl, "adaptive", False)
     omega, dt = design.omega, float(design.sim.dt)
     n_ticks = int(round(design.duration / dt))
     per_solve = int(round(design.mpc.solve_period / dt))
@@ -111,7 +117,7 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
             log.add(plan)
         pe = p - shift[i0]
         segments.append((i0, i1 - i0, x, xi, pe, p))
-        e = xi - xi_ref_all[i0]
+        e = xi - (ctrl.reference.xi(i0 * dt)[0] if adaptive else xi_ref_all[i0])
         if not e @ e <= lim:  # off its reference (or not finite) at this tick: the run ends
             last, broke = int(i0), True
             break
@@ -119,6 +125,8 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     else:
         segments.append((n_ticks, 1, x, xi, x, p))  # the state at the end
     X, XI, Pz = flow.fill(segments, n_ticks)
+    if adaptive:  # the walk as executed: its reference and its support polygons
+        walk, xi_ref_all = ctrl.walk, ctrl.reference.xi(ts)
     # the first tick off its reference inside a stretch ends the run there (later solves go)
     checked = last + 1 if broke else n_ticks
     e = XI[:checked] - xi_ref_all[:checked]
@@ -143,9 +151,10 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
         "n_constraints": sched.n_constraints(design.mpc.ds_polygon, design.mpc.terminal),
         "horizon_s": sched.horizon,
         "sim_time_s": float(ts[-1]),
+        **(ctrl.metrics(float(ts[-1])) if adaptive else {}),
         "wall_s": time.perf_counter() - t_wall,
     }
     trace = {"t": ts, "xi": XI, "xi_ref": xi_ref, "x": X, "p": Pz,
              "p_ref": ctrl.reference.zmp(ts), "support_lo": lo, "support_hi": hi,
-             **log.trace()}
+             **log.trace(), **(ctrl.trace() if adaptive else {})}
     return RunResult(metrics, trace)

@@ -1,0 +1,101 @@
+"""The adapting CP-MPC tick by tick: it keeps the walk as executed and re-plans it.
+
+`AdaptiveController` implements the `Controller` protocol of `workbench.mpc.controller`. Each
+tick it builds the parameters from the executed walk (`AdaptInputs`), solves the location QP
+(`workbench.mpc.adapt`) or the timing NLP (`workbench.mpc.adapt_timing`), and writes the plan
+back: the footprints still in the air move to where the plan puts them (and, with timing, the
+touchdown of the next one moves to the time the plan chose). A footprint on the ground stays
+where it landed. ``walk`` is the walk as executed so far (the simulations read their support
+polygons from it), ``reference`` its CP reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..model.walk import Walk
+from .adapt import AdaptInputs, LocationQP, LocationSolver
+from .controller import Plan
+
+
+class AdaptiveController:
+    """The MPC of a design whose ``mpc.adapt`` is "location" or "location_timing".
+
+    Args:
+        design: the design.
+        walk: its planned walk (default ``design.make_walk()``).
+        plugin: QP plugin (default the design's ``mpc.solver``).
+    """
+
+    adaptive = True
+
+    def __init__(self, design, walk: Walk | None = None, plugin: str | None = None):
+        self.design = design
+        self.plan = walk if walk is not None else design.make_walk()
+        self.walk = self.plan
+        self.inputs = AdaptInputs(design, self.plan)
+        self.schedule = design.schedule
+        m = design.mpc
+        plugin = plugin or m.solver
+        self.problem = LocationQP.for_design(design)
+        self.qp = LocationSolver(self.problem, plugin,
+                                 m.solver_options if plugin == m.solver else {})
+        self.timing = None
+        if m.adapt == "location_timing":
+            from .adapt_timing import TimingNLP
+
+            self.timing = TimingNLP(design, self.problem, self.inputs)
+        self.reference = self.inputs.reference(self.walk)
+        self.log: list[tuple] = []  # (t, first footprint in the air, D (K, 2), t_touchdown)
+
+    def step(self, t: float, xi, p_prev) -> Plan:
+        params, d_lb, d_ub, first = self.inputs(self.walk, t, xi, p_prev)
+        sol = None
+        if self.timing is not None:
+            sol = self.timing.solve(self.walk, t, params, d_lb, d_ub, first)
+        if sol is None:  # fixed timing (or the NLP failed: the QP is its fallback)
+            sol = self.qp.solve(params, d_lb, d_ub)
+        self._replan(first, sol.D, sol.t_touchdown)
+        self.log.append((float(t), first, sol.D.copy(), sol.t_touchdown, sol.iterations,
+                         sol.solve_time if self.timing is not None else None))
+        return Plan(float(t), sol.p.copy(), sol.P, t + self.inputs.t_control, sol.status,
+                    sol.solve_time, sol.n_qp)
+
+    def _replan(self, first: int, D: np.ndarray, t_touchdown: float | None) -> None:
+        n2 = self.walk.n_steps + 2
+        plan = self.plan.footprints
+        moved = {f: plan[f].center + D[k] for k, f in enumerate(range(first, first + len(D)))
+                 if f < n2}
+        ss = None
+        if t_touchdown is not None and 2 <= first < n2:
+            k = first - 1  # footprint `first` lands at the end of step first - 1
+            ss = list(self.walk.single_supports)
+            ss[k - 1] = float(t_touchdown) - (self.walk.step_start(k) + self.walk.t_ds)
+        self.walk = self.walk.with_plan(moved, ss)
+        self.reference = self.inputs.reference(self.walk)
+
+    def metrics(self, t_end: float) -> dict:
+        """Max deviation from the plan of the footprints that landed by t_end [mm], max change
+        of their touchdown times [ms], NLP iterations and solve times [us]."""
+        w, n2 = self.walk, self.walk.n_steps + 2
+        landed = [f for f in range(2, n2) if w.touchdown(f) <= t_end]
+        dev = [0.0] + [float(np.linalg.norm(w.footprints[f].center
+                                            - self.plan.footprints[f].center)) for f in landed]
+        dt = [0.0] + [abs(w.touchdown(f) - self.plan.touchdown(f)) for f in landed]
+        it = [e[4] for e in self.log if e[5] is not None]
+        st = [e[5] for e in self.log if e[5] is not None]
+        out = {"footstep_dev_max_mm": max(dev) * 1e3, "step_time_change_max_ms": max(dt) * 1e3}
+        if self.timing is not None:
+            out.update({"nlp_iter_max": int(max(it)) if it else 0,
+                        "nlp_iter_mean": float(np.mean(it)) if it else 0.0,
+                        "nlp_solve_median_us": float(np.median(st) * 1e6) if st else 0.0,
+                        "nlp_solve_max_us": float(np.max(st) * 1e6) if st else 0.0})
+        return out
+
+    def trace(self) -> dict:
+        """Trace keys: the footprints planned (n+2, 2) and executed (n+2, 2) [m], their
+        touchdown times planned and executed (n+2,) [s]."""
+        n2 = self.walk.n_steps + 2
+        return {"feet_plan": self.plan.centers(), "feet_exec": self.walk.centers(),
+                "touchdown_plan": np.array([self.plan.touchdown(f) for f in range(n2)]),
+                "touchdown_exec": np.array([self.walk.touchdown(f) for f in range(n2)])}
