@@ -174,7 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT")
     run.add_argument("--retry-failed", action="store_true", help="run failed designs again")
     run.add_argument("--no-report", action="store_true", help="do not write the report")
-    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.add_argument("--quiet", "--no-progress", dest="quiet", action="store_true",
+                     help="no progress bar (a live bar on a terminal, plain lines otherwise)")
     run.add_argument("--cache-dir", help="build cache of the compiled MPC (default "
                      "$CPMPC_CACHE_DIR, else ~/.cache/cpmpc-workbench)")
     run.add_argument("--dry-run", action="store_true", help="print the expanded designs x "

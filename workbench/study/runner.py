@@ -19,7 +19,7 @@ from pathlib import Path
 
 import workbench
 from workbench.errors import SpecError
-from workbench.study.progress import Progress, expansion
+from workbench.study.progress import Best, Progress, expansion, main_metric
 from workbench.study.result import OK, JobResult
 from workbench.study.spec import Job, Study
 from workbench.study.store import OutDirLock, Store, check_out_dir
@@ -107,6 +107,17 @@ def unwritable(out_dir: str, err: BaseException, committed: int) -> SpecError:
                      "are not repeated")
 
 
+def stored_best(study: Study, store: Store, jobs: list, todo: list) -> Best:
+    """The best so far on the study's main metric among its results already stored (those
+    that will not run again), for the progress bar of a resumed run."""
+    search = study.search
+    best = Best(main_metric(study), search["scenario"] if search else None)
+    again = {j.key for j in todo}
+    for r in store.rows([j.key for j in jobs if j.key not in again]):
+        best.offer(r.ok, r.metrics, r.design, r.stage, r.scenario)
+    return best
+
+
 def run_study(
     study: Study,
     out_dir: str | os.PathLike,
@@ -138,7 +149,8 @@ def run_study(
         if progress:
             print(f"study {study.name}: {expansion(study)} -> {out_dir} "
                   f"({executor.describe()})", file=sys.stderr)
-        bar = Progress(len(todo), skipped=summary.skipped, enabled=progress)
+        bar = Progress(len(todo), skipped=summary.skipped, enabled=progress,
+                       best=stored_best(study, store, jobs, todo) if progress else None)
         bar.start()
 
         def on_result(job: Job, result: JobResult) -> None:
@@ -150,7 +162,8 @@ def run_study(
             summary.ran += 1
             summary.ok += result.ok
             summary.failed += not result.ok
-            bar.update(result.ok, f"{job.design} / {job.stage} / {job.scenario}")
+            bar.update(result.ok, f"{job.design} / {job.stage} / {job.scenario}",
+                       result.metrics, (job.design, job.stage, job.scenario))
 
         try:
             executor.run(todo, study.timeout_s, on_result)
