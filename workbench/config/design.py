@@ -80,7 +80,9 @@ KEYS: dict[str, tuple] = {
     "mpc.step_width_max": (0.45, _NUM, "kinematic region: ... at most [m]"),
     "mpc.t_ss_min": (0.3, _NUM, "location_timing: shortest single support of a step [s]"),
     "mpc.t_ss_max": (1.2, _NUM, "location_timing: longest single support of a step [s]"),
-    "mpc.adapt_time_weight": (1.0, _NUM, "location_timing: penalty of a touchdown time change "
+    "mpc.t_touchdown_min": (0.1, _NUM, "location_timing: shortest time from now to a moved "
+                            "touchdown [s] (how fast a swing can still re-target)"),
+    "mpc.adapt_time_weight": (100.0, _NUM, "location_timing: penalty of a touchdown time change "
                               "from the plan [1/s^2]"),
     "mpc.nlp_solver": ("ipopt", _STR, "location_timing: ipopt | sqpmethod (CasADi nlpsol)"),
     "mpc.nlp_options": ({}, _ANY, "location_timing: options merged into the NLP solver's"),
@@ -129,6 +131,7 @@ RANGES: dict[str, tuple] = {
     "mpc.t_ss_min": (0.0, 5.0, True),
     "mpc.t_ss_max": (0.0, 5.0, True),
     "mpc.adapt_time_weight": (0.0, 1e9, False),
+    "mpc.t_touchdown_min": (0.0, 2.0, True),
     "sim.dt": (0.0, 0.1, True),
     "sim.duration": (0.0, 1000.0, True),
     "sim.diverge_m": (0.0, 100.0, True),
@@ -205,7 +208,8 @@ class MPCSection:
     step_width_max: float = 0.45
     t_ss_min: float = 0.3
     t_ss_max: float = 1.2
-    adapt_time_weight: float = 1.0
+    t_touchdown_min: float = 0.1
+    adapt_time_weight: float = 100.0
     nlp_solver: str = "ipopt"
     nlp_options: dict = field(default_factory=dict)
 

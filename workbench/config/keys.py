@@ -12,7 +12,7 @@ from collections.abc import Iterable
 #: Sections kept as free tables: the stage that owns them validates their keys.
 FREE_SECTIONS = ("dart", "codegen")
 #: Design keys whose value is itself a table (never flattened).
-TABLE_KEYS = ("mpc.schedule", "mpc.solver_options")
+TABLE_KEYS = ("mpc.schedule", "mpc.solver_options", "mpc.nlp_options")
 
 
 def is_free(key: str) -> bool:

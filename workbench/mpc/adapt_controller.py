@@ -50,14 +50,14 @@ class AdaptiveController:
 
     def step(self, t: float, xi, p_prev) -> Plan:
         params, d_lb, d_ub, first = self.inputs(self.walk, t, xi, p_prev)
-        sol = None
-        if self.timing is not None:
-            sol = self.timing.solve(self.walk, t, params, d_lb, d_ub, first)
-        if sol is None:  # fixed timing (or the NLP failed: the QP is its fallback)
-            sol = self.qp.solve(params, d_lb, d_ub)
+        sol = self.qp.solve(params, d_lb, d_ub)  # fixed timing: the plan, or the NLP's start
+        if self.timing is not None and sol.status.name == "OK":
+            # (the NLP's fallback, when it fails, is this QP's plan at the executed timing)
+            sol = self.timing.solve(self.walk, t, params, d_lb, d_ub, first, sol) or sol
         self._replan(first, sol.D, sol.t_touchdown)
+        nlp = sol.t_touchdown is not None  # the NLP solved this tick
         self.log.append((float(t), first, sol.D.copy(), sol.t_touchdown, sol.iterations,
-                         sol.solve_time if self.timing is not None else None))
+                         sol.solve_time if nlp else None))
         return Plan(float(t), sol.p.copy(), sol.P, t + self.inputs.t_control, sol.status,
                     sol.solve_time, sol.n_qp)
 
@@ -67,7 +67,8 @@ class AdaptiveController:
         moved = {f: plan[f].center + D[k] for k, f in enumerate(range(first, first + len(D)))
                  if f < n2}
         ss = None
-        if t_touchdown is not None and 2 <= first < n2:
+        if t_touchdown is not None and 2 <= first < n2 and \
+                abs(t_touchdown - self.walk.touchdown(first)) > 1e-9:  # (not rounding noise)
             k = first - 1  # footprint `first` lands at the end of step first - 1
             ss = list(self.walk.single_supports)
             ss[k - 1] = float(t_touchdown) - (self.walk.step_start(k) + self.walk.t_ds)
@@ -86,7 +87,8 @@ class AdaptiveController:
         st = [e[5] for e in self.log if e[5] is not None]
         out = {"footstep_dev_max_mm": max(dev) * 1e3, "step_time_change_max_ms": max(dt) * 1e3}
         if self.timing is not None:
-            out.update({"nlp_iter_max": int(max(it)) if it else 0,
+            out.update({"nlp_solves": len(st), "nlp_fallbacks": self.timing.fallbacks,
+                        "nlp_iter_max": int(max(it)) if it else 0,
                         "nlp_iter_mean": float(np.mean(it)) if it else 0.0,
                         "nlp_solve_median_us": float(np.median(st) * 1e6) if st else 0.0,
                         "nlp_solve_max_us": float(np.max(st) * 1e6) if st else 0.0})

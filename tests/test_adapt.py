@@ -1,0 +1,193 @@
+"""Step adaptation (mpc.adapt): the linear map of the CP reference, the reductions to the
+fixed designs, push recovery on the CP model, the kinematic region, and bad input."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from workbench.config import Design, Scenario
+from workbench.config.adapt import Region
+from workbench.errors import SpecError
+from workbench.model.reference import CPReference
+from workbench.model.walk import turning_walk
+from workbench.sim.nominal import simulate_nominal
+
+SHORT = {"walk.n_steps": 3, "walk.t_final": 0.5, "mpc.backend": "python"}
+
+
+def mid_single_support(design: Design, k: int = 2) -> float:
+    w = design.make_walk()
+    return w.step_start(k) + w.t_ds + 0.5 * w.t_ss
+
+
+def push(t: float, dv) -> Scenario:
+    return Scenario.from_dict({"name": "push", "pushes": [{"t": t, "dv": list(dv)}]}, "test")
+
+
+# --- the CP reference as a linear map --------------------------------------------------------
+def recursion(walk, omega, preview, t, t_now):
+    """The backward recursion of Sec. 3.5 written out for one time (independent of
+    CPReference): the ZMP points, the window of t_now's segment, xi_ini backwards."""
+    n = walk.n_steps
+    f = [fp.center for fp in walk.footprints]
+    starts = [0.0] + [walk.step_start(k) for k in range(1, n + 1)] + [walk.t_end_of_steps]
+    seg = lambda s: max(0, min(n + 1, sum(1 for x in starts if x <= s) - 1))  # noqa: E731
+    j = seg(t_now)
+    last = n + 1 if preview == "all" else min(j + preview, n + 1)
+    p = [None] + [f[k] for k in range(1, n + 1)] + [0.5 * (f[n] + f[n + 1])]
+    T = [starts[i + 1] - starts[i] for i in range(n + 1)] + [math.inf]
+    xi_ini = {last: p[last]}
+    for i in range(last - 1, max(j, 1) - 1, -1):
+        xi_ini[i] = p[i] + (xi_ini[i + 1] - p[i]) * math.exp(-omega * T[i])
+    if j == 0:
+        rest = 0.5 * (f[0] + f[1])
+        e = math.exp(-omega * T[0])
+        p[0] = (rest - e * xi_ini[1]) / (1 - e)
+        xi_ini[0] = rest
+    i = max(seg(t), j)
+    if i >= last:
+        return p[last]
+    return p[i] + math.exp(omega * (t - starts[i])) * (xi_ini[i] - p[i])
+
+
+@pytest.mark.parametrize("preview", [1, 3, "all"])
+def test_reference_map_matches_the_backward_recursion_at_random_footprints(preview):
+    rng = np.random.default_rng(7)
+    omega = 3.5
+    for trial in range(4):
+        base = turning_walk(4, 0.2, 0.19, 0.15 * (trial - 1.5))
+        moved = {f: base.footprints[f].center + rng.uniform(-0.1, 0.1, 2) for f in range(7)}
+        walk = base.with_plan(moved, rng.uniform(0.4, 1.0, base.n_steps))
+        ref = CPReference(walk, omega, preview)
+        for t_now in rng.uniform(0, walk.duration, 5):
+            ts = t_now + np.sort(rng.uniform(0, 1.2, 12))
+            J = ref.jacobian(ts, t_now=t_now)
+            want = np.array([recursion(walk, omega, preview, t, t_now) for t in ts])
+            assert np.abs(J @ walk.centers() - want).max() < 1e-12
+            assert np.abs(ref.xi(ts, t_now=t_now) - want).max() < 1e-12
+
+
+# --- reductions -------------------------------------------------------------------------------
+@pytest.mark.parametrize("schedule", ["table1", "table2_3"])
+@pytest.mark.parametrize("pushed", [False, True])
+def test_location_with_a_zero_width_box_reproduces_the_fixed_design(schedule, pushed):
+    fixed = Design.from_dict({**SHORT, "mpc.schedule": schedule})
+    loc = fixed.with_updates(**{"mpc.adapt": "location", "mpc.adapt_deviation_max": 0.0})
+    sc = push(mid_single_support(fixed), (0.0, 0.12)) if pushed else None
+    a, b = simulate_nominal(fixed, sc), simulate_nominal(loc, sc)
+    assert a.metrics["diverged"] == b.metrics["diverged"]
+    for key in ("p", "xi", "x"):
+        assert np.abs(a.trace[key] - b.trace[key]).max() < 1e-9, key
+    assert b.metrics["footstep_dev_max_mm"] == 0.0
+
+
+def test_location_timing_with_zero_width_timing_reproduces_location():
+    loc = Design.from_dict({**SHORT, "mpc.adapt": "location"})
+    tim = loc.with_updates(**{"mpc.adapt": "location_timing", "mpc.t_ss_min": 0.8,
+                              "mpc.t_ss_max": 0.8})
+    sc = push(mid_single_support(loc), (0.0, 0.2))
+    a, b = simulate_nominal(loc, sc), simulate_nominal(tim, sc)
+    assert b.metrics["nlp_solves"] > 100 and b.metrics["nlp_fallbacks"] == 0
+    for key in ("p", "xi", "feet_exec"):
+        assert np.abs(a.trace[key] - b.trace[key]).max() < 1e-6, key
+    assert b.metrics["step_time_change_max_ms"] < 1e-6
+
+
+# --- push recovery ----------------------------------------------------------------------------
+def test_a_push_the_fixed_design_cannot_take_is_recovered_by_stepping():
+    fixed = Design.from_dict(SHORT)
+    sc = push(mid_single_support(fixed), (0.0, 0.3))  # outward, the swing leg's side
+    assert fixed.make_walk().footprints[3].side == "left"
+    r0 = simulate_nominal(fixed, sc)
+    assert r0.metrics["diverged"]
+    for mode in ("location", "location_timing"):
+        r = simulate_nominal(fixed.with_updates(**{"mpc.adapt": mode}), sc)
+        m = r.metrics
+        assert not m["diverged"] and m["failed_count"] == 0, mode
+        assert m["footstep_dev_max_mm"] > 20.0  # it did step out
+        # the ZMP stayed inside the support of the feet actually on the ground
+        assert m["zmp_violation_max_mm"] < 1e-3
+        # the executed footprints respect the kinematic region and the deviation box
+        w = Design.from_dict(SHORT).make_walk()
+        exec_feet = w.with_plan(dict(enumerate(r.trace["feet_exec"])))
+        region = Region.of(fixed.mpc)
+        for f in range(2, len(exec_feet.footprints)):
+            assert region.contains(exec_feet.footprints[f - 1], exec_feet.footprints[f])
+        dev = np.abs(r.trace["feet_exec"] - r.trace["feet_plan"]).max()
+        assert dev <= fixed.mpc.adapt_deviation_max + 1e-6
+
+
+def test_without_pushes_adaptation_costs_little():
+    fixed = Design.from_dict(SHORT)
+    e0 = simulate_nominal(fixed).metrics["cp_err_rms_mm"]
+    for mode in ("location", "location_timing"):
+        m = simulate_nominal(fixed.with_updates(**{"mpc.adapt": mode})).metrics
+        assert m["cp_err_rms_mm"] <= 1.10 * e0, (mode, m["cp_err_rms_mm"], e0)
+
+
+def test_timing_moves_the_touchdown_within_its_bounds():
+    d = Design.from_dict({**SHORT, "mpc.adapt": "location_timing"})
+    r = simulate_nominal(d, push(mid_single_support(d), (0.0, 0.3)))
+    td_plan, td_exec = r.trace["touchdown_plan"], r.trace["touchdown_exec"]
+    assert r.metrics["step_time_change_max_ms"] > 5.0
+    walk = d.make_walk()
+    for f in range(2, len(td_exec)):
+        ss = td_exec[f] - (td_exec[f - 1] if f > 2 else walk.t_init) - walk.t_ds
+        assert d.mpc.t_ss_min - 1e-9 <= ss <= d.mpc.t_ss_max + 1e-9
+    assert np.any(np.abs(td_exec - td_plan) > 1e-3)
+
+
+def test_sqpmethod_agrees_with_ipopt_on_one_tick():
+    from workbench.mpc.adapt_controller import AdaptiveController
+
+    out = []
+    for solver in ("ipopt", "sqpmethod"):
+        d = Design.from_dict({**SHORT, "mpc.adapt": "location_timing",
+                              "mpc.nlp_solver": solver})
+        c = AdaptiveController(d)
+        t = mid_single_support(d)
+        params, lo, hi, first = c.inputs(c.walk, t, [0.27, 0.03], [0.2, -0.09])
+        sol = c.timing.solve(c.walk, t, params, lo, hi, first, c.qp.solve(params, lo, hi))
+        assert sol is not None, solver
+        out.append(sol)
+    assert abs(out[0].t_touchdown - c.walk.touchdown(first)) > 1e-3  # the timing moved
+    assert abs(out[0].t_touchdown - out[1].t_touchdown) < 1e-6
+    assert np.abs(out[0].P - out[1].P).max() < 1e-6
+    assert np.abs(out[0].D - out[1].D).max() < 1e-6
+
+
+# --- bad input --------------------------------------------------------------------------------
+@pytest.mark.parametrize("extra, key", [
+    ({"mpc.step_width_min": 0.5, "mpc.step_width_max": 0.3}, "mpc.step_width_min"),
+    ({"mpc.t_ss_min": 1.0, "mpc.t_ss_max": 0.5}, "mpc.t_ss_min"),
+    ({"mpc.adapt_steps": 9}, "mpc.adapt_steps"),
+    ({"mpc.step_length_max": 0.1}, "mpc.step_length_min"),   # excludes the 0.2 m stride
+    ({"mpc.adapt_weight": [1.0, 2.0, 3.0]}, "mpc.adapt_weight"),
+    ({"mpc.backend": "c"}, "mpc.backend"),
+])
+def test_bad_adapt_keys_are_refused_naming_the_key(extra, key):
+    with pytest.raises(SpecError) as e:
+        Design.from_dict({**SHORT, "mpc.adapt": "location_timing", **extra}, "s.toml")
+    assert e.value.key == key and "s.toml" in str(e.value)
+
+
+def test_an_explicit_walk_that_crosses_the_legs_is_refused(tmp_path):
+    feet = [[0, -0.1, 0], [0, 0.1, 0], [0.2, -0.1, 0], [0.4, 0.1, 0], [0.6, -0.1, 0],
+            [0.6, -0.25, 0]]  # footprint 5 (left) lands right of footprint 4 (right)
+    study = tmp_path / "cross.toml"
+    study.write_text("[study]\nname = \"cross\"\nstages = [\"nominal\"]\n[base]\n"
+                     "walk.kind = \"footprints\"\n"
+                     f"walk.footprints = {feet}\n")
+    r = subprocess.run([sys.executable, "-c", "import sys; from workbench.cli import main; "
+                        "sys.exit(main())", "run", str(study), "--out",
+                        str(tmp_path / "out")], capture_output=True, text=True)
+    assert r.returncode == 2, r.stderr
+    assert "walk.footprints[5]" in r.stderr and "cross.toml" in r.stderr
+    assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
+    feet[5][1] = 0.1  # on its own side: accepted
+    assert Design.from_dict({"walk.kind": "footprints", "walk.footprints": feet})

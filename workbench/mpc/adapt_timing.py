@@ -1,0 +1,193 @@
+"""Step timing adaptation (``mpc.adapt = "location_timing"``): the MPC also chooses when the
+swing foot lands (Khadiv et al. 2020: the step duration enters through exp(omega T)).
+
+During a single support, the remaining time r until the swing foot touches down becomes a
+decision variable next to the ZMPs and the footprint deviations of `workbench.mpc.adapt`, within
+``mpc.t_ss_min <= (single support) <= mpc.t_ss_max`` and r >= ``mpc.t_touchdown_min`` (and
+the solve period + 10 ms): a touchdown closer than that is frozen. The
+prediction becomes nonlinear in r, so the tick is an NLP built by CasADi and solved by IPOPT
+(``nlpsol("ipopt")``) or CasADi's ``sqpmethod`` (``mpc.nlp_solver``), warm-started from the
+previous tick.
+
+**How a moving touchdown maps onto the schedule.** The schedule's samples stay what they are on
+the controller's own clock; the touchdown moves the time they stand for. With tau the time from
+now on the schedule's grid, r_0 the touchdown of the walk as executed so far and delta the solve
+period, the sample boundaries are warped by the piecewise-linear map
+
+    phi(tau) = tau                                          tau <= delta (what is applied now)
+    phi(tau) = delta + (tau - delta) (r - delta) / (r_0 - delta)   delta <= tau <= r_0
+    phi(tau) = tau + r - r_0                                tau >= r_0 (later phases shift)
+
+so every prediction sample keeps its control sample (blocking unchanged) and its support
+(control samples before r_0 stand on the stance foot, later ones on what the walk has then),
+and only its duration phi(tau_{j+1}) - phi(tau_j) changes, linearly in r. After the touchdown
+the walk's phases, the CP reference and the ZMP rows are those of r = r_0 shifted in time, so
+they stay as in the QP; before it, the reference is the current segment's
+xi_ref(phi) = p_k + (xi_td - p_k) exp(omega (phi - r)) with xi_td the reference at touchdown
+(linear in the footprints). With r = r_0 all of it is the QP of `workbench.mpc.adapt`.
+
+The NLP's cost is the QP's plus 1/2 ``mpc.adapt_time_weight`` (touchdown - planned touchdown)^2.
+A failed NLP (status, or a row or bound off by more than FEAS_TOL) falls back to the QP at the
+executed timing, counted in ``nlp_fallbacks``.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from .adapt import AdaptInputs, AdaptSolution, LocationQP
+from .status import FEAS_TOL, Status
+
+#: the NLP solvers a design may name, with the options this project sets (merged under the
+#: design's ``mpc.nlp_options``)
+NLP_OPTIONS = {
+    "ipopt": {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+              "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8,
+              "ipopt.warm_start_init_point": "yes", "ipopt.max_iter": 200},
+    "sqpmethod": {"qpsol": "qrqp", "print_time": False, "print_header": False,
+                  "print_iteration": False, "print_status": False, "max_iter": 50,
+                  "tol_pr": 1e-10, "tol_du": 1e-10,
+                  "qpsol_options": {"print_iter": False, "print_header": False,
+                                    "print_info": False, "error_on_fail": False}},
+}
+#: the shortest time to touchdown beyond the solve period [s]
+MIN_AHEAD = 0.01
+#: statuses that are a converged step although the solver does not call them success:
+#: sqpmethod stops on a vanishing step before its dual tolerance on these NLPs (the primal
+#: check below still applies, and the test holds it to IPOPT's solution)
+CONVERGED = ("Search_Direction_Becomes_Too_Small",)
+
+
+class TimingNLP:
+    """The NLP of a location_timing design (module docstring), built once."""
+
+    def __init__(self, design, problem: LocationQP, inputs: AdaptInputs):
+        m = design.mpc
+        self.problem, self.inputs, self.omega = problem, inputs, design.omega
+        self.delta = float(m.solve_period)
+        self.t_ss_min, self.t_ss_max = float(m.t_ss_min), float(m.t_ss_max)
+        self.weight = float(m.adapt_time_weight)
+        self.ahead = max(float(m.t_touchdown_min), self.delta + MIN_AHEAD)
+        self.tau = np.concatenate([[0.0], design.schedule.prediction_times()])
+        self._build(m.nlp_solver, m.nlp_options)
+        self._x0 = None
+        self.fallbacks = 0
+
+    def _build(self, solver: str, options: dict) -> None:
+        pb = self.problem
+        Np, K = pb.Np, pb.K
+        qp = pb.symbols()
+        alpha, beta = ca.SX.sym("alpha", Np + 1), ca.SX.sym("beta", Np + 1)
+        pre = ca.SX.sym("pre", Np)
+        p_k, xi_td, G_td = ca.SX.sym("p_k", 2), ca.SX.sym("xi_td", 2), ca.SX.sym("G_td", K)
+        r_plan = ca.SX.sym("r_plan")
+        z, r = ca.SX.sym("z", pb.n_z), ca.SX.sym("r")
+        phi = alpha + beta * r
+        dts = phi[1:] - phi[:-1]
+        grow = ca.exp(self.omega * (phi[1:] - r))                  # (Np,)
+        xi_ref, G = qp[2], qp[3]
+        pre_row = ca.repmat(pre.T, 2, 1)
+        ref = pre_row * (ca.repmat(p_k, 1, Np) + ca.mtimes(xi_td - p_k, grow.T)) \
+            + (1 - pre_row) * xi_ref
+        Gw = ca.repmat(pre, 1, K) * ca.mtimes(grow, G_td.T) + (1 - ca.repmat(pre, 1, K)) * G
+        params = list(qp)
+        params[2], params[3] = ca.DM.zeros(2, Np), Gw
+        J, rows, lba, uba, term = pb.cost_and_rows(z, params, dts=dts, ref=ref)
+        J = J + 0.5 * self.weight * (r - r_plan) ** 2
+        g = rows
+        if pb.n_term:
+            g = ca.vertcat(rows, term)
+            lba, uba = ca.vertcat(lba, ca.DM.zeros(2)), ca.vertcat(uba, ca.DM.zeros(2))
+        p = ca.vertcat(*[ca.vec(s) for s in qp], alpha, beta, pre, p_k, xi_td, G_td, r_plan)
+        self.n_p = p.numel()
+        opts = {**NLP_OPTIONS[solver], **(options or {})}
+        self.solver_name = solver
+        self.nlp = ca.nlpsol("cpmpc_timing", solver, {"x": ca.vertcat(z, r), "p": p, "f": J,
+                                                       "g": g}, opts)
+        self.bounds = ca.Function("cpmpc_timing_bounds", [p], [lba, uba])
+        self.constraints = ca.Function("cpmpc_timing_g", [ca.vertcat(z, r), p], [g])
+
+    def window(self, walk, t: float, first: int):
+        """(r_0, r_min, r_max, stance k) when the touchdown of footprint `first` can move at
+        time t (its step is in single support and it is far enough ahead), else None."""
+        n2 = walk.n_steps + 2
+        if not 2 <= first < n2:
+            return None
+        k = first - 1
+        ss_start = walk.step_start(k) + walk.t_ds
+        r0 = walk.touchdown(first) - t
+        lo = max(ss_start + self.t_ss_min - t, self.ahead)
+        hi = ss_start + self.t_ss_max - t
+        if t < ss_start - 1e-12 or r0 <= self.ahead or hi < lo:
+            return None
+        return r0, lo, hi, k
+
+    def solve(self, walk, t: float, params: tuple, d_lb, d_ub, first: int, start=None):
+        """One tick's NLP, or None when the timing cannot move now or the NLP failed (the
+        caller then uses the QP at the executed timing). ``start``: the QP's solution of the
+        tick (`AdaptSolution`), the NLP's initial point (feasible at r = r_0)."""
+        win = self.window(walk, t, first)
+        if win is None:
+            self._x0 = None
+            return None
+        t0 = time.perf_counter()
+        r0, lo, hi, k = win
+        pb, d = self.problem, self.delta
+        tau = self.tau
+        s = np.clip((tau - d) / (r0 - d), 0.0, 1.0)
+        alpha = np.where(tau <= d, tau, np.where(tau <= r0, d * (1 - s), tau - r0))
+        beta = np.where(tau <= d, 0.0, np.where(tau <= r0, s, 1.0))
+        pre = (tau[1:] < r0).astype(float)
+        lin = self.inputs.linearisation_walk(walk, first)
+        ref = self.inputs.reference(lin)
+        J_td = ref.jacobian([t + r0], t_now=t)[0]
+        xi_td = J_td @ lin.centers()
+        G_td = np.array([J_td[f] if f < walk.n_steps + 2 else 0.0
+                         for f in range(first, first + pb.K)])
+        r_plan = self.inputs.plan.touchdown(first) - t
+        p = np.concatenate([np.ravel(np.asarray(v, float), order="F") for v in params]
+                           + [alpha, beta, pre, lin.footprints[k].center, xi_td, G_td,
+                              [r_plan]])
+        lbg, ubg = (np.array(b).ravel() for b in self.bounds(p))
+        free = np.full(2 * pb.M, np.inf)
+        lbx = np.concatenate([-free, d_lb, [lo]])
+        ubx = np.concatenate([free, d_ub, [hi]])
+        if start is not None:
+            x0 = np.concatenate([start.P[:, 0], start.P[:, 1], start.D[:, 0], start.D[:, 1],
+                                 [r0]])
+        elif self._x0 is not None:
+            x0 = self._x0
+        else:
+            pp = np.asarray(params[1], float)
+            x0 = np.concatenate([np.full(pb.M, pp[0]), np.full(pb.M, pp[1]),
+                                 np.zeros(2 * pb.K), [r0]])
+        x0 = np.clip(x0, lbx, ubx)
+        try:
+            sol = self.nlp(x0=x0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
+        except RuntimeError:
+            return self._failed()
+        stats = self.nlp.stats()
+        x = np.array(sol["x"]).ravel()
+        gv = np.array(self.constraints(x, p)).ravel()
+        ok = stats.get("success", False) or str(stats.get("return_status")) in CONVERGED
+        if not ok or not np.all(np.isfinite(x)) or \
+                np.any(gv < lbg - FEAS_TOL) or np.any(gv > ubg + FEAS_TOL) or \
+                np.any(x < lbx - FEAS_TOL) or np.any(x > ubx + FEAS_TOL):
+            return self._failed()
+        self._x0 = x.copy()
+        self._x0[-1] = x[-1] - d  # the next tick is one solve period later
+        M, K = pb.M, pb.K
+        P = np.stack([x[:M], x[M:2 * M]], axis=1)
+        D = np.stack([x[2 * M:2 * M + K], x[2 * M + K:2 * M + 2 * K]], axis=1)
+        return AdaptSolution(P, D, Status.OK, 1, time.perf_counter() - t0,
+                             t_touchdown=t + float(x[-1]),
+                             iterations=int(stats.get("iter_count", 0)),
+                             plugin_status=str(stats.get("return_status", "")))
+
+    def _failed(self):
+        self.fallbacks += 1
+        self._x0 = None
+        return None
