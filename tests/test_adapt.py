@@ -191,3 +191,17 @@ def test_an_explicit_walk_that_crosses_the_legs_is_refused(tmp_path):
     assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
     feet[5][1] = 0.1  # on its own side: accepted
     assert Design.from_dict({"walk.kind": "footprints", "walk.footprints": feet})
+
+
+def test_c_code_generation_of_an_adapting_design_is_refused_up_front(tmp_path):
+    cli = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
+    study = tmp_path / "adapt.toml"
+    study.write_text('[study]\nname = "adapt"\nstages = ["nominal", "codegen"]\n[base]\n'
+                     'walk.n_steps = 2\n[[designs]]\nname = "L"\nmpc.adapt = "location"\n')
+    for args in (["run", str(study), "--out", str(tmp_path / "out")],
+                 ["codegen", str(study), "--design", "L", "--out", str(tmp_path / "pkg")]):
+        r = subprocess.run([*cli, *args], capture_output=True, text=True)
+        assert r.returncode == 2, r.stderr
+        assert "mpc.adapt" in r.stderr and "Traceback" not in r.stderr
+        assert len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists() and not (tmp_path / "pkg").exists()

@@ -97,6 +97,15 @@ def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None
                         f"other files (this one holds {shown})", str(out_dir))
 
 
+def check_adapt(adapt: str, source: str = "<codegen>") -> None:
+    """Refuse up front a design that adapts its steps: its generated step is not written yet
+    (location needs the tick's Hessian in the C step; location_timing is an NLP)."""
+    if adapt != "none":
+        raise SpecError(source, "mpc.adapt", "none for C code generation (a design that "
+                        "adapts its steps runs in Python; its C step is not generated yet)",
+                        adapt)
+
+
 def check_inputs(design: Design, out_dir, solver: str | None, force: bool,
                  need_compiler: bool) -> tuple[str, Path]:
     """Every check of `generate_package`, in order, before any work: the plugin (default
@@ -104,6 +113,7 @@ def check_inputs(design: Design, out_dir, solver: str | None, force: bool,
 
     Returns (solver, out_dir resolved).
     """
+    check_adapt(design.mpc.adapt, design.source)
     solver = check_solver(solver or FALLBACK_SOLVER, design.source, "solver")
     out_dir = Path(out_dir).resolve()
     check_out_dir(out_dir, force, design.source)

@@ -411,7 +411,10 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
                 raise SpecError(source, "robot.model", f"{err.expected} for the dart stage"
                                 + where, err.got if err.got is not None else model) from None
     if "codegen" in names:
-        from workbench.codegen.checks import BuildError, compiler
+        from workbench.codegen.checks import BuildError, check_adapt, compiler
+
+        for d in designs:
+            check_adapt(d.params.get("mpc.adapt", "none"), f"{source} (design {d.name})")
 
         try:
             compiler()
