@@ -132,6 +132,11 @@ def push_direction(scenario_params: dict) -> str:
     return ("+" if v[ax] >= 0 else "-") + "xy"[ax]
 
 
+def push_time(scenario_params: dict) -> float:
+    """The time of a scenario's first push [s]."""
+    return float(scenario_params["pushes"][0]["t"])
+
+
 def _boundary(rows: list[Row]) -> tuple[float, tuple[float, Row] | None]:
     """Largest push [m/s] survived with every smaller one, and the first failure (size, row)."""
     mass = float(rows[0].params.get("model.mass") or DEFAULT_MASS)
@@ -150,17 +155,24 @@ def push_boundaries(rows: list[Row]) -> dict[str, dict[str, tuple]]:
 
     The boundary is the largest push survived together with every smaller push tried; the first
     failure is (push [m/s], row). Pushes in several directions give one entry per stage and
-    direction, keyed "stage +y", "stage +x"...
+    direction, keyed "stage +y", "stage +x"...; pushes at several times one per time too
+    ("stage +y at 2.3 s").
     """
     out: dict[str, dict[str, tuple]] = {}
     for stage, srows in by_stage(rows).items():
         pushed = [r for r in srows if r.scenario_params.get("pushes")]
-        directions = sorted({push_direction(r.scenario_params) for r in pushed})
-        for direction in directions:
-            drows = [r for r in pushed if push_direction(r.scenario_params) == direction]
+        groups = sorted({(push_direction(r.scenario_params), push_time(r.scenario_params))
+                         for r in pushed}, key=lambda g: (g[1], g[0]))
+        directions = {g[0] for g in groups}
+        several_times = len({g[1] for g in groups}) > 1
+        for direction, t in groups:
+            drows = [r for r in pushed if push_direction(r.scenario_params) == direction
+                     and push_time(r.scenario_params) == t]
             if len({r.scenario for r in drows}) < 2:
                 continue
             key = stage if len(directions) == 1 else f"{stage} {direction}"
+            if several_times:  # pushes at several times of the step cycle: one entry each
+                key += f" at {t:g} s"
             out[key] = {design: _boundary([r for r in drows if r.design == design])
                         for design in dict.fromkeys(r.design for r in drows)}
     return out
