@@ -14,14 +14,18 @@ import shutil
 import time
 from pathlib import Path
 
+import numpy as np
+
 from workbench.report import analysis as an
 from workbench.report.document import Document, to_html, to_markdown
 from workbench.report.figures import (
     cp_zmp_figure,
+    filmstrip_figure,
     pareto_figure,
     push_boundary_figure,
     qp_solution_figure,
 )
+from workbench.report.replay import REPLAY_DIR, has_replay, write_replay
 from workbench.report.units import column
 from workbench.report.verdict import verdict
 from workbench.study.store import Row, Store
@@ -108,8 +112,43 @@ def schedule_rows(entries) -> tuple[list[str], list[list]]:
     return headers, lines
 
 
-def _trace_figures(r: Row, trace: dict, fig_dir: Path, doc: Document) -> None:
-    """The CP/ZMP figure of one trace and, for a full-body trace, its QP solutions."""
+#: stick figures in a run's filmstrip
+FILMSTRIP_FRAMES = 8
+
+
+def _robot_model(r: Row, out_dir: Path) -> str:
+    """The robot model file of a full-body row: the one its run resolved (settings artifact),
+    else the design's ``robot.model``."""
+    rel = r.artifacts.get("settings")
+    if rel:
+        try:
+            return str(json.loads((out_dir / rel).read_text())["robot"]["source"])
+        except (OSError, ValueError, KeyError):
+            pass
+    return str(r.params.get("robot.model") or "talos")
+
+
+def _filmstrip(r: Row, trace: dict, model: str, png: Path, doc: Document) -> None:
+    """The filmstrip of a full-body trace (`FILMSTRIP_FRAMES` equally spaced samples)."""
+    from workbench.report.replay_robot import skeleton
+
+    frames = np.unique(np.linspace(0, len(trace["replay_t"]) - 1, FILMSTRIP_FRAMES).round()
+                       .astype(int))
+    pts, segs, labels = skeleton(model, trace["replay_base"][frames], trace["replay_q"][frames],
+                                 trace["replay_joint_names"])
+    full = np.zeros((len(trace["replay_t"]),) + pts.shape[1:])
+    full[frames] = pts
+    filmstrip_figure(full, segs, labels, trace, frames,
+                     f"{r.design} / {r.stage} / {r.scenario}: the walk", png)
+    doc.img(png, f"Filmstrip of {r.design}, {r.stage}, {r.scenario}: the robot from the side "
+                 "and from the front (left leg and arm blue, right red; orange: soles in "
+                 "contact, red dot: CP, magenta: push)")
+
+
+def _trace_figures(r: Row, trace: dict, fig_dir: Path, doc: Document,
+                   model: str | None = None) -> None:
+    """The CP/ZMP figure of one trace and, for a full-body trace, its QP solutions and its
+    filmstrip."""
     name = f"{_slug(r.stage)}_{_slug(r.design)}_{_slug(r.scenario)}"
     title = (f"{r.design} / {r.stage} / {r.scenario}: CP error rms "
              f"{_mm(r.metrics.get('cp_err_rms_mm'))} mm, max "
@@ -121,6 +160,8 @@ def _trace_figures(r: Row, trace: dict, fig_dir: Path, doc: Document) -> None:
                                  fig_dir / f"qp_{name}.png", an.horizon_of(r))
         doc.img(png, f"Solutions of the QP over time (Figs. 11-12) of {r.design}, "
                      f"{r.stage}, {r.scenario}")
+    if model is not None and has_replay(trace):
+        _filmstrip(r, trace, model, fig_dir / f"film_{name}.png", doc)
 
 
 def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> None:
@@ -135,7 +176,33 @@ def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> No
                 doc.p(f"trace of {r.design} / {r.scenario} unreadable: {err}")
                 continue
             if all(k in trace for k in TRACE_KEYS):
-                _trace_figures(r, trace, fig_dir, doc)
+                model = _robot_model(r, out_dir) if r.stage == "dart" else None
+                _trace_figures(r, trace, fig_dir, doc, model)
+
+
+def _replays(rows: list[Row], out_dir: Path, doc: Document) -> None:
+    """The 3D replay of every full-body run with a replay trace, in ``replay/``, linked."""
+    links = []
+    for r in rows:
+        if not (r.ok and r.stage == "dart" and TRACE_ARTIFACT in r.artifacts):
+            continue
+        try:
+            trace = load_trace(out_dir / r.artifacts[TRACE_ARTIFACT])
+        except (OSError, ValueError):
+            continue
+        if not has_replay(trace):
+            continue
+        name = f"{_slug(r.stage)}_{_slug(r.design)}_{_slug(r.scenario)}.html"
+        title = f"{r.design} / {r.stage} / {r.scenario}"
+        write_replay(trace, out_dir / REPLAY_DIR / name, title, _robot_model(r, out_dir))
+        links.append((title, f"{REPLAY_DIR}/{name}"))
+    if links:
+        doc.h(2, "3D replays")
+        doc.p("Each full-body run in 3D, in the browser, offline (the viewer and the robot's "
+              "meshes are files beside the pages in replay/): play/pause, a time slider, the "
+              "soles, the support polygon, the CP, the desired and the measured ZMP on the "
+              "floor and the push as an arrow.")
+        doc.links(links)
 
 
 def _pareto(rows: list[Row], fig_dir: Path, doc: Document) -> None:
@@ -292,6 +359,7 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document
     _pareto(rows, fig_dir, doc)
     doc.h(2, "CP and ZMP")
     _figures(rows, out_dir, fig_dir, doc)
+    _replays(rows, out_dir, doc)
     doc.h(2, "Study spec")
     doc.p(f"File: {meta['study_path']}")
     doc.code(meta["study_text"] or "")
@@ -304,8 +372,9 @@ def write_report(out_dir: str | Path) -> list[str]:
     out_dir = Path(out_dir)
     with Store(out_dir, create=False) as store:
         fig_dir = out_dir / "figures"
-        if fig_dir.exists():
-            shutil.rmtree(fig_dir)
+        for old in (fig_dir, out_dir / REPLAY_DIR):
+            if old.exists():
+                shutil.rmtree(old)
         fig_dir.mkdir()
         doc, rows = build_document(store, out_dir, fig_dir)
     csv_path = write_csv(rows, out_dir / "results.csv")

@@ -16,7 +16,7 @@ from workbench.report.units import Column, as_column, cell
 @dataclass
 class Document:
     """Blocks: ("h", level, text), ("p", text), ("table", headers, rows), ("code", text),
-    ("img", path, caption)."""
+    ("img", path, caption), ("links", [(text, relative address), ...])."""
 
     title: str
     blocks: list = field(default_factory=list)
@@ -37,6 +37,10 @@ class Document:
 
     def img(self, path: Path, caption: str) -> None:
         self.blocks.append(("img", Path(path), caption))
+
+    def links(self, items: list[tuple[str, str]]) -> None:
+        """A list of links (text, address relative to the report's directory)."""
+        self.blocks.append(("links", list(items)))
 
     def toc(self) -> None:
         """A table of contents of the level-2 headings (those after it included)."""
@@ -97,6 +101,8 @@ def to_markdown(doc: Document, base: Path) -> str:
             out += [f"![{b[2]}]({rel})", "", f"*{b[2]}*", ""]
         elif b[0] == "toc":
             out += [f"- [{h}](#{anchor(h)})" for h in doc.headings()] + [""]
+        elif b[0] == "links":
+            out += [f"- [{text}]({href})" for text, href in b[1]] + [""]
     return "\n".join(out)
 
 
@@ -175,6 +181,9 @@ def to_html(doc: Document) -> str:
                                              for h in doc.headings()) + "</ul></nav>")
         elif b[0] == "p":
             out.append(f"<p>{e(b[1])}</p>")
+        elif b[0] == "links":
+            out.append("<ul class='links'>" + "".join(
+                f"<li><a href='{e(href)}'>{e(text)}</a></li>" for text, href in b[1]) + "</ul>")
         elif b[0] == "code":
             out.append(f"<pre>{e(b[1])}</pre>")
         elif b[0] == "table":

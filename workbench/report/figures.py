@@ -117,3 +117,52 @@ def push_boundary_figure(bounds: dict[str, dict[str, float]], path: Path) -> Pat
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def filmstrip_figure(points: np.ndarray, segments: list, labels: list, trace: dict,
+                     frames: np.ndarray, title: str, path: Path) -> Path:
+    """The walk as a filmstrip: the stick figure (`replay_robot.skeleton`: points (k, p, 3),
+    segments, labels) at the replay samples `frames`, seen from the side (x-z, top row) and
+    from the front (y-z, bottom row), with the soles in contact, the CP (red) and the push
+    arrow while it acts."""
+    t = trace["replay_t"]
+    n = len(frames)
+    fig, axes = plt.subplots(2, n, figsize=(1.5 * n, 4.4), sharey=True)
+    axes = np.asarray(axes).reshape(2, n)
+    xi = np.asarray(trace["xi"])
+    pushes = list(zip(trace.get("push_t", ()), trace.get("push_force", ()),
+                      trace.get("push_point", ())))
+    for c, k in enumerate(frames):
+        pts, tk = points[k], float(t[k])
+        i_tr = min(int(np.searchsorted(trace["t"], tk)), len(xi) - 1)
+        for row, h in enumerate((0, 1)):
+            ax = axes[row, c]
+            centre = float(trace["replay_base"][k, h])
+            for a, b in segments:
+                side = ("C0" if "left" in labels[b] else "C3" if "right" in labels[b]
+                        else "k")
+                ax.plot(pts[[a, b], h] - centre, pts[[a, b], 2], color=side, lw=1.2)
+            soles = trace["replay_soles"][k]
+            for s in (0, 1):
+                if trace["replay_contact"][k, s]:
+                    lo, hi = soles[s][:, h].min() - centre, soles[s][:, h].max() - centre
+                    ax.plot([lo, hi], [0, 0], color="C1", lw=3)
+            ax.plot(xi[i_tr, h] - centre, 0.0, "o", color="C3", ms=4)
+            for (t0, t1), f, p in pushes:
+                if t0 - 1e-9 <= tk <= t1 + 0.3 and abs(f[h]) > 1e-9:
+                    L = 0.3 * np.sign(f[h])
+                    ax.annotate("", xy=(p[h] - centre, p[2]), xytext=(p[h] - centre - L, p[2]),
+                                arrowprops={"arrowstyle": "->", "color": "m", "lw": 1.5})
+            ax.axhline(0.0, color="0.6", lw=0.8)
+            ax.set_xlim(-0.6, 0.6)
+            ax.set_aspect("equal")
+            ax.set_xticks([])
+            if row == 0:
+                ax.set_title(f"{tk:.2f} s", fontsize=8)
+            if c == 0:
+                ax.set_ylabel(f"{'side (x)' if h == 0 else 'front (y)'}: z [m]", fontsize=8)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path

@@ -22,6 +22,7 @@ from .metrics import Recorder, fullbody_metrics
 from .monitor import FallMonitor, SupportMetrics
 from .options import resolve_options
 from .preparation import Setup, load_robot, prepare
+from .replay_rec import ReplayRecorder
 from .sensor import ZMPSensor
 from .swing import SwingPlanner
 
@@ -72,6 +73,7 @@ class _Loop:
         self.falls = FallMonitor(opts, S.spec.com_height, mass * float(S.design.model.g), dt)
         self.support = SupportMetrics(dt)
         self.log, self.rec = SolveLog(), Recorder(n_ticks, dt)
+        self.replay = ReplayRecorder(world, dt)
         self.fall: tuple | None = None
         self.ik_err_max = 0.0
         self.times = dict.fromkeys(TIMED, 0.0)
@@ -98,6 +100,7 @@ class _Loop:
         z_com, pin_idx, omega, per_solve = S.spec.com_height, world.pin_q_idx, self.omega, \
             self.per_solve
         ik_iters, ik_settle, push_at = self.ik_iters, self.ik_settle, self.push_at
+        replay, replay_every = self.replay, self.replay.every
         payload = world.payload_kg != 0.0
         # the walk's phase of every tick, and which feet each phase stands on
         ph_idx = np.maximum(S.walk.phase_index(rec.t), 0).tolist()
@@ -144,6 +147,8 @@ class _Loop:
                 # ---- sensor ----
                 t2 = pc()
                 px, py = sensor.update_xy(zx, zy)
+                if i % replay_every == 0:
+                    replay.sample(i, (f_left > 0.0, f_right > 0.0))
                 # ---- MPC ----
                 t3 = pc()
                 if i % per_solve == 0:
@@ -173,6 +178,7 @@ class _Loop:
                 f = push_at.get(i)
                 if f is not None:
                     world.push(f)
+                    replay.push(i, f)
                 world.step()
                 t8 = pc()
                 t_meas += t1 - t0
@@ -223,7 +229,7 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     n = loop.run()
     t_loop1 = time.perf_counter()
     loop.zmp_margins()
-    tr = loop.rec.trace(n, ctrl.reference, S.walk, loop.log)
+    tr = {**loop.rec.trace(n, ctrl.reference, S.walk, loop.log), **loop.replay.trace(S.walk)}
     m = fullbody_metrics(tr, S.walk, loop.log, float(S.design_mpc.mpc.solve_period), world.dt,
                          loop.fall, S.design.duration, float(np.linalg.norm(world.com()[1][:2])),
                          design=S.design_mpc)
