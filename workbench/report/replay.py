@@ -354,6 +354,8 @@ JS = r"""
   if (at) while (k0 < n - 1 && T[k0 + 1] <= +at[1] + 1e-6) k0++;
   show(k0);
   requestAnimationFrame(tick);
-  window.replay = {frames: n, show: show, frame: function () { return frame; }};
+  window.replay = {frames: n, show: show, frame: function () { return frame; },
+    matrices: function () { return robot.map(function (g) {
+      return Array.prototype.slice.call(g.mesh.matrix.elements); }); }};
 })();
 """
