@@ -53,6 +53,14 @@ static int well_posed(const casadi_real* lb, const casadi_real* ub, int n) {
   return 1;
 }
 
+/* whether two matrices differ in value (-0 == 0: the rows of a foot at yaw 0 carry -0 where
+ * the box of double support has 0, with the same M = A R^-1; a NaN differs from everything) */
+static int values_differ(const double* a, const double* b, int n) {
+  int i;
+  for (i = 0; i < n; ++i) if (!(a[i] == b[i])) return 1;
+  return 0;
+}
+
 /* rows 0..nrow-1 of A x (A in CasADi column-compressed form) within [lb - tol, ub + tol];
  * a NaN row (a NaN in con_a) holds nowhere, as in Python */
 static int rows_hold(const casadi_real* a_nz, const casadi_real* x, const casadi_real* lb,
@@ -120,6 +128,7 @@ static DAQPSettings w_set;
 static c_float w_H[NV * NV], w_A[NA * NV], w_An[NA * NV], w_bl[NV + NA], w_bu[NV + NA], w_f[NV];
 static int w_sense[NV + NA], w_sn[NV + NA];
 static int w_ready = 0, w_warm = 0;
+static int sw_ready = 0;  /* the soft QP's workspace (below) is set up */
 
 static int warm_setup(void) {
   int i;
@@ -130,6 +139,7 @@ static int warm_setup(void) {
   daqp_default_settings(&w_set);
   w_work.settings = &w_set;
   arena_base = 0; arena_top = 0;
+  sw_ready = 0;  /* its workspace was above arena_base: set up again when needed */
   if (setup_daqp(&w_qp, &w_work, 0) < 0) { arena_top = 0; return 0; }
   arena_base = arena_top;
   w_ready = 1;
@@ -152,7 +162,7 @@ static int solve_main_warm(const casadi_real* lba, const casadi_real* uba, casad
   for (i = 0; i < NV; ++i) { w_bl[i] = -INFINITY; w_bu[i] = INFINITY; w_f[i] = q_g[i]; }
   for (i = 0; i < NA; ++i) { w_bl[NV + i] = lba[i]; w_bu[NV + i] = uba[i]; }
   mask = UPDATE_v + UPDATE_d;
-  if (!w_ready || memcmp(w_An, w_A, sizeof w_A) != 0) { mask += UPDATE_M; cold = 1; }
+  if (!w_ready || values_differ(w_An, w_A, NA * NV)) { mask += UPDATE_M; cold = 1; }
   if (memcmp(w_sn, w_sense, sizeof w_sense) != 0) cold = 1;
   w_warm = 0;
   memcpy(w_A, w_An, sizeof w_A);
@@ -174,8 +184,110 @@ static int solve_main_warm(const casadi_real* lba, const casadi_real* uba, casad
   w_warm = 1;
   return 1;
 }
+
+/* ---------------- the soft QP, on a persistent workspace -----------------------------------
+ * The soft QP of workbench.mpc.QPProblem.soft (variables (P, s), H_soft = diag(H, rho I),
+ * g_soft = (g, rho 1), s >= 0, rows lb <= Az P + s and Az P - s <= ub), set up once on a DAQP
+ * workspace of its own: the Cholesky factor of H_soft (constant) is computed once, M = A R^-1
+ * again only when the ZMP rows' coefficients change, and each solve starts from the working set
+ * {s >= 0}: dual feasible (its multipliers are rho > 0 at P = -H^-1 g, s = 0), the point a cold
+ * solve reaches after its first NR iterations. The QP is strictly convex, so the plan is the
+ * cold solve's up to rounding. */
+static DAQPWorkspace sw_work;
+static DAQPProblem sw_qp;
+static DAQPSettings sw_set;
+static c_float sw_H[NS * NS], sw_A[2 * NR * NS], sw_An[2 * NR * NS], sw_bl[NS + 2 * NR],
+    sw_bu[NS + 2 * NR], sw_f[NS];
+static int sw_sense[NS + 2 * NR];
+/* the workspace with {s >= 0} activated: its LDL factors depend on M only, not on the tick's
+ * g and bounds, so they are saved once per M and copied back before each solve (the same bits
+ * as activating the NR bounds again) */
+static c_float sw0_L[NR * (NR + 1) / 2], sw0_D[NR], sw0_lam[NR];
+static int sw0_WS[NR], sw0_sense[NS + 2 * NR], sw0_n = 0;
+
+static void soft_save(void) {
+  sw0_n = sw_work.n_active;
+  memcpy(sw0_L, sw_work.L, sizeof(c_float) * (size_t)(sw0_n * (sw0_n + 1) / 2));
+  memcpy(sw0_D, sw_work.D, sizeof(c_float) * (size_t)sw0_n);
+  memcpy(sw0_lam, sw_work.lam, sizeof(c_float) * (size_t)sw0_n);
+  memcpy(sw0_WS, sw_work.WS, sizeof(int) * (size_t)sw0_n);
+  memcpy(sw0_sense, sw_work.sense, sizeof sw0_sense);
+}
+static void soft_restore(void) {
+  sw_work.n_active = sw0_n;
+  memcpy(sw_work.L, sw0_L, sizeof(c_float) * (size_t)(sw0_n * (sw0_n + 1) / 2));
+  memcpy(sw_work.D, sw0_D, sizeof(c_float) * (size_t)sw0_n);
+  memcpy(sw_work.lam, sw0_lam, sizeof(c_float) * (size_t)sw0_n);
+  memcpy(sw_work.WS, sw0_WS, sizeof(int) * (size_t)sw0_n);
+  memcpy(sw_work.sense, sw0_sense, sizeof sw0_sense);
+  sw_work.sing_ind = EMPTY_IND;
+  sw_work.reuse_ind = 0;
+}
+
+static int soft_setup(void) {
+  int i, j;
+  for (i = 0; i < NS * NS; ++i) sw_H[i] = 0;
+  for (j = 0; j < NV; ++j)
+    for (i = 0; i < NV; ++i) sw_H[j * NS + i] = cpmpc_h_dense[j * NV + i];
+  for (i = NV; i < NS; ++i) sw_H[i * NS + i] = CPMPC_SLACK_WEIGHT;
+  sw_qp.n = NS; sw_qp.m = NS + 2 * NR; sw_qp.ms = NS;
+  sw_qp.H = sw_H; sw_qp.f = sw_f; sw_qp.A = sw_A; sw_qp.blower = sw_bl; sw_qp.bupper = sw_bu;
+  sw_qp.sense = sw_sense;
+  daqp_default_settings(&sw_set);  /* DAQP's defaults, as the main QP and CasADi's call */
+  sw_work.settings = &sw_set;
+  ARENA_REWIND();
+  if (setup_daqp(&sw_qp, &sw_work, 0) < 0 || sw_work.sing_ind != EMPTY_IND) return 0;
+  soft_save();
+  arena_base = arena_top;
+  sw_ready = 1;
+  return 1;
+}
+
+/* the soft QP of the tick's ZMP rows (A nonzeros a_nz of the main QP, bounds lb, ub); x: NS */
+static int solve_soft_warm(const casadi_real* a_nz, const casadi_real* lb,
+                           const casadi_real* ub, casadi_real* x) {
+  int i, c, k, r, ex, mask = UPDATE_v + UPDATE_d;
+  for (i = 0; i < NR; ++i)  /* CasADi's check of the rows [lb, inf], [-inf, ub]: no NaN */
+    if (isnan(lb[i]) || isnan(ub[i])) return 0;
+  memset(sw_An, 0, sizeof sw_An);
+  for (c = 0; c < NV; ++c)
+    for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
+      if ((r = (int)cpmpc_a_row[k]) < NR) sw_An[r * NS + c] = sw_An[(NR + r) * NS + c] = a_nz[k];
+  for (i = 0; i < NR; ++i) { sw_An[i * NS + NV + i] = 1; sw_An[(NR + i) * NS + NV + i] = -1; }
+  for (i = 0; i < NV; ++i) {
+    sw_f[i] = q_g[i]; sw_bl[i] = -INFINITY; sw_bu[i] = INFINITY; sw_sense[i] = 0;
+  }
+  for (i = NV; i < NS; ++i) {  /* s >= 0, active (lower) at the start */
+    sw_f[i] = CPMPC_SLACK_WEIGHT; sw_bl[i] = 0; sw_bu[i] = INFINITY; sw_sense[i] = ACTIVE + LOWER;
+  }
+  for (i = 0; i < NR; ++i) {
+    sw_bl[NS + i] = lb[i]; sw_bu[NS + i] = INFINITY; sw_sense[NS + i] = 0;
+    sw_bl[NS + NR + i] = -INFINITY; sw_bu[NS + NR + i] = ub[i]; sw_sense[NS + NR + i] = 0;
+  }
+  if (!sw_ready || values_differ(sw_An, sw_A, 2 * NR * NS)) mask += UPDATE_M + UPDATE_sense;
+  memcpy(sw_A, sw_An, sizeof sw_A);
+  if (!sw_ready) {
+    if (!soft_setup()) return 0;
+  } else if (mask & UPDATE_M) {  /* new rows: M, then {s >= 0} activated and saved again */
+    if (update_ldp(mask, &sw_work) < 0) return 0;
+    reset_daqp_workspace(&sw_work);
+    if (activate_constraints(&sw_work) < 0 || sw_work.sing_ind != EMPTY_IND) return 0;
+    soft_save();
+  } else {
+    if (update_ldp(mask, &sw_work) < 0) return 0;
+    soft_restore();
+  }
+  ex = daqp_ldp(&sw_work);
+  if (ex > 0) ldp2qp_solution(&sw_work);
+  if (ex != EXIT_OPTIMAL) return 0;
+  for (i = 0; i < NS; ++i) x[i] = sw_work.x[i];
+  return 1;
+}
 #define WARM_STATIC_BYTES (sizeof w_work + sizeof w_qp + sizeof w_set + sizeof w_H + sizeof w_A \
-  + sizeof w_An + sizeof w_bl + sizeof w_bu + sizeof w_f + sizeof w_sense + sizeof w_sn)
+  + sizeof w_An + sizeof w_bl + sizeof w_bu + sizeof w_f + sizeof w_sense + sizeof w_sn \
+  + sizeof sw_work + sizeof sw_qp + sizeof sw_set + sizeof sw_H + sizeof sw_A + sizeof sw_An + sizeof sw_bl \
+  + sizeof sw_bu + sizeof sw_f + sizeof sw_sense + sizeof sw0_L + sizeof sw0_D + sizeof sw0_lam \
+  + sizeof sw0_WS + sizeof sw0_sense)
 #else
 #define ARENA_REWIND() ((void)0)
 #define ARENA_BYTES 0
@@ -226,10 +338,16 @@ int cpmpc_init(void) {
 static void project_first(const double p_prev[2], const double* a, const double* lb,
                           const double* ub, double out[2]) {
   double p0 = p_prev[0], p1 = p_prev[1];
-  double corr[CPMPC_R][2];
+  double corr[CPMPC_R][2], before[CPMPC_R][2], b0 = 0, b1 = 0;
   int it, k;
   memset(corr, 0, sizeof corr);
   for (it = 0; it < CPMPC_PROJECTION_ITERS; ++it) {
+    /* a sweep that changes no bit of (p, corr) is a fixed point: the remaining sweeps would
+     * repeat it exactly, so stopping there gives the same bits as all of them */
+    if (it > 0 && memcmp(&b0, &p0, sizeof p0) == 0 && memcmp(&b1, &p1, sizeof p1) == 0 &&
+        memcmp(before, corr, sizeof corr) == 0) break;
+    b0 = p0; b1 = p1;
+    memcpy(before, corr, sizeof corr);
     for (k = 0; k < CPMPC_R; ++k) {
       double a0 = a[2 * k], a1 = a[2 * k + 1], nn = a0 * a0 + a1 * a1, y0, y1, v, c, z0, z1;
       if (nn == 0) continue;
@@ -288,6 +406,12 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
   }
 #endif
   if (!x) {
+#ifdef CPMPC_SOLVER_DAQP
+    g_n_qp += 1;
+    if (solve_soft_warm(q_a, q_lba, q_uba, s_x) && all_finite(s_x, NV + NR)) {
+      x = s_x; status = CPMPC_FALLBACK_SOFT;
+    }
+#else
     g_arg[0] = xi; g_arg[1] = p_prev; g_arg[2] = xi_ref; g_arg[3] = con_a; g_arg[4] = con_lb;
     g_arg[5] = con_ub; g_res[0] = s_a;
     cpmpc_soft_a(g_arg, g_res, g_iw, g_w, 0);
@@ -299,6 +423,7 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
     }
     g_n_qp += 1;
     if (solve_soft(s_x) && all_finite(s_x, NV + NR)) { x = s_x; status = CPMPC_FALLBACK_SOFT; }
+#endif
   }
   if (x) {
     for (i = 0; i < CPMPC_M; ++i) { P[2 * i] = x[i]; P[2 * i + 1] = x[CPMPC_M + i]; }
@@ -337,6 +462,7 @@ void cpmpc_reload(void) {
 #ifdef CPMPC_SOLVER_DAQP
   w_ready = 0;
   w_warm = 0;
+  sw_ready = 0;  /* H_soft too */
 #endif
 }
 
