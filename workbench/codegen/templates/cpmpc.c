@@ -10,7 +10,7 @@
  *   1. (hard terminal only) the same QP with the terminal rows made free
  *      -> CPMPC_FALLBACK_TERMINAL;
  *   2. ZMP rows softened by slack s >= 0, penalised by rho (sum s + 1/2 sum s^2)
- *      -> CPMPC_FALLBACK_SOFT;
+ *      -> CPMPC_FALLBACK_SOFT (daqp: on a persistent workspace, see solve_soft_warm);
  *   3. the previous ZMP projected (Dykstra, CPMPC_PROJECTION_ITERS sweeps) onto the first
  *      control sample's rows, held over the whole plan -> CPMPC_FAILED.
  * No heap allocation: every buffer below is static. Not reentrant (one controller per process).
