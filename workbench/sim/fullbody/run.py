@@ -12,8 +12,8 @@ import numpy as np
 
 from workbench.config import Design, Scenario
 from workbench.model.walk import Walk
-from workbench.mpc import MPCController, Status
-from workbench.mpc.controller import Controller
+from workbench.mpc import Status
+from workbench.mpc.controller import Controller, make_controller
 from workbench.sim.common import RunResult, SolveLog, push_ticks
 from workbench.sim.dart_world import DartWorld
 
@@ -23,7 +23,7 @@ from .monitor import FallMonitor, SupportMetrics
 from .options import resolve_options
 from .preparation import Setup, load_robot, prepare
 from .sensor import ZMPSensor
-from .swing import SwingPlanner
+from .swing import AdaptiveSwingPlanner, SwingPlanner
 
 #: file a run writes into its work directory: the resolved robot model and options (JSON)
 SETTINGS_FILE = "fullbody_settings.json"
@@ -68,7 +68,10 @@ class _Loop:
         self.sensor = ZMPSensor.from_options(opts, c0, dt)
         # the controller's mass: the payload is unknown to it
         self.com_ref = make_com_reference(opts, c0, dt, self.omega, S.km.mass)
-        self.swing = SwingPlanner(S.walk, S.spec.swing_clearance, S.sole_z)
+        # an adapting MPC re-plans the walk: the swing follows the walk it executes
+        self.adaptive = bool(getattr(ctrl, "adaptive", False))
+        self.swing = (AdaptiveSwingPlanner if self.adaptive else SwingPlanner)(
+            S.walk, S.spec.swing_clearance, S.sole_z)
         self.falls = FallMonitor(opts, S.spec.com_height, mass * float(S.design.model.g), dt)
         self.support = SupportMetrics(dt)
         self.log, self.rec = SolveLog(), Recorder(n_ticks, dt)
@@ -99,8 +102,10 @@ class _Loop:
             self.per_solve
         ik_iters, ik_settle, push_at = self.ik_iters, self.ik_settle, self.push_at
         payload = world.payload_kg != 0.0
-        # the walk's phase of every tick, and which feet each phase stands on
-        ph_idx = np.maximum(S.walk.phase_index(rec.t), 0).tolist()
+        # the walk's phase of every tick (of the executed walk, tick by tick, when the MPC
+        # adapts it), and which feet each phase stands on
+        adaptive = self.adaptive
+        ph_idx = None if adaptive else np.maximum(S.walk.phase_index(rec.t), 0).tolist()
         support_of: dict = {}
         measured, control, contact, sole_T = rec.measured, rec.control, rec.contact, rec.sole_T
         feet_at, feet_samples = rec.feet_at, rec.feet_samples
@@ -124,7 +129,7 @@ class _Loop:
                 measured[i] = (cx, cy, c[2], xix, xiy, zx, zy, f_left, f_right)
                 # ---- monitor ----
                 t1 = pc()
-                pi = ph_idx[i]
+                pi = swing.phase_index(t) if adaptive else ph_idx[i]
                 ph = swing.phase_of(pi, t)
                 sup = support_of.get(pi)
                 if sup is None:
@@ -152,6 +157,8 @@ class _Loop:
                     if plan.status != failed and math.isfinite(p[0]) and math.isfinite(p[1]):
                         pdx, pdy = float(p[0]), float(p[1])
                     log.add(plan)
+                    if adaptive:
+                        swing.follow(ctrl.walk)
                 # ---- COM reference and IK towards the next tick's targets ----
                 t4 = pc()
                 if payload:
@@ -202,7 +209,10 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
             model (file, URDF, feet, COM height, actuation) and controller options used (the
             trace is returned; the pipeline stores it).
         controller: factory ``(design the MPC believes, walk) -> Controller`` (default
-            `MPCController`; e.g. one on a compiled C step).
+            `make_controller`: `MPCController`, or the adapting controller when ``mpc.adapt``
+            is not "none"; e.g. one on a compiled C step). An adapting controller's executed
+            walk (``ctrl.walk``) drives the swing feet, the support bookkeeping and the walk
+            metrics; its ``metrics`` and ``trace`` are added to the run's.
 
     Returns:
         `RunResult(metrics, trace)`.
@@ -212,7 +222,7 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     opts = resolve_options(design, scenario)
     world = make_world(design, opts)
     S = prepare(design, opts, probe=world)
-    ctrl = (controller or MPCController)(S.design_mpc, S.walk)
+    ctrl = (controller or make_controller)(S.design_mpc, S.walk)
     if workdir is not None:
         _write_settings(pathlib.Path(workdir), S, opts, world)
     world.set_configuration(S.q0)
@@ -223,8 +233,9 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     n = loop.run()
     t_loop1 = time.perf_counter()
     loop.zmp_margins()
-    tr = loop.rec.trace(n, ctrl.reference, S.walk, loop.log)
-    m = fullbody_metrics(tr, S.walk, loop.log, float(S.design_mpc.mpc.solve_period), world.dt,
+    walk = ctrl.walk if loop.adaptive else S.walk       # the walk as executed
+    tr = loop.rec.trace(n, ctrl.reference, walk, loop.log)
+    m = fullbody_metrics(tr, walk, loop.log, float(S.design_mpc.mpc.solve_period), world.dt,
                          loop.fall, S.design.duration, float(np.linalg.norm(world.com()[1][:2])),
                          design=S.design_mpc)
     t_end = time.perf_counter()
@@ -246,6 +257,10 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         "z_com": S.spec.com_height,
         "mass_kg": float(world.skel.getMass()),
     })
+    if loop.adaptive:
+        m.update(ctrl.metrics(sim_t))
+        m["swing_retargets"] = loop.swing.n_retargets
+        tr.update(ctrl.trace())
     return RunResult(m, tr)
 
 

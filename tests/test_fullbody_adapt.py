@@ -1,0 +1,107 @@
+"""The full body (DART/TALOS) follows an adapting MPC's plan: the swing planner re-targets
+online with a continuous sole, a zero-width deviation box reproduces the fixed design, and a
+push the fixed design falls under is survived by adapting the steps."""
+
+import numpy as np
+import pytest
+
+from workbench.config import Design, Scenario
+from workbench.model.walk import straight_walk
+from workbench.sim.fullbody import run_fullbody
+from workbench.sim.fullbody.swing import (
+    AdaptiveSwingPlanner,
+    Correction,
+    SwingPlanner,
+    swing_rates,
+    swing_target,
+)
+
+DT = 1e-3
+CLEARANCE, SOLE_Z = 0.05, 0.1
+
+
+def _sample(planner, walk_at, t0, t1):
+    """The sole targets (translation of both soles (n, 2, 3)) of the ticks in [t0, t1), the
+    planner following the walk `walk_at(t)` returns at each tick (None: no change)."""
+    out = []
+    for t in np.arange(round(t0 / DT), round(t1 / DT)) * DT:
+        w = walk_at(t)
+        if w is not None:
+            planner.follow(w)
+        _, ph = planner.phase(t)
+        L, R, _ = planner.targets(t, ph)
+        out.append((L.translation.copy(), R.translation.copy()))
+    return np.array(out)
+
+
+def test_swing_rates_are_the_derivatives_of_the_arc():
+    w = straight_walk(2)
+    a, b = w.footprints[0], w.footprints[2]
+    t0, t1 = 1.0, 1.8
+    for t in np.linspace(t0 + 0.01, t1 - 0.01, 37):
+        h = 1e-5
+        p = [np.array(swing_target(t + d, t0, t1, a, b, CLEARANCE, SOLE_Z)) for d in (-h, 0, h)]
+        v, acc = swing_rates(t, t0, t1, a, b, CLEARANCE)
+        np.testing.assert_allclose(v, (p[2] - p[0]) / (2 * h), atol=1e-6)
+        np.testing.assert_allclose(acc, (p[2] - 2 * p[1] + p[0]) / h ** 2, atol=2e-3)
+
+
+def test_correction_starts_at_its_state_and_ends_at_rest():
+    c0, v0, a0 = np.array([0.1, -0.2, 0.03, 0.0]), np.array([1.0, 0.5, -0.2, 0.0]), \
+        np.array([3.0, -4.0, 1.0, 0.0])
+    D = np.array([0.4, 0.4, 0.5, 0.0])               # the last axis carries nothing
+    c = Correction(2.0, D, c0, v0, a0)
+    p, v, a = c.state(2.0)
+    np.testing.assert_allclose(p[:3], c0[:3], atol=1e-15)
+    np.testing.assert_allclose(v[:3], v0[:3], atol=1e-13)
+    np.testing.assert_allclose(a[:3], a0[:3], atol=1e-12)
+    for t in (2.0 + 0.4 - 1e-9, 2.5 - 1e-9):
+        p, v, a = c.state(t)
+        ax = 2 if t > 2.45 else slice(0, 2)
+        assert np.abs(p[ax]).max() < 1e-7 and np.abs(v[ax]).max() < 1e-5
+    assert not np.any(c.state(3.0)[0]) and not np.any(c.state(1.9)[0])
+    assert not np.any(np.concatenate(c.state(2.1))[3::4])
+
+
+def test_without_retarget_the_adaptive_planner_is_the_fixed_one():
+    w = straight_walk(2)
+    fixed = SwingPlanner(w, CLEARANCE, SOLE_Z)
+    adapt = AdaptiveSwingPlanner(w, CLEARANCE, SOLE_Z)
+    a = _sample(adapt, lambda t: None, 0.0, w.duration - 1.0)
+    f = _sample(fixed, lambda t: None, 0.0, w.duration - 1.0)
+    assert np.array_equal(a, f) and adapt.n_retargets == 0
+
+
+@pytest.mark.parametrize("when", [0.3, 0.78])     # mid swing; just before touchdown
+def test_swing_sole_stays_continuous_when_target_and_touchdown_jump(when):
+    """Step 1 (swing of footprint 0 to 2): at `when` of its single support the target jumps
+    by (6, 8) cm and the touchdown moves 0.1 s earlier; the sole lands on the new footprint at
+    the new time, and its finite-difference velocity and acceleration stay bounded (a jump of
+    the target would give 100 m/s over one tick)."""
+    w = straight_walk(2)
+    k, f = 1, 2
+    t_lift, t_td = w.step_start(k) + w.t_ds, w.step_end(k)
+    t_jump = round((t_lift + when * (t_td - t_lift)) / DT) * DT
+    moved = w.with_plan({f: w.footprints[f].center + (0.06, 0.08)},
+                        [w.single_supports[0] - 0.1] + list(w.single_supports[1:]))
+    new_td = moved.step_end(k)
+    if t_jump >= new_td:
+        t_jump = new_td - 0.1
+    pl = AdaptiveSwingPlanner(w, CLEARANCE, SOLE_Z)
+    side = 0 if w.footprints[0].side == "left" else 1
+    X = _sample(pl, lambda t: moved if abs(t - t_jump) < DT / 2 else None, t_lift, new_td + 0.2)
+    sw = X[:, side]
+    assert pl.n_retargets == 1
+    v = np.diff(sw, axis=0) / DT
+    acc = np.diff(v, axis=0) / DT
+    assert np.abs(v).max() < 4.0, np.abs(v).max()
+    # the nominal arc accelerates by a few m/s^2; a late re-target (moving 10 cm within the
+    # 76 ms left) by ~100 m/s^2 (a quintic: 5.8 x 0.1 m / (0.076 s)^2); a jump: 1e5 m/s^2
+    assert np.abs(acc).max() < (150.0 if when > 0.5 else 20.0), np.abs(acc).max()
+    i_td = round((new_td - t_lift) / DT)
+    b = moved.footprints[f]
+    np.testing.assert_allclose(sw[i_td], (b.x, b.y, SOLE_Z), atol=1e-9)
+    np.testing.assert_allclose(sw[i_td:], np.tile((b.x, b.y, SOLE_Z), (len(sw) - i_td, 1)),
+                               atol=1e-9)
+    assert np.abs(v[i_td - 3:i_td]).max() < 0.05   # lands at (almost) rest
+    assert sw[:, 2].min() >= SOLE_Z - 1e-9          # never below the ground
