@@ -105,3 +105,32 @@ def test_swing_sole_stays_continuous_when_target_and_touchdown_jump(when):
                                atol=1e-9)
     assert np.abs(v[i_td - 3:i_td]).max() < 0.05   # lands at (almost) rest
     assert sw[:, 2].min() >= SOLE_Z - 1e-9          # never below the ground
+
+
+D = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002, "walk.stride": 0.2,
+     "robot.model": "talos", "walk.n_steps": 2, "walk.t_final": 0.5, "mpc.backend": "python"}
+
+
+def design(**kw):
+    return Design.from_dict({**D, **kw}, source="test")
+
+
+def test_zero_width_deviation_box_walks_like_the_fixed_design():
+    """mpc.adapt = location with adapt_deviation_max = 0: the QP may not move a footprint, so
+    the full-body run is the fixed design's: the COM, CP, desired and measured ZMP and the
+    sole poses DART reports (functions of the joint trajectory) agree to round-off, up to and
+    through the first swing (2.6 s: lift-off at 1.0 s, touchdown at 1.8 s, step 2 to 2.7 s)."""
+    sc = Scenario.from_dict({"duration": 2.6})
+    r0 = run_fullbody(design(), sc)
+    r1 = run_fullbody(design(**{"mpc.adapt": "location", "mpc.adapt_deviation_max": 0.0}), sc)
+    m0, m1 = r0.metrics, r1.metrics
+    assert not m0["fell"] and not m1["fell"]
+    assert m1["footstep_dev_max_mm"] == 0.0 and m1["step_time_change_max_ms"] == 0.0
+    assert m1["swing_retargets"] == 0
+    assert len(r0.trace["t"]) == len(r1.trace["t"]) == 2601
+    for k, tol in (("x", 1e-9), ("xi", 1e-9), ("com_z", 1e-9), ("feet", 1e-9), ("p", 1e-9),
+                   ("p_meas", 1e-7)):
+        d = np.nanmax(np.abs(r0.trace[k] - r1.trace[k]))
+        assert d < tol, (k, d)
+    np.testing.assert_array_equal(r1.trace["feet_exec"], r1.trace["feet_plan"])
+    assert m1["steps_completed"] == m0["steps_completed"] == 1

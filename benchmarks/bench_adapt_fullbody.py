@@ -1,0 +1,85 @@
+"""TALOS push boundary of fixed and adapting designs, side by side in one run.
+
+Design D on TALOS in DART (the dart stage's closed loop, Python MPC), a short walk (two
+forward steps and the closing step): a lateral push (over 0.1 s, on the torso) toward the
+swing leg's side at mid single support of step 2 (t = 2.3 s: the right foot stands, the left
+swings, the push is +y). For each ``mpc.adapt`` mode the largest impulse [N s] survived is
+found by bisection (``--iters`` runs after the two brackets); the table gives the bracket and
+the ratio of each mode's boundary to that of ``none``.
+
+    .venv/bin/python benchmarks/bench_adapt_fullbody.py [--modes none,location]
+        [--lo 5] [--hi 45] [--iters 4] [--push-time 2.3] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from workbench.config import Design, Scenario
+from workbench.sim.fullbody import run_fullbody
+
+DESIGN = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002,
+          "walk.stride": 0.2, "robot.model": "talos", "walk.n_steps": 2, "walk.t_final": 0.5,
+          "mpc.backend": "python"}
+PUSH_DURATION = 0.1
+
+
+def survives(mode: str, impulse: float, t_push: float) -> tuple[bool, dict]:
+    """Whether the walk of `mode` survives a lateral +y push of `impulse` [N s] at t_push."""
+    d = Design.from_dict({**DESIGN, "mpc.adapt": mode}, source="bench")
+    sc = Scenario.from_dict({"pushes": [{"t": t_push, "force": [0.0, impulse / PUSH_DURATION],
+                                         "duration": PUSH_DURATION}]})
+    m = run_fullbody(d, sc).metrics
+    return not m["fell"], m
+
+
+def boundary(mode: str, lo: float, hi: float, iters: int, t_push: float) -> dict:
+    """Bisection of the survived impulse in [lo, hi] [N s] (lo must be survived, hi not)."""
+    runs = []
+    for imp in (lo, hi):
+        ok, m = survives(mode, imp, t_push)
+        runs.append((imp, ok, m.get("footstep_dev_max_mm", 0.0)))
+    if not runs[0][1]:
+        return {"mode": mode, "lo": 0.0, "hi": lo, "runs": runs}
+    if runs[1][1]:
+        return {"mode": mode, "lo": hi, "hi": float("inf"), "runs": runs}
+    for _ in range(iters):
+        mid = 0.5 * (lo + hi)
+        ok, m = survives(mode, mid, t_push)
+        runs.append((mid, ok, m.get("footstep_dev_max_mm", 0.0)))
+        lo, hi = (mid, hi) if ok else (lo, mid)
+    return {"mode": mode, "lo": lo, "hi": hi, "runs": runs}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--modes", default="none,location")
+    ap.add_argument("--lo", type=float, default=5.0)
+    ap.add_argument("--hi", type=float, default=45.0)
+    ap.add_argument("--iters", type=int, default=4)
+    ap.add_argument("--push-time", type=float, default=2.3)
+    ap.add_argument("--json")
+    a = ap.parse_args()
+    out = []
+    for mode in a.modes.split(","):
+        t0 = time.perf_counter()
+        r = boundary(mode, a.lo, a.hi, a.iters, a.push_time)
+        r["wall_s"] = time.perf_counter() - t0
+        out.append(r)
+        print(f"{mode:16s} survives {r['lo']:6.2f} N s, falls at {r['hi']:6.2f} N s "
+              f"({len(r['runs'])} runs, {r['wall_s']:.0f} s): "
+              + ", ".join(f"{i:.2f}{'+' if ok else 'x'}" for i, ok, _ in r["runs"]), flush=True)
+    base = out[0]["lo"]
+    print(f"\n{'mode':16s} {'boundary [N s]':>15s} {'x ' + out[0]['mode']:>10s}")
+    for r in out:
+        ratio = r["lo"] / base if base > 0 else float("nan")
+        print(f"{r['mode']:16s} {r['lo']:15.2f} {ratio:10.2f}")
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(out, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
