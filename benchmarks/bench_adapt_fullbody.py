@@ -5,9 +5,12 @@ forward steps and the closing step): a lateral push (over 0.1 s, on the torso) t
 swing leg's side at mid single support of step 2 (t = 2.3 s: the right foot stands, the left
 swings, the push is +y). For each ``mpc.adapt`` mode the largest impulse [N s] survived is
 found by bisection (``--iters`` runs after the two brackets); the table gives the bracket and
-the ratio of each mode's boundary to that of ``none``.
+the ratio of each mode's boundary to that of the first mode. A mode ``location:0.08`` runs
+``location`` with ``mpc.adapt_deviation_max = 0.08``. Every run is listed (+ survived, x fell):
+on TALOS survival is not monotonic in the impulse, so the bracket is that of the bisection's
+path, not a proof that every smaller push is survived.
 
-    .venv/bin/python benchmarks/bench_adapt_fullbody.py [--modes none,location]
+    .venv/bin/python benchmarks/bench_adapt_fullbody.py [--modes none,location,location:0.08]
         [--lo 5] [--hi 45] [--iters 4] [--push-time 2.3] [--json out.json]
 """
 
@@ -27,8 +30,11 @@ PUSH_DURATION = 0.1
 
 
 def survives(mode: str, impulse: float, t_push: float) -> tuple[bool, dict]:
-    """Whether the walk of `mode` survives a lateral +y push of `impulse` [N s] at t_push."""
-    d = Design.from_dict({**DESIGN, "mpc.adapt": mode}, source="bench")
+    """Whether the walk of `mode` survives a lateral +y push of `impulse` [N s] at t_push
+    (`mode` is an ``mpc.adapt`` value, optionally ``:<mpc.adapt_deviation_max>``)."""
+    name, _, dev = mode.partition(":")
+    extra = {"mpc.adapt_deviation_max": float(dev)} if dev else {}
+    d = Design.from_dict({**DESIGN, "mpc.adapt": name, **extra}, source="bench")
     sc = Scenario.from_dict({"pushes": [{"t": t_push, "force": [0.0, impulse / PUSH_DURATION],
                                          "duration": PUSH_DURATION}]})
     m = run_fullbody(d, sc).metrics
@@ -55,7 +61,7 @@ def boundary(mode: str, lo: float, hi: float, iters: int, t_push: float) -> dict
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--modes", default="none,location")
+    ap.add_argument("--modes", default="none,location,location:0.08")
     ap.add_argument("--lo", type=float, default=5.0)
     ap.add_argument("--hi", type=float, default=45.0)
     ap.add_argument("--iters", type=int, default=4)

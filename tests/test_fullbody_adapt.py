@@ -134,3 +134,31 @@ def test_zero_width_deviation_box_walks_like_the_fixed_design():
         assert d < tol, (k, d)
     np.testing.assert_array_equal(r1.trace["feet_exec"], r1.trace["feet_plan"])
     assert m1["steps_completed"] == m0["steps_completed"] == 1
+
+
+#: 20 N s lateral (200 N for 0.1 s, +y: toward the swinging left leg) at mid single support of
+#: step 2 (2.3 s; the right foot stands from 1.9 s to 2.7 s)
+PUSH_MID_SS = {"name": "push20Ns", "pushes": [{"t": 2.3, "force": [0, 200], "duration": 0.1}]}
+
+
+def test_talos_push_the_fixed_design_falls_under_is_survived_by_stepping_out():
+    """The fixed design falls (the CP leaves the planned left footprint); the location design
+    (deviation box 8 cm) puts the left foot further out and walks to the end without falling.
+    (With the default 0.4 m box the plan swings by ~15 cm between solves and TALOS falls:
+    see the report of benchmarks/bench_adapt_fullbody.py.)"""
+    sc = Scenario.from_dict(PUSH_MID_SS)
+    m0 = run_fullbody(design(), sc).metrics
+    assert m0["fell"] and m0["fall_time_s"] > 2.3
+    r = run_fullbody(design(**{"mpc.adapt": "location", "mpc.adapt_deviation_max": 0.08}), sc)
+    m = r.metrics
+    assert not m["fell"], (m["fall_reason"], m["fall_time_s"])
+    assert m["closing_step_completed"] and m["steps_completed"] == 2
+    # it stepped out: the left footprint of step 2 (footprint 3) landed outward (+y)
+    plan, ex = r.trace["feet_plan"], r.trace["feet_exec"]
+    assert ex[3, 1] - plan[3, 1] > 0.03
+    assert 30.0 < m["footstep_dev_max_mm"] <= np.hypot(80, 80) + 1e-6
+    assert m["swing_retargets"] > 10
+    # the left sole DART reports lands where the executed walk put it
+    t, feet = r.trace["t"], r.trace["feet"]
+    i = np.searchsorted(t, 2.9)
+    np.testing.assert_allclose(feet[i, 0, :2], ex[3], atol=0.02)
