@@ -365,9 +365,14 @@ class TraceSelection:
     scenario: str | None
 
 
+#: at most this many traces of a stage are drawn before only its first scenario's are
+MAX_TRACES = 24
+
+
 def traces_to_draw(rows: list[Row], artifact: str) -> list[TraceSelection]:
     """Per stage, the ok rows with a trace artifact: all of them for a small study, else those
-    of the best and the worst design by RANK_METRIC in the stage's first scenario."""
+    of the best and the worst design by RANK_METRIC in the stage's first scenario; past
+    `MAX_TRACES` of them, those of the first scenario only."""
     out = []
     for stage, srows in by_stage([r for r in rows if artifact in r.artifacts
                                   and r.ok]).items():
@@ -377,8 +382,11 @@ def traces_to_draw(rows: list[Row], artifact: str) -> list[TraceSelection]:
             first = srows[0].scenario
             order = ranked([r for r in srows if r.scenario == first])
             designs = list(dict.fromkeys([order[0].design, order[-1].design]))
-        out.append(TraceSelection(stage, [r for r in srows if r.design in designs], len(srows),
-                                  first))
+        chosen = [r for r in srows if r.design in designs]
+        if len(chosen) > MAX_TRACES:  # many scenarios: the first one's traces only
+            first = first or srows[0].scenario
+            chosen = [r for r in chosen if r.scenario == first]
+        out.append(TraceSelection(stage, chosen, len(srows), first))
     return out
 
 

@@ -167,8 +167,9 @@ def _trace_figures(r: Row, trace: dict, fig_dir: Path, doc: Document,
 def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> None:
     for sel in an.traces_to_draw(rows, TRACE_ARTIFACT):
         if sel.scenario is not None:
-            doc.p(f"{sel.total} traces; shown: the best and the worst design by "
-                  f"{an.RANK_METRIC} in scenario '{sel.scenario}'.")
+            doc.p(f"{sel.total} traces; shown: {len(sel.rows)}, of scenario "
+                  f"'{sel.scenario}' (the best and the worst design by {an.RANK_METRIC} "
+                  "when the study has many designs).")
         for r in sel.rows:
             try:
                 trace = load_trace(out_dir / r.artifacts[TRACE_ARTIFACT])
