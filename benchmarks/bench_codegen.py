@@ -184,6 +184,15 @@ def main(argv=None) -> int:
                 codegen.make(pkg.path, "clean")
     if a.json:
         Path(a.json).write_text(json.dumps(rows, indent=1))
+    for r in rows:  # issue 10's targets of the C step (designs C and D), ratios of this run
+        if "error" in r or r["design"] not in ("C", "D"):
+            continue
+        okm = r.get("step_ok_median_us", float("nan"))
+        ok = r["x_lfb"] <= 3 and r["step_p99_us"] <= 4 * okm
+        print(f"target design {r['design']} {r['solver']} (median <= 3x unconstrained, p99 of "
+              f"all vectors <= 4x the ok median): {'met' if ok else 'NOT met'} "
+              f"({r['x_lfb']:.2f}x, p99 {r['step_p99_us']:.2f} us = "
+              f"{r['step_p99_us'] / okm:.2f}x the ok median {okm:.2f} us)")
     d = [r for r in rows if r["design"] == "D" and r["solver"] == "daqp"]
     if d:
         r = d[0]

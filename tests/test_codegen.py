@@ -121,6 +121,47 @@ def test_warm_started_step_equals_cold_and_python_with_rotated_rows(pkg, lib):
         assert np.max(np.abs(P_w - P_c)) <= 1e-12 and np.max(np.abs(P_w - ref.P)) <= 1e-9, t
 
 
+def test_soft_and_terminal_fallbacks_agree_split_or_coupled(pkg, lib):
+    """The daqp step solves the main and the soft QP as x and y halves when every row touches
+    one axis, the whole QP when rotated rows couple them, and keeps each workspace's factors
+    while the rows' values stay (-0 equals 0): over infeasible ticks (crossed bounds: soft),
+    far CPs (terminal fallback) and feasible ones, with rows rotated, mirrored to -0 and back,
+    the plan and status equal the Python chain's (and a cold step's) on every tick."""
+    d, p = pkg
+    if p.solver != "daqp":  # qrqp: CasADi's generated call, unchanged; see the note below
+        pytest.skip("the halves and persistent workspaces are the daqp step's; the qrqp step's "
+                    "soft plan differs from Python's qrqp on some of these ticks (issue 11)")
+    ctrl = MPCController(d, plugin=p.solver)
+    rng = np.random.default_rng(5)
+    seen = set()
+    for k, t in enumerate(np.linspace(0.3, 8.0, 45)):
+        xi = ctrl.reference.xi([t])[0] + rng.normal(0, 0.02, 2)
+        inp = list(ctrl.qp_inputs(t, xi, ctrl.reference.zmp([t])[0]))
+        if k % 4 == 1:  # coupled rows
+            th = rng.uniform(-0.3, 0.3)
+            inp[3] = inp[3] @ np.array([[np.cos(th), np.sin(th)], [-np.sin(th), np.cos(th)]])
+        elif k % 4 == 2:  # the same rows with -0 for their zeros
+            inp[3] = np.where(inp[3] == 0, -0.0, inp[3])
+        if k % 3 == 0:  # crossed bounds on one row: only the soft QP solves
+            lb, ub = inp[4].copy(), inp[5].copy()
+            r = rng.integers(len(lb))
+            lb[r], ub[r] = ub[r] + 0.01, lb[r] - 0.01
+            inp[4], inp[5] = lb, ub
+        elif k % 3 == 1 and d.mpc.terminal == "hard":  # far CP: the terminal fallback
+            inp[0] = inp[0] + np.array([0.5, 0.3])
+        st_w, P_w = lib.step(*inp)
+        lib.lib.cpmpc_reset()
+        st_c, P_c = lib.step(*inp)
+        ctrl.solver.reset()
+        ref = ctrl.solver.solve(*inp)
+        seen.add(int(ref.status))
+        assert st_w == st_c == ref.status, (k, t)
+        assert np.max(np.abs(P_w - ref.P)) <= 1e-9 and np.max(np.abs(P_c - ref.P)) <= 1e-9, k
+    assert {int(Status.OK), int(Status.FALLBACK_SOFT)} <= seen
+    if d.mpc.terminal == "hard":
+        assert int(Status.FALLBACK_TERMINAL) in seen
+
+
 def test_c_reference_matches_python(pkg, lib):
     d, p = pkg
     ctrl = MPCController(d, plugin=p.solver)

@@ -5,10 +5,11 @@
  *
  * The chain is the one of workbench.mpc.fallback (FallbackSolver.solve), operation for
  * operation:
- *   0. main QP (ZMP rows + terminal equality if any) -> CPMPC_OK; accepted if the solver
+ *   0. main QP (ZMP rows + terminal equality if any) -> CPMPC_OK (daqp: warm-started, as x
+ *      and y halves when no row couples the axes, see solve_main_warm); accepted if the solver
  *      reports success, the solution is finite and every row holds within CPMPC_FEAS_TOL;
  *   1. (hard terminal only) the same QP with the terminal rows made free
- *      -> CPMPC_FALLBACK_TERMINAL;
+ *      -> CPMPC_FALLBACK_TERMINAL (daqp: on the main QP's warm workspace);
  *   2. ZMP rows softened by slack s >= 0, penalised by rho (sum s + 1/2 sum s^2)
  *      -> CPMPC_FALLBACK_SOFT (daqp: on a persistent workspace, see solve_soft_warm);
  *   3. the previous ZMP projected (Dykstra, CPMPC_PROJECTION_ITERS sweeps) onto the first
@@ -104,7 +105,7 @@ void* cpmpc_daqp_realloc(void* old, size_t n) {
   return p;
 }
 void cpmpc_daqp_free(void* p) { (void)p; }
-/* the arena below arena_base holds the persistent workspace of the warm main QP */
+/* the arena below arena_base holds the persistent workspaces (warm main QP, its halves, soft) */
 static size_t arena_base = 0;
 #define ARENA_REWIND() (arena_top = arena_base)
 #define ARENA_BYTES sizeof arena
@@ -122,172 +123,313 @@ static size_t arena_base = 0;
 #include <daqp/daqp.h>
 #include <daqp/utils.h>
 #include <daqp/auxiliary.h>
-static DAQPWorkspace w_work;
-static DAQPProblem w_qp;
-static DAQPSettings w_set;
-static c_float w_H[NV * NV], w_A[NA * NV], w_An[NA * NV], w_bl[NV + NA], w_bu[NV + NA], w_f[NV];
-static int w_sense[NV + NA], w_sn[NV + NA];
-static int w_ready = 0, w_warm = 0;
-static int sw_ready = 0;  /* the soft QP's workspace (below) is set up */
+/* one warm-started QP: its DAQP workspace and data (sized for the whole main QP) */
+typedef struct {
+  DAQPWorkspace work;
+  DAQPProblem qp;
+  DAQPSettings set;
+  c_float H[NV * NV], A[NA * NV], bl[NV + NA], bu[NV + NA], f[NV];
+  int sense[NV + NA], sn[NV + NA];
+  int n, na;            /* variables, rows */
+  int ready, warm;      /* set up; the working set is the previous optimum's */
+  long a_version;       /* the version of A that A (and M) hold */
+} wqp;
+/* the whole main QP, and its x and y halves when the tick's rows split (below) */
+static wqp w_full, w_ax[2];
+static casadi_real w_anz[CPMPC_A_NNZ];  /* the nonzeros of A of version a_version */
+static long a_version = 0;              /* 0: none yet */
 
-static int warm_setup(void) {
-  int i;
-  for (i = 0; i < NV * NV; ++i) w_H[i] = cpmpc_h_dense[i];
-  w_qp.n = NV; w_qp.m = NV + NA; w_qp.ms = NV;
-  w_qp.H = w_H; w_qp.f = w_f; w_qp.A = w_A; w_qp.blower = w_bl; w_qp.bupper = w_bu;
-  w_qp.sense = w_sense;
-  daqp_default_settings(&w_set);
-  w_work.settings = &w_set;
-  arena_base = 0; arena_top = 0;
-  sw_ready = 0;  /* its workspace was above arena_base: set up again when needed */
-  if (setup_daqp(&w_qp, &w_work, 0) < 0) { arena_top = 0; return 0; }
-  arena_base = arena_top;
-  w_ready = 1;
+/* ---------------- x and y apart -----------------------------------------------------------
+ * H = diag(H_x, H_x) (eq. 15 weighs both axes alike and the CP dynamics do not couple them),
+ * so when every row of A (ZMP rows and terminal rows) touches one axis only (axis-aligned
+ * support polygons: straight walks, the box double support), the main QP is two independent
+ * QPs of half the size with the same H_x: their solutions together are the unique optimum of
+ * the whole QP (the plan equals the unsplit solve's up to rounding). Rotated feet couple the
+ * axes: then the whole QP is solved. The two halves are set up at the first tick that splits,
+ * with that tick's row counts; a later split with other counts solves the whole QP. */
+static int ax_h = -1;                   /* H = diag(H_x, H_x) exactly: -1 not yet checked */
+static int ax_rows[2][NA], ax_cnt[2];   /* this A's rows of each axis */
+static int ax_split = 0;                /* this A splits, with the halves' row counts */
+static int sx_rows[2][NR], sx_cnt[2];   /* the soft QP's: the ZMP rows of each axis */
+static int sx_split = 0;                /* the ZMP rows split, with the soft halves' counts */
+static int sx_half_nr[2] = {-1, -1};    /* the rows the soft halves were set up with */
+static c_float ax_lb[2][NA], ax_ub[2][NA], ax_x[2][NV];
+
+static int h_block_diagonal(void) {
+  int i, j, m = CPMPC_M;
+  for (j = 0; j < m; ++j)
+    for (i = 0; i < m; ++i)
+      if (cpmpc_h_dense[j * NV + i + m] != 0 || cpmpc_h_dense[(j + m) * NV + i] != 0 ||
+          cpmpc_h_dense[(j + m) * NV + i + m] != cpmpc_h_dense[j * NV + i]) return 0;
   return 1;
+}
+
+/* whether the current A (w_anz) splits: ax_split, ax_rows / ax_cnt of each axis (all rows,
+ * for the main QP), sx_split, sx_rows / sx_cnt (the ZMP rows, for the soft QP) */
+static void split_rows(void) {
+  static int touch[NA];
+  int c, k, r, t;
+  ax_split = sx_split = 0;
+  if (ax_h < 0) ax_h = h_block_diagonal();
+  if (!ax_h) return;
+  memset(touch, 0, sizeof touch);
+  for (c = 0; c < NV; ++c)
+    for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
+      if (w_anz[k] != 0) touch[cpmpc_a_row[k]] |= c < CPMPC_M ? 1 : 2;  /* NaN touches */
+  ax_cnt[0] = ax_cnt[1] = sx_cnt[0] = sx_cnt[1] = 0;
+  ax_split = sx_split = 1;
+  for (r = 0; r < NA; ++r) {
+    t = touch[r] - 1;
+    if (t != 0 && t != 1) {  /* both axes, or a zero row */
+      ax_split = 0;
+      if (r < NR) sx_split = 0;
+      continue;
+    }
+    ax_rows[t][ax_cnt[t]++] = r;
+    if (r < NR) sx_rows[t][sx_cnt[t]++] = r;
+  }
+  for (k = 0; k < 2; ++k) {
+    if (w_ax[k].ready && w_ax[k].na != ax_cnt[k]) ax_split = 0;
+    if (sx_half_nr[k] >= 0 && sx_half_nr[k] != sx_cnt[k]) sx_split = 0;
+  }
+}
+
+/* DAQP's dense row-major A of q from the current nonzeros: all rows (axis < 0) or an axis's */
+static void wqp_fill_a(wqp* q, int axis) {
+  int c, k, r;
+  memset(q->A, 0, sizeof q->A);
+  if (axis < 0) {
+    for (c = 0; c < NV; ++c)
+      for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
+        q->A[cpmpc_a_row[k] * NV + c] = w_anz[k];
+    return;
+  }
+  for (r = 0; r < ax_cnt[axis]; ++r)
+    for (c = axis * CPMPC_M; c < (axis + 1) * CPMPC_M; ++c)
+      for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
+        if (cpmpc_a_row[k] == ax_rows[axis][r]) q->A[r * CPMPC_M + c - axis * CPMPC_M] = w_anz[k];
+}
+
+static int wqp_setup(wqp* q) {
+  q->qp.n = q->n; q->qp.m = q->n + q->na; q->qp.ms = q->n;
+  q->qp.H = q->H; q->qp.f = q->f; q->qp.A = q->A; q->qp.blower = q->bl; q->qp.bupper = q->bu;
+  q->qp.sense = q->sense;
+  daqp_default_settings(&q->set);
+  q->work.settings = &q->set;
+  ARENA_REWIND();  /* persistent workspaces are stacked below arena_base */
+  if (setup_daqp(&q->qp, &q->work, 0) < 0) return 0;
+  arena_base = arena_top;
+  q->ready = 1;
+  return 1;
+}
+
+/* The QP of q with gradient g and row bounds lb, ub, warm-started (see above); x: q->n */
+static int wqp_solve(wqp* q, int axis, const c_float* g, const c_float* lb, const c_float* ub,
+                     c_float* x) {
+  int i, n = q->n, na = q->na, new_a = q->a_version != a_version, cold, ex;
+  int mask = UPDATE_v + UPDATE_d;
+  if (new_a) { wqp_fill_a(q, axis); q->a_version = a_version; }
+  cold = !q->warm || new_a;
+  for (i = 0; i < n; ++i) q->sn[i] = 0;
+  for (i = 0; i < na; ++i) {
+    q->sn[n + i] = lb[i] == ub[i] ? 5 : 0;  /* as CasADi's call marks them */
+    if (!q->sn[n + i] && ub[i] - lb[i] < DEFAULT_ZERO_TOL) cold = 1;  /* DAQP would mark it */
+  }
+  for (i = 0; i < n; ++i) { q->bl[i] = -INFINITY; q->bu[i] = INFINITY; q->f[i] = g[i]; }
+  for (i = 0; i < na; ++i) { q->bl[n + i] = lb[i]; q->bu[n + i] = ub[i]; }
+  if (new_a) mask += UPDATE_M;
+  if (memcmp(q->sn, q->sense, sizeof(int) * (size_t)(n + na)) != 0) cold = 1;
+  q->warm = 0;
+  memcpy(q->sense, q->sn, sizeof(int) * (size_t)(n + na));
+  if (!q->ready) {
+    if (!wqp_setup(q)) return 0;
+  } else {
+    if (cold) mask += UPDATE_sense;
+    if (update_ldp(mask, &q->work) < 0) return 0;
+    if (cold) {
+      reset_daqp_workspace(&q->work);
+      if (activate_constraints(&q->work) < 0) return 0;
+    }
+  }
+  ex = daqp_ldp(&q->work);
+  if (ex > 0) ldp2qp_solution(&q->work);
+  if (ex != EXIT_OPTIMAL) return 0;
+  for (i = 0; i < n; ++i) x[i] = q->work.x[i];
+  q->warm = 1;
+  return 1;
+}
+
+/* the tick's A (q_a): a new version when its nonzeros changed (the sparsity is fixed); only
+ * then is a workspace's dense A written again and its M = A R^-1 recomputed, when next used */
+static void update_a(void) {
+  if (a_version && !values_differ(q_a, w_anz, CPMPC_A_NNZ)) return;
+  memcpy(w_anz, q_a, sizeof w_anz);
+  ++a_version;
+  split_rows();
 }
 
 static int solve_main_warm(const casadi_real* lba, const casadi_real* uba, casadi_real* x) {
-  int i, c, k, cold, ex, mask;
+  int i, k, m = CPMPC_M;
   if (!well_posed(lba, uba, NA)) return 0;
-  memset(w_An, 0, sizeof w_An);
-  for (c = 0; c < NV; ++c)  /* DAQP's A: dense, row-major */
-    for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
-      w_An[cpmpc_a_row[k] * NV + c] = q_a[k];
-  cold = !w_warm;
-  for (i = 0; i < NV; ++i) w_sn[i] = 0;
-  for (i = 0; i < NA; ++i) {
-    w_sn[NV + i] = lba[i] == uba[i] ? 5 : 0;  /* as CasADi's call marks them */
-    if (!w_sn[NV + i] && uba[i] - lba[i] < w_set.zero_tol) cold = 1;  /* DAQP would mark it */
+  if (!ax_split) {
+    w_full.n = NV; w_full.na = NA;
+    if (!w_full.ready) for (i = 0; i < NV * NV; ++i) w_full.H[i] = cpmpc_h_dense[i];
+    return wqp_solve(&w_full, -1, q_g, lba, uba, x);
   }
-  for (i = 0; i < NV; ++i) { w_bl[i] = -INFINITY; w_bu[i] = INFINITY; w_f[i] = q_g[i]; }
-  for (i = 0; i < NA; ++i) { w_bl[NV + i] = lba[i]; w_bu[NV + i] = uba[i]; }
-  mask = UPDATE_v + UPDATE_d;
-  if (!w_ready || values_differ(w_An, w_A, NA * NV)) { mask += UPDATE_M; cold = 1; }
-  if (memcmp(w_sn, w_sense, sizeof w_sense) != 0) cold = 1;
-  w_warm = 0;
-  memcpy(w_A, w_An, sizeof w_A);
-  memcpy(w_sense, w_sn, sizeof w_sense);
-  if (!w_ready) {
-    if (!warm_setup()) return 0;
-  } else {
-    if (cold) mask += UPDATE_sense;
-    if (update_ldp(mask, &w_work) < 0) return 0;
-    if (cold) {
-      reset_daqp_workspace(&w_work);
-      if (activate_constraints(&w_work) < 0) return 0;
+  for (k = 0; k < 2; ++k) {
+    wqp* q = &w_ax[k];
+    if (!q->ready) {
+      q->n = m; q->na = ax_cnt[k];
+      for (i = 0; i < m * m; ++i) q->H[i] = cpmpc_h_dense[(i / m) * NV + i % m];
     }
+    for (i = 0; i < ax_cnt[k]; ++i) { ax_lb[k][i] = lba[ax_rows[k][i]]; ax_ub[k][i] = uba[ax_rows[k][i]]; }
+    if (!wqp_solve(q, k, q_g + k * m, ax_lb[k], ax_ub[k], ax_x[k])) return 0;
   }
-  ex = daqp_ldp(&w_work);
-  if (ex > 0) ldp2qp_solution(&w_work);
-  if (ex != EXIT_OPTIMAL) return 0;
-  for (i = 0; i < NV; ++i) x[i] = w_work.x[i];
-  w_warm = 1;
+  for (i = 0; i < m; ++i) { x[i] = ax_x[0][i]; x[m + i] = ax_x[1][i]; }
   return 1;
 }
 
-/* ---------------- the soft QP, on a persistent workspace -----------------------------------
+/* ---------------- the soft QP, on persistent workspaces ------------------------------------
  * The soft QP of workbench.mpc.QPProblem.soft (variables (P, s), H_soft = diag(H, rho I),
- * g_soft = (g, rho 1), s >= 0, rows lb <= Az P + s and Az P - s <= ub), set up once on a DAQP
- * workspace of its own: the Cholesky factor of H_soft (constant) is computed once, M = A R^-1
- * again only when the ZMP rows' coefficients change, and each solve starts from the working set
- * {s >= 0}: dual feasible (its multipliers are rho > 0 at P = -H^-1 g, s = 0), the point a cold
- * solve reaches after its first NR iterations. The QP is strictly convex, so the plan is the
- * cold solve's up to rounding. */
-static DAQPWorkspace sw_work;
-static DAQPProblem sw_qp;
-static DAQPSettings sw_set;
-static c_float sw_H[NS * NS], sw_A[2 * NR * NS], sw_An[2 * NR * NS], sw_bl[NS + 2 * NR],
-    sw_bu[NS + 2 * NR], sw_f[NS];
-static int sw_sense[NS + 2 * NR];
-/* the workspace with {s >= 0} activated: its LDL factors depend on M only, not on the tick's
- * g and bounds, so they are saved once per M and copied back before each solve (the same bits
- * as activating the NR bounds again) */
-static c_float sw0_L[NR * (NR + 1) / 2], sw0_D[NR], sw0_lam[NR];
-static int sw0_WS[NR], sw0_sense[NS + 2 * NR], sw0_n = 0;
+ * g_soft = (g, rho 1), s >= 0, rows lb <= Az P + s and Az P - s <= ub), on DAQP workspaces of
+ * its own: the Cholesky factor of H_soft (constant) is computed once, M = A R^-1 again only
+ * when the ZMP rows' coefficients change, and each solve starts from the working set {s >= 0}:
+ * dual feasible (its multipliers are rho > 0 at P = -H^-1 g, s = 0), the point a cold solve
+ * reaches after its first NR iterations. Its LDL factors depend on M only, not on the tick's g
+ * and bounds, so they are saved once per M and copied back before each solve (the same bits as
+ * activating the NR bounds again). When every ZMP row touches one axis, the soft QP too is two
+ * independent halves (x: P_x and the x rows' slacks; y alike). The QP is strictly convex, so
+ * the plan is the cold whole solve's up to rounding. */
+typedef struct {
+  DAQPWorkspace work;
+  DAQPProblem qp;
+  DAQPSettings set;
+  c_float H[NS * NS], A[2 * NR * NS], bl[NS + 2 * NR], bu[NS + 2 * NR], f[NS];
+  int sense[NS + 2 * NR];
+  c_float L0[NR * (NR + 1) / 2], D0[NR], lam0[NR];  /* {s >= 0} activated */
+  int WS0[NR], sense0[NS + 2 * NR], n0;
+  int nv, nr;           /* ZMP variables, ZMP rows (= slacks) */
+  int ready;
+  long a_version;
+} sqp;
+static sqp s_full, s_ax[2];
+static c_float sx_lb[2][NR], sx_ub[2][NR], sx_x[2][NS];
 
-static void soft_save(void) {
-  sw0_n = sw_work.n_active;
-  memcpy(sw0_L, sw_work.L, sizeof(c_float) * (size_t)(sw0_n * (sw0_n + 1) / 2));
-  memcpy(sw0_D, sw_work.D, sizeof(c_float) * (size_t)sw0_n);
-  memcpy(sw0_lam, sw_work.lam, sizeof(c_float) * (size_t)sw0_n);
-  memcpy(sw0_WS, sw_work.WS, sizeof(int) * (size_t)sw0_n);
-  memcpy(sw0_sense, sw_work.sense, sizeof sw0_sense);
+static void sqp_save(sqp* s) {
+  DAQPWorkspace* w = &s->work;
+  s->n0 = w->n_active;
+  memcpy(s->L0, w->L, sizeof(c_float) * (size_t)(s->n0 * (s->n0 + 1) / 2));
+  memcpy(s->D0, w->D, sizeof(c_float) * (size_t)s->n0);
+  memcpy(s->lam0, w->lam, sizeof(c_float) * (size_t)s->n0);
+  memcpy(s->WS0, w->WS, sizeof(int) * (size_t)s->n0);
+  memcpy(s->sense0, w->sense, sizeof(int) * (size_t)w->m);
 }
-static void soft_restore(void) {
-  sw_work.n_active = sw0_n;
-  memcpy(sw_work.L, sw0_L, sizeof(c_float) * (size_t)(sw0_n * (sw0_n + 1) / 2));
-  memcpy(sw_work.D, sw0_D, sizeof(c_float) * (size_t)sw0_n);
-  memcpy(sw_work.lam, sw0_lam, sizeof(c_float) * (size_t)sw0_n);
-  memcpy(sw_work.WS, sw0_WS, sizeof(int) * (size_t)sw0_n);
-  memcpy(sw_work.sense, sw0_sense, sizeof sw0_sense);
-  sw_work.sing_ind = EMPTY_IND;
-  sw_work.reuse_ind = 0;
+static void sqp_restore(sqp* s) {
+  DAQPWorkspace* w = &s->work;
+  w->n_active = s->n0;
+  memcpy(w->L, s->L0, sizeof(c_float) * (size_t)(s->n0 * (s->n0 + 1) / 2));
+  memcpy(w->D, s->D0, sizeof(c_float) * (size_t)s->n0);
+  memcpy(w->lam, s->lam0, sizeof(c_float) * (size_t)s->n0);
+  memcpy(w->WS, s->WS0, sizeof(int) * (size_t)s->n0);
+  memcpy(w->sense, s->sense0, sizeof(int) * (size_t)w->m);
+  w->sing_ind = EMPTY_IND;
+  w->reuse_ind = 0;
 }
 
-static int soft_setup(void) {
-  int i, j;
-  for (i = 0; i < NS * NS; ++i) sw_H[i] = 0;
-  for (j = 0; j < NV; ++j)
-    for (i = 0; i < NV; ++i) sw_H[j * NS + i] = cpmpc_h_dense[j * NV + i];
-  for (i = NV; i < NS; ++i) sw_H[i * NS + i] = CPMPC_SLACK_WEIGHT;
-  sw_qp.n = NS; sw_qp.m = NS + 2 * NR; sw_qp.ms = NS;
-  sw_qp.H = sw_H; sw_qp.f = sw_f; sw_qp.A = sw_A; sw_qp.blower = sw_bl; sw_qp.bupper = sw_bu;
-  sw_qp.sense = sw_sense;
-  daqp_default_settings(&sw_set);  /* DAQP's defaults, as the main QP and CasADi's call */
-  sw_work.settings = &sw_set;
+/* the rows [Az I; Az -I] of s from the current nonzeros: all ZMP rows (axis < 0) or an axis's */
+static void sqp_fill_a(sqp* s, int axis) {
+  static int loc[NA];
+  int c, k, r, j, n = s->nv + s->nr, c0 = axis < 0 ? 0 : axis * CPMPC_M;
+  for (r = 0; r < NA; ++r) loc[r] = axis < 0 && r < NR ? r : -1;
+  if (axis >= 0) for (j = 0; j < s->nr; ++j) loc[sx_rows[axis][j]] = j;
+  memset(s->A, 0, sizeof s->A);
+  for (c = c0; c < c0 + s->nv; ++c)
+    for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
+      if ((j = loc[cpmpc_a_row[k]]) >= 0)
+        s->A[j * n + c - c0] = s->A[(s->nr + j) * n + c - c0] = w_anz[k];
+  for (j = 0; j < s->nr; ++j) { s->A[j * n + s->nv + j] = 1; s->A[(s->nr + j) * n + s->nv + j] = -1; }
+}
+
+static int sqp_setup(sqp* s, int axis) {
+  int i, j, n = s->nv + s->nr, off = axis < 0 ? 0 : axis * CPMPC_M;
+  memset(s->H, 0, sizeof s->H);
+  for (j = 0; j < s->nv; ++j)
+    for (i = 0; i < s->nv; ++i) s->H[j * n + i] = cpmpc_h_dense[(j + off) * NV + i + off];
+  for (i = s->nv; i < n; ++i) s->H[i * n + i] = CPMPC_SLACK_WEIGHT;
+  s->qp.n = n; s->qp.m = n + 2 * s->nr; s->qp.ms = n;
+  s->qp.H = s->H; s->qp.f = s->f; s->qp.A = s->A; s->qp.blower = s->bl; s->qp.bupper = s->bu;
+  s->qp.sense = s->sense;
+  daqp_default_settings(&s->set);  /* DAQP's defaults, as the main QP and CasADi's call */
+  s->work.settings = &s->set;
   ARENA_REWIND();
-  if (setup_daqp(&sw_qp, &sw_work, 0) < 0 || sw_work.sing_ind != EMPTY_IND) return 0;
-  soft_save();
+  if (setup_daqp(&s->qp, &s->work, 0) < 0 || s->work.sing_ind != EMPTY_IND) return 0;
+  sqp_save(s);
   arena_base = arena_top;
-  sw_ready = 1;
+  s->ready = 1;
+  if (axis >= 0) sx_half_nr[axis] = s->nr;
   return 1;
 }
 
-/* the soft QP of the tick's ZMP rows (A nonzeros a_nz of the main QP, bounds lb, ub); x: NS */
-static int solve_soft_warm(const casadi_real* a_nz, const casadi_real* lb,
-                           const casadi_real* ub, casadi_real* x) {
-  int i, c, k, r, ex, mask = UPDATE_v + UPDATE_d;
+/* the soft QP of s with gradient g (nv), ZMP row bounds lb, ub (nr); x: nv + nr */
+static int sqp_solve(sqp* s, int axis, const c_float* g, const c_float* lb, const c_float* ub,
+                     c_float* x) {
+  int i, ex, nv = s->nv, nr = s->nr, n = nv + nr, mask = UPDATE_v + UPDATE_d;
+  if (s->a_version != a_version) {
+    sqp_fill_a(s, axis);
+    s->a_version = a_version;
+    mask += UPDATE_M + UPDATE_sense;
+  }
+  for (i = 0; i < nv; ++i) {
+    s->f[i] = g[i]; s->bl[i] = -INFINITY; s->bu[i] = INFINITY; s->sense[i] = 0;
+  }
+  for (i = nv; i < n; ++i) {  /* s >= 0, active (lower) at the start */
+    s->f[i] = CPMPC_SLACK_WEIGHT; s->bl[i] = 0; s->bu[i] = INFINITY; s->sense[i] = ACTIVE + LOWER;
+  }
+  for (i = 0; i < nr; ++i) {
+    s->bl[n + i] = lb[i]; s->bu[n + i] = INFINITY; s->sense[n + i] = 0;
+    s->bl[n + nr + i] = -INFINITY; s->bu[n + nr + i] = ub[i]; s->sense[n + nr + i] = 0;
+  }
+  if (!s->ready) {
+    if (!sqp_setup(s, axis)) return 0;
+  } else if (mask & UPDATE_M) {  /* new rows: M, then {s >= 0} activated and saved again */
+    if (update_ldp(mask, &s->work) < 0) return 0;
+    reset_daqp_workspace(&s->work);
+    if (activate_constraints(&s->work) < 0 || s->work.sing_ind != EMPTY_IND) return 0;
+    sqp_save(s);
+  } else {
+    if (update_ldp(mask, &s->work) < 0) return 0;
+    sqp_restore(s);
+  }
+  ex = daqp_ldp(&s->work);
+  if (ex > 0) ldp2qp_solution(&s->work);
+  if (ex != EXIT_OPTIMAL) return 0;
+  for (i = 0; i < n; ++i) x[i] = s->work.x[i];
+  return 1;
+}
+
+/* the soft QP of the tick (ZMP row bounds lb, ub); x: NS = (P, s in row order) */
+static int solve_soft_warm(const casadi_real* lb, const casadi_real* ub, casadi_real* x) {
+  int i, j, k, m = CPMPC_M;
   for (i = 0; i < NR; ++i)  /* CasADi's check of the rows [lb, inf], [-inf, ub]: no NaN */
     if (isnan(lb[i]) || isnan(ub[i])) return 0;
-  memset(sw_An, 0, sizeof sw_An);
-  for (c = 0; c < NV; ++c)
-    for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
-      if ((r = (int)cpmpc_a_row[k]) < NR) sw_An[r * NS + c] = sw_An[(NR + r) * NS + c] = a_nz[k];
-  for (i = 0; i < NR; ++i) { sw_An[i * NS + NV + i] = 1; sw_An[(NR + i) * NS + NV + i] = -1; }
-  for (i = 0; i < NV; ++i) {
-    sw_f[i] = q_g[i]; sw_bl[i] = -INFINITY; sw_bu[i] = INFINITY; sw_sense[i] = 0;
+  if (!sx_split) {
+    s_full.nv = NV; s_full.nr = NR;
+    return sqp_solve(&s_full, -1, q_g, lb, ub, x);
   }
-  for (i = NV; i < NS; ++i) {  /* s >= 0, active (lower) at the start */
-    sw_f[i] = CPMPC_SLACK_WEIGHT; sw_bl[i] = 0; sw_bu[i] = INFINITY; sw_sense[i] = ACTIVE + LOWER;
+  for (k = 0; k < 2; ++k) {
+    if (!s_ax[k].ready) { s_ax[k].nv = m; s_ax[k].nr = sx_cnt[k]; }
+    for (j = 0; j < sx_cnt[k]; ++j) { sx_lb[k][j] = lb[sx_rows[k][j]]; sx_ub[k][j] = ub[sx_rows[k][j]]; }
+    if (!sqp_solve(&s_ax[k], k, q_g + k * m, sx_lb[k], sx_ub[k], sx_x[k])) return 0;
   }
-  for (i = 0; i < NR; ++i) {
-    sw_bl[NS + i] = lb[i]; sw_bu[NS + i] = INFINITY; sw_sense[NS + i] = 0;
-    sw_bl[NS + NR + i] = -INFINITY; sw_bu[NS + NR + i] = ub[i]; sw_sense[NS + NR + i] = 0;
-  }
-  if (!sw_ready || values_differ(sw_An, sw_A, 2 * NR * NS)) mask += UPDATE_M + UPDATE_sense;
-  memcpy(sw_A, sw_An, sizeof sw_A);
-  if (!sw_ready) {
-    if (!soft_setup()) return 0;
-  } else if (mask & UPDATE_M) {  /* new rows: M, then {s >= 0} activated and saved again */
-    if (update_ldp(mask, &sw_work) < 0) return 0;
-    reset_daqp_workspace(&sw_work);
-    if (activate_constraints(&sw_work) < 0 || sw_work.sing_ind != EMPTY_IND) return 0;
-    soft_save();
-  } else {
-    if (update_ldp(mask, &sw_work) < 0) return 0;
-    soft_restore();
-  }
-  ex = daqp_ldp(&sw_work);
-  if (ex > 0) ldp2qp_solution(&sw_work);
-  if (ex != EXIT_OPTIMAL) return 0;
-  for (i = 0; i < NS; ++i) x[i] = sw_work.x[i];
+  for (i = 0; i < m; ++i) { x[i] = sx_x[0][i]; x[m + i] = sx_x[1][i]; }
+  for (k = 0; k < 2; ++k)
+    for (j = 0; j < sx_cnt[k]; ++j) x[NV + sx_rows[k][j]] = sx_x[k][m + j];
   return 1;
 }
-#define WARM_STATIC_BYTES (sizeof w_work + sizeof w_qp + sizeof w_set + sizeof w_H + sizeof w_A \
-  + sizeof w_An + sizeof w_bl + sizeof w_bu + sizeof w_f + sizeof w_sense + sizeof w_sn \
-  + sizeof sw_work + sizeof sw_qp + sizeof sw_set + sizeof sw_H + sizeof sw_A + sizeof sw_An + sizeof sw_bl \
-  + sizeof sw_bu + sizeof sw_f + sizeof sw_sense + sizeof sw0_L + sizeof sw0_D + sizeof sw0_lam \
-  + sizeof sw0_WS + sizeof sw0_sense)
+#define WARM_STATIC_BYTES (sizeof w_full + sizeof w_ax + sizeof w_anz + sizeof ax_rows \
+  + sizeof ax_lb + sizeof ax_ub + sizeof ax_x + sizeof sx_rows + NA * sizeof(int) /* touch */ \
+  + sizeof s_full + sizeof s_ax + sizeof sx_lb + sizeof sx_ub + sizeof sx_x \
+  + NA * sizeof(int) /* sqp_fill_a */)
 #else
 #define ARENA_REWIND() ((void)0)
 #define ARENA_BYTES 0
@@ -304,6 +446,7 @@ static void solver_init(void) {
   mem_qp = cpmpc_qp_checkout();
   mem_soft = cpmpc_qp_soft_checkout();
 }
+#ifndef CPMPC_SOLVER_DAQP  /* daqp: solve_main_warm */
 static int solve_main(const casadi_real* lba, const casadi_real* uba, casadi_real* x) {
   static casadi_real lbx[NV], ubx[NV];
   int i;
@@ -316,6 +459,8 @@ static int solve_main(const casadi_real* lba, const casadi_real* uba, casadi_rea
   ARENA_REWIND();
   return cpmpc_qp(g_arg, g_res, g_iw, g_w, mem_qp) == 0;
 }
+#endif
+#ifndef CPMPC_SOLVER_DAQP  /* daqp: solve_soft_warm */
 static int solve_soft(casadi_real* x) {
   if (!well_posed(s_lba, s_uba, 2 * NR)) return 0;
   memset(g_arg, 0, sizeof g_arg); memset(g_res, 0, sizeof g_res);
@@ -325,6 +470,7 @@ static int solve_soft(casadi_real* x) {
   ARENA_REWIND();
   return cpmpc_qp_soft(g_arg, g_res, g_iw, g_w, mem_soft) == 0;
 }
+#endif
 #define SOLVER_STATIC_BYTES (sizeof q_cost + sizeof q_lam_a + sizeof q_lam_x + sizeof s_cost \
   + sizeof s_lam_a + sizeof s_lam_x + ARENA_BYTES + WARM_STATIC_BYTES)
 
@@ -386,6 +532,7 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
   cpmpc_qp_data(g_arg, g_res, g_iw, g_w, 0);
   g_n_qp = 1;
 #ifdef CPMPC_SOLVER_DAQP
+  update_a();
   if (solve_main_warm(q_lba, q_uba, q_x) && all_finite(q_x, NV) &&
       rows_hold(q_a, q_x, q_lba, q_uba, NA)) {
 #else
@@ -399,7 +546,11 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
     memcpy(q_lba2, q_lba, sizeof q_lba); memcpy(q_uba2, q_uba, sizeof q_uba);
     for (i = NR; i < NA; ++i) { q_lba2[i] = -INFINITY; q_uba2[i] = INFINITY; }
     g_n_qp = 2;
+#ifdef CPMPC_SOLVER_DAQP  /* the warm workspace: terminal rows free, never active */
+    if (solve_main_warm(q_lba2, q_uba2, q_x) && all_finite(q_x, NV) &&
+#else
     if (solve_main(q_lba2, q_uba2, q_x) && all_finite(q_x, NV) &&
+#endif
         rows_hold(q_a, q_x, q_lba2, q_uba2, NR)) {
       x = q_x; status = CPMPC_FALLBACK_TERMINAL;
     }
@@ -408,7 +559,7 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
   if (!x) {
 #ifdef CPMPC_SOLVER_DAQP
     g_n_qp += 1;
-    if (solve_soft_warm(q_a, q_lba, q_uba, s_x) && all_finite(s_x, NV + NR)) {
+    if (solve_soft_warm(q_lba, q_uba, s_x) && all_finite(s_x, NV + NR)) {
       x = s_x; status = CPMPC_FALLBACK_SOFT;
     }
 #else
@@ -452,7 +603,8 @@ int cpmpc_last_n_qp(void) { return g_n_qp; }
 
 void cpmpc_reset(void) {
 #ifdef CPMPC_SOLVER_DAQP
-  w_warm = 0;  /* the next main QP starts from the equality rows only, as a cold solve */
+  w_full.warm = w_ax[0].warm = w_ax[1].warm = 0;  /* the next main QP starts from the
+                                                     equality rows only, as a cold solve */
 #endif
 }
 
@@ -460,9 +612,12 @@ void cpmpc_reset(void) {
  * next main QP sets its solver up again, H factored anew */
 void cpmpc_reload(void) {
 #ifdef CPMPC_SOLVER_DAQP
-  w_ready = 0;
-  w_warm = 0;
-  sw_ready = 0;  /* H_soft too */
+  /* every persistent workspace is set up again, from the bottom of the arena */
+  memset(&w_full, 0, sizeof w_full); memset(w_ax, 0, sizeof w_ax);
+  a_version = 0; ax_h = -1; ax_split = 0;
+  memset(&s_full, 0, sizeof s_full); memset(s_ax, 0, sizeof s_ax);  /* H_soft too */
+  sx_split = 0; sx_half_nr[0] = sx_half_nr[1] = -1;
+  arena_base = arena_top = 0;
 #endif
 }
 
