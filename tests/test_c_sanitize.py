@@ -222,3 +222,38 @@ def pkg_sizes(src) -> tuple[int, int]:
 
         return int(re.search(rf"#define {name} (\d+)", text).group(1))
     return define("CPMPC_M"), define("CPMPC_R")
+
+
+def test_c_and_python_agree_on_bad_input(package):
+    """The same corpus through the package's step (ctypes) and the Python chain: the same
+    status on every tick, and when a QP solved the same plan, within 1e-9 m times the scale
+    of the tick's finite inputs (ticks at 1e100 m agree to rounding at that scale). Found by
+    this corpus: a +-inf bound or a NaN in con_a made every bound NaN in Python's dense affine
+    map (0 * inf), and a NaN row passed Python's check; both paths now treat them alike."""
+    d, pkg = package
+    if pkg.solver != "daqp":
+        pytest.skip("qrqp: its soft plans differ from Python's qrqp on some ticks (issue 11, "
+                    "open; see the report)")
+    lib = codegen.CompiledLibrary(pkg.path)
+    from workbench.mpc import MPCController
+
+    ctrl = MPCController(d, plugin=pkg.solver)
+    pb = ctrl.solver.problem
+    walk = d.make_walk()
+    bases = [base_tick(d, t) for t in (0.1, walk.t_init + walk.t_ds + 0.1)]
+    cases = [c for b in bases for c in corpus(b, pb.R)]
+    for i, c in enumerate(cases):
+        inp = [c[0], c[1], c[2].reshape(pb.Np, 2), c[3].reshape(-1, 2), c[4], c[5]]
+        lib.lib.cpmpc_reset()
+        st, P = lib.step(*inp)
+        ctrl.solver.reset()
+        with np.errstate(all="ignore"):
+            ref = ctrl.solver.solve(*inp)
+        assert st == int(ref.status), (i, st, int(ref.status), ref.plugin_status)
+        if st != 3:
+            finite = np.concatenate([x[np.isfinite(x)] for x in c])
+            scale = max(1.0, float(np.max(np.abs(finite), initial=0.0)))
+            assert np.max(np.abs(P - ref.P)) <= 1e-9 * scale, (i, st)
+        else:
+            np.testing.assert_allclose(P, ref.P, rtol=1e-12, atol=1e-15, equal_nan=True,
+                                       err_msg=f"tick {i}")

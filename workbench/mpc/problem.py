@@ -168,10 +168,27 @@ class QPProblem:
                                np.ravel(np.asarray(con_lb, float)),
                                np.ravel(np.asarray(con_ub, float))])
         out = self._affine_J @ flat + self._affine_c
+        if not np.all(np.isfinite(flat)):
+            out = self._structural_affine(flat)
         ng, nnz, nc = self._sizes
         A = np.zeros(self._A_shape)
         A[self.A_rc] = out[ng:ng + nnz]
         return QPData(out[:ng], A, out[ng + nnz:ng + nnz + nc].copy(), out[ng + nnz + nc:].copy())
+
+    def _structural_affine(self, flat: np.ndarray) -> np.ndarray:
+        """The affine map over its structural nonzeros only: a non-finite parameter reaches the
+        outputs that depend on it, as in CasADi's evaluation of ``qp_data`` and the generated C,
+        not every output through 0 * inf = NaN of the dense product (one -inf bound made every
+        bound NaN, and the QP ill-posed, where the C solves). Finite parameters keep the dense
+        product's bits (this is only called for non-finite ones)."""
+        if not hasattr(self, "_affine_nz"):
+            r, c = np.nonzero(self._affine_J)
+            self._affine_nz = (r, c, self._affine_J[r, c])
+        r, c, v = self._affine_nz
+        out = self._affine_c.copy()
+        with np.errstate(invalid="ignore", over="ignore"):
+            np.add.at(out, r, v * flat[c])
+        return out
 
     def affine_map(self) -> tuple[np.ndarray, np.ndarray]:
         """(J, c): the tick's (g, nonzeros of A, lba, uba) = J flat + c, flat the parameters in

@@ -94,7 +94,8 @@ class ConicQP:
         Ax = A @ x
         lo, hi = (lba, uba) if check is None else check
         n = len(lo)
-        if np.any(Ax[:n] < lo - FEAS_TOL) or np.any(Ax[:n] > hi + FEAS_TOL):
+        # a NaN row (NaN in con_a) holds nowhere, as in the generated C
+        if not np.all((Ax[:n] >= lo - FEAS_TOL) & (Ax[:n] <= hi + FEAS_TOL)):
             return QPResult(None, st + " (constraint check failed)")
         return QPResult(x, st)
 
