@@ -70,6 +70,8 @@ KEYS: dict[str, tuple] = {
     "mpc.adapt_steps": (2, _INT, "footprints adapted ahead, K (location modes)"),
     "mpc.adapt_weight": (100.0, _ANY, "penalty of a footprint's deviation from the plan "
                          "[1/m^2]: a number, or a list of K (one per adapted footprint)"),
+    "mpc.adapt_change_weight": (1000.0, _NUM, "penalty of a footprint's change from the previous "
+                                "tick's plan [1/m^2] (smooths the plan a swing leg follows)"),
     "mpc.adapt_deviation_max": (0.4, _NUM, "largest deviation of a footprint from the plan, "
                                 "per axis [m]"),
     "mpc.step_length_min": (-0.3, _NUM, "kinematic region: footprint centre along the x of "
@@ -124,6 +126,7 @@ RANGES: dict[str, tuple] = {
     "mpc.solve_period": (0.0, 1.0, True),
     "mpc.slack_weight": (0.0, 1e12, True),
     "mpc.adapt_deviation_max": (0.0, 2.0, False),
+    "mpc.adapt_change_weight": (0.0, 1e9, False),
     "mpc.step_length_min": (-1.5, 1.5, False),
     "mpc.step_length_max": (-1.5, 1.5, False),
     "mpc.step_width_min": (0.0, 1.5, False),
@@ -201,6 +204,7 @@ class MPCSection:
     adapt: str = "none"
     adapt_steps: int = 2
     adapt_weight: object = 100.0
+    adapt_change_weight: float = 1000.0
     adapt_deviation_max: float = 0.4
     step_length_min: float = -0.3
     step_length_max: float = 0.5

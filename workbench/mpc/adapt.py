@@ -20,7 +20,10 @@ same schedule machinery (`QPProblem`'s prediction, weights and terminal options)
   (d_k, d_{k-1}); the yaw of turning walks is kept. A box |d_k| <= ``adapt_deviation_max``
   bounds each deviation (zero width: the plan, exactly).
 * **Cost.** J of `QPProblem` with the moving reference, plus 1/2 sum_k s_k |d_k|^2
-  (``mpc.adapt_weight``, one weight per adapted footprint).
+  (``mpc.adapt_weight``, one weight per adapted footprint) and 1/2 c sum_k |d_k - d_k,prev|^2,
+  the change from the previous tick's plan of the same footprints (``mpc.adapt_change_weight``:
+  a support switch crossing a control sample moves the optimum in jumps a swing leg cannot
+  follow).
 * **Terminal.** "hard": xi_Np = xi_ref,Np(d), two equality rows (linear in z).
 
 The Hessian depends on G, so H is a parameter of the tick here (it is a constant of
@@ -51,7 +54,7 @@ from .status import FEAS_TOL, Status
 
 #: the parameters of a tick, in the order of `LocationQP.qp_data`
 PARAM_NAMES = ("xi", "p_prev", "xi_ref", "G", "con_a", "con_lb", "con_ub", "w_lo", "w_hi",
-               "kin_a", "kin_lb", "kin_ub")
+               "kin_a", "kin_lb", "kin_ub", "d_prev")
 
 
 @dataclass(frozen=True)
@@ -99,12 +102,13 @@ class LocationQP:
     """
 
     def __init__(self, schedule: Schedule, omega: float, rows_per_sample: int, terminal: str,
-                 slack_weight: float, adapt_weights):
+                 slack_weight: float, adapt_weights, change_weight: float = 0.0):
         self.schedule, self.omega, self.terminal = schedule, float(omega), terminal
         self.R, self.M, self.Np = int(rows_per_sample), schedule.n_vars_per_axis, \
             schedule.n_pred
         self.K = len(adapt_weights)
         self.adapt_weights = np.asarray(adapt_weights, float)
+        self.change_weight = float(change_weight)
         self.slack_weight = float(slack_weight)
         self.n_z = 2 * self.M + 2 * self.K
         self.n_rows = self.M * self.R
@@ -116,7 +120,7 @@ class LocationQP:
     def for_design(cls, design) -> LocationQP:
         m = design.mpc
         return cls(design.schedule, design.omega, m.rows_per_sample, m.terminal,
-                   m.slack_weight, m.adapt_weights())
+                   m.slack_weight, m.adapt_weights(), m.adapt_change_weight)
 
     def symbols(self) -> list:
         Np, K, nr = self.Np, self.K, self.n_rows
@@ -124,13 +128,14 @@ class LocationQP:
                 ca.SX.sym("G", Np, K), ca.SX.sym("con_a", 2, nr), ca.SX.sym("con_lb", nr),
                 ca.SX.sym("con_ub", nr), ca.SX.sym("w_lo", K, nr), ca.SX.sym("w_hi", K, nr),
                 ca.SX.sym("kin_a", 2, 2 * K), ca.SX.sym("kin_lb", 2 * K),
-                ca.SX.sym("kin_ub", 2 * K)]
+                ca.SX.sym("kin_ub", 2 * K), ca.SX.sym("d_prev", 2, K)]
 
     def cost_and_rows(self, z, params, dts=None, ref=None):
         """(J, rows, lba, uba, terminal error) of the decision vector z; ``dts`` and ``ref``
         replace the prediction's sample durations and the reference (moving timing)."""
         M, K, R, sched = self.M, self.K, self.R, self.schedule
-        xi, p_prev, xi_ref, G, con_a, con_lb, con_ub, w_lo, w_hi, kin_a, kin_lb, kin_ub = params
+        xi, p_prev, xi_ref, G, con_a, con_lb, con_ub, w_lo, w_hi, kin_a, kin_lb, kin_ub, \
+            d_prev = params
         Pm = ca.horzcat(z[:M], z[M:2 * M]).T             # 2 x M
         Dm = ca.horzcat(z[2 * M:2 * M + K], z[2 * M + K:]).T  # 2 x K
         Xi = _prediction(self.omega, sched, xi, Pm, dts)
@@ -140,6 +145,8 @@ class LocationQP:
         J = 0.5 * ca.sum2(ca.DM(sched.q).T * ca.sum1(err**2)) \
             + 0.5 * ca.sum2(ca.DM(sched.r).T * ca.sum1(dP**2)) \
             + 0.5 * ca.sum2(ca.DM(self.adapt_weights).T * ca.sum1(Dm**2))
+        if self.change_weight:
+            J = J + 0.5 * self.change_weight * ca.sumsqr(Dm - d_prev)
         lo, hi = [], []
         for i in range(M):
             for r in range(R):
@@ -254,7 +261,7 @@ class LocationSolver:
                 x = x[:pb.n_z]
         if x is None:
             status = Status.FAILED
-            a = np.asarray(params[4]).reshape(-1, 2)[:pb.R]
+            a = np.asarray(params[4]).T[:pb.R]  # con_a is (2, M R): rows of the first sample
             p = project_halfspaces(np.asarray(params[1], float), a,
                                    np.asarray(params[5])[:pb.R], np.asarray(params[6])[:pb.R])
             x = np.concatenate([np.full(M, p[0]), np.full(M, p[1]),
@@ -337,8 +344,19 @@ class AdaptInputs:
             kin_ub[2 * k:2 * k + 2] = hi - off
             d_lb[:, k], d_ub[:, k] = -self.dev_max, self.dev_max
         params = (np.asarray(xi, float), np.asarray(p_prev, float), xi_ref.T, G, con_a.T,
-                  c.lb.ravel(), c.ub.ravel(), w_lo, w_hi, kin_a.T, kin_lb, kin_ub)
+                  c.lb.ravel(), c.ub.ravel(), w_lo, w_hi, kin_a.T, kin_lb, kin_ub,
+                  self.previous_plan(walk, first))
         return params, d_lb.ravel(), d_ub.ravel(), first
+
+    def previous_plan(self, walk: Walk, first: int) -> np.ndarray:
+        """(2, K): the deviations the walk as executed has for footprints first .. first+K-1
+        (the last plan of each; 0 past the walk's end or not planned yet)."""
+        n2, plan = walk.n_steps + 2, self.plan.footprints
+        out = np.zeros((2, self.K))
+        for k, f in enumerate(range(first, first + self.K)):
+            if f < n2:
+                out[:, k] = walk.footprints[f].center - plan[f].center
+        return out
 
     def _attribution(self, walk: Walk, phase: int):
         feet = walk.phase_feet_index(phase)
