@@ -47,18 +47,19 @@ NLP_OPTIONS = {
     "ipopt": {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
               "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8,
               "ipopt.warm_start_init_point": "yes", "ipopt.max_iter": 200},
+    # full Newton steps (no line search): started at the tick's QP solution the NLP is a small
+    # perturbation of a QP; the merit line search stalled ("search direction too small") away
+    # from the optimum
     "sqpmethod": {"qpsol": "qrqp", "print_time": False, "print_header": False,
                   "print_iteration": False, "print_status": False, "max_iter": 50,
+                  "max_iter_ls": 0,
                   "tol_pr": 1e-10, "tol_du": 1e-10,
                   "qpsol_options": {"print_iter": False, "print_header": False,
                                     "print_info": False, "error_on_fail": False}},
 }
 #: the shortest time to touchdown beyond the solve period [s]
 MIN_AHEAD = 0.01
-#: statuses that are a converged step although the solver does not call them success:
-#: sqpmethod stops on a vanishing step before its dual tolerance on these NLPs (the primal
-#: check below still applies, and the test holds it to IPOPT's solution)
-CONVERGED = ("Search_Direction_Becomes_Too_Small",)
+
 
 
 class TimingNLP:
@@ -172,8 +173,7 @@ class TimingNLP:
         stats = self.nlp.stats()
         x = np.array(sol["x"]).ravel()
         gv = np.array(self.constraints(x, p)).ravel()
-        ok = stats.get("success", False) or str(stats.get("return_status")) in CONVERGED
-        if not ok or not np.all(np.isfinite(x)) or \
+        if not stats.get("success", False) or not np.all(np.isfinite(x)) or \
                 np.any(gv < lbg - FEAS_TOL) or np.any(gv > ubg + FEAS_TOL) or \
                 np.any(x < lbx - FEAS_TOL) or np.any(x > ubx + FEAS_TOL):
             return self._failed()
