@@ -205,3 +205,24 @@ def test_c_code_generation_of_an_adapting_design_is_refused_up_front(tmp_path):
         assert "mpc.adapt" in r.stderr and "Traceback" not in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists() and not (tmp_path / "pkg").exists()
+
+
+def test_the_documented_adapt_keys_load_with_their_documented_defaults():
+    import re
+    import tomllib
+    from pathlib import Path
+
+    from workbench.config.design import KEYS
+
+    text = (Path(__file__).parents[1] / "studies" / "README.md").read_text()
+    block = text.split("### Step adaptation", 1)[1]
+    example = re.findall(r"```toml\n(.*?)```", block, re.DOTALL)[0]
+    base = tomllib.loads(example)["base"]
+    flat = {f"mpc.{k}": v for k, v in base["mpc"].items()}
+    assert {k for k in KEYS if k.startswith(("mpc.adapt", "mpc.step_", "mpc.t_ss", "mpc.nlp",
+                                             "mpc.t_touchdown"))} == set(flat)
+    for k, v in flat.items():
+        if k != "mpc.adapt":
+            assert KEYS[k][0] == v, k  # the example shows the defaults
+    d = Design.from_dict({**SHORT, **flat}, "studies/README.md")
+    assert d.mpc.adapt == "location_timing" and d.mpc.adapt_weights() == (100.0, 100.0)
