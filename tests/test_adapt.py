@@ -209,8 +209,9 @@ def test_c_code_generation_of_an_adapting_design_is_refused_up_front(tmp_path):
 
 def test_the_documented_adapt_keys_load_with_their_documented_defaults():
     import re
-    import tomllib
     from pathlib import Path
+
+    import tomllib
 
     from workbench.config.design import KEYS
 
