@@ -227,3 +227,19 @@ def test_the_documented_adapt_keys_load_with_their_documented_defaults():
             assert KEYS[k][0] == v, k  # the example shows the defaults
     d = Design.from_dict({**SHORT, **flat}, "studies/README.md")
     assert d.mpc.adapt == "location_timing" and d.mpc.adapt_weights() == (100.0, 100.0)
+
+
+@pytest.mark.parametrize("extra", [{"mpc.terminal": "hard"},
+                                   {"mpc.terminal": "weight", "mpc.ds_polygon": "hull"},
+                                   {"mpc.schedule": "table2_3", "mpc.ds_polygon": "hull"}])
+def test_location_works_with_terminal_options_and_both_polygons(extra):
+    fixed = Design.from_dict({**SHORT, **extra})
+    loc = fixed.with_updates(**{"mpc.adapt": "location"})
+    sc = push(mid_single_support(fixed), (0.0, 0.3))
+    assert simulate_nominal(fixed, sc).metrics["diverged"]
+    r = simulate_nominal(loc, sc)
+    assert not r.metrics["diverged"] and r.metrics["failed_count"] == 0
+    assert r.metrics["zmp_violation_max_mm"] < 1e-3 and r.metrics["footstep_dev_max_mm"] > 20
+    # and without the push it stays near the plan (design D's schedule tracks its CP loosely,
+    # 13 mm rms, and moves its feet by about 11 mm to track better)
+    assert simulate_nominal(loc).metrics["footstep_dev_max_mm"] < 20.0
