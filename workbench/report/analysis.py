@@ -137,28 +137,43 @@ def push_time(scenario_params: dict) -> float:
     return float(scenario_params["pushes"][0]["t"])
 
 
-def _boundary(rows: list[Row]) -> tuple[float, tuple[float, Row] | None]:
-    """Largest push [m/s] survived with every smaller one, and the first failure (size, row)."""
+def _boundary_rows(rows: list[Row]) -> tuple[float, tuple[float, Row] | None, Row | None]:
+    """Largest push [m/s] survived with every smaller one, the first failure (size, row) and
+    the row of that largest push survived (None when the smallest push already failed)."""
     mass = float(rows[0].params.get("model.mass") or DEFAULT_MASS)
     tried = sorted(((push_magnitude(r.scenario_params, mass), survived(r), r) for r in rows),
                    key=lambda x: x[0])
-    boundary = 0.0
+    boundary, last = 0.0, None
     for mag, ok, r in tried:
         if not ok:
-            return boundary, (mag, r)
-        boundary = mag
-    return boundary, None
+            return boundary, (mag, r), last
+        boundary, last = mag, r
+    return boundary, None, last
 
 
-def push_boundaries(rows: list[Row]) -> dict[str, dict[str, tuple]]:
-    """Per stage (with >= 2 pushed scenarios) and design: (boundary [m/s], first failure or None).
+@dataclass(frozen=True)
+class Boundary:
+    """The push boundary of one design in one push group (stage, direction, push time)."""
 
-    The boundary is the largest push survived together with every smaller push tried; the first
-    failure is (push [m/s], row). Pushes in several directions give one entry per stage and
-    direction, keyed "stage +y", "stage +x"...; pushes at several times one per time too
-    ("stage +y at 2.3 s").
-    """
-    out: dict[str, dict[str, tuple]] = {}
+    key: str  # the group's key in `push_boundaries` ("stage +y at 2.3 s")
+    stage: str
+    direction: str  # "+y", "-y", "+x" or "-x"
+    t: float  # push time [s]
+    design: str
+    boundary: float  # [m/s]
+    first_fail: tuple[float, Row] | None  # (push [m/s], row) of the first failure
+    largest: Row | None  # the row of the largest push survived (None: none survived)
+
+    @property
+    def at_top(self) -> bool:
+        """The design survived every push tried: the boundary is at least this (">=")."""
+        return self.first_fail is None and self.largest is not None
+
+
+def boundary_entries(rows: list[Row]) -> list[Boundary]:
+    """Every push boundary of the study, one entry per stage, push direction, push time and
+    design (stages with >= 2 pushed scenarios in a group), in the order of `push_boundaries`."""
+    out = []
     for stage, srows in by_stage(rows).items():
         pushed = [r for r in srows if r.scenario_params.get("pushes")]
         groups = sorted({(push_direction(r.scenario_params), push_time(r.scenario_params))
@@ -173,9 +188,77 @@ def push_boundaries(rows: list[Row]) -> dict[str, dict[str, tuple]]:
             key = stage if len(directions) == 1 else f"{stage} {direction}"
             if several_times:  # pushes at several times of the step cycle: one entry each
                 key += f" at {t:g} s"
-            out[key] = {design: _boundary([r for r in drows if r.design == design])
-                        for design in dict.fromkeys(r.design for r in drows)}
+            for design in dict.fromkeys(r.design for r in drows):
+                b, fail, last = _boundary_rows([r for r in drows if r.design == design])
+                out.append(Boundary(key, stage, direction, t, design, b, fail, last))
     return out
+
+
+def push_boundaries(rows: list[Row]) -> dict[str, dict[str, tuple]]:
+    """Per stage (with >= 2 pushed scenarios) and design: (boundary [m/s], first failure or None).
+
+    The boundary is the largest push survived together with every smaller push tried; the first
+    failure is (push [m/s], row). Pushes in several directions give one entry per stage and
+    direction, keyed "stage +y", "stage +x"...; pushes at several times one per time too
+    ("stage +y at 2.3 s"). `boundary_entries` has the same with the stage, direction and time
+    as fields.
+    """
+    out: dict[str, dict[str, tuple]] = {}
+    for e in boundary_entries(rows):
+        out.setdefault(e.key, {})[e.design] = (e.boundary, e.first_fail)
+    return out
+
+
+def boundary_over_time(rows: list[Row]) -> dict[str, dict[str, dict[str, list[Boundary]]]]:
+    """Per stage whose push boundaries exist at >= 2 push times: per direction, per design,
+    its boundaries by increasing push time (the data of the boundary-against-time figure)."""
+    out: dict[str, dict[str, dict[str, list[Boundary]]]] = {}
+    entries = boundary_entries(rows)
+    for stage in dict.fromkeys(e.stage for e in entries):
+        se = [e for e in entries if e.stage == stage]
+        if len({e.t for e in se}) < 2:
+            continue
+        for e in sorted(se, key=lambda e: e.t):
+            out.setdefault(stage, {}).setdefault(e.direction, {}).setdefault(e.design, []).append(e)
+    return out
+
+
+#: the design parameter the step-adaptation figures colour by
+ADAPT_KEY = "mpc.adapt"
+
+
+def design_styles(rows: list[Row], key: str = ADAPT_KEY) -> dict[str, tuple[str, str]]:
+    """Per design: (its value of `key` as text, the label of the rest of its varying
+    parameters), so that figures colour the designs by `key` and tell the rest apart by line
+    style; `key`'s value is "" when it does not vary between the designs."""
+    varying = varying_params(rows)
+    rest = [k for k in varying if k != key]
+    out = {}
+    for r in rows:
+        if r.design not in out:
+            value = str(r.params.get(key, KEYS.get(key, ("",))[0])) if key in varying else ""
+            out[r.design] = (value, ", ".join(f"{k}={r.params.get(k)}" for k in rest))
+    return out
+
+
+def adapts(row: Row) -> bool:
+    """Whether the row's design chooses its footprints (``mpc.adapt`` other than "none")."""
+    return str(row.params.get(ADAPT_KEY) or "none") != "none"
+
+
+def footprint_views(rows: list[Row], artifact: str) -> dict[tuple[str, str], list[Boundary]]:
+    """Per (stage, push direction) of the stages where some design adapts its steps: the push
+    boundaries of the first `SMALL_STUDY` designs, whose `largest` row (the largest push each
+    survives, with a trace `artifact`) the footprint top view draws, by design then push time."""
+    stages = {r.stage for r in rows if adapts(r)}
+    out: dict[tuple[str, str], list[Boundary]] = {}
+    entries = [e for e in boundary_entries(rows) if e.stage in stages]
+    designs = list(dict.fromkeys(e.design for e in entries))[:SMALL_STUDY]
+    for e in sorted(entries, key=lambda e: (designs.index(e.design) if e.design in designs
+                                            else len(designs), e.t)):
+        if e.design in designs and (e.largest is None or artifact in e.largest.artifacts):
+            out.setdefault((e.stage, e.direction), []).append(e)
+    return {k: v for k, v in out.items() if any(e.largest is not None for e in v)}
 
 
 # --- schedule search --------------------------------------------------------------------------

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.report import analysis as an
+from workbench.report import stepping
 from workbench.report.document import Document, to_html, to_markdown
 from workbench.report.figures import (
     cp_zmp_figure,
@@ -355,6 +356,8 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document
     doc.h(2, "Schedule tables")
     doc.table(*schedule_rows(an.schedules(rows)))
     _push_boundary(rows, fig_dir, doc)
+    stepping.boundary_time(rows, fig_dir, doc)
+    stepping.footprint_views(rows, out_dir, fig_dir, doc)
     if meta["search"]:
         _search(rows, meta["search"], doc)
     _pareto(rows, fig_dir, doc)

@@ -162,7 +162,126 @@ def filmstrip_figure(points: np.ndarray, segments: list, labels: list, trace: di
             if c == 0:
                 ax.set_ylabel(f"{'side (x)' if h == 0 else 'front (y)'}: z [m]", fontsize=8)
     fig.suptitle(title, fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 1.0 - 0.6 / fig.get_figheight()))
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path
+
+
+#: the order and names of push directions in the step-adaptation figures
+DIRECTIONS = {"+y": "+y (to the left)", "-y": "-y (to the right)", "+x": "+x (forward)",
+              "-x": "-x (backward)"}
+_STYLES = [("-", "o"), ("--", "s"), (":", "D"), ("-.", "v")]
+
+
+def boundary_time_figure(data: dict, styles: dict[str, tuple[str, str]], title: str,
+                         path: Path) -> Path:
+    """The push boundary against the push time, one panel per push direction: `data` is
+    direction -> design -> `analysis.Boundary` entries by push time; `styles` design ->
+    (colour group, line-style group) (`analysis.design_styles`). A boundary at the top of the
+    ladder (every push tried survived) is a triangle marked ">=" ."""
+    dirs = sorted(data, key=lambda d: list(DIRECTIONS).index(d) if d in DIRECTIONS else 9)
+    colours = list(dict.fromkeys(styles[d][0] for v in data.values() for d in v))
+    lines = list(dict.fromkeys(styles[d][1] for v in data.values() for d in v))
+    fig, axes = plt.subplots(1, len(dirs), figsize=(4.2 * len(dirs) + 1.0, 3.8), sharey=True,
+                             squeeze=False)
+    for ax, direction in zip(axes[0], dirs):
+        for design, entries in data[direction].items():
+            group, rest = styles[design]
+            ls, marker = _STYLES[lines.index(rest) % len(_STYLES)]
+            colour = f"C{colours.index(group) % 10}"
+            t = [e.t for e in entries]
+            b = [e.boundary for e in entries]
+            ax.plot(t, b, ls, marker=marker, color=colour, ms=5, lw=1.3, label=design)
+            for e in entries:
+                if e.at_top:
+                    ax.plot(e.t, e.boundary, "^", color=colour, ms=10, mfc="none", mew=1.3)
+                    ax.annotate(">=", (e.t, e.boundary), xytext=(5, 4),
+                                textcoords="offset points", fontsize=7, color=colour)
+        ax.set_title(f"push {DIRECTIONS.get(direction, direction)}", fontsize=9)
+        ax.set_xlabel("push time [s]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("push boundary [m/s]")
+    axes[0, -1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
+    fig.suptitle(title, fontsize=10)
     fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def _foot(ax, corners: np.ndarray, colour: str, filled: bool) -> None:
+    poly = plt.Polygon(corners, closed=True, fill=filled, lw=0.8 if filled else 1.0,
+                       ec=colour if filled else "k", fc=colour, alpha=0.45 if filled else 1.0,
+                       ls="-" if filled else "--")
+    ax.add_patch(poly)
+
+
+def footprints_figure(panels: list[list[dict | None]], title: str, path: Path) -> Path:
+    """Top views of the footprints, planned (dashed outlines) against executed (filled; left
+    foot blue, right red), with the CP path, the ZMP and the push as the CP jump it causes
+    (magenta arrow). `panels` is a grid (rows of panels, None: an empty cell); a panel holds
+    "title", "plan" and "exec" ((n, 2) centres [m]), "corners_plan" and "corners_exec"
+    ((n, 4, 2)), "sides" (n,), "td_plan" and "td_exec" ((n,) touchdown times [s]), "xi" and
+    "p" ((k, 2)), "push" ((2,) CP before the push, (2,) its jump) or None, and "note"; a
+    panel with only "title" and "note" is a cell that says why nothing is drawn."""
+    n_rows, n_cols = len(panels), max(len(r) for r in panels)
+    pts = np.vstack([np.vstack([q["corners_exec"].reshape(-1, 2), q["corners_plan"]
+                                .reshape(-1, 2), q["xi"]]) for r in panels for q in r
+                     if q and "plan" in q])
+    lo, hi = pts.min(axis=0) - 0.05, pts.max(axis=0) + 0.05
+    span = hi - lo
+    w = 3.4
+    h = max(0.8, (w - 0.6) * span[1] / span[0]) + 0.6  # (less the tick labels)
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(w * n_cols, h * n_rows + 0.7),
+                             squeeze=False)
+    for i, row in enumerate(panels):
+        for j in range(n_cols):
+            ax = axes[i, j]
+            q = row[j] if j < len(row) else None
+            if q is None or "plan" not in q:  # an empty cell, or one that only says why
+                ax.axis("off")
+                if q is not None:
+                    ax.text(0.5, 0.5, f"{q['title']}\n{q.get('note', '')}", fontsize=7,
+                            ha="center", va="center", transform=ax.transAxes)
+                continue
+            for c_plan, c_exec, side in zip(q["corners_plan"], q["corners_exec"], q["sides"]):
+                _foot(ax, c_exec, "C0" if side == "left" else "C3", True)
+                _foot(ax, c_plan, "k", False)
+            for f in range(len(q["plan"])):
+                moved = float(np.linalg.norm(q["exec"][f] - q["plan"][f]))
+                dt = q["td_exec"][f] - q["td_plan"][f]
+                text = ([f"{moved * 1e3:.0f} mm"] if moved > 1e-3 else []) + \
+                    ([f"{dt * 1e3:+.0f} ms"] if abs(dt) > 1e-3 else [])
+                if text:
+                    ax.annotate("\n".join(text), q["exec"][f], fontsize=6, ha="center",
+                                va="center")
+            ax.plot(q["p"][:, 0], q["p"][:, 1], color="0.5", lw=0.5, label="ZMP")
+            ax.plot(q["xi"][:, 0], q["xi"][:, 1], color="C2", lw=1.0, label="CP")
+            if q["push"] is not None:
+                (x0, y0), (dx, dy) = q["push"]
+                ax.annotate("", xy=(x0 + dx, y0 + dy), xytext=(x0, y0),
+                            arrowprops={"arrowstyle": "->", "color": "m", "lw": 1.5})
+            ax.set_xlim(lo[0], hi[0])
+            ax.set_ylim(lo[1], hi[1])
+            ax.set_aspect("equal")
+            ax.tick_params(labelsize=6)
+            ax.grid(alpha=0.25)
+            ax.set_title(q["title"], fontsize=7)
+            if q.get("note"):
+                ax.text(0.02, 0.03, q["note"], transform=ax.transAxes, fontsize=6)
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    handles = [Patch(fc="C0", alpha=0.45, label="executed (left)"),
+               Patch(fc="C3", alpha=0.45, label="executed (right)"),
+               Patch(fill=False, ls="--", label="planned"), Line2D([], [], color="C2", label="CP"),
+               Line2D([], [], color="0.5", lw=0.5, label="ZMP"),
+               Line2D([], [], color="m", marker=">", label="push (CP jump)")]
+    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=7,
+               bbox_to_anchor=(0.5, 1.0 - 0.35 / fig.get_figheight()))
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout(rect=(0, 0, 1, 1.0 - 0.6 / fig.get_figheight()))
     fig.savefig(path, dpi=80)
     plt.close(fig)
     return path

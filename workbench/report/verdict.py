@@ -5,11 +5,15 @@ Questions (each asked only when the rows can answer it, i.e. at least two design
 metric): best CP tracking (per stage, over its scenarios), smoothest ZMP, largest push
 boundary, fastest C step, and the Pareto set over the axes that actually vary between the
 designs. "Why" says which metric separates the winner from the runner-up, by how much, and
-whether the winner (and the whole ranking) holds in every scenario or flips.
+whether the winner (and the whole ranking) holds in every scenario or flips. With more than
+`FEW_SCENARIOS` scenarios compared, a question names the winner of the main scenario (the first
+one without pushes, else the first) with its numbers, counts the scenarios each design wins and
+says the flip in one sentence, instead of listing every scenario and every ranking.
 """
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 
 from workbench.report import analysis as an
@@ -26,6 +30,8 @@ AXES = {an.RANK_METRIC: (True, "mm"), "zmp_rate_rms": (True, ""), "push_boundary
         an.C_STEP_METRIC: (True, "us"), "n_vars_per_axis": (True, "")}
 #: two values closer than this (relative) are a tie
 TIE = 1e-9
+#: up to this many scenarios compared, a verdict lists each scenario's winner and ranking
+FEW_SCENARIOS = 4
 
 
 @dataclass(frozen=True)
@@ -61,12 +67,58 @@ def _margin(best: float, second: float, unit: str) -> str:
     return f"{text} ({diff / abs(second):.0%} of the runner-up)" if second else text
 
 
+def _main_scenario(by_scen: dict[str, list[Row]], names) -> str:
+    """The first scenario of `names` without pushes, else the first of them."""
+    names = list(names)
+    return next((s for s in names if not by_scen[s][0].scenario_params.get("pushes")), names[0])
+
+
+def _many_scenarios(metric: str, by_scen: dict[str, list[Row]],
+                    orders: dict[str, list[Row]]) -> tuple[str, str, str]:
+    """(winner, numbers, why) of a metric's question over many scenarios: the main scenario's
+    winner and runner-up with their numbers, how many scenarios each design wins, and whether
+    the winner holds or flips, in a sentence each."""
+    _, _, unit, label = METRICS[metric]
+    main = _main_scenario(by_scen, orders)
+    a, b = orders[main][0], orders[main][1]
+    winners = {s: o[0].design for s, o in orders.items()}
+    wins = Counter(winners.values())
+    n = len(orders)
+    numbers = (f"{main}: {a.design} {_num(a.metrics[metric], unit)} against {b.design} "
+               f"{_num(b.metrics[metric], unit)}; {a.design} wins {wins[a.design]} of the {n} "
+               "scenarios compared")
+    if n < len(by_scen):
+        numbers += (f" (of {len(by_scen)}: the others have fewer than two designs that kept "
+                    "their walk)")
+    others = [s for s in orders if s != main]
+    kind = "pushed" if all(by_scen[s][0].scenario_params.get("pushes") for s in others) \
+        else "other"
+    by_other = Counter(winners[s] for s in others).most_common()
+    numbers += (f"; in the {len(others)} {kind} scenarios the winner is mostly "
+                f"{by_other[0][0]} ({by_other[0][1]} of {len(others)})")
+    if len(by_other) > 1:
+        numbers += ", then " + ", ".join(f"{d} ({k})" for d, k in by_other[1:3]) \
+            + (f" and {len(by_other) - 3} more" if len(by_other) > 3 else "")
+    why = (f"{label} separates {a.design} from the runner-up {b.design} by "
+           f"{_margin(a.metrics[metric], b.metrics[metric], unit)} in '{main}'; ")
+    if len(wins) == 1:
+        why += f"{a.design} wins in every scenario."
+    else:
+        designs = len({r.design for o in orders.values() for r in o})
+        why += (f"the winner flips between scenarios: {len(wins)} of the {designs} designs win "
+                f"at least one, and {a.design} is beaten in {n - wins[a.design]}.")
+    return a.design, numbers, why
+
+
 def _scenario_answer(stage: str, metric: str, by_scen: dict[str, list[Row]]) -> Answer | None:
-    """The metric's question in one stage: the winner of each scenario and whether it holds."""
+    """The metric's question in one stage: the winner of each scenario and whether it holds
+    (with many scenarios: `_many_scenarios`)."""
     question, lower, unit, label = METRICS[metric]
     orders = {s: o for s, rs in by_scen.items() if len(o := _order(rs, metric, lower)) >= 2}
     if not orders:
         return None
+    if len(orders) > FEW_SCENARIOS:
+        return Answer(f"{question} ({stage})", *_many_scenarios(metric, by_scen, orders))
     winners = {s: o[0].design for s, o in orders.items()}
     first = next(iter(orders))
     parts, why = [], []
@@ -129,14 +181,16 @@ def push_answers(rows: list[Row]) -> list[Answer]:
 
 def design_axes(rows: list[Row]) -> dict[str, dict[str, float]]:
     """Per design, its value on each Pareto axis: the mean over the scenarios of the first
-    stage with a CP error (tracking, ZMP rate, variables), its best push boundary and its C
-    step time; designs missing an axis are left out of that axis."""
+    stage with a CP error (tracking, ZMP rate, variables; over its unpushed scenarios when it
+    has some, since a pushed walk counts only for the designs that survive it), its best push
+    boundary and its C step time; designs missing an axis are left out of that axis."""
     values: dict[str, dict[str, list]] = {}
     mpc_stage = next((s for s, rs in an.by_stage(rows).items()
                       if any(_usable(r, an.RANK_METRIC) for r in rs)), None)
+    calm = any(not r.scenario_params.get("pushes") for r in rows if r.stage == mpc_stage)
     for r in rows:
         per = values.setdefault(r.design, {})
-        if r.stage == mpc_stage:
+        if r.stage == mpc_stage and not (calm and r.scenario_params.get("pushes")):
             for m in (an.RANK_METRIC, "zmp_rate_rms", "n_vars_per_axis"):
                 if _usable(r, m):
                     per.setdefault(m, []).append(r.metrics[m])
@@ -191,8 +245,8 @@ def pareto_answer(rows: list[Row]) -> Answer | None:
     numbers = "; ".join(f"{d}: " + ", ".join(f"{a} {_num(axes[d][a], AXES[a][1])}"
                                               for a in names) for d in front)
     why = (f"over {', '.join(names)} (the axes on which the designs differ; means over the "
-           f"scenarios), {len(front)} of {len(axes)} designs are not beaten on every axis at "
-           "once by another one")
+           f"unpushed scenarios, when there are some), {len(front)} of {len(axes)} designs are "
+           "not beaten on every axis at once by another one")
     if len(front) > 1:
         best = {a: min(front, key=lambda d, a=a: axes[d][a] * (1 if AXES[a][0] else -1))
                 for a in names}

@@ -1,0 +1,254 @@
+"""The step-adaptation parts of a report: push boundaries against the push time per adapt mode
+(with the top of the ladder marked), top views of the footprints planned against executed for
+the largest push each design survives, and verdicts that stay short with many scenarios. The
+answers are known by construction (rows with chosen outcomes), or checked against the stored
+traces and the designs' walks of a tiny study run here."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.config import Design
+from workbench.report import analysis as an
+from workbench.report import stepping
+from workbench.report.document import Document
+from workbench.report.verdict import FEW_SCENARIOS, verdict
+from workbench.study import LocalExecutor, parse_study, run_study
+from workbench.study.result import OK
+from workbench.study.store import Row, Store
+from workbench.study.traces import TRACE_ARTIFACT, load_trace
+
+
+def row(design, scenario, pushes=(), adapt="none", **metrics):
+    return Row(design_hash=design, stage="nominal", scenario_hash=scenario, design=design,
+               scenario=scenario, params={"model.mass": 60.0, "mpc.adapt": adapt,
+                                          "mpc.schedule": design[0]},
+               scenario_params={"name": scenario, "pushes": list(pushes)}, status=OK,
+               metrics=metrics, error=None, artifacts={}, wall_s=1.0, started_at=0.0,
+               finished_at=1.0, host="h", version="v")
+
+
+SIZES = (0.1, 0.2, 0.4)
+#: design -> adapt mode, and its boundary per (direction, push time): the largest size survived
+SURVIVES = {
+    "C-fixed": ("none", {("+y", 2.0): 0.1, ("+y", 2.3): 0.2, ("+x", 2.0): 0.2, ("+x", 2.3): 0.0}),
+    "C-loc": ("location", {("+y", 2.0): 0.4, ("+y", 2.3): 0.2, ("+x", 2.0): 0.4,
+                           ("+x", 2.3): 0.1}),
+    "D-loc": ("location", {("+y", 2.0): 0.2, ("+y", 2.3): 0.4, ("+x", 2.0): 0.1,
+                           ("+x", 2.3): 0.2}),
+}
+
+
+def ladder_rows(times=(2.0, 2.3)):
+    rows = []
+    for d, (adapt, bounds) in SURVIVES.items():
+        rows.append(row(d, "nominal", adapt=adapt, cp_err_rms_mm=3.0))
+        for (direction, t), top in bounds.items():
+            if t not in times:
+                continue
+            for dv in SIZES:
+                v = [dv, 0.0] if direction == "+x" else [0.0, dv]
+                rows.append(row(d, f"{direction}_{t}_{dv}", [{"t": t, "dv": v}], adapt=adapt,
+                                cp_err_rms_mm=5.0, diverged=dv > top + 1e-12))
+    return rows
+
+
+def test_boundaries_over_push_time_with_the_top_of_the_ladder():
+    rows = ladder_rows()
+    entries = an.boundary_entries(rows)
+    got = {(e.design, e.direction, e.t): e for e in entries}
+    assert len(got) == len(entries) == 3 * 4
+    for d, (_, bounds) in SURVIVES.items():
+        for (direction, t), top in bounds.items():
+            e = got[(d, direction, t)]
+            assert e.boundary == pytest.approx(top)
+            # at the top of the ladder: every push of the group survived, none failed
+            assert e.at_top == (top == max(SIZES))
+            assert (e.first_fail is None) == e.at_top
+            if top > 0:  # the row of the largest push survived is that push
+                assert e.largest.scenario == f"{direction}_{t}_{top}"
+            else:
+                assert e.largest is None and e.first_fail[0] == pytest.approx(SIZES[0])
+    # the keyed view is the same numbers
+    keyed = an.push_boundaries(rows)
+    assert keyed["nominal +y at 2.3 s"]["D-loc"][0] == pytest.approx(0.4)
+    assert {e.key for e in entries} == set(keyed)
+    # the figure's data: per stage, per direction, per design, by push time
+    over = an.boundary_over_time(rows)["nominal"]
+    assert sorted(over) == ["+x", "+y"]
+    assert [(e.t, e.boundary) for e in over["+x"]["C-loc"]] == [(2.0, 0.4), (2.3, 0.1)]
+    # colour by mpc.adapt, line style by the other varying parameter (the schedule)
+    styles = an.design_styles(rows)
+    assert styles["C-fixed"][0] == "none" and styles["C-loc"][0] == styles["D-loc"][0]
+    assert styles["C-loc"][1] == styles["C-fixed"][1] != styles["D-loc"][1]
+
+
+def test_boundary_time_figure_only_with_several_push_times(tmp_path):
+    doc = Document("t")
+    pngs = stepping.boundary_time(ladder_rows(), tmp_path, doc)
+    assert [p.name for p in pngs] == ["boundary_time_nominal.png"]
+    assert pngs[0].stat().st_size > 10_000
+    assert ("h", 2, "Push boundary against push time") in doc.blocks
+    # one push time: no figure and no heading
+    doc = Document("t")
+    assert stepping.boundary_time(ladder_rows(times=(2.0,)), tmp_path, doc) == []
+    assert doc.blocks == []
+    assert an.boundary_over_time(ladder_rows(times=(2.0,))) == {}
+
+
+def test_footprint_views_pick_the_largest_push_survived(tmp_path):
+    views = an.footprint_views(ladder_rows(), "trace")
+    assert views == {}  # no row carries a trace: nothing to draw
+    rows = ladder_rows()
+    for r in rows:
+        r.artifacts["trace"] = "x.npz"
+    views = an.footprint_views(rows, "trace")
+    assert sorted(views) == [("nominal", "+x"), ("nominal", "+y")]
+    e = [e for e in views[("nominal", "+y")] if e.design == "C-loc" and e.t == 2.0][0]
+    assert e.largest.scenario == "+y_2.0_0.4" and e.at_top
+    # a design that survived no push of a group keeps its cell, which says so
+    lost = [e for e in views[("nominal", "+x")] if e.design == "C-fixed" and e.t == 2.3][0]
+    assert lost.largest is None and lost.boundary == 0.0
+    assert [e.design for e in views[("nominal", "+x")]] == ["C-fixed"] * 2 + ["C-loc"] * 2 \
+        + ["D-loc"] * 2
+    # traces that cannot be read: no figure, a line saying why
+    doc = Document("t")
+    assert stepping.footprint_views(rows, tmp_path, tmp_path, doc) == []
+    notes = [b[1] for b in doc.blocks if b[0] == "p"]
+    assert len(notes) == 3 and all("trace unreadable" in n for n in notes[1:])
+    forward = next(n for n in notes if n.startswith("Push +x"))
+    assert "C-fixed, push at 2.3 s: no push survived" in forward
+    # a study without an adapting design has no footprint view
+    fixed = [r for r in rows if r.design == "C-fixed"] + \
+        [row("D-fixed", r.scenario, r.scenario_params["pushes"], **r.metrics)
+         for r in rows if r.design == "C-fixed"]
+    assert an.footprint_views(fixed, "trace") == {}
+
+
+def test_verdict_with_many_scenarios_names_the_main_winner_and_counts():
+    # nominal: A wins; 6 pushed scenarios: B wins 4, C 2; one more where only A keeps its walk
+    rows = [row("A", "nominal", cp_err_rms_mm=1.0), row("B", "nominal", cp_err_rms_mm=2.0),
+            row("C", "nominal", cp_err_rms_mm=3.0)]
+    for k in range(6):
+        push = [{"t": 1.0, "dv": [0.0, 0.1 * (k + 1)]}]
+        best = "B" if k < 4 else "C"
+        for d in "ABC":
+            rows.append(row(d, f"p{k}", push, cp_err_rms_mm=4.0 if d == best else
+                            6.0 + "ABC".index(d)))
+    lone = [{"t": 1.0, "dv": [0.0, 0.9]}]
+    rows += [row("A", "p9", lone, cp_err_rms_mm=9.0), row("B", "p9", lone, diverged=True,
+                                                          cp_err_rms_mm=1.0)]
+    assert len({r.scenario for r in rows}) > FEW_SCENARIOS
+    cp = {a.question: a for a in verdict(rows)}["Best CP tracking (nominal)"]
+    assert cp.winner == "A"
+    assert cp.numbers.startswith("nominal: A 1 mm against B 2 mm; A wins 1 of the 7 scenarios "
+                                 "compared (of 8:")
+    assert "in the 6 pushed scenarios the winner is mostly B (4 of 6), then C (2)" in cp.numbers
+    assert "by 1 mm (50% of the runner-up) in 'nominal'" in cp.why
+    assert "the winner flips between scenarios: 3 of the 3 designs win at least one, and A is " \
+           "beaten in 6" in cp.why
+    # short: no scenario but the main one is named
+    assert not any(f"p{k}" in cp.numbers + cp.why for k in range(10))
+
+
+def test_verdict_with_many_scenarios_and_one_winner():
+    rows = []
+    for k in range(FEW_SCENARIOS + 2):
+        rows += [row("A", f"s{k}", cp_err_rms_mm=1.0 + k), row("B", f"s{k}", cp_err_rms_mm=5.0 + k)]
+    cp = verdict(rows)[0]
+    n = FEW_SCENARIOS + 2
+    assert cp.winner == "A" and f"A wins {n} of the {n} scenarios" in cp.numbers
+    assert f"in the {n - 1} other scenarios the winner is mostly A ({n - 1} of {n - 1})" \
+        in cp.numbers
+    assert cp.why.endswith("A wins in every scenario.")
+
+
+STUDY = """
+[study]
+name = "adapt_report"
+stages = ["nominal"]
+[base]
+walk.n_steps = 3
+walk.t_final = 0.5
+mpc.terminal = "none"
+mpc.schedule = "table1"
+mpc.backend = "python"
+[[designs]]
+name = "fixed"
+mpc.adapt = "none"
+[[designs]]
+name = "loc"
+mpc.adapt = "location"
+[[scenarios]]
+name = "nominal"
+""" + "".join(f"""
+[[scenarios]]
+name = "{n}_{dv}"
+pushes = [{{ t = {t}, dv = [0, {dv}] }}]
+""" for n, t in (("a", 1.2), ("b", 1.4)) for dv in (0.05, 0.1, 0.2, 0.4))
+
+
+@pytest.fixture(scope="module")
+def tiny_study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("adapt_report") / "out"
+    run_study(parse_study(STUDY, "adapt_report.toml"), out, LocalExecutor(2), progress=False)
+    with Store(out, create=False) as store:
+        rows = store.rows()
+    return out, rows
+
+
+def test_footprint_panels_against_the_traces_and_the_walks(tiny_study):
+    out, rows = tiny_study
+    views = an.footprint_views(rows, TRACE_ARTIFACT)
+    entries = views[("nominal", "+y")]
+    assert [(e.design, e.t) for e in entries] == [("fixed", 1.2), ("fixed", 1.4), ("loc", 1.2),
+                                                  ("loc", 1.4)]
+    for e in entries:
+        assert e.largest is not None and an.survived(e.largest)
+        trace = load_trace(out / e.largest.artifacts[TRACE_ARTIFACT])
+        q = stepping.footprint_panel(e, trace)
+        design = Design.from_dict(e.largest.params)
+        walk = design.make_walk()
+        np.testing.assert_allclose(q["plan"], walk.centers(), atol=1e-12)
+        if e.design == "fixed":  # no feet_* keys: executed as planned
+            assert "feet_exec" not in trace
+            np.testing.assert_array_equal(q["exec"], q["plan"])
+        else:
+            np.testing.assert_array_equal(q["exec"], trace["feet_exec"])
+            moved = np.linalg.norm(q["exec"] - q["plan"], axis=1).max()
+            assert moved * 1e3 == pytest.approx(e.largest.metrics["footstep_dev_max_mm"], rel=1e-9)
+        # rectangles of the model's foot size around the centres
+        size = q["corners_exec"].max(axis=1) - q["corners_exec"].min(axis=1)
+        np.testing.assert_allclose(size, [[design.model.foot_length, design.model.foot_width]]
+                                   * len(walk.footprints), atol=1e-12)
+        # the push arrow: from the CP just before the push, as long as the CP's jump in the trace
+        (start, jump) = q["push"]
+        i = int(np.searchsorted(trace["t"], e.t - 1e-9)) - 1
+        assert trace["t"][i] < e.t <= trace["t"][i + 1]
+        np.testing.assert_array_equal(start, trace["xi"][i])
+        dv = e.largest.scenario_params["pushes"][0]["dv"]
+        np.testing.assert_allclose(jump, np.array(dv) / design.omega, atol=1e-15)
+        np.testing.assert_allclose(trace["xi"][i + 1] - trace["xi"][i], jump, atol=2e-3)
+    # the location design survives a larger push early in the swing than the fixed one
+    b = {(e.design, e.t): e.boundary for e in entries}
+    assert b[("loc", 1.2)] > b[("fixed", 1.2)]
+
+
+def test_report_of_the_tiny_study_has_both_figures_and_a_short_verdict(tiny_study, tmp_path):
+    import shutil
+
+    from workbench.report import write_report
+
+    out = tmp_path / "copy"
+    shutil.copytree(tiny_study[0], out)
+    write_report(out)
+    md = (out / "report.md").read_text()
+    assert "## Push boundary against push time" in md
+    assert "## Footprints, planned against executed" in md
+    figs = {p.name for p in (out / "figures").iterdir()}
+    assert {"boundary_time_nominal.png", "footprints_nominal_py.png"} <= figs
+    line = next(ln for ln in md.splitlines() if ln.startswith("Best CP tracking (nominal):"))
+    # 9 scenarios, 6 of them with both walks kept (a_0.2 and the 0.4 pushes lose the fixed one)
+    assert "of the 6 scenarios compared (of 9:" in line
+    assert "a_0.1" not in line  # the pushed scenarios are counted, not listed
