@@ -43,8 +43,8 @@ def boundary_time(rows: list[Row], fig_dir: Path, doc: Document) -> list[Path]:
     styles = an.design_styles(rows)
     out = []
     doc.h(2, "Push boundary against push time")
-    coloured = "the designs' `mpc.adapt` (colour)" if any(v for v, _ in styles.values()) \
-        else "design"
+    coloured = ("the designs' mpc.adapt (colour; line style and marker: the other parameters "
+                "that vary)") if any(v for v, _ in styles.values()) else "design"
     doc.p(f"The push boundary of each design at each push time, one panel per push direction, "
           f"by {coloured}; a triangle marked >= is a boundary at the top of the pushes tried "
           "(every push of that group survived: the true boundary is at least this).")
