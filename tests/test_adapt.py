@@ -197,7 +197,7 @@ def test_c_code_generation_of_an_adapting_design_is_refused_up_front(tmp_path):
     cli = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
     study = tmp_path / "adapt.toml"
     study.write_text('[study]\nname = "adapt"\nstages = ["nominal", "codegen"]\n[base]\n'
-                     'walk.n_steps = 2\n[[designs]]\nname = "L"\nmpc.adapt = "location"\n')
+                     'walk.n_steps = 2\n[[designs]]\nname = "L"\nmpc.adapt = "location_timing"\n')
     for args in (["run", str(study), "--out", str(tmp_path / "out")],
                  ["codegen", str(study), "--design", "L", "--out", str(tmp_path / "pkg")]):
         r = subprocess.run([*cli, *args], capture_output=True, text=True)

@@ -22,13 +22,17 @@ CASADI_DIR = Path(ca.__file__).parent
 DAQP_DIR = Path(__file__).parent / "daqp"
 #: the C sources of the step of every package (what `build_shared` compiles; the library)
 STEP_SOURCES = ("cpmpc.c", "cpmpc_ref.c", "cpmpc_gen.c", "cpmpc_data.c")
+#: the same for a package of a design that adapts its footprints (``mpc.adapt = "location"``)
+ADAPT_STEP_SOURCES = ("cpmpc_adapt.c", "cpmpc_gen.c", "cpmpc_data.c")
 #: the translation unit that compiles DAQP's sources (daqp packages only)
 DAQP_UNIT = "cpmpc_daqp.c"
 
 
-def step_sources(solver: str) -> tuple[str, ...]:
-    """The C sources of the step of a package of this plugin (daqp: DAQP's unit too)."""
-    return STEP_SOURCES + ((DAQP_UNIT,) if solver == "daqp" else ())
+def step_sources(solver: str, adapt: str = "none") -> tuple[str, ...]:
+    """The C sources of the step of a package of this plugin (daqp: DAQP's unit too) and
+    adapt mode (``"location"``: the adapting step)."""
+    base = ADAPT_STEP_SOURCES if adapt == "location" else STEP_SOURCES
+    return base + ((DAQP_UNIT,) if solver == "daqp" else ())
 
 
 def _run(cmd, cwd, what: str, timeout: float = 600) -> str:
@@ -123,8 +127,9 @@ def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = (),
             daqp_object = compile_daqp(pkg, out.with_name(out.stem + "_daqp.o"))
             scratch.append(daqp_object)
         objs.append(str(daqp_object))
+    base = ADAPT_STEP_SOURCES if meta.get("adapt") == "location" else STEP_SOURCES
     cmd = cc.split() + ["-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
-                        *(str(pkg / s) for s in (*STEP_SOURCES, *extra_sources)), *objs,
+                        *(str(pkg / s) for s in (*base, *extra_sources)), *objs,
                         "-o", str(out)]
     _run(cmd + ["-lm"], pkg, "shared library build")
     for o in scratch:

@@ -97,13 +97,26 @@ def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None
                         f"other files (this one holds {shown})", str(out_dir))
 
 
+#: the plugins whose C code the adapting (location) step is generated for
+ADAPT_SOLVERS = ("daqp",)
+
+
 def check_adapt(adapt: str, source: str = "<codegen>") -> None:
-    """Refuse up front a design that adapts its steps: its generated step is not written yet
-    (location needs the tick's Hessian in the C step; location_timing is an NLP)."""
-    if adapt != "none":
-        raise SpecError(source, "mpc.adapt", "none for C code generation (a design that "
-                        "adapts its steps runs in Python; its C step is not generated yet)",
-                        adapt)
+    """Refuse up front a design whose step cannot be generated: ``location_timing`` (its
+    step is an NLP solved by IPOPT or sqpmethod, which this generator does not write; the
+    ``location`` QP and ``none`` are generated)."""
+    if adapt == "location_timing":
+        raise SpecError(source, "mpc.adapt", "none or location for C code generation "
+                        "(location_timing is an NLP solved by IPOPT/sqpmethod in Python; its C "
+                        "step is not generated)", adapt)
+
+
+def check_adapt_solver(adapt: str, solver: str, source: str = "<codegen>",
+                       key: str = "solver") -> None:
+    """Refuse a plugin the adapting step is not generated for (location: daqp only)."""
+    if adapt == "location" and solver not in ADAPT_SOLVERS:
+        raise SpecError(source, key, "daqp for a design with mpc.adapt = location (its C step "
+                        f"is generated for {', '.join(ADAPT_SOLVERS)} only)", solver)
 
 
 def check_inputs(design: Design, out_dir, solver: str | None, force: bool,
@@ -115,6 +128,7 @@ def check_inputs(design: Design, out_dir, solver: str | None, force: bool,
     """
     check_adapt(design.mpc.adapt, design.source)
     solver = check_solver(solver or FALLBACK_SOLVER, design.source, "solver")
+    check_adapt_solver(design.mpc.adapt, solver, design.source)
     out_dir = Path(out_dir).resolve()
     check_out_dir(out_dir, force, design.source)
     check_solver_options(design, solver)

@@ -23,6 +23,8 @@ import numpy as np
 
 from ..config import Design, Scenario
 from ..mpc import MPCController, Status
+from .adapt_emit import write_adapt_sources
+from .adapt_vectors import collect_adapt_vectors, write_adapt_vectors
 from .build import make
 from .checks import FALLBACK_SOLVER, GENERATOR, MARKER, BuildError, check_inputs, compiler
 from .emit import write_sources
@@ -61,7 +63,8 @@ def _metadata(design: Design, solver: str, vec: dict, counts: dict, info: dict) 
             "design": design.to_dict(), "design_name": design.name, "solver": solver,
             "casadi": ca.__version__, "n_vectors": len(vec["xi"]),
             "status_counts": counts, "n_active": vec["n_active"],
-            "dropped_unreliable_reference": vec["dropped_unreliable"], **info,
+            "dropped_unreliable_reference": vec["dropped_unreliable"],
+            **({"n_moved": vec["n_moved"]} if "n_moved" in vec else {}), **info,
             "generated": time.strftime("%Y-%m-%dT%H:%M:%S")}
 
 
@@ -115,9 +118,14 @@ def _move_into_place(tmp: Path, out_dir: Path) -> None:
 def _write(design: Design, solver: str, d: Path, n_vectors: int, verify: bool,
            scenarios: list[Scenario] | None) -> Package:
     """Every file of the package into d, tested if verify; the package as it will be named."""
-    info = write_sources(MPCController(design, plugin=solver), d)
-    vec = collect_vectors(design, n_vectors, solver, scenarios)
-    write_vectors(d / VECTORS, vec)
+    if design.mpc.adapt == "location":
+        info = write_adapt_sources(design, solver, d)
+        vec = collect_adapt_vectors(design, n_vectors, solver, scenarios)
+        write_adapt_vectors(d / VECTORS, vec)
+    else:
+        info = write_sources(MPCController(design, plugin=solver), d)
+        vec = collect_vectors(design, n_vectors, solver, scenarios)
+        write_vectors(d / VECTORS, vec)
     counts = {k.label: int(np.sum(vec["status"] == k)) for k in Status}
     (d / TAGS).write_text(json.dumps(vec["tags"]))
     passed, failed, out = _test(d) if verify else (0, 0, "")

@@ -8,7 +8,9 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Design, Scenario
+from ..mpc.adapt_controller import AdaptiveController
 from ..sim.nominal import simulate_nominal
+from .adapt_library import CompiledAdaptLibrary, CompiledLocationSolver, verify_adapt_package
 from .build import build_shared, make, parse_bench_output, parse_heapcheck_output
 from .checks import default_solver
 from .library import SHARED_LIBRARY, CompiledController, CompiledLibrary, verify_package
@@ -53,6 +55,21 @@ def _measure_c(pkg_path: Path) -> tuple[dict, int | None]:
     return bench, heap
 
 
+def _compiled_loop(design: Design, solver: str, pkg_path: Path, lib_path: Path):
+    """(verification of the vectors through ctypes, the closed-loop controller on the C step)
+    of a package: the fixed step (`CompiledController`) or, for a location design, an
+    `AdaptiveController` whose QP chain is the C step (`CompiledLocationSolver`)."""
+    if design.mpc.adapt == "location":
+        alib = CompiledAdaptLibrary(pkg_path, lib_path)
+        ctrl = AdaptiveController(design, plugin=solver)
+        ctrl.qp = CompiledLocationSolver(alib)
+        ver = verify_adapt_package(pkg_path, alib)
+        alib.reset()
+        return ver, ctrl
+    lib = CompiledLibrary(pkg_path, lib_path)
+    return verify_package(pkg_path, lib), CompiledController(design, pkg_path, lib)
+
+
 def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
     """Stage ``codegen``: package, C test, ctypes agreement, C timing, closed loop with the C
     step compared with the Python one. Keys of ``design.codegen``: solver, n_vectors."""
@@ -60,15 +77,17 @@ def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, 
     workdir = Path(workdir)
     pkg = generate_package(design, workdir / "package", solver, force=True,
                            n_vectors=int(design.codegen.get("n_vectors", KEYS["n_vectors"][0])))
-    lib = CompiledLibrary(pkg.path, build_shared(pkg.path, workdir / "build" / SHARED_LIBRARY))
-    ver = verify_package(pkg.path, lib)
+    ver, ctrl = _compiled_loop(design, solver, pkg.path,
+                               build_shared(pkg.path, workdir / "build" / SHARED_LIBRARY))
     bench, heap = _measure_c(pkg.path)
     py = simulate_nominal(design, scenario).metrics
-    cm = simulate_nominal(design, scenario, controller=CompiledController(design, pkg.path, lib))
+    cm = simulate_nominal(design, scenario, controller=ctrl)
     diff = compare_metrics(py, cm.metrics)
+    adapt = ({"max_footprint_diff_m": ver["max_footprint_diff_m"]}
+             if "max_footprint_diff_m" in ver else {})
     metrics = {"solver": solver, "n_vectors": pkg.n_vectors, "test_passed": pkg.test_passed,
                "test_failed": pkg.test_failed, "max_zmp_diff_m": ver["max_zmp_diff_m"],
-               "status_mismatches": ver["status_mismatches"],
+               "status_mismatches": ver["status_mismatches"], **adapt,
                **{k: bench.get(b) for k, b in BENCH_METRICS.items()},
                "c_heap_allocs_in_step": heap,
                "closed_loop_same_metrics": not diff,

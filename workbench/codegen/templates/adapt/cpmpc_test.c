@@ -1,0 +1,80 @@
+/* cpmpc_test.c - runs every test vector through cpmpc_adapt_step and compares with the Python
+ * solve (the ZMP plan P and the footprint deviations D, and the status).
+ * usage: cpmpc_test [vectors.bin] [tolerance_m]   prints "N passed, M failed"; exit 1 if M > 0.
+ * Each vector is a cold solve in Python: cpmpc_reset() before each step. Built with
+ * -DCPMPC_HEAPCHECK and run under LD_PRELOAD=./heapcheck.so it also counts the heap
+ * allocations made inside the steps (make heapcheck). */
+#include <math.h>
+#include "vectors.h"
+#ifdef CPMPC_HEAPCHECK
+#include <dlfcn.h>
+#endif
+
+/* the largest |c - e| over n values, NaN equal to NaN only (else *ok = 0) */
+static double max_diff(const double* c, const double* e, int n, int* ok) {
+  double d = 0;
+  int j;
+  for (j = 0; j < n; ++j) {
+    if (isnan(e[j]) || isnan(c[j])) { if (!(isnan(e[j]) && isnan(c[j]))) *ok = 0; continue; }
+    if (fabs(c[j] - e[j]) > d) d = fabs(c[j] - e[j]);
+  }
+  return d;
+}
+
+int main(int argc, char** argv) {
+  const char* path = argc > 1 ? argv[1] : "test_vectors.bin";
+  double tol = argc > 2 ? atof(argv[2]) : 1e-9, worst = 0, worst_d = 0;
+  int n = 0, i, passed = 0, failed = 0, shown = 0, by_status[4] = {0, 0, 0, 0};
+  cpmpc_vector* v = cpmpc_read_vectors(path, &n);
+  double p[2], P[2 * CPMPC_M], D[2 * CPMPC_K];
+#ifdef CPMPC_HEAPCHECK
+  void (*arm)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "cpmpc_heapcheck_arm");
+  long (*count)(void) = (long (*)(void))dlsym(RTLD_DEFAULT, "cpmpc_heapcheck_count");
+  long probe;
+  if (!arm || !count) { fprintf(stderr, "heapcheck: interposer not preloaded\n"); return 2; }
+  { void* volatile q; arm(1); q = malloc(24); free(q); arm(0); }
+  probe = count();
+  if (probe < 1) { fprintf(stderr, "heapcheck: interposer does not see malloc\n"); return 2; }
+#endif
+  if (!v) return 2;
+  cpmpc_init();
+#ifdef CPMPC_HEAPCHECK
+  arm(1);
+#endif
+  for (i = 0; i < n; ++i) {
+    int st, ok;
+    double d, dd;
+    cpmpc_reset();
+    st = cpmpc_adapt_step(&v[i].in, p, P, D);
+    ok = st == (int)v[i].status;
+    d = max_diff(P, v[i].P, 2 * CPMPC_M, &ok);
+    dd = max_diff(D, v[i].D, 2 * CPMPC_K, &ok);
+    if (p[0] != P[0] || p[1] != P[1]) { if (!(isnan(p[0]) || isnan(p[1]))) ok = 0; }
+    if (d > tol || dd > tol) ok = 0;
+    if (d > worst) worst = d;
+    if (dd > worst_d) worst_d = dd;
+    if (st >= 0 && st < 4) by_status[st]++;
+    if (ok) passed++;
+    else {
+      failed++;
+      if (shown++ < 5)
+        fprintf(stderr, "vector %d: status %d (expected %d), max |P - P_python| = %.3g m, "
+                "max |D - D_python| = %.3g m\n", i, st, (int)v[i].status, d, dd);
+    }
+  }
+#ifdef CPMPC_HEAPCHECK
+  arm(0);
+  printf("heap allocations inside the step: %ld\n", count() - probe);
+#endif
+  printf("statuses: ok %d, fallback_terminal %d, fallback_soft %d, failed %d\n", by_status[0],
+         by_status[1], by_status[2], by_status[3]);
+  printf("max |P - P_python| = %.3g m, max |D - D_python| = %.3g m (tolerance %.3g m)\n", worst,
+         worst_d, tol);
+  if (cpmpc_solver_arena_overflow()) {
+    fprintf(stderr, "the solver's static arena overflowed: every vector counts as failed\n");
+    failed += passed; passed = 0;
+  }
+  printf("%d passed, %d failed\n", passed, failed);
+  free(v);
+  return failed ? 1 : 0;
+}
