@@ -197,3 +197,17 @@ def test_codegen_stage_of_a_location_design(tmp_path):
     assert m["closed_loop_same_metrics"], m["closed_loop_diff_keys"]
     assert m["c_heap_allocs_in_step"] == 0 and m["c_step_median_us"] > 0
     assert (tmp_path / r.artifacts["package"] / "cpmpc_adapt.c").is_file()
+
+
+def test_cmake_build_of_a_location_package(pkg, tmp_path):
+    if shutil.which("cmake") is None:
+        pytest.skip("cmake not installed")
+    d, p = pkg
+    if d.mpc.terminal != "none":
+        pytest.skip("one CMake build is enough")
+    b = tmp_path / "build"
+    subprocess.run(["cmake", "-S", str(p.path), "-B", str(b)], check=True, capture_output=True)
+    subprocess.run(["cmake", "--build", str(b)], check=True, capture_output=True)
+    r = subprocess.run([str(b / "cpmpc_test"), str(p.path / codegen.VECTORS)],
+                       capture_output=True, text=True, check=False)
+    assert r.returncode == 0 and f"{p.n_vectors} passed, 0 failed" in r.stdout, r.stdout

@@ -41,9 +41,16 @@ Modules, one job each (imports: model, config, mpc, sim; never study):
 * `build`: make, the shared build and what the C programs print;
 * `package`: `generate_package` and `Package` (the atomic write);
 * `library`: `CompiledLibrary` (ctypes), `verify_package`, `CompiledStep`, `CompiledController`;
-* `stage`: the study stage `run_stage` and `compare_metrics`.
+* `stage`: the study stage `run_stage` and `compare_metrics`;
+* for designs that adapt their footprints (``mpc.adapt = "location"``): `adapt_emit` (the
+  sources: CasADi's QP data with H per tick and solver calls, the step
+  ``templates/adapt/cpmpc_adapt.c``), `adapt_vectors` (closed-loop vectors of the
+  `AdaptiveController`), `adapt_library` (`CompiledAdaptLibrary`, `verify_adapt_package`,
+  `CompiledLocationSolver`). ``location_timing`` (an NLP) is refused up front
+  (`checks.check_adapt`).
 """
 
+from .adapt_library import CompiledAdaptLibrary, CompiledLocationSolver, verify_adapt_package
 from .build import (
     CASADI_DIR,
     DAQP_DIR,
@@ -72,11 +79,13 @@ from .package import PACKAGE_FORMAT, Package, generate_package
 from .stage import TIMING_KEYS, compare_metrics, run_stage
 from .vectors import VECTORS, collect_vectors, default_scenarios, read_vectors, write_vectors
 
-__all__ = ["BuildError", "CASADI_DIR", "CompiledController", "CompiledLibrary", "CompiledStep",
+__all__ = ["BuildError", "CASADI_DIR", "CompiledAdaptLibrary", "CompiledController",
+           "CompiledLibrary", "CompiledLocationSolver", "CompiledStep",
            "GENERATOR", "MARKER", "PACKAGE_FORMAT", "Package", "TEMPLATES", "TEMPLATE_FILES",
            "TIMING_KEYS", "VECTORS", "build_shared", "check_inputs", "check_out_dir",
            "check_solver", "check_solver_options", "collect_vectors", "compare_metrics",
            "compiler", "DAQP_DIR", "daqp_arena_bytes", "default_scenarios", "default_solver",
            "generate_package", "is_package", "make",
            "parse_bench_output", "parse_heapcheck_output", "parse_test_output", "read_vectors",
-           "run_stage", "verify_package", "write_sources", "write_vectors"]
+           "run_stage", "verify_adapt_package", "verify_package", "write_sources",
+           "write_vectors"]

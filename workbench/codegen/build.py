@@ -86,7 +86,8 @@ def parse_bench_output(text: str) -> dict:
         if m:
             out[f"{what}_median_us"], out[f"{what}_p99_us"], out[f"{what}_max_us"] = (
                 float(m.group(1)), float(m.group(2)), float(m.group(3)))
-            out["calls"] = int(m.group(4))
+            if what == "step":  # (the ok vectors' line counts only those calls)
+                out["calls"] = int(m.group(4))
     m = re.search(r"static memory of the step: (\d+) bytes", text)
     if m:
         out["static_bytes"] = int(m.group(1))
