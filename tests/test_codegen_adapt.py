@@ -188,7 +188,7 @@ def test_location_with_a_plugin_other_than_daqp_is_refused(tmp_path):
 def test_codegen_stage_of_a_location_design(tmp_path):
     from workbench.study import stages as pipeline
 
-    r = pipeline.run_stage({**LOC, "codegen.n_vectors": 200}, "codegen",
+    r = pipeline.run_stage({**LOC, "walk.n_steps": 2, "codegen.n_vectors": 200}, "codegen",
                            {"name": "push", "pushes": [{"t": 1.6, "dv": [0.0, 0.3]}]}, tmp_path)
     assert r.status == "ok", r.error
     m = r.metrics
@@ -211,3 +211,44 @@ def test_cmake_build_of_a_location_package(pkg, tmp_path):
     r = subprocess.run([str(b / "cpmpc_test"), str(p.path / codegen.VECTORS)],
                        capture_output=True, text=True, check=False)
     assert r.returncode == 0 and f"{p.n_vectors} passed, 0 failed" in r.stdout, r.stdout
+
+
+SAN = "-O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=all"
+
+
+def test_sanitized_build_passes_and_survives_bad_input(pkg, tmp_path):
+    """The package built with AddressSanitizer and UBSan (any error fatal): ``make test``
+    passes on its vectors (every path of the chain), and the step runs through a corpus of
+    NaN, +-inf and huge values in each input field (the bench program, which does not compare:
+    only a sanitizer error or a crash fails here)."""
+    d, p = pkg
+    if d.mpc.terminal != "none":
+        pytest.skip("one sanitized build is enough")
+    work = tmp_path / "san"
+    shutil.copytree(p.path, work)
+    r = subprocess.run(["make", "-s", f"CFLAGS={SAN}", "cpmpc_test", "cpmpc_bench"], cwd=work,
+                       capture_output=True, text=True, check=False)
+    if r.returncode != 0 and "sanitize" in r.stderr:
+        pytest.skip(f"this compiler has no sanitizers: {r.stderr.strip()[:200]}")
+    assert r.returncode == 0, r.stderr
+    t = subprocess.run(["./cpmpc_test", codegen.VECTORS], cwd=work, capture_output=True,
+                       text=True, check=False)
+    assert t.returncode == 0 and f"{p.n_vectors} passed, 0 failed" in t.stdout, t.stderr
+    v = read_adapt_vectors(p.path / codegen.VECTORS)
+    rows = {k: [] for k in v if isinstance(v[k], np.ndarray)}
+    for i in range(0, 40, 4):
+        for field in (*PARAM_NAMES, "d_lb", "d_ub"):
+            for bad in (np.nan, np.inf, -np.inf, 1e300):
+                for k in rows:
+                    x = np.array(v[k][i], float, copy=True)
+                    if k == field:
+                        x.reshape(-1)[i % x.size] = bad
+                    rows[k].append(x)
+    corpus = {k: np.array(x) for k, x in rows.items()}
+    corpus.update({n: v[n] for n in ("M", "Np", "NR", "K")})
+    from workbench.codegen.adapt_vectors import write_adapt_vectors
+
+    write_adapt_vectors(work / "bad.bin", corpus)
+    b = subprocess.run(["./cpmpc_bench", "bad.bin", "3000"], cwd=work, capture_output=True,
+                       text=True, check=False)
+    assert b.returncode == 0 and "step: median" in b.stdout, b.stderr[-2000:]
