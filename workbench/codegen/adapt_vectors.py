@@ -94,19 +94,24 @@ def cold_solve(step: LocationSolver, tick):
     return step.solve(tick[2], tick[3], tick[4])
 
 
-def is_interesting(step: LocationSolver, tick, sol) -> bool:
-    """Not ok, a ZMP row active, or a footprint moved (now or by an earlier tick's plan)."""
-    if sol.status != Status.OK:
-        return True
-    params = tick[2]
-    if np.max(np.abs(sol.D)) > MOVED_TOL or np.max(np.abs(params[-1])) > MOVED_TOL:
-        return True
+def has_active_row(step: LocationSolver, tick, sol) -> bool:
+    """Whether the solution has a ZMP row of the tick within ACTIVE_TOL of its bound."""
     pb = step.problem
-    data = pb.qp_data(*params)
+    data = pb.qp_data(*tick[2])
     x = np.concatenate([sol.P[:, 0], sol.P[:, 1], sol.D[:, 0], sol.D[:, 1]])
     ax = (np.array(data[2]) @ x)[:pb.n_zmp]
     lo, hi = np.array(data[3]).ravel()[:pb.n_zmp], np.array(data[4]).ravel()[:pb.n_zmp]
     return bool(np.any(np.minimum(np.abs(ax - lo), np.abs(ax - hi)) < ACTIVE_TOL))
+
+
+def is_moved(tick, sol) -> bool:
+    """Whether a footprint is off the walk's plan: in this solution or the previous plan."""
+    return bool(np.max(np.abs(sol.D)) > MOVED_TOL or np.max(np.abs(tick[2][-1])) > MOVED_TOL)
+
+
+def is_interesting(step: LocationSolver, tick, sol) -> bool:
+    """Not ok, a footprint moved, or a ZMP row active."""
+    return sol.status != Status.OK or is_moved(tick, sol) or has_active_row(step, tick, sol)
 
 
 def select_real(ticks: list, step: LocationSolver, n_real: int, rng) -> list[int]:
@@ -164,8 +169,8 @@ def collect_adapt_vectors(design: Design, n_vectors: int = 1000, solver: str = "
     """At least n_vectors ticks of closed-loop runs of a location design with the cold Python
     solution (`LocationSolver`, the plugin `solver`).
 
-    Returns the stacked fields of `field_shapes` plus ``tags``, ``n_active`` (ticks with a
-    moved footprint or an active row, ok or not), ``n_moved`` (a footprint moved),
+    Returns the stacked fields of `field_shapes` plus ``tags``, ``n_active`` (ticks with an
+    active ZMP row), ``n_moved`` (a footprint off the plan),
     ``dropped_unreliable`` (0) and the sizes ``M``, ``Np``, ``NR``, ``K``.
     """
     from .adapt_emit import location_solver
@@ -182,13 +187,12 @@ def collect_adapt_vectors(design: Design, n_vectors: int = 1000, solver: str = "
     chosen, tags = real + syn, tags + syn_tags
     sols = [cold_solve(step, tk) for tk in chosen]
     out = {name: np.array([tk[2][j] for tk in chosen]) for j, name in enumerate(PARAM_NAMES)}
-    moved = [np.max(np.abs(s.D)) > MOVED_TOL or np.max(np.abs(tk[2][-1])) > MOVED_TOL
-             for tk, s in zip(chosen, sols)]
+    moved = [is_moved(tk, s) for tk, s in zip(chosen, sols)]
     return {**out, "d_lb": np.array([tk[3] for tk in chosen]),
             "d_ub": np.array([tk[4] for tk in chosen]),
             "P": np.array([s.P for s in sols]), "D": np.array([s.D for s in sols]),
             "status": np.array([int(s.status) for s in sols], int), "tags": tags,
-            "n_active": sum(is_interesting(step, tk, s) for tk, s in zip(chosen, sols)),
+            "n_active": sum(has_active_row(step, tk, s) for tk, s in zip(chosen, sols)),
             "n_moved": int(sum(moved)), "dropped_unreliable": 0,
             "M": pb.M, "Np": pb.Np, "NR": pb.n_rows, "K": pb.K}
 
