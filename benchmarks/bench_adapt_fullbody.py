@@ -6,12 +6,15 @@ swing leg's side at mid single support of step 2 (t = 2.3 s: the right foot stan
 swings, the push is +y). For each ``mpc.adapt`` mode the largest impulse [N s] survived is
 found by bisection (``--iters`` runs after the two brackets); the table gives the bracket and
 the ratio of each mode's boundary to that of the first mode. A mode ``location:0.08`` runs
-``location`` with ``mpc.adapt_deviation_max = 0.08``. Every run is listed (+ survived, x fell):
+``location`` with ``mpc.adapt_deviation_max = 0.08``; ``location_timing@sqpmethod`` sets
+``mpc.nlp_solver``; ``--set KEY=VALUE`` sets a design key for every mode; ``--direction in``
+pushes toward the stance leg (-y). Every run is listed (+ survived, x fell):
 on TALOS survival is not monotonic in the impulse, so the bracket is that of the bisection's
 path, not a proof that every smaller push is survived.
 
     .venv/bin/python benchmarks/bench_adapt_fullbody.py [--modes none,location,location:0.08]
-        [--lo 5] [--hi 45] [--iters 4] [--push-time 2.3] [--json out.json]
+        [--lo 5] [--hi 45] [--iters 4] [--push-time 2.3] [--direction out|in]
+        [--set mpc.t_touchdown_min=0.2] [--json out.json]
 """
 
 from __future__ import annotations
@@ -29,23 +32,36 @@ DESIGN = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002,
 PUSH_DURATION = 0.1
 
 
-def survives(mode: str, impulse: float, t_push: float) -> tuple[bool, dict]:
-    """Whether the walk of `mode` survives a lateral +y push of `impulse` [N s] at t_push
-    (`mode` is an ``mpc.adapt`` value, optionally ``:<mpc.adapt_deviation_max>``)."""
+def mode_keys(mode: str) -> dict:
+    """The design keys of a mode ``adapt[:deviation_max][@nlp_solver]``."""
+    mode, _, nlp = mode.partition("@")
     name, _, dev = mode.partition(":")
-    extra = {"mpc.adapt_deviation_max": float(dev)} if dev else {}
-    d = Design.from_dict({**DESIGN, "mpc.adapt": name, **extra}, source="bench")
-    sc = Scenario.from_dict({"pushes": [{"t": t_push, "force": [0.0, impulse / PUSH_DURATION],
+    out = {"mpc.adapt": name}
+    if dev:
+        out["mpc.adapt_deviation_max"] = float(dev)
+    if nlp:
+        out["mpc.nlp_solver"] = nlp
+    return out
+
+
+def survives(mode: str, impulse: float, t_push: float, sign: float = 1.0,
+             extra: dict | None = None) -> tuple[bool, dict]:
+    """Whether the walk of `mode` (`mode_keys`) survives a lateral push of `impulse` [N s]
+    at t_push, +y (sign 1) or -y (sign -1), with the design keys `extra`."""
+    d = Design.from_dict({**DESIGN, **(extra or {}), **mode_keys(mode)}, source="bench")
+    sc = Scenario.from_dict({"pushes": [{"t": t_push,
+                                         "force": [0.0, sign * impulse / PUSH_DURATION],
                                          "duration": PUSH_DURATION}]})
     m = run_fullbody(d, sc).metrics
     return not m["fell"], m
 
 
-def boundary(mode: str, lo: float, hi: float, iters: int, t_push: float) -> dict:
+def boundary(mode: str, lo: float, hi: float, iters: int, t_push: float, sign: float = 1.0,
+             extra: dict | None = None) -> dict:
     """Bisection of the survived impulse in [lo, hi] [N s] (lo must be survived, hi not)."""
     runs = []
     for imp in (lo, hi):
-        ok, m = survives(mode, imp, t_push)
+        ok, m = survives(mode, imp, t_push, sign, extra)
         runs.append((imp, ok, m.get("footstep_dev_max_mm", 0.0)))
     if not runs[0][1]:
         return {"mode": mode, "lo": 0.0, "hi": lo, "runs": runs}
@@ -53,7 +69,7 @@ def boundary(mode: str, lo: float, hi: float, iters: int, t_push: float) -> dict
         return {"mode": mode, "lo": hi, "hi": float("inf"), "runs": runs}
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
-        ok, m = survives(mode, mid, t_push)
+        ok, m = survives(mode, mid, t_push, sign, extra)
         runs.append((mid, ok, m.get("footstep_dev_max_mm", 0.0)))
         lo, hi = (mid, hi) if ok else (lo, mid)
     return {"mode": mode, "lo": lo, "hi": hi, "runs": runs}
@@ -66,12 +82,24 @@ def main() -> None:
     ap.add_argument("--hi", type=float, default=45.0)
     ap.add_argument("--iters", type=int, default=4)
     ap.add_argument("--push-time", type=float, default=2.3)
+    ap.add_argument("--direction", choices=("out", "in"), default="out",
+                    help="out: +y, toward the swinging left leg; in: -y, toward the stance leg")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a design key for every mode (a number or a string)")
     ap.add_argument("--json")
     a = ap.parse_args()
+    extra = {}
+    for kv in a.set:
+        k, _, v = kv.partition("=")
+        try:
+            extra[k] = float(v)
+        except ValueError:
+            extra[k] = v
+    sign = 1.0 if a.direction == "out" else -1.0
     out = []
     for mode in a.modes.split(","):
         t0 = time.perf_counter()
-        r = boundary(mode, a.lo, a.hi, a.iters, a.push_time)
+        r = boundary(mode, a.lo, a.hi, a.iters, a.push_time, sign, extra)
         r["wall_s"] = time.perf_counter() - t0
         out.append(r)
         print(f"{mode:16s} survives {r['lo']:6.2f} N s, falls at {r['hi']:6.2f} N s "

@@ -31,7 +31,10 @@ The Hessian depends on G, so H is a parameter of the tick here (it is a constant
 deviation box hard (the plan itself, d_k = d_{k-1}, always satisfies them).
 
 Footprints past the walk's end are pinned (their box is zero width). A footprint stops being a
-variable when it touches down (`Walk.touchdown`); it is then where the last plan put it.
+variable when its touchdown (`Walk.touchdown`) is closer than ``mpc.t_touchdown_min``: its box
+is then the point the last plan put it at (a swing foot cannot follow a move in its last
+instants: its horizontal motion ends before it lands, and a control sample boundary crossing
+the touchdown moved TALOS's plan by 20 cm there); it lands where that plan put it.
 """
 
 from __future__ import annotations
@@ -288,6 +291,7 @@ class AdaptInputs:
         self.plan, self.schedule, self.mode = plan, design.schedule, m.ds_polygon
         self.omega, self.preview, self.K = design.omega, m.preview, m.adapt_steps
         self.region, self.dev_max = Region.of(m), float(m.adapt_deviation_max)
+        self.freeze = float(m.t_touchdown_min)
         self.t_control = self.schedule.control_starts()
         self.t_pred = self.schedule.prediction_times()
         self._attr: dict = {}
@@ -343,9 +347,12 @@ class AdaptInputs:
             kin_a[2 * k:2 * k + 2], kin_lb[2 * k:2 * k + 2] = a, lo - off
             kin_ub[2 * k:2 * k + 2] = hi - off
             d_lb[:, k], d_ub[:, k] = -self.dev_max, self.dev_max
+        d_prev = self.previous_plan(walk, first)
+        if first < n2 and walk.touchdown(first) - t < self.freeze:
+            # landing now: where the last plan put it (inside the box: exactly 0 for a zero box)
+            d_lb[:, 0] = d_ub[:, 0] = np.clip(d_prev[:, 0], -self.dev_max, self.dev_max)
         params = (np.asarray(xi, float), np.asarray(p_prev, float), xi_ref.T, G, con_a.T,
-                  c.lb.ravel(), c.ub.ravel(), w_lo, w_hi, kin_a.T, kin_lb, kin_ub,
-                  self.previous_plan(walk, first))
+                  c.lb.ravel(), c.ub.ravel(), w_lo, w_hi, kin_a.T, kin_lb, kin_ub, d_prev)
         return params, d_lb.ravel(), d_ub.ravel(), first
 
     def previous_plan(self, walk: Walk, first: int) -> np.ndarray:
