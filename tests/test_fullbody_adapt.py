@@ -141,13 +141,19 @@ def test_zero_width_deviation_box_walks_like_the_fixed_design():
 PUSH_MID_SS = {"name": "push20Ns", "pushes": [{"t": 2.3, "force": [0, 200], "duration": 0.1}]}
 
 
-def test_talos_push_the_fixed_design_falls_under_is_survived_by_stepping_out():
+@pytest.fixture(scope="module")
+def fixed_pushed():
+    """The fixed design's metrics under `PUSH_MID_SS` (shared by the tests below)."""
+    return run_fullbody(design(), Scenario.from_dict(PUSH_MID_SS)).metrics
+
+
+def test_talos_push_the_fixed_design_falls_under_is_survived_by_stepping_out(fixed_pushed):
     """The fixed design falls (the CP leaves the planned left footprint); the location design
     (deviation box 8 cm) puts the left foot further out and walks to the end without falling.
     (With the default 0.4 m box the plan swings by ~15 cm between solves and TALOS falls:
     see the report of benchmarks/bench_adapt_fullbody.py.)"""
     sc = Scenario.from_dict(PUSH_MID_SS)
-    m0 = run_fullbody(design(), sc).metrics
+    m0 = fixed_pushed
     assert m0["fell"] and m0["fall_time_s"] > 2.3
     r = run_fullbody(design(**{"mpc.adapt": "location", "mpc.adapt_deviation_max": 0.08}), sc)
     m = r.metrics
@@ -162,3 +168,36 @@ def test_talos_push_the_fixed_design_falls_under_is_survived_by_stepping_out():
     t, feet = r.trace["t"], r.trace["feet"]
     i = np.searchsorted(t, 2.9)
     np.testing.assert_allclose(feet[i, 0, :2], ex[3], atol=0.02)
+
+
+
+#: the TALOS part of studies/step_adaptation.toml: design D on its walk (4 steps), a 0.2 m/s
+#: push (+y, toward the swinging left leg, as a force over 0.1 s) at mid single support of
+#: step 2 (2.3 s)
+STUDY_D = {"name": "D", "mpc.schedule": "table2_3", "robot.model": "talos", "walk.n_steps": 4,
+           "walk.t_final": 1.0, "mpc.terminal": "none", "mpc.nlp_solver": "sqpmethod"}
+PUSH_02 = {"name": "out_mid_ss_0.2", "pushes": [{"t": 2.3, "dv": [0.0, 0.2]}]}
+
+
+def test_talos_push_the_fixed_design_falls_under_is_survived_with_timing():
+    """The fixed design falls after the push; location_timing lands the swinging left foot
+    further out and earlier than planned and walks to the end. The executed walk is what DART
+    did: the left sole lands where the walk put footprint 3 and stands there."""
+    sc = Scenario.from_dict(PUSH_02)
+    m0 = run_fullbody(Design.from_dict(STUDY_D, source="test"), sc).metrics
+    assert m0["fell"] and m0["fall_time_s"] > 2.3
+    d = Design.from_dict({**STUDY_D, "mpc.adapt": "location_timing"}, source="test")
+    r = run_fullbody(d, sc)
+    m = r.metrics
+    assert not m["fell"], (m["fall_reason"], m["fall_time_s"])
+    assert m["closing_step_completed"] and m["steps_completed"] == 4
+    plan, ex = r.trace["feet_plan"], r.trace["feet_exec"]
+    td_plan, td_ex = r.trace["touchdown_plan"], r.trace["touchdown_exec"]
+    assert ex[3, 1] - plan[3, 1] > 0.03                # stepped out (+y)
+    assert td_ex[3] < td_plan[3] - 0.02                # and earlier
+    assert m["nlp_solves"] > 0 and m["step_time_change_max_ms"] > 20.0
+    t, feet = r.trace["t"], r.trace["feet"]
+    for tt in (td_ex[3] + 0.05, td_ex[4] - 0.05):      # footprint 3 stands until step 4 lands
+        i = np.searchsorted(t, tt)
+        np.testing.assert_allclose(feet[i, 0, :2], ex[3], atol=0.02)
+        assert abs(feet[i, 0, 2] - feet[np.searchsorted(t, 0.5), 0, 2]) < 0.01
