@@ -91,10 +91,12 @@ def main() -> None:
     extra = {}
     for kv in a.set:
         k, _, v = kv.partition("=")
-        try:
-            extra[k] = float(v)
-        except ValueError:
-            extra[k] = v
+        for kind in (int, float, str):
+            try:
+                extra[k] = kind(v)
+                break
+            except ValueError:
+                pass
     sign = 1.0 if a.direction == "out" else -1.0
     out = []
     for mode in a.modes.split(","):

@@ -82,8 +82,8 @@ KEYS: dict[str, tuple] = {
     "mpc.step_width_max": (0.45, _NUM, "kinematic region: ... at most [m]"),
     "mpc.t_ss_min": (0.3, _NUM, "location_timing: shortest single support of a step [s]"),
     "mpc.t_ss_max": (1.2, _NUM, "location_timing: longest single support of a step [s]"),
-    "mpc.t_touchdown_min": (0.1, _NUM, "location_timing: shortest time from now to a moved "
-                            "touchdown [s] (how fast a swing can still re-target)"),
+    "mpc.t_touchdown_min": (0.1, _NUM, "location modes: a touchdown closer than this [s] is "
+                            "frozen, time and footprint (how fast a swing can still re-target)"),
     "mpc.adapt_time_weight": (100.0, _NUM, "location_timing: penalty of a touchdown time change "
                               "from the plan [1/s^2]"),
     "mpc.nlp_solver": ("ipopt", _STR, "location_timing: ipopt | sqpmethod (CasADi nlpsol)"),
