@@ -12,7 +12,8 @@ pushes toward the stance leg (-y). Every run is listed (+ survived, x fell):
 on TALOS survival is not monotonic in the impulse, so the bracket is that of the bisection's
 path, not a proof that every smaller push is survived.
 
-    .venv/bin/python benchmarks/bench_adapt_fullbody.py [--modes none,location,location:0.08]
+    .venv/bin/python benchmarks/bench_adapt_fullbody.py
+        [--modes none,location,location_timing@sqpmethod]
         [--lo 5] [--hi 45] [--iters 4] [--push-time 2.3] [--direction out|in]
         [--set mpc.t_touchdown_min=0.2] [--json out.json]
 """
@@ -77,7 +78,7 @@ def boundary(mode: str, lo: float, hi: float, iters: int, t_push: float, sign: f
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--modes", default="none,location,location:0.08")
+    ap.add_argument("--modes", default="none,location,location_timing@sqpmethod")
     ap.add_argument("--lo", type=float, default=5.0)
     ap.add_argument("--hi", type=float, default=45.0)
     ap.add_argument("--iters", type=int, default=4)
