@@ -44,7 +44,10 @@ from .status import FEAS_TOL, Status
 #: the NLP solvers a design may name, with the options this project sets (merged under the
 #: design's ``mpc.nlp_options``)
 NLP_OPTIONS = {
+    # (show_eval_warnings off: a diverging walk's NaN is read from the status and counted as a
+    # fallback, not printed on every tick)
     "ipopt": {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+              "show_eval_warnings": False,
               "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8,
               "ipopt.warm_start_init_point": "yes", "ipopt.max_iter": 200},
     # full Newton steps (no line search): started at the tick's QP solution the NLP is a small
@@ -52,7 +55,7 @@ NLP_OPTIONS = {
     # from the optimum
     "sqpmethod": {"qpsol": "qrqp", "print_time": False, "print_header": False,
                   "print_iteration": False, "print_status": False, "max_iter": 50,
-                  "max_iter_ls": 0,
+                  "max_iter_ls": 0, "show_eval_warnings": False,
                   "tol_pr": 1e-10, "tol_du": 1e-10,
                   "qpsol_options": {"print_iter": False, "print_header": False,
                                     "print_info": False, "error_on_fail": False}},
