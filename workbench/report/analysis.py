@@ -449,7 +449,7 @@ class TraceSelection:
 
 
 #: at most this many traces of a stage are drawn before only its first scenario's are
-MAX_TRACES = 24
+MAX_TRACES = 12
 
 
 def traces_to_draw(rows: list[Row], artifact: str) -> list[TraceSelection]:
