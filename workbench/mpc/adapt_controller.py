@@ -16,6 +16,7 @@ import numpy as np
 from ..model.walk import Walk
 from .adapt import AdaptInputs, LocationQP, LocationSolver
 from .controller import Plan
+from .status import Status
 
 
 class AdaptiveController:
@@ -46,12 +47,14 @@ class AdaptiveController:
 
             self.timing = TimingNLP(design, self.problem, self.inputs)
         self.reference = self.inputs.reference(self.walk)
-        self.log: list[tuple] = []  # (t, first footprint in the air, D (K, 2), t_touchdown)
+        # per tick: (t, first footprint in the air, D (K, 2), touchdown chosen or None, NLP
+        # iterations, NLP wall time [s] or None when the NLP did not solve the tick)
+        self.log: list[tuple] = []
 
     def step(self, t: float, xi, p_prev) -> Plan:
         params, d_lb, d_ub, first = self.inputs(self.walk, t, xi, p_prev)
         sol = self.qp.solve(params, d_lb, d_ub)  # fixed timing: the plan, or the NLP's start
-        if self.timing is not None and sol.status.name == "OK":
+        if self.timing is not None and sol.status == Status.OK:
             # (the NLP's fallback, when it fails, is this QP's plan at the executed timing)
             sol = self.timing.solve(self.walk, t, params, d_lb, d_ub, first, sol) or sol
         self._replan(first, sol.D, sol.t_touchdown)
