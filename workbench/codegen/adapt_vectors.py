@@ -23,7 +23,7 @@ from ..mpc import Status
 from ..mpc.adapt import PARAM_NAMES, LocationSolver
 from ..mpc.adapt_controller import AdaptiveController
 from ..sim.nominal import simulate_nominal
-from .vectors import ACTIVE_TOL, _evenly, default_scenarios
+from .vectors import ACTIVE_TOL, default_scenarios, spread
 
 MAGIC = b"CPMPCA1\0"
 #: a footprint counts as moved beyond this deviation from the walk's plan [m]
@@ -116,18 +116,8 @@ def is_interesting(step: LocationSolver, tick, sol) -> bool:
 
 def select_real(ticks: list, step: LocationSolver, n_real: int, rng) -> list[int]:
     """Indices of the real ticks to keep, sorted; an index repeated means a jittered copy."""
-    keep = [i for i, tk in enumerate(ticks) if is_interesting(step, tk, cold_solve(step, tk))]
-    kept = set(keep)
-    rest = [i for i in range(len(ticks)) if i not in kept]
-    if len(keep) > n_real * 3 // 4:
-        keep = _evenly(keep, n_real * 3 // 4)
-    need = max(n_real - len(keep), 0)
-    if rest and need:
-        keep += _evenly(rest, min(need, len(rest)))
-    keep = sorted({int(i) for i in keep})
-    while len(keep) < n_real:  # short runs: repeat ticks with tiny CP perturbations
-        keep.append(int(rng.integers(len(ticks))))
-    return keep
+    return spread(len(ticks), [i for i, tk in enumerate(ticks)
+                               if is_interesting(step, tk, cold_solve(step, tk))], n_real, rng)
 
 
 def real_ticks(ticks: list, keep: list[int], rng) -> tuple[list, list[str]]:

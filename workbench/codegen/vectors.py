@@ -89,10 +89,17 @@ def select_real(ticks: list, step, n_real: int, rng) -> list[int]:
     """
     R = step.problem.R
     sols = [cold_solve(step, inp) for _, _, inp in ticks]
-    keep = [i for i, ((_, _, inp), s) in enumerate(zip(ticks, sols))
-            if s.status != Status.OK or has_active_row(inp, s.P, R)]
+    return spread(len(ticks), [i for i, ((_, _, inp), s) in enumerate(zip(ticks, sols))
+                               if s.status != Status.OK or has_active_row(inp, s.P, R)],
+                  n_real, rng)
+
+
+def spread(n_ticks: int, interesting: list[int], n_real: int, rng) -> list[int]:
+    """n_real of n_ticks indices, sorted: the interesting ones up to 3/4 of n_real (evenly
+    spread), plain ones the rest; runs too short for n_real get random repeats."""
+    keep = list(interesting)
     kept = set(keep)
-    rest = [i for i in range(len(ticks)) if i not in kept]
+    rest = [i for i in range(n_ticks) if i not in kept]
     if len(keep) > n_real * 3 // 4:  # keep room for plain ticks
         keep = _evenly(keep, n_real * 3 // 4)
     need = max(n_real - len(keep), 0)
@@ -100,7 +107,7 @@ def select_real(ticks: list, step, n_real: int, rng) -> list[int]:
         keep += _evenly(rest, min(need, len(rest)))
     keep = sorted({int(i) for i in keep})
     while len(keep) < n_real:  # short runs: repeat ticks with tiny CP perturbations
-        keep.append(int(rng.integers(len(ticks))))
+        keep.append(int(rng.integers(n_ticks)))
     return keep
 
 
