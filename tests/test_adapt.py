@@ -18,6 +18,8 @@ from workbench.model.walk import turning_walk
 from workbench.sim.nominal import simulate_nominal
 
 SHORT = {"walk.n_steps": 3, "walk.t_final": 0.5, "mpc.backend": "python"}
+#: design C (Table 1) on the short walk
+C = {"name": "C", "mpc.schedule": "table1", **SHORT}
 
 
 def mid_single_support(design: Design, k: int = 2) -> float:
@@ -243,3 +245,66 @@ def test_location_works_with_terminal_options_and_both_polygons(extra):
     # and without the push it stays near the plan (design D's schedule tracks its CP loosely,
     # 13 mm rms, and moves its feet by about 11 mm to track better)
     assert simulate_nominal(loc).metrics["footstep_dev_max_mm"] < 20.0
+
+
+def test_an_early_touchdown_replans_the_walk_from_where_and_when_the_foot_landed():
+    """`AdaptiveController.land` (what a full-body run calls when the swing sole carries
+    weight early): the footprint stands where it landed, its step's single support ends then,
+    every later phase moves earlier by the same time, the ones before stay; only the next
+    footprint to land, only early and only after its single support started is accepted."""
+    from workbench.mpc.adapt_controller import AdaptiveController
+
+    d = Design.from_dict({**C, "mpc.adapt": "location"})
+    ctrl = AdaptiveController(d)
+    w0 = ctrl.walk
+    f = 3                                        # lands at the end of step 2
+    t = w0.touchdown(f) - 0.083
+    assert not ctrl.land(t, f + 1, (0.4, 0.1))   # not the next to land
+    assert not ctrl.land(w0.touchdown(f) + 0.01, f, (0.4, 0.1))   # not early
+    assert ctrl.walk is w0
+    assert ctrl.land(t, f, (0.41, 0.12), 0.05)
+    w = ctrl.walk
+    assert w.footprints[f].center.tolist() == [0.41, 0.12] and w.footprints[f].yaw == 0.05
+    assert w.footprints[f].side == w0.footprints[f].side
+    for g in range(w.n_steps + 2):
+        if g != f:
+            assert w.footprints[g] == w0.footprints[g]
+    assert w.touchdown(f) == pytest.approx(t, abs=1e-12)
+    for g in range(2, w.n_steps + 2):
+        shift = -0.083 if g >= f else 0.0
+        assert w.touchdown(g) == pytest.approx(w0.touchdown(g) + shift, abs=1e-12)
+    assert w.duration == pytest.approx(w0.duration - 0.083, abs=1e-12)
+    ph = w.phase(t)                              # double support on the feet f-1 and f
+    assert ph.kind == "ds" and [x.center.tolist() for x in ph.feet][1] == [0.41, 0.12]
+    assert ctrl.landings == [(t, f, w0.touchdown(f))]
+    assert not ctrl.land(t + 0.01, f, (0.5, 0.1))   # landed already
+    # the next footprint cannot land before its own single support started
+    assert not ctrl.land(t + 0.05, f + 1, (0.6, -0.1))
+    # the reference follows the executed walk: at the end it is at the final feet's midpoint
+    assert ctrl.reference.xi([w.duration])[0] == pytest.approx(
+        0.5 * (w.footprints[-1].center + w.footprints[-2].center), abs=1e-9)
+
+
+def test_the_touchdown_detector_reads_the_swing_soles_force_late_in_single_support():
+    """`TouchdownDetector`: the swing side's force above 20 % of the weight in the second half
+    of a single support is a landing of the footprint that step carries; the stance side's
+    force, the first half, double support and light contact are not."""
+    from workbench.sim.fullbody.swing import TouchdownDetector
+
+    walk = Design.from_dict(C).make_walk()
+    det = TouchdownDetector(1000.0)
+    ph = walk.phase(mid_single_support(Design.from_dict(C)))
+    assert ph.kind == "ss"
+    f = ph.index // 2 + 1
+    swing = walk.footprints[f].side
+    late = ph.t_start + 0.75 * (ph.t_end - ph.t_start)
+    early = ph.t_start + 0.25 * (ph.t_end - ph.t_start)
+    heavy = {"left": (300.0, 700.0), "right": (700.0, 300.0)}[swing]
+    light = {"left": (150.0, 850.0), "right": (850.0, 150.0)}[swing]
+    stance_only = {"left": (0.0, 1000.0), "right": (1000.0, 0.0)}[swing]
+    assert det.landed(late, walk, ph, *heavy) == f
+    assert det.landed(early, walk, ph, *heavy) is None
+    assert det.landed(late, walk, ph, *light) is None
+    assert det.landed(late, walk, ph, *stance_only) is None
+    ds = walk.phase(ph.t_end + 0.01)
+    assert ds.kind == "ds" and det.landed(ph.t_end + 0.01, walk, ds, 500.0, 500.0) is None

@@ -119,8 +119,10 @@ def test_zero_width_deviation_box_walks_like_the_fixed_design():
     """mpc.adapt = location with adapt_deviation_max = 0: the QP may not move a footprint, so
     the full-body run is the fixed design's: the COM, CP, desired and measured ZMP and the
     sole poses DART reports (functions of the joint trajectory) agree to round-off, up to and
-    through the first swing (2.6 s: lift-off at 1.0 s, touchdown at 1.8 s, step 2 to 2.7 s)."""
-    sc = Scenario.from_dict({"duration": 2.6})
+    through the first swing (2.6 s: lift-off at 1.0 s, touchdown at 1.8 s, step 2 to 2.7 s).
+    (The swing feet land at the walk's times: ``touchdown = "plan"``; on contact they would
+    land where DART puts them.)"""
+    sc = Scenario.from_dict({"duration": 2.6, "touchdown": "plan"})
     r0 = run_fullbody(design(), sc)
     r1 = run_fullbody(design(**{"mpc.adapt": "location", "mpc.adapt_deviation_max": 0.0}), sc)
     m0, m1 = r0.metrics, r1.metrics

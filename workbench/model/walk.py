@@ -169,13 +169,18 @@ class Walk:
         """Time at which footprint f is on the ground [s] (0 for the initial feet f_0, f_1)."""
         return 0.0 if f <= 1 else float(self._starts[2 * f - 1])
 
-    def with_plan(self, centers: dict | None = None, t_ss_steps=None) -> Walk:
-        """This walk with some footprints moved (f -> (x, y), yaw and side kept) and/or the
-        single supports replaced: the walk as an adapting controller executes it (no overlap
-        check: its own kinematic region keeps the feet apart)."""
+    def with_plan(self, centers: dict | None = None, t_ss_steps=None,
+                  yaws: dict | None = None) -> Walk:
+        """This walk with some footprints moved (f -> (x, y), side kept; yaw kept unless `yaws`
+        gives f -> yaw [rad]) and/or the single supports replaced: the walk as an adapting
+        controller executes it (no overlap check: its own kinematic region keeps the feet
+        apart)."""
         fp = list(self.footprints)
-        for f, c in (centers or {}).items():
-            fp[f] = Footprint(float(c[0]), float(c[1]), fp[f].yaw, fp[f].side)
+        yaws = yaws or {}
+        for f in set(centers or {}) | set(yaws):
+            c = (centers or {}).get(f, fp[f].center)
+            fp[f] = Footprint(float(c[0]), float(c[1]), float(yaws.get(f, fp[f].yaw)),
+                              fp[f].side)
         ss = self.t_ss_steps if t_ss_steps is None else tuple(float(x) for x in t_ss_steps)
         return Walk(tuple(fp), self.t_init, self.t_ds, self.t_ss, self.t_final,
                     self.foot_length, self.foot_width, ss, check_overlap=False)

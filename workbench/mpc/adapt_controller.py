@@ -50,6 +50,8 @@ class AdaptiveController:
         # per tick: (t, first footprint in the air, D (K, 2), touchdown chosen or None, NLP
         # iterations, NLP wall time [s] or None when the NLP did not solve the tick)
         self.log: list[tuple] = []
+        # early touchdowns (`land`): (t, footprint, the executed walk's touchdown before it)
+        self.landings: list[tuple] = []
 
     def step(self, t: float, xi, p_prev) -> Plan:
         params, d_lb, d_ub, first = self.inputs(self.walk, t, xi, p_prev)
@@ -78,6 +80,27 @@ class AdaptiveController:
         self.walk = self.walk.with_plan(moved, ss)
         self.reference = self.inputs.reference(self.walk)
 
+    def land(self, t: float, f: int, center, yaw: float | None = None) -> bool:
+        """Footprint f touched down at t [s] before the executed walk's touchdown (a full-body
+        run reads it from the contact forces): it stands where it landed, centre (x, y) [m]
+        and yaw [rad], and the single support that ended with it is cut to end at t (later
+        phases move earlier with it). Returns False, changing nothing, for a footprint that is
+        not the next to land, a touchdown not earlier than the walk's, or one before its
+        single support started."""
+        w = self.walk
+        if not 2 <= f < w.n_steps + 2 or f != self.inputs.first_variable(w, t) \
+                or t >= w.touchdown(f):
+            return False
+        k = f - 1                       # footprint f lands at the end of step k
+        ss = list(w.single_supports)
+        ss[k - 1] = float(t) - (w.step_start(k) + w.t_ds)
+        if ss[k - 1] <= 0.0:
+            return False
+        self.walk = w.with_plan({f: center}, ss, None if yaw is None else {f: yaw})
+        self.reference = self.inputs.reference(self.walk)
+        self.landings.append((float(t), f, w.touchdown(f)))
+        return True
+
     def metrics(self, t_end: float) -> dict:
         """Max deviation from the plan of the footprints that landed by t_end [mm], max change
         of their touchdown times [ms], NLP iterations and solve times [us]."""
@@ -88,7 +111,8 @@ class AdaptiveController:
         dt = [0.0] + [abs(w.touchdown(f) - self.plan.touchdown(f)) for f in landed]
         it = [e[4] for e in self.log if e[5] is not None]
         st = [e[5] for e in self.log if e[5] is not None]
-        out = {"footstep_dev_max_mm": max(dev) * 1e3, "step_time_change_max_ms": max(dt) * 1e3}
+        out = {"footstep_dev_max_mm": max(dev) * 1e3, "step_time_change_max_ms": max(dt) * 1e3,
+               "touchdowns_early": sum(1 for e in self.landings if e[0] <= t_end)}
         if self.timing is not None:
             out.update({"nlp_solves": len(st), "nlp_fallbacks": self.timing.fallbacks,
                         "nlp_iter_max": int(max(it)) if it else 0,

@@ -54,6 +54,7 @@ class RobotSpec:
     lateral: float
     swing_clearance: float
     max_stride: float | None
+    touchdown_freeze: float          # s: an adapting MPC's floor of mpc.t_touchdown_min
     servo_gain: float                # 1/s: SERVO velocity = dq_ref + gain*(q_ref - q)
     friction: float
     self_collision: bool
@@ -248,6 +249,8 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
         swing_clearance=_get(raw, "walk.swing_clearance", src, float, default=0.05,
                              check=lambda v: 0 < v < 0.5, expected="a height in (0, 0.5) [m]"),
         max_stride=_get(raw, "walk.max_stride", src, float, default=None, check=pos),
+        touchdown_freeze=_get(raw, "walk.touchdown_freeze", src, float, default=0.0,
+                              check=lambda v: 0 <= v < 2, expected="a time in [0, 2) [s]"),
         servo_gain=_get(raw, "actuation.servo_gain", src, float, default=200.0, check=pos,
                         expected="a gain > 0 [1/s]"),
         friction=_get(raw, "contact.friction", src, float, default=1.0, check=pos),

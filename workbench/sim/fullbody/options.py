@@ -38,12 +38,17 @@ OPTIONS = {
     "blowup_speed": (20.0, ("blow-up when the COM moves faster than this [m/s] or a joint "
                             "faster than 5 x this [rad/s]")),
     "duration": (None, "simulated time [s] (default: the whole walk)"),
+    "touchdown": ("contact", ("an adapting MPC's swing foot lands: 'contact' (when its sole "
+                              "carries 20 % of the weight in the second half of its single "
+                              "support: the MPC re-plans from where and when it landed) | 'plan' "
+                              "(at the walk's time, where the plan put it)")),
     "collide_all_links": (False, "all links collide with the ground (default: soles only)"),
     "self_collision": (None, "self-collision with the SRDF's disabled pairs (default: model)"),
 }
 
 #: options that take one of a few words
-CHOICES = {"com_ref": ("lipm", "feedforward"), "zmp_law": ("velocity", "position")}
+CHOICES = {"com_ref": ("lipm", "feedforward"), "zmp_law": ("velocity", "position"),
+           "touchdown": ("contact", "plan")}
 #: options that are true, false or unset (None: the robot model decides)
 FLAGS = ("collide_all_links", "self_collision")
 NON_NEGATIVE = ("zmp_gain", "zmp_leak", "zmp_filter_hz", "zmp_noise_mm", "zmp_delay_ms",

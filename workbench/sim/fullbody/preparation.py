@@ -51,11 +51,15 @@ def robot_model_path(design: Design) -> str:
 
 def design_for_robot(design: Design, spec: RobotSpec, mass: float) -> Design:
     """The design with foot size (the sole shrunk by feet.zmp_margin), COM height, lateral
-    distance and mass of the robot model."""
+    distance and mass of the robot model; an adapting design's ``mpc.t_touchdown_min`` at least
+    the model's ``walk.touchdown_freeze`` (how soon before touchdown its swing leg can still
+    follow a new target)."""
     upd = {"model.z_com": spec.com_height,
            "model.foot_length": spec.foot_length - 2 * spec.zmp_margin,
            "model.foot_width": spec.foot_width - 2 * spec.zmp_margin, "walk.lateral": spec.lateral,
            "model.mass": mass}
+    if design.mpc.adapt != "none":
+        upd["mpc.t_touchdown_min"] = max(float(design.mpc.t_touchdown_min), spec.touchdown_freeze)
     if all(design.values.get(k) == v for k, v in upd.items()):
         return design
     return design.with_updates(**upd)

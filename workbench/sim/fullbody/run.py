@@ -24,7 +24,7 @@ from .options import resolve_options
 from .preparation import Setup, load_robot, prepare
 from .replay_rec import ReplayRecorder
 from .sensor import ZMPSensor
-from .swing import AdaptiveSwingPlanner, SwingPlanner
+from .swing import AdaptiveSwingPlanner, SwingPlanner, TouchdownDetector
 
 #: file a run writes into its work directory: the resolved robot model and options (JSON)
 SETTINGS_FILE = "fullbody_settings.json"
@@ -74,6 +74,8 @@ class _Loop:
         self.swing = (AdaptiveSwingPlanner if self.adaptive else SwingPlanner)(
             S.walk, S.spec.swing_clearance, S.sole_z)
         self.falls = FallMonitor(opts, S.spec.com_height, mass * float(S.design.model.g), dt)
+        self.touchdowns = TouchdownDetector(mass * float(S.design.model.g)) \
+            if self.adaptive and opts["touchdown"] == "contact" else None
         self.support = SupportMetrics(dt)
         self.log, self.rec = SolveLog(), Recorder(n_ticks, dt)
         self.replay = ReplayRecorder(world, dt)
@@ -88,6 +90,20 @@ class _Loop:
         zmp = rec.measured[:n, 5:7]
         rec.zmp_margin[:n] = self.support.margins(self.world, zmp, rec.contact[:n],
                                                   rec.sole_T[:n])
+
+    def _landed(self, t: float, ph, f_left: float, f_right: float) -> bool:
+        """An adapting design's swing foot that carries weight early re-plans the walk from
+        where it stands (`TouchdownDetector`, `AdaptiveController.land`)."""
+        if self.touchdowns is None:
+            return False
+        f = self.touchdowns.landed(t, self.swing.walk, ph, f_left, f_right)
+        if f is None:
+            return False
+        x, y, _, yaw = self.world.foot_poses()[self.swing.walk.footprints[f].side]
+        if not self.ctrl.land(t, f, (x, y), yaw):
+            return False
+        self.swing.follow(self.ctrl.walk)
+        return True
 
     def run(self) -> int:
         """Tick until the end or a fall; returns the number of ticks recorded.
@@ -134,6 +150,9 @@ class _Loop:
                 t1 = pc()
                 pi = swing.phase_index(t) if adaptive else ph_idx[i]
                 ph = swing.phase_of(pi, t)
+                if adaptive and ph.kind == "ss" and self._landed(t, ph, f_left, f_right):
+                    pi = swing.phase_index(t)
+                    ph = swing.phase_of(pi, t)
                 sup = support_of.get(pi)
                 if sup is None:
                     sides = {f.side for f in ph.feet}

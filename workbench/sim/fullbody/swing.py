@@ -225,3 +225,35 @@ class AdaptiveSwingPlanner(SwingPlanner):
         tgt = {st.side: (st.x, st.y, z, st.yaw), self.walk.footprints[k - 1].side: sw}
         left, right = tgt["left"], tgt["right"]
         return self._pose(left), self._pose(right), self._yaw(0.5 * (left[3] + right[3]))
+
+
+#: an adapting design's swing sole has landed (`TouchdownDetector`) when its normal force
+#: exceeds this fraction of the robot's weight ...
+TOUCHDOWN_FORCE = 0.2
+#: ... in the second half of its single support or later (the first half is lift-off)
+TOUCHDOWN_AFTER = 0.5
+
+
+class TouchdownDetector:
+    """The early touchdowns of an adapting design's swing feet, from DART's contact forces.
+
+    A robot pushed sideways rolls onto its swing foot before the walk says it lands; a fixed
+    design keeps its plan (the IK presses the sole towards its arc), an adapting one re-plans
+    from where and when the foot really landed (`AdaptiveController.land`): the support of
+    its MPC is then the one the robot stands on.
+
+    Args:
+        weight: the robot's weight [N]."""
+
+    def __init__(self, weight: float):
+        self.threshold = TOUCHDOWN_FORCE * float(weight)
+
+    def landed(self, t: float, walk: Walk, ph: Phase, f_left: float, f_right: float
+               ) -> int | None:
+        """The footprint whose swing sole carries weight at t [s] in the single support ph
+        of the executed walk (past `TOUCHDOWN_AFTER` of it), or None."""
+        if ph.kind != "ss" or t < ph.t_start + TOUCHDOWN_AFTER * (ph.t_end - ph.t_start):
+            return None
+        f = ph.index // 2 + 1
+        force = f_left if walk.footprints[f].side == "left" else f_right
+        return f if force > self.threshold else None
