@@ -1,7 +1,7 @@
 """TALOS push boundary of fixed and adapting designs, side by side in one run.
 
-Design D on TALOS in DART (the dart stage's closed loop, Python MPC), a short walk (two
-forward steps and the closing step): a lateral push (over 0.1 s, on the torso) toward the
+Design D on TALOS in DART (the dart stage's closed loop, Python MPC, solved every 5 ms), the
+walk of studies/step_adaptation.toml (four forward steps, no terminal constraint): a lateral push (over 0.1 s, on the torso) toward the
 swing leg's side at mid single support of step 2 (t = 2.3 s: the right foot stands, the left
 swings, the push is +y). For each ``mpc.adapt`` mode the largest impulse [N s] survived is
 found by bisection (``--iters`` runs after the two brackets); the table gives the bracket and
@@ -13,8 +13,8 @@ on TALOS survival is not monotonic in the impulse, so the bracket is that of the
 path, not a proof that every smaller push is survived.
 
     .venv/bin/python benchmarks/bench_adapt_fullbody.py
-        [--modes none,location,location_timing@sqpmethod]
-        [--lo 5] [--hi 45] [--iters 4] [--push-time 2.3] [--direction out|in]
+        [--modes none,location,location_timing]
+        [--lo 8] [--hi 40] [--iters 4] [--push-time 2.3] [--direction out|in]
         [--set mpc.t_touchdown_min=0.2] [--json out.json]
 """
 
@@ -27,9 +27,9 @@ import time
 from workbench.config import Design, Scenario
 from workbench.sim.fullbody import run_fullbody
 
-DESIGN = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002,
-          "walk.stride": 0.2, "robot.model": "talos", "walk.n_steps": 2, "walk.t_final": 0.5,
-          "mpc.backend": "python"}
+DESIGN = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.005,
+          "walk.stride": 0.2, "robot.model": "talos", "walk.n_steps": 4, "walk.t_final": 1.0,
+          "mpc.terminal": "none", "mpc.backend": "python"}
 PUSH_DURATION = 0.1
 
 
@@ -78,9 +78,9 @@ def boundary(mode: str, lo: float, hi: float, iters: int, t_push: float, sign: f
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--modes", default="none,location,location_timing@sqpmethod")
-    ap.add_argument("--lo", type=float, default=5.0)
-    ap.add_argument("--hi", type=float, default=45.0)
+    ap.add_argument("--modes", default="none,location,location_timing")
+    ap.add_argument("--lo", type=float, default=8.0)
+    ap.add_argument("--hi", type=float, default=40.0)
     ap.add_argument("--iters", type=int, default=4)
     ap.add_argument("--push-time", type=float, default=2.3)
     ap.add_argument("--direction", choices=("out", "in"), default="out",

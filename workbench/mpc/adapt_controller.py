@@ -123,8 +123,11 @@ class AdaptiveController:
 
     def trace(self) -> dict:
         """Trace keys: the footprints planned (n+2, 2) and executed (n+2, 2) [m], their
-        touchdown times planned and executed (n+2,) [s]."""
+        touchdown times planned and executed (n+2,) [s], the early touchdowns (`land`) as
+        rows (time [s], footprint)."""
         n2 = self.walk.n_steps + 2
         return {"feet_plan": self.plan.centers(), "feet_exec": self.walk.centers(),
                 "touchdown_plan": np.array([self.plan.touchdown(f) for f in range(n2)]),
-                "touchdown_exec": np.array([self.walk.touchdown(f) for f in range(n2)])}
+                "touchdown_exec": np.array([self.walk.touchdown(f) for f in range(n2)]),
+                "touchdowns_early": np.array([(t, f) for t, f, _ in self.landings],
+                                             float).reshape(-1, 2)}

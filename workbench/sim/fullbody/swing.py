@@ -230,17 +230,18 @@ class AdaptiveSwingPlanner(SwingPlanner):
 #: an adapting design's swing sole has landed (`TouchdownDetector`) when its normal force
 #: exceeds this fraction of the robot's weight ...
 TOUCHDOWN_FORCE = 0.2
-#: ... in the second half of its single support or later (the first half is lift-off)
+#: ... in the second half of its single support (the first half is lift-off)
 TOUCHDOWN_AFTER = 0.5
 
 
 class TouchdownDetector:
     """The early touchdowns of an adapting design's swing feet, from DART's contact forces.
 
-    A robot pushed sideways rolls onto its swing foot before the walk says it lands; a fixed
-    design keeps its plan (the IK presses the sole towards its arc), an adapting one re-plans
-    from where and when the foot really landed (`AdaptiveController.land`): the support of
-    its MPC is then the one the robot stands on.
+    A robot pushed sideways rolls onto its swing foot before the walk says it lands, and even
+    an unpushed sole meets the ground a tick or two before its arc ends, a centimetre or so
+    from its footprint; a fixed design keeps its plan (the IK presses the sole towards its
+    arc), an adapting one re-plans from where and when the foot really landed
+    (`AdaptiveController.land`): the support of its MPC is then the one the robot stands on.
 
     Args:
         weight: the robot's weight [N]."""
