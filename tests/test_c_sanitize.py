@@ -224,24 +224,73 @@ def pkg_sizes(src) -> tuple[int, int]:
     return define("CPMPC_M"), define("CPMPC_R")
 
 
+def tick_scale(c) -> float:
+    """The scale of a tick's finite inputs [m] (at least 1): plans agree to 1e-9 of it."""
+    finite = np.concatenate([x[np.isfinite(x)] for x in c])
+    return max(1.0, float(np.max(np.abs(finite), initial=0.0)))
+
+
+def same_outcome(st, P, sol, scale) -> bool:
+    """The same status, and the same plan: within 1e-9 m x scale when a QP solved, the hold
+    to rounding (NaN where NaN) when none did."""
+    if st != int(sol.status):
+        return False
+    if st == 3:
+        return np.allclose(P, sol.P, rtol=1e-12, atol=1e-15, equal_nan=True)
+    return bool(np.max(np.abs(P - sol.P)) <= 1e-9 * scale)
+
+
+def casadi_data_chain(design, plugin):
+    """The Python chain on the QP data of CasADi's own evaluation of ``qp_data``, the expression
+    graph the C evaluates (``cpmpc_qp_data``), instead of numpy's affine map of it: the same QP
+    up to rounding (a few ulps of g)."""
+    from workbench.mpc import MPCController
+    from workbench.mpc.problem import QPData
+
+    step = MPCController(design, plugin=plugin).solver
+    pb = step.problem
+
+    def numeric(xi, p_prev, xi_ref, con_a, con_lb, con_ub):
+        g, A, lba, uba = (np.array(v) for v in pb.qp_data(
+            xi, p_prev, np.asarray(xi_ref).T, np.asarray(con_a).T, con_lb, con_ub))
+        return QPData(g.ravel(), A, lba.ravel(), uba.ravel())
+    pb.numeric = numeric
+    return step
+
+
+#: ticks whose coordinates reach this [m] are where qrqp's outcome may depend on round-off
+QRQP_ROUNDOFF_SCALE = 1e5
+#: qrqp's status when it stops at its iteration limit (mpc.solvers.casadi_conic: 2000)
+QRQP_LIMIT = "Maximum number of iterations"
+
+
 def test_c_and_python_agree_on_bad_input(package):
     """The same corpus through the package's step (ctypes) and the Python chain: the same
     status on every tick, and when a QP solved the same plan, within 1e-9 m times the scale
     of the tick's finite inputs (ticks at 1e100 m agree to rounding at that scale). Found by
     this corpus: a +-inf bound or a NaN in con_a made every bound NaN in Python's dense affine
-    map (0 * inf), and a NaN row passed Python's check; both paths now treat them alike."""
+    map (0 * inf), and a NaN row passed Python's check; both paths now treat them alike; qrqp
+    reported "success" (x = 0) on the NaN gradient of a NaN CP or reference, where the C holds
+    at once: Python holds at once too.
+
+    qrqp's own limit, recorded here rather than hidden: on ticks with coordinates of 1e5 m and
+    beyond, whether qrqp converges within its iteration limit flips under a few ulps of g (it
+    cycles: 2000 iterations on one rounding, 20 on the other). There the C may differ from
+    Python's chain on numpy's QP data; it must then equal the chain on CasADi's evaluation of
+    the same QP (the graph the C runs), which itself differs from numpy's, one of the two at
+    qrqp's iteration limit: the disagreement is Python's own under round-off, not the C's. daqp
+    has no such tick; qrqp has 18 of 458 (CasADi 3.8.2), all at 3e5 m or beyond."""
     d, pkg = package
-    if pkg.solver != "daqp":
-        pytest.skip("qrqp: its soft plans differ from Python's qrqp on some ticks (issue 11, "
-                    "open; see the report)")
     lib = codegen.CompiledLibrary(pkg.path)
     from workbench.mpc import MPCController
 
     ctrl = MPCController(d, plugin=pkg.solver)
+    alt = casadi_data_chain(d, pkg.solver)
     pb = ctrl.solver.problem
     walk = d.make_walk()
     bases = [base_tick(d, t) for t in (0.1, walk.t_init + walk.t_ds + 0.1)]
     cases = [c for b in bases for c in corpus(b, pb.R)]
+    roundoff = []
     for i, c in enumerate(cases):
         inp = [c[0], c[1], c[2].reshape(pb.Np, 2), c[3].reshape(-1, 2), c[4], c[5]]
         lib.lib.cpmpc_reset()
@@ -249,11 +298,21 @@ def test_c_and_python_agree_on_bad_input(package):
         ctrl.solver.reset()
         with np.errstate(all="ignore"):
             ref = ctrl.solver.solve(*inp)
-        assert st == int(ref.status), (i, st, int(ref.status), ref.plugin_status)
-        if st != 3:
-            finite = np.concatenate([x[np.isfinite(x)] for x in c])
-            scale = max(1.0, float(np.max(np.abs(finite), initial=0.0)))
-            assert np.max(np.abs(P - ref.P)) <= 1e-9 * scale, (i, st)
-        else:
-            np.testing.assert_allclose(P, ref.P, rtol=1e-12, atol=1e-15, equal_nan=True,
-                                       err_msg=f"tick {i}")
+        scale = tick_scale(c)
+        if same_outcome(st, P, ref, scale):
+            continue
+        alt.reset()
+        with np.errstate(all="ignore"):
+            other = alt.solve(*inp)
+        msg = (i, st, int(ref.status), ref.plugin_status, int(other.status), other.plugin_status,
+               scale)
+        assert same_outcome(st, P, other, scale), msg
+        assert not same_outcome(int(ref.status), ref.P, other, scale), msg
+        # qrqp's limit: one of the two roundings ran into its iteration limit, the other not
+        assert any(s.plugin_status.startswith(QRQP_LIMIT) for s in (ref, other)), msg
+        roundoff.append((i, scale))
+    if pkg.solver == "daqp":
+        assert roundoff == []
+    else:
+        assert all(scale >= QRQP_ROUNDOFF_SCALE for _, scale in roundoff), roundoff
+        assert len(roundoff) <= len(cases) // 10, roundoff

@@ -3,8 +3,10 @@
 1. the QP as designed (`Status.OK`);
 2. if it fails and has the hard terminal equality: the QP without it (`FALLBACK_TERMINAL`);
 3. the soft QP, ZMP rows with penalised slack, always feasible (`FALLBACK_SOFT`);
-4. if that too fails (e.g. a NaN measurement): the previous ZMP projected onto the first control
-   sample's rows by Dykstra's method, held over the horizon (`FAILED`).
+4. if that too fails: the previous ZMP projected onto the first control sample's rows by
+   Dykstra's method, held over the horizon (`FAILED`). A non-finite CP, previous ZMP or CP
+   reference (a NaN measurement) goes there at once, without a QP: its gradient is not finite,
+   so no QP has a meaningful solution (qrqp reports "success" on a NaN gradient, with x = 0).
 
 The generated C step (`workbench.codegen`) does the same in the same order with the same
 tolerances (`workbench.mpc.status`).
@@ -64,6 +66,8 @@ class FallbackSolver:
         """Solve one tick (arguments as `QPProblem.numeric`)."""
         t0 = time.perf_counter()
         pb = self.problem
+        if not all(np.all(np.isfinite(v)) for v in (xi, p_prev, xi_ref)):
+            return self._hold(p_prev, con_a, con_lb, con_ub, t0)
         qp = pb.numeric(xi, p_prev, xi_ref, con_a, con_lb, con_ub)
         res = self.qp.solve(qp.g, qp.A, qp.lba, qp.uba, self._x0)
         status, n_qp = Status.OK, 1
@@ -84,6 +88,17 @@ class FallbackSolver:
         self._x0 = x if status == Status.OK else None
         P = np.stack([x[: pb.M], x[pb.M:]], axis=1)
         return Solution(P, status, n_qp, time.perf_counter() - t0, res.plugin_status)
+
+    def _hold(self, p_prev, con_a, con_lb, con_ub, t0) -> Solution:
+        """The hold of a tick whose CP, previous ZMP or reference is not finite, before any QP
+        (as the generated C's ``cpmpc_step``: no QP solved, ``n_qp`` 0)."""
+        pb = self.problem
+        with np.errstate(invalid="ignore"):  # a non-finite p_prev is held as it is
+            p = project_halfspaces(np.asarray(p_prev, float), np.asarray(con_a)[: pb.R],
+                                   np.asarray(con_lb)[: pb.R], np.asarray(con_ub)[: pb.R])
+        self._x0 = None
+        P = np.tile(p, (pb.M, 1))
+        return Solution(P, Status.FAILED, 0, time.perf_counter() - t0, "non-finite input")
 
     def reset(self) -> None:
         """Forget the warm start."""
