@@ -17,7 +17,6 @@ from workbench.errors import SpecError
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from workbench.report import write_report
     from workbench.study import load_study, make_executor, run_study
     from workbench.study.store import check_out_dir
 
@@ -41,9 +40,26 @@ def _cmd_run(args: argparse.Namespace) -> int:
     print(f"ran {summary.ran} ({summary.ok} ok, {summary.failed} failed), "
           f"{summary.skipped} already stored", file=sys.stderr)
     if not args.no_report:
-        for path in write_report(out):
-            print(path)
+        _write_report(out)
     return _failure_status(summary)
+
+
+def _write_report(out) -> None:
+    """Write the report of a study directory and print its paths; a directory that takes no
+    more writes (full, read-only, a file size limit) is one line (exit 2): its store is kept."""
+    from workbench.report import write_report
+    from workbench.study.runner import NO_WRITE_ERRNOS
+
+    try:
+        paths = write_report(out)
+    except OSError as err:
+        if err.errno not in NO_WRITE_ERRNOS:
+            raise
+        raise SpecError(str(out), "--out", "a writable output directory with free space "
+                        f"(writing the report failed: {err}); the results stay in its store: "
+                        f"free space and run `workbench report {out}`") from None
+    for path in paths:
+        print(path)
 
 
 def _failure_status(summary) -> int:
@@ -125,10 +141,7 @@ class _Version(argparse.Action):
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from workbench.report import write_report
-
-    for path in write_report(args.dir):
-        print(path)
+    _write_report(args.dir)
     return 0
 
 

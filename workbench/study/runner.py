@@ -3,12 +3,18 @@
 Resume is by key: a job whose (design hash, stage, scenario hash) already has a stored result is
 skipped (failed ones too, unless `retry_failed`). The current job list is written to the store so
 that the report shows exactly the designs of the study as it is now.
+
+An output directory that stops taking writes (read-only, full, a file size limit) ends the run
+with one line (`unwritable`), whether the store or a job's own files (its trace) hit it first: a
+job that failed for want of space is not stored as a result of its design, so the run resumes it.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import platform
+import re
 import socket
 import sqlite3
 import subprocess
@@ -107,6 +113,20 @@ def unwritable(out_dir: str, err: BaseException, committed: int) -> SpecError:
                      "are not repeated")
 
 
+#: errors of a file system that takes no more writes: no space, quota, file size limit, read-only
+NO_WRITE_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS})
+_ERRNO = re.compile(r"\[Errno (\d+)\]")
+
+
+def no_write_error(result: JobResult) -> str | None:
+    """The error of a failed job that failed because a file could not be written (an OSError
+    of `NO_WRITE_ERRNOS` in its one-line error text), else None."""
+    m = None if result.ok else _ERRNO.search(result.error or "")
+    if m and int(m.group(1)) in NO_WRITE_ERRNOS:
+        return " ".join(str(result.error).split())[:300]
+    return None
+
+
 def stored_best(study: Study, store: Store, jobs: list, todo: list) -> Best:
     """The best so far on the study's main metric among its results already stored (those
     that will not run again), for the progress bar of a resumed run."""
@@ -132,19 +152,22 @@ def run_study(
     out_dir = str(out_dir)
     check_out_dir(out_dir)
     with OutDirLock(out_dir), Store(out_dir) as store:
-        store.claim(study.name)
-        jobs, todo = plan(study, store, out_dir, retry_failed)
         version = project_version()
-        store.set_meta(
-            study_path=study.path,
-            study_text=study.text,
-            jobs=[[*j.key, j.design, j.scenario] for j in jobs],
-            machine=machine_info(),
-            executor=executor.describe(),
-            version=version,
-            timeout_s=study.timeout_s,
-            search=study.search,
-        )
+        try:
+            store.claim(study.name)
+            jobs, todo = plan(study, store, out_dir, retry_failed)
+            store.set_meta(
+                study_path=study.path,
+                study_text=study.text,
+                jobs=[[*j.key, j.design, j.scenario] for j in jobs],
+                machine=machine_info(),
+                executor=executor.describe(),
+                version=version,
+                timeout_s=study.timeout_s,
+                search=study.search,
+            )
+        except sqlite3.OperationalError as err:  # read-only or full before the first job
+            raise unwritable(out_dir, err, len(store.status_of())) from None
         summary = RunSummary(out_dir, len(jobs), len(jobs) - len(todo))
         if progress:
             print(f"study {study.name}: {expansion(study)} -> {out_dir} "
@@ -154,6 +177,11 @@ def run_study(
         bar.start()
 
         def on_result(job: Job, result: JobResult) -> None:
+            why = no_write_error(result)
+            if why:  # not the design's result: the output directory took no more writes
+                raise unwritable(out_dir, OSError(f"{job.design} / {job.stage} / "
+                                                  f"{job.scenario}: {why}"),
+                                 summary.skipped + summary.ran)
             result = replace(result, artifacts={
                 name: os.path.relpath(Path(job.workdir) / rel, out_dir)
                 for name, rel in result.artifacts.items()
