@@ -55,6 +55,8 @@ class Package:
     test_passed: int
     test_failed: int
     test_output: str
+    #: tags of the inputs left out for want of a reliable reference (qrqp, `is_reliable`)
+    dropped: tuple = ()
 
 
 def _metadata(design: Design, solver: str, vec: dict, counts: dict, info: dict) -> dict:
@@ -64,6 +66,7 @@ def _metadata(design: Design, solver: str, vec: dict, counts: dict, info: dict) 
             "casadi": ca.__version__, "n_vectors": len(vec["xi"]),
             "status_counts": counts, "n_active": vec["n_active"],
             "dropped_unreliable_reference": vec["dropped_unreliable"],
+            "dropped_unreliable_tags": vec.get("dropped_tags", []),
             **({"n_moved": vec["n_moved"]} if "n_moved" in vec else {}), **info,
             "generated": time.strftime("%Y-%m-%dT%H:%M:%S")}
 
@@ -131,7 +134,8 @@ def _write(design: Design, solver: str, d: Path, n_vectors: int, verify: bool,
     passed, failed, out = _test(d) if verify else (0, 0, "")
     (d / MARKER).write_text(json.dumps(_metadata(design, solver, vec, counts, info), indent=1,
                                        default=str))
-    return Package(d, solver, len(vec["xi"]), counts, vec["n_active"], passed, failed, out)
+    return Package(d, solver, len(vec["xi"]), counts, vec["n_active"], passed, failed, out,
+                   tuple(vec.get("dropped_tags", ())))
 
 
 def generate_package(design: Design, out_dir, solver: str | None = FALLBACK_SOLVER,

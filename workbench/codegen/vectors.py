@@ -181,7 +181,8 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
     """At least n_vectors QP inputs from closed-loop runs with the cold Python solution.
 
     Returns the stacked fields of `field_shapes` plus ``tags``, ``n_active``, ``dropped_unreliable``
-    and the sizes ``M``, ``Np``, ``NR``.
+    (inputs left out for want of a reliable reference, see `is_reliable`; their tags in
+    ``dropped_tags``) and the sizes ``M``, ``Np``, ``NR``.
     """
     solver = solver or design.mpc.solver
     ctrl = MPCController(design, plugin=solver)
@@ -197,14 +198,15 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
     syn, syn_tags = synthetic_inputs(ticks, n_syn_soft, n_syn_nan, pb.n_rows, rng)
     inputs, tags = inputs + syn, tags + syn_tags
     sols, dropped = reference_solutions(design, step, solver, inputs)
-    gone = set(dropped)
+    gone, all_tags = set(dropped), tags
     inputs = [x for k, x in enumerate(inputs) if k not in gone]
     tags = [x for k, x in enumerate(tags) if k not in gone]
     out = {name: np.array([x[j] for x in inputs]) for j, name in enumerate(PARAM_NAMES)}
     return {**out, "P": np.array([s.P for s in sols]),
             "status": np.array([int(s.status) for s in sols], int), "tags": tags,
             "n_active": sum(has_active_row(inp, s.P, pb.R) for inp, s in zip(inputs, sols)),
-            "dropped_unreliable": len(dropped), "M": pb.M, "Np": pb.Np, "NR": pb.n_rows}
+            "dropped_unreliable": len(dropped), "dropped_tags": [all_tags[k] for k in dropped],
+            "M": pb.M, "Np": pb.Np, "NR": pb.n_rows}
 
 
 # --- file format -----------------------------------------------------------------------------
