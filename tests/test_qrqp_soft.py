@@ -9,7 +9,7 @@ optimum depends on the last bits of g, and the C (CasADi's generated evaluation 
 Python (numpy's) round differently. qrqp is at fault, not the C: daqp solves every one of these
 QPs. The packages leave such inputs out of their vectors (`codegen.vectors.is_reliable`: the
 reference must agree with daqp and survive +-1e-12 m on the CP, since 1e346ea) and now list
-them by tag in ``cpmpc_package.json`` and on the command line.
+them by tag in ``cpmpc_package.json`` (and count them in a note of the command).
 """
 
 from __future__ import annotations
@@ -111,7 +111,8 @@ def test_the_issues_9_variable_qrqp_package_passes_make_test(tmp_path, capsys):
     out = tmp_path / "pkg"
     assert main(["codegen", str(study), "--design", "B9", "--out", str(out), "--solver",
                  "qrqp"]) == 0
-    line = capsys.readouterr().out.strip().splitlines()[-1]
+    captured = capsys.readouterr()
+    line = captured.out.strip().splitlines()[-1]
     meta = json.loads((out / "cpmpc_package.json").read_text())
     n = meta["n_vectors"]
     assert meta["n_vars"] == 18 and n >= 1000
@@ -119,6 +120,7 @@ def test_the_issues_9_variable_qrqp_package_passes_make_test(tmp_path, capsys):
     dropped = meta["dropped_unreliable_tags"]
     assert len(dropped) == meta["dropped_unreliable_reference"] > 0
     assert all(tag.startswith("crossed_row") for tag in dropped), dropped
-    assert f"{len(dropped)} inputs left out, no reliable qrqp reference" in line, line
+    assert f"note: {len(dropped)} inputs left out of the vectors, no reliable qrqp " \
+        "reference" in captured.err, captured.err
     # the soft vectors that stay are tested: C equals Python's qrqp on them
     assert meta["status_counts"]["fallback_soft"] > 0

@@ -170,9 +170,10 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     counts = ", ".join(f"{k} {v}" for k, v in pkg.status_counts.items())
     print(f"wrote {pkg.path} (design {design.name}, {pkg.solver}): {pkg.n_vectors} vectors "
           f"({counts}; {pkg.n_active} with active ZMP rows); make test: {pkg.test_passed} passed, "
-          f"{pkg.test_failed} failed" + (f"; {len(pkg.dropped)} inputs left out, no reliable "
-                                         f"{pkg.solver} reference (tags in cpmpc_package.json)"
-                                         if pkg.dropped else ""))
+          f"{pkg.test_failed} failed")
+    if pkg.dropped:
+        print(f"note: {len(pkg.dropped)} inputs left out of the vectors, no reliable "
+              f"{pkg.solver} reference (their tags: cpmpc_package.json)", file=sys.stderr)
     return 0
 
 
