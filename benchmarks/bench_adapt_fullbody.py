@@ -1,20 +1,22 @@
 """TALOS push boundary of fixed and adapting designs, side by side in one run.
 
 Design D on TALOS in DART (the dart stage's closed loop, Python MPC, solved every 5 ms), the
-walk of studies/step_adaptation.toml (four forward steps, no terminal constraint): a lateral push (over 0.1 s, on the torso) toward the
-swing leg's side at mid single support of step 2 (t = 2.3 s: the right foot stands, the left
-swings, the push is +y). For each ``mpc.adapt`` mode the largest impulse [N s] survived is
-found by bisection (``--iters`` runs after the two brackets); the table gives the bracket and
-the ratio of each mode's boundary to that of the first mode. A mode ``location:0.08`` runs
+walk of studies/step_adaptation.toml (four forward steps, no terminal constraint): a lateral
+push (over 0.1 s, on the torso) toward the swing leg's side at mid single support of step 2
+(t = 2.3 s: the right foot stands, the left swings, the push is +y). For each ``mpc.adapt``
+mode the boundary is the largest impulse [N s] of the ladder lo, lo + step, ... survived with
+every smaller one (the study's definition; the ladder stops at the first fall or at hi), and
+the table gives the ratio of each mode's boundary to that of the first mode. ``--bisect``
+bisects [lo, hi] instead (``--iters`` runs after the two brackets). A mode ``location:0.08`` runs
 ``location`` with ``mpc.adapt_deviation_max = 0.08``; ``location_timing@sqpmethod`` sets
 ``mpc.nlp_solver``; ``--set KEY=VALUE`` sets a design key for every mode; ``--direction in``
-pushes toward the stance leg (-y). Every run is listed (+ survived, x fell):
-on TALOS survival is not monotonic in the impulse, so the bracket is that of the bisection's
-path, not a proof that every smaller push is survived.
+pushes toward the stance leg (-y). Every run is listed (+ survived, x fell): on TALOS survival
+is not monotonic in the impulse, so a bisection's bracket is that of its path, not a proof
+that every smaller push is survived (the ladder is).
 
     .venv/bin/python benchmarks/bench_adapt_fullbody.py
         [--modes none,location,location_timing]
-        [--lo 8] [--hi 40] [--iters 4] [--push-time 2.3] [--direction out|in]
+        [--lo 10] [--step 2] [--hi 40] [--bisect --iters 4] [--push-time 2.3] [--direction out|in]
         [--set mpc.t_touchdown_min=0.2] [--json out.json]
 """
 
@@ -76,11 +78,27 @@ def boundary(mode: str, lo: float, hi: float, iters: int, t_push: float, sign: f
     return {"mode": mode, "lo": lo, "hi": hi, "runs": runs}
 
 
+def ladder(mode: str, lo: float, step: float, hi: float, t_push: float, sign: float = 1.0,
+           extra: dict | None = None) -> dict:
+    """The impulses lo, lo + step, ... <= hi [N s] until the first fall: "lo" is the largest
+    survived with every smaller one, "hi" the first that fell (inf if none did)."""
+    runs, best, imp = [], 0.0, lo
+    while imp <= hi + 1e-9:
+        ok, m = survives(mode, imp, t_push, sign, extra)
+        runs.append((imp, ok, m.get("footstep_dev_max_mm", 0.0)))
+        if not ok:
+            return {"mode": mode, "lo": best, "hi": imp, "runs": runs}
+        best, imp = imp, imp + step
+    return {"mode": mode, "lo": best, "hi": float("inf"), "runs": runs}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--modes", default="none,location,location_timing")
-    ap.add_argument("--lo", type=float, default=8.0)
+    ap.add_argument("--lo", type=float, default=10.0)
+    ap.add_argument("--step", type=float, default=2.0)
     ap.add_argument("--hi", type=float, default=40.0)
+    ap.add_argument("--bisect", action="store_true")
     ap.add_argument("--iters", type=int, default=4)
     ap.add_argument("--push-time", type=float, default=2.3)
     ap.add_argument("--direction", choices=("out", "in"), default="out",
@@ -102,7 +120,8 @@ def main() -> None:
     out = []
     for mode in a.modes.split(","):
         t0 = time.perf_counter()
-        r = boundary(mode, a.lo, a.hi, a.iters, a.push_time, sign, extra)
+        r = boundary(mode, a.lo, a.hi, a.iters, a.push_time, sign, extra) if a.bisect else \
+            ladder(mode, a.lo, a.step, a.hi, a.push_time, sign, extra)
         r["wall_s"] = time.perf_counter() - t0
         out.append(r)
         print(f"{mode:16s} survives {r['lo']:6.2f} N s, falls at {r['hi']:6.2f} N s "

@@ -177,7 +177,7 @@ def test_talos_push_the_fixed_design_falls_under_is_survived_by_stepping_out(fix
 #: push (+y, toward the swinging left leg, as a force over 0.1 s) at mid single support of
 #: step 2 (2.3 s)
 STUDY_D = {"name": "D", "mpc.schedule": "table2_3", "robot.model": "talos", "walk.n_steps": 4,
-           "walk.t_final": 1.0, "mpc.terminal": "none", "mpc.nlp_solver": "sqpmethod"}
+           "walk.t_final": 1.0, "mpc.terminal": "none"}
 PUSH_02 = {"name": "out_mid_ss_0.2", "pushes": [{"t": 2.3, "dv": [0.0, 0.2]}]}
 
 
@@ -203,3 +203,18 @@ def test_talos_push_the_fixed_design_falls_under_is_survived_with_timing():
         i = np.searchsorted(t, tt)
         np.testing.assert_allclose(feet[i, 0, :2], ex[3], atol=0.02)
         assert abs(feet[i, 0, 2] - feet[np.searchsorted(t, 0.5), 0, 2]) < 0.01
+    # the swing soles land on contact (dart option touchdown = "contact"): each early
+    # touchdown is the first tick of its single support's second half at which that sole's
+    # DART normal force passed 20 % of the weight, and the walk put its footprint where DART had
+    # the sole then
+    rows = r.trace["touchdowns_early"]
+    assert m["touchdowns_early"] == len(rows) >= 3
+    threshold = 0.2 * m["mass_kg"] * d.model.g
+    walk = d.make_walk()
+    for tl, f in rows:
+        f = int(f)
+        i = int(np.searchsorted(t, tl - 1e-9))
+        side = 0 if walk.footprints[f].side == "left" else 1
+        assert r.trace["fz"][i, side] > threshold >= r.trace["fz"][i - 1, side], (tl, f)
+        assert td_ex[f] == pytest.approx(tl, abs=1e-12)
+        np.testing.assert_allclose(feet[i, side, :2], ex[f], atol=1e-12)
