@@ -281,7 +281,7 @@ class DartWorld:
         """The DART state as a pinocchio configuration."""
         skel = self.skel
         q = np.zeros(self.km.model.nq)
-        T = skel.getRootBodyNode().getWorldTransform()
+        T = skel.getRootBodyNode().getTransform()      # = getWorldTransform, ~5 us cheaper
         q[0:3] = T.translation()
         q[3:7] = _R_to_quat(T.rotation())
         q[self.pin_q_idx] = skel.getPositions()[self.dart_idx]
@@ -353,19 +353,19 @@ class DartWorld:
             side = hit[0]
             if not side:                         # another link (collide_all_links) or self
                 continue
-            fz = abs(c.force[2])
-            p = c.point
+            # Python floats (item, tolist): the same doubles as numpy's scalars, cheaper sums
+            fz = abs(c.force.item(2))
+            px, py, _ = c.point.tolist()
             fz_tot += fz
-            mx += p[0] * fz
-            my += p[1] * fz
+            mx += px * fz
+            my += py * fz
             if side == 1:
                 f_left += fz
             else:
                 f_right += fz
         if fz_tot <= 1e-6:
-            return nan, nan, 0.0, float(f_left), float(f_right)
-        return (float(mx / fz_tot), float(my / fz_tot), float(fz_tot), float(f_left),
-                float(f_right))
+            return nan, nan, 0.0, f_left, f_right
+        return mx / fz_tot, my / fz_tot, fz_tot, f_left, f_right
 
     def sole_footprints(self) -> dict:
         """Per foot: the (4, 2) ground projection of its sole box's bottom face corners [m]."""
@@ -387,6 +387,12 @@ class DartWorld:
         c = self._box_corners[side]
         return (np.einsum("kj,nij->nki", c, T[:, :3, :3]) + T[:, None, :3, 3])[..., :2]
 
+    def sole_boxes(self) -> tuple:
+        """The sole box shape nodes (left, right): their ``getWorldTransform().matrix()`` is
+        what `sole_transforms` reads (the loop reads only the feet in contact)."""
+        b = self._sole_boxes()
+        return b["left"], b["right"]
+
     def _sole_boxes(self):
         if not hasattr(self, "_boxes"):
             self._boxes, self._box_corners = {}, {}
@@ -401,7 +407,7 @@ class DartWorld:
         """World (x, y, z, yaw) of each sole frame (DART)."""
         out = {}
         for side, bn in self.foot_bodies.items():
-            T = bn.getWorldTransform()
+            T = bn.getTransform()                  # = getWorldTransform, ~5 us cheaper
             off = self._sole_offset(side)
             p = T.rotation() @ off + T.translation()
             R = T.rotation()
@@ -424,19 +430,37 @@ class DartWorld:
     def command(self, q_ref, dq_ref):
         """Servo velocity commands towards pinocchio (q_ref, dq_ref of the mapped joints):
         ``dq_ref + servo_gain * (q_ref - q)`` on the servo joints, 0 elsewhere."""
-        skel = self.skel
+        self._command_init()
+        di = self._cmd_dart
+        cmd = np.zeros(self.ndof)
+        cmd[di] = dq_ref[self._cmd_k] + self.servo_gain * (q_ref[self._cmd_pin]
+                                                            - self.skel.getPositions()[di])
+        self._set_commands(cmd, q_ref)
+
+    def command_step(self, q_ref, q_prev, dt: float, positions=None):
+        """`command` with dq_ref = (q_ref - q_prev) / dt of the mapped joints (the loop's form:
+        the same numbers, computed on the servo joints only, into one buffer); positions: DART's
+        positions now if the caller has read them."""
+        self._command_init()
+        cp, cmd = self._cmd_pin, self._cmd_buf
+        q = q_ref[cp]
+        pos = self.skel.getPositions() if positions is None else positions
+        cmd[self._cmd_dart] = (q - q_prev[cp]) / dt + self.servo_gain * (q - pos[self._cmd_dart])
+        self._set_commands(cmd, q_ref)
+
+    def _command_init(self):
         if not hasattr(self, "_cmd_k"):
             servo = self._servo_mask[self.dart_idx]
             self._cmd_k = np.flatnonzero(servo)                    # mapped joints with a servo
             self._cmd_dart, self._cmd_pin = self.dart_idx[servo], self.pin_q_idx[servo]
             ankle = {int(i): k for k, i in enumerate(self.dart_idx)}
             self._ankle_pin = [int(self.pin_q_idx[ankle[int(i)]]) for i in self.ankle_dofs]
-        di = self._cmd_dart
-        cmd = np.zeros(self.ndof)
-        cmd[di] = dq_ref[self._cmd_k] + self.servo_gain * (q_ref[self._cmd_pin]
-                                                            - skel.getPositions()[di])
-        skel.setCommands(cmd)
+            self._cmd_buf = np.zeros(self.ndof)   # zero outside the servo joints, always
+
+    def _set_commands(self, cmd, q_ref):
+        self.skel.setCommands(cmd)
         if self.compliant:
+            skel = self.skel
             for i, k in zip(self.ankle_dofs, self._ankle_pin):
                 skel.getDof(int(i)).setRestPosition(float(q_ref[k]))
 

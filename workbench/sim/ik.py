@@ -9,11 +9,20 @@ soles and the torso orientation where asked; only the free flyer and the model f
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
+from numpy.linalg import _umath_linalg
 
 from workbench.errors import SpecError
 from workbench.sim.robot import RobotSpec
+
+LOCAL = pin.LOCAL
+#: the LAPACK solve (gesv) behind `numpy.linalg.solve` of a vector right-hand side, without its
+#: per-call argument checks (~5 us): the same routine, so the same numbers. The IK's normal
+#: matrix is damped positive definite, never singular.
+_solve1 = _umath_linalg.solve1
 
 
 class KinematicModel:
@@ -124,6 +133,7 @@ class WholeBodyIK:
         self._e = np.zeros(18)
         self._dv = np.zeros(km.model.nv)
         self._damp = damping * np.eye(len(km.ik_v))
+        self._w_col = self.w[:, None]
         self._red: _Reduced | None = None
 
     def residual(self, q, com, left: pin.SE3, right: pin.SE3, torso_R, cols=None):
@@ -164,30 +174,48 @@ class WholeBodyIK:
         red = self._reduced_for(q0)
         if red is None:
             return self._solve_full(q0, com, left, right, torso_R, iters, tol, final_check)
-        m, d, w, J = red.model, red.data, self.w, self._Jc
-        fids = (red.fid_left, red.fid_right, red.fid_torso)
         qr = q0[red.q_idx]
         nrm = np.inf
         moved = converged = False
         for _ in range(iters):
-            e, Js = self._residual(m, d, fids, qr, com, left, right, torso_R, J, slice(None))
-            nrm = float(np.sqrt(e @ e))
+            e, Js = self._residual_reduced(red, qr, com, left, right, torso_R)
+            nrm = math.sqrt(e @ e)
             if nrm < tol:
                 converged = True
                 break
-            Js *= w[:, None]
+            Js *= self._w_col
             H = Js.T @ Js
             H += self._damp
-            qr = pin.integrate(m, qr, -np.linalg.solve(H, Js.T @ (w * e)))
+            qr = pin.integrate(red.model, qr, -_solve1(H, Js.T @ (self.w * e), signature="dd->d"))
             moved = True
         if not moved:
             return q0, nrm
         if final_check and not converged:
-            e, _ = self._residual(m, d, fids, qr, com, left, right, torso_R, J, slice(None))
-            nrm = float(np.sqrt(e @ e))
+            e, _ = self._residual_reduced(red, qr, com, left, right, torso_R)
+            nrm = math.sqrt(e @ e)
         out = q0.copy()
         out[red.q_idx] = qr
         return out, nrm
+
+    def _residual_reduced(self, red: _Reduced, qr, com, left, right, torso_R):
+        """`_residual` on the reduced model, the same operations in the same order (so the
+        same numbers) without its generic frame loop and column selection: the per-tick form."""
+        m, d, J, e = red.model, red.data, self._Jc, self._e
+        pin.computeJointJacobians(m, d, qr)
+        Jcom = pin.jacobianCenterOfMass(m, d, False)
+        err = left.actInv(pin.updateFramePlacement(m, d, red.fid_left))
+        e[0:6] = pin.log6(err).vector
+        np.matmul(pin.Jlog6(err), pin.getFrameJacobian(m, d, red.fid_left, LOCAL), out=J[0:6])
+        err = right.actInv(pin.updateFramePlacement(m, d, red.fid_right))
+        e[6:12] = pin.log6(err).vector
+        np.matmul(pin.Jlog6(err), pin.getFrameJacobian(m, d, red.fid_right, LOCAL), out=J[6:12])
+        e[12:15] = d.com[0] - com
+        J[12:15] = Jcom
+        er = torso_R.T @ pin.updateFramePlacement(m, d, red.fid_torso).rotation
+        e[15:18] = pin.log3(er)
+        np.matmul(pin.Jlog3(er), pin.getFrameJacobian(m, d, red.fid_torso, LOCAL)[3:6],
+                  out=J[15:18])
+        return e, J
 
     def _solve_full(self, q0, com, left, right, torso_R, iters, tol, final_check):
         """`solve` on the full model (the IK joints' columns)."""

@@ -55,10 +55,12 @@ class FallMonitor:
                                "left" in sides, "right" in sides)
 
     def check_fast(self, world: DartWorld, com, com_v, f_left: float, f_right: float,
-                   left_support: bool, right_support: bool) -> str:
-        """`check` with the feet's normal forces [N] and which of them the phase stands on."""
+                   left_support: bool, right_support: bool, pos=None, vel=None) -> str:
+        """`check` with the feet's normal forces [N] and which of them the phase stands on;
+        pos, vel: DART's positions and velocities now, if the caller has read them."""
         skel = world.skel
-        pos, vel = skel.getPositions(), skel.getVelocities()
+        if pos is None:
+            pos, vel = skel.getPositions(), skel.getVelocities()
         if not math.isfinite(pos.sum() + vel.sum()) and not (
                 np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
             return "nan"
@@ -71,7 +73,8 @@ class FallMonitor:
         if self._bodies is None:
             self._bodies = (world.torso, skel.getRootBodyNode())
         for bn in self._bodies:                     # the torso, then the base
-            if _tilt(bn.getWorldTransform().rotation()) > self.tilt_max:
+            # getTransform() is the world transform (a cheaper binding than getWorldTransform)
+            if _tilt(bn.getTransform().rotation()) > self.tilt_max:
                 return "torso_tilt"
         f_sup = 0.0
         if left_support:

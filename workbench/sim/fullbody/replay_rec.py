@@ -30,27 +30,36 @@ class ReplayRecorder:
         self.names = list(world.km.model.names[2:])          # pinocchio order, root skipped
         self.q_idx = np.array([world.km.model.joints[i].idx_q
                                for i in range(2, world.km.model.njoints)])
-        self.t, self.base, self.q, self.soles, self.contact, self.poly = [], [], [], [], [], []
+        # per sample: time, base pose, joint positions, sole box transforms (left, right),
+        # contact (left, right)
+        self.t, self.base, self.q, self.soles, self.contact = [], [], [], [], []
         self.pushes: list = []          # [t_start, t_end, fx, fy, fz, px, py, pz]
 
     def sample(self, i: int, in_contact: tuple) -> None:
-        """Record tick i (every `every` ticks; call after measuring the contacts)."""
+        """Record tick i (every `every` ticks; call after measuring the contacts): the DART
+        state read now, what is drawn from it computed in `trace` (after the run)."""
         w = self.world
         q = w.configuration()
-        Tl, Tr = w.sole_transforms()
-        soles = np.stack([w.footprints_of("left", Tl[None])[0],
-                          w.footprints_of("right", Tr[None])[0]])
-        pts = [soles[k] for k in (0, 1) if in_contact[k]]
-        poly = np.full((MAX_POLYGON, 2), np.nan)
-        if pts:
-            hull = convex_hull(np.concatenate(pts))[:MAX_POLYGON]
-            poly[:len(hull)] = hull
         self.t.append(i * self.dt)
         self.base.append(q[:7])
         self.q.append(q[self.q_idx])
-        self.soles.append(soles)
+        self.soles.append(w.sole_transforms())
         self.contact.append(in_contact)
-        self.poly.append(poly)
+
+    def _soles_and_support(self) -> tuple[np.ndarray, np.ndarray]:
+        """The sole corners (k, 2, 4, 2) of the samples and their support polygons (k, 8, 2)
+        (the hull of the soles in contact, NaN-padded)."""
+        k, w = len(self.t), self.world
+        T = np.array(self.soles, float).reshape(k, 2, 4, 4)
+        soles = np.stack([w.footprints_of("left", T[:, 0]), w.footprints_of("right", T[:, 1])],
+                         axis=1)
+        poly = np.full((k, MAX_POLYGON, 2), np.nan)
+        for j, in_contact in enumerate(self.contact):
+            pts = [soles[j, s] for s in (0, 1) if in_contact[s]]
+            if pts:
+                hull = convex_hull(np.concatenate(pts))[:MAX_POLYGON]
+                poly[j, :len(hull)] = hull
+        return soles, poly
 
     def push(self, i: int, force) -> None:
         """A push force applied at tick i (a run of ticks with the same force is one push)."""
@@ -73,14 +82,15 @@ class ReplayRecorder:
         f32 = np.float32
         k, nj = len(self.t), len(self.names)
         pushes = np.array(self.pushes, float).reshape(-1, 8)
+        soles, poly = self._soles_and_support()
         return {
             "replay_t": np.array(self.t, f32),
             "replay_base": np.array(self.base, f32).reshape(k, 7),
             "replay_q": np.array(self.q, f32).reshape(k, nj),
             "replay_joint_names": np.array(self.names, dtype=str),
-            "replay_soles": np.array(self.soles, f32).reshape(k, 2, 4, 2),
+            "replay_soles": soles.astype(f32),
             "replay_contact": np.array(self.contact, bool).reshape(k, 2),
-            "replay_support": np.array(self.poly, f32).reshape(k, MAX_POLYGON, 2),
+            "replay_support": poly.astype(f32),
             "replay_plan": np.array([(f.x, f.y, f.yaw) for f in walk.footprints], f32),
             "replay_foot": np.array([walk.foot_length, walk.foot_width], f32),
             "push_t": pushes[:, :2], "push_force": pushes[:, 2:5], "push_point": pushes[:, 5:8],

@@ -100,8 +100,8 @@ class _Loop:
         sensor, com_ref, ctrl, log = self.sensor, self.com_ref, self.ctrl, self.log
         q_ref = S.q0.copy()
         pdx, pdy = float(self.c0[0]), float(self.c0[1])
-        z_com, pin_idx, omega, per_solve = S.spec.com_height, world.pin_q_idx, self.omega, \
-            self.per_solve
+        z_com, omega, per_solve = S.spec.com_height, self.omega, self.per_solve
+        sole_left, sole_right = world.sole_boxes()
         ik_iters, ik_settle, push_at = self.ik_iters, self.ik_settle, self.push_at
         replay, replay_every = self.replay, self.replay.every
         payload = world.payload_kg != 0.0
@@ -122,14 +122,22 @@ class _Loop:
                 # ---- measure ----
                 t0 = pc()
                 c, cv = skel.getCOM(), skel.getCOMLinearVelocity()
+                # DART's state, read once: the fall check and the servo commands use it
+                pos, vel = skel.getPositions(), skel.getVelocities()
                 zx, zy, _, f_left, f_right = world.contact_zmp()
-                cx, cy = float(c[0]), float(c[1])
-                xix, xiy = cx + float(cv[0]) / omega, cy + float(cv[1]) / omega
-                if f_left > 0.0 or f_right > 0.0:
+                cx, cy, cz = c.tolist()
+                cvx, cvy, _ = cv.tolist()
+                xix, xiy = cx + cvx / omega, cy + cvy / omega
+                in_left, in_right = f_left > 0.0, f_right > 0.0
+                if in_left or in_right:
+                    # the sole boxes in contact (the ZMP margin reads only those)
                     T = sole_T[i]
-                    T[0], T[1] = world.sole_transforms()
-                    contact[i] = (f_left > 0.0, f_right > 0.0)
-                measured[i] = (cx, cy, c[2], xix, xiy, zx, zy, f_left, f_right)
+                    if in_left:
+                        T[0] = sole_left.getWorldTransform().matrix()
+                    if in_right:
+                        T[1] = sole_right.getWorldTransform().matrix()
+                    contact[i] = (in_left, in_right)
+                measured[i] = (cx, cy, cz, xix, xiy, zx, zy, f_left, f_right)
                 # ---- monitor ----
                 t1 = pc()
                 pi = swing.phase_index(t) if adaptive else ph_idx[i]
@@ -138,7 +146,7 @@ class _Loop:
                 if sup is None:
                     sides = {f.side for f in ph.feet}
                     sup = support_of[pi] = ("left" in sides, "right" in sides)
-                reason = falls.check_fast(world, c, cv, f_left, f_right, *sup)
+                reason = falls.check_fast(world, c, cv, f_left, f_right, *sup, pos, vel)
                 if reason:
                     self.fall = (t, reason)
                     self.n_monitored = i
@@ -153,7 +161,7 @@ class _Loop:
                 t2 = pc()
                 px, py = sensor.update_xy(zx, zy)
                 if i % replay_every == 0:
-                    replay.sample(i, (f_left > 0.0, f_right > 0.0))
+                    replay.sample(i, (in_left, in_right))
                 # ---- MPC ----
                 t3 = pc()
                 if i % per_solve == 0:
@@ -175,13 +183,13 @@ class _Loop:
                                       final_check=False)
                 if i > ik_settle and err > self.ik_err_max:
                     self.ik_err_max = err
-                v_ref = (q_new[pin_idx] - q_ref[pin_idx]) / dt
-                q_ref = q_new
                 t6 = pc()
                 control[i] = (px, py, pdx, pdy, xcx, xcy)
                 # ---- physics ----
                 t7 = pc()
-                world.command(q_ref, v_ref)
+                # servo commands: q_new, and its rate from q_ref (DART's positions read above)
+                world.command_step(q_new, q_ref, dt, pos)
+                q_ref = q_new
                 f = push_at.get(i)
                 if f is not None:
                     world.push(f)
