@@ -107,6 +107,21 @@ class _Reduced:
         self.fid_left = mr.getFrameId(km.spec.left_sole)
         self.fid_right = mr.getFrameId(km.spec.right_sole)
         self.fid_torso = mr.getFrameId(km.spec.torso_frame)
+        # the index sets as slices where they are ranges (TALOS: q[:19] moves, q[19:] locked)
+        self.q_sel, self.lock_sel = _as_slice(self.q_idx), _as_slice(self.locked_q)
+        self.q_lock_bytes = self.q_lock.tobytes()
+
+    def at_locks(self, q0) -> bool:
+        """Whether q0's locked joints are at the locks (bitwise equal first, then by value)."""
+        q = q0[self.lock_sel]
+        return q.tobytes() == self.q_lock_bytes or bool((q == self.q_lock).all())
+
+
+def _as_slice(idx: np.ndarray):
+    """idx as a slice if it is a contiguous ascending range, else idx."""
+    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
+        return slice(int(idx[0]), int(idx[0]) + len(idx))
+    return idx
 
 
 class WholeBodyIK:
@@ -133,7 +148,7 @@ class WholeBodyIK:
         self._e = np.zeros(18)
         self._dv = np.zeros(km.model.nv)
         self._damp = damping * np.eye(len(km.ik_v))
-        self._w_col = self.w[:, None]
+        self._w_col, self._neg_w = self.w[:, None], -self.w
         self._red: _Reduced | None = None
 
     def residual(self, q, com, left: pin.SE3, right: pin.SE3, torso_R, cols=None):
@@ -165,7 +180,7 @@ class WholeBodyIK:
         if self._red is None:
             self._red = _Reduced(self.km, np.asarray(q0, float))
         red = self._red
-        return red if (q0[red.locked_q] == red.q_lock).all() else None
+        return red if red.at_locks(q0) else None
 
     def solve(self, q0, com, left, right, torso_R, iters=2, tol=1e-7, final_check=True):
         """A few Gauss-Newton steps from q0; returns (q, task error norm).
@@ -174,7 +189,7 @@ class WholeBodyIK:
         red = self._reduced_for(q0)
         if red is None:
             return self._solve_full(q0, com, left, right, torso_R, iters, tol, final_check)
-        qr = q0[red.q_idx]
+        qr = q0[red.q_sel]
         nrm = np.inf
         moved = converged = False
         for _ in range(iters):
@@ -186,7 +201,10 @@ class WholeBodyIK:
             Js *= self._w_col
             H = Js.T @ Js
             H += self._damp
-            qr = pin.integrate(red.model, qr, -_solve1(H, Js.T @ (self.w * e), signature="dd->d"))
+            # -H^-1 J^T W e: the right-hand side negated instead of the solution (exactly the
+            # same numbers: rounding is symmetric in the sign)
+            qr = pin.integrate(red.model, qr, _solve1(H, Js.T @ (self._neg_w * e),
+                                                      signature="dd->d"))
             moved = True
         if not moved:
             return q0, nrm
@@ -194,7 +212,7 @@ class WholeBodyIK:
             e, _ = self._residual_reduced(red, qr, com, left, right, torso_R)
             nrm = math.sqrt(e @ e)
         out = q0.copy()
-        out[red.q_idx] = qr
+        out[red.q_sel] = qr
         return out, nrm
 
     def _residual_reduced(self, red: _Reduced, qr, com, left, right, torso_R):
@@ -209,7 +227,7 @@ class WholeBodyIK:
         err = right.actInv(pin.updateFramePlacement(m, d, red.fid_right))
         e[6:12] = pin.log6(err).vector
         np.matmul(pin.Jlog6(err), pin.getFrameJacobian(m, d, red.fid_right, LOCAL), out=J[6:12])
-        e[12:15] = d.com[0] - com
+        np.subtract(d.com[0], com, out=e[12:15])
         J[12:15] = Jcom
         er = torso_R.T @ pin.updateFramePlacement(m, d, red.fid_torso).rotation
         e[15:18] = pin.log3(er)

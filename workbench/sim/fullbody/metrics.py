@@ -29,11 +29,24 @@ def _columns(widths: dict) -> dict:
     return out
 
 
+class Rows:
+    """What the loop appends per tick (Python lists, no numpy call per tick): a `measured` and
+    a `control` row (tuples), the sample of the sole poses tick i holds (`feet_at`), and per tick
+    with contact (tick, left, right sole box transform (4, 4) or None where not in contact)."""
+
+    def __init__(self):
+        self.measured: list = []
+        self.control: list = []
+        self.feet_at: list = []
+        self.soles: list = []
+
+
 class Recorder:
-    """Per-tick arrays of a run (NaN where not reached). The loop writes a whole row of
-    `measured` and of `control` per tick (one assignment each), which feet are in contact and
-    their sole box transforms (for the ZMP margin, computed after the loop), and the sampled
-    sole poses (`feet_at[i]`: the sample tick i holds, -1 before the first)."""
+    """Per-tick arrays of a run (NaN where not reached): a whole row of `measured` and of
+    `control` per tick, which feet are in contact and their sole box transforms (for the ZMP
+    margin, computed after the loop), and the sampled sole poses (`feet_at[i]`: the sample
+    tick i holds, -1 before the first). The loop appends to `rows`; `fill` writes them into
+    the arrays."""
 
     def __init__(self, n_ticks: int, dt: float):
         n = n_ticks + 1
@@ -45,6 +58,22 @@ class Recorder:
         self.feet_samples: list = []
         self.feet_at = np.full(n, -1)
         self.zmp_margin = np.full(n, np.nan)
+        self.rows = Rows()
+
+    def fill(self) -> None:
+        """The rows appended so far into the arrays (their first ticks)."""
+        r = self.rows
+        for arr, rows in ((self.measured, r.measured), (self.control, r.control)):
+            if rows:
+                arr[:len(rows)] = rows
+        if r.feet_at:
+            self.feet_at[:len(r.feet_at)] = r.feet_at
+        for k in (0, 1):
+            sel = [(i, T[k]) for i, *T in r.soles if T[k] is not None]
+            if sel:
+                idx = [i for i, _ in sel]
+                self.sole_T[idx, k] = [T for _, T in sel]
+                self.contact[idx, k] = True
 
     def trace(self, n: int, reference: CPReference, walk: Walk, log: SolveLog) -> dict:
         """The trace of the first n ticks: t, xi, xi_ref, x (COM xy), com_z, x_ref (the COM

@@ -61,11 +61,13 @@ class FallMonitor:
         skel = world.skel
         if pos is None:
             pos, vel = skel.getPositions(), skel.getVelocities()
-        if not math.isfinite(pos.sum() + vel.sum()) and not (
+        # on Python floats (a sum that is finite: all are; then |v| needs no NaN care)
+        vl = vel.tolist()
+        if not math.isfinite(sum(pos.tolist()) + sum(vl)) and not (
                 np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
             return "nan"
         vx, vy, vz = com_v
-        if (np.abs(vel[6:]).max() > self.v_max * JOINT_BLOWUP_FACTOR
+        if (max(map(abs, vl[6:])) > self.v_max * JOINT_BLOWUP_FACTOR
                 or math.sqrt(vx * vx + vy * vy + vz * vz) > self.v_max):
             return "blowup"
         if com[2] < self.z_min:
@@ -73,8 +75,9 @@ class FallMonitor:
         if self._bodies is None:
             self._bodies = (world.torso, skel.getRootBodyNode())
         for bn in self._bodies:                     # the torso, then the base
-            # getTransform() is the world transform (a cheaper binding than getWorldTransform)
-            if _tilt(bn.getTransform().rotation()) > self.tilt_max:
+            # getTransform() is the world transform (a cheaper binding than getWorldTransform);
+            # the z axis' vertical component from the 4 x 4 matrix
+            if _tilt(bn.getTransform().matrix()) > self.tilt_max:
                 return "torso_tilt"
         f_sup = 0.0
         if left_support:

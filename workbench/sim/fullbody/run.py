@@ -110,8 +110,11 @@ class _Loop:
         adaptive = self.adaptive
         ph_idx = None if adaptive else np.maximum(S.walk.phase_index(rec.t), 0).tolist()
         support_of: dict = {}
-        measured, control, contact, sole_T = rec.measured, rec.control, rec.contact, rec.sole_T
-        feet_at, feet_samples = rec.feet_at, rec.feet_samples
+        # the per-tick records as Python lists (the arrays are filled after the loop: no numpy
+        # call per tick)
+        measured, control, feet_at, soles = rec.rows.measured, rec.rows.control, \
+            rec.rows.feet_at, rec.rows.soles
+        feet_samples = rec.feet_samples
         t_phys = t_ik = t_com = t_mpc = t_meas = t_mon = t_rec = 0.0
         pc = time.perf_counter
         failed = Status.FAILED
@@ -131,13 +134,9 @@ class _Loop:
                 in_left, in_right = f_left > 0.0, f_right > 0.0
                 if in_left or in_right:
                     # the sole boxes in contact (the ZMP margin reads only those)
-                    T = sole_T[i]
-                    if in_left:
-                        T[0] = sole_left.getWorldTransform().matrix()
-                    if in_right:
-                        T[1] = sole_right.getWorldTransform().matrix()
-                    contact[i] = (in_left, in_right)
-                measured[i] = (cx, cy, cz, xix, xiy, zx, zy, f_left, f_right)
+                    soles.append((i, sole_left.getWorldTransform().matrix() if in_left else None,
+                                  sole_right.getWorldTransform().matrix() if in_right else None))
+                measured.append((cx, cy, cz, xix, xiy, zx, zy, f_left, f_right))
                 # ---- monitor ----
                 t1 = pc()
                 pi = swing.phase_index(t) if adaptive else ph_idx[i]
@@ -156,7 +155,7 @@ class _Loop:
                 feet = support.feet(world, pi, ph)
                 if feet is not None:
                     feet_samples.append(feet)
-                feet_at[i] = len(feet_samples) - 1
+                feet_at.append(len(feet_samples) - 1)
                 # ---- sensor ----
                 t2 = pc()
                 px, py = sensor.update_xy(zx, zy)
@@ -184,7 +183,7 @@ class _Loop:
                 if i > ik_settle and err > self.ik_err_max:
                     self.ik_err_max = err
                 t6 = pc()
-                control[i] = (px, py, pdx, pdy, xcx, xcy)
+                control.append((px, py, pdx, pdy, xcx, xcy))
                 # ---- physics ----
                 t7 = pc()
                 # servo commands: q_new, and its rate from q_ref (DART's positions read above)
@@ -206,6 +205,9 @@ class _Loop:
             self.n_monitored = i + 1
             return i + 1
         finally:
+            t0 = pc()
+            rec.fill()
+            t_rec += pc() - t0
             self.times.update(physics=t_phys, ik=t_ik, com_ref=t_com, mpc=t_mpc,
                               measure=t_meas, monitor=t_mon, record=t_rec)
 
