@@ -212,3 +212,25 @@ def test_fall_check_fast_path(setup):
     for _ in range(mon.contact_ticks):
         assert mon.check_fast(w, c, cv, 900.0, 0.0, False, True) == ""
     assert mon.check_fast(w, c, cv, 900.0, 0.0, False, True) == "lost_contact"
+
+
+def test_dart_stage_chooses_the_backend_on_the_robots_mpc_design(setup, monkeypatch, tmp_path):
+    # the auto choice looks up (and makes) the cached numbers of the design it is given: the
+    # dart stage gives it the design its MPC runs (the robot's COM height, feet, mass), once
+    from workbench.codegen import loop
+    from workbench.config import Scenario
+    from workbench.study import stages
+
+    S, _ = setup
+    seen = []
+
+    def choose(design, n_walks=1, **kw):
+        seen.append(design)
+        return loop.Choice("python", "chosen in the test")
+    monkeypatch.setattr(loop, "choose", choose)
+    d = Design.from_dict(D, source="test")
+    m, _ = stages._dart(d, Scenario.from_dict({"name": "s", "duration": 0.004}), tmp_path)
+    assert [x.values for x in seen] == [S.design_mpc.values]
+    assert S.design_mpc.values["model.z_com"] != d.values["model.z_com"]
+    assert m["mpc_backend"] == "python" and m["mpc_backend_reason"] == "chosen in the test"
+    assert m["n_solves"] == 3 and not m["fell"]

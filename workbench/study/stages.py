@@ -25,19 +25,30 @@ Runner = Callable[[Design, Scenario, Path, int], tuple[dict, dict]]
 
 
 class _Backend:
-    """The MPC backend of one job: the choice, and a controller factory recording its build."""
+    """The MPC backend of one job: the choice, and a controller factory recording its build.
 
-    def __init__(self, design: Design, shares: int):
+    lazy: choose when the factory is called, on the design it is given (the dart stage: the
+    design the MPC runs, with the robot's numbers; choosing on the study's design would look up,
+    and make, the cached numbers of a design no controller runs)."""
+
+    def __init__(self, design: Design, shares: int, lazy: bool = False):
         from workbench.codegen import loop
 
-        self.loop, self.choice, self.build_s = loop, loop.choose(design, n_walks=shares), 0.0
+        self.loop, self.shares, self.build_s = loop, shares, 0.0
+        self.choice = None if lazy else loop.choose(design, n_walks=shares)
 
     def factory(self):
-        """``(design, walk) -> Controller`` of the C backend, or None for the Python one."""
-        if self.choice.backend != "c":
+        """``(design, walk) -> Controller`` of the C backend, or None for the Python one (lazy:
+        a factory that chooses, and makes the Python controller when the choice is Python)."""
+        if self.choice is not None and self.choice.backend != "c":
             return None
 
         def make(design: Design, walk):
+            if self.choice is None:
+                self.choice = self.loop.choose(design, n_walks=self.shares)
+                if self.choice.backend != "c":
+                    from workbench.mpc.controller import make_controller
+                    return make_controller(design, walk)
             ctrl = self.loop.CompiledLoopController(design, walk)
             self.build_s += ctrl.build_s
             return ctrl
@@ -71,7 +82,7 @@ def _dart(design: Design, scenario: Scenario, workdir: Path, shares: int = 1
           ) -> tuple[dict, dict]:
     from workbench.sim.fullbody import SETTINGS_FILE, run_fullbody
 
-    backend = _Backend(design, shares)
+    backend = _Backend(design, shares, lazy=True)     # chosen on the robot's MPC design
     res = run_fullbody(design, scenario, workdir, controller=backend.factory())
     save_trace(res.trace, workdir / TRACE_FILE)
     artifacts = {TRACE_ARTIFACT: TRACE_FILE}
