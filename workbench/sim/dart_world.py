@@ -24,6 +24,7 @@ import numpy as np
 
 from workbench.config.design import KEYS
 from workbench.errors import SpecError
+from workbench.sim.ik import index_slice
 from workbench.sim.robot import RobotSpec, srdf_disabled_pairs
 
 GROUND_NAME = "ground"
@@ -442,10 +443,10 @@ class DartWorld:
         the same numbers, computed on the servo joints only, into one buffer); positions: DART's
         positions now if the caller has read them."""
         self._command_init()
-        cp, cmd = self._cmd_pin, self._cmd_buf
+        cp, di, cmd = self._cmd_pin_sel, self._cmd_dart_sel, self._cmd_buf
         q = q_ref[cp]
         pos = self.skel.getPositions() if positions is None else positions
-        cmd[self._cmd_dart] = (q - q_prev[cp]) / dt + self.servo_gain * (q - pos[self._cmd_dart])
+        cmd[di] = (q - q_prev[cp]) / dt + self.servo_gain * (q - pos[di])
         self._set_commands(cmd, q_ref)
 
     def _command_init(self):
@@ -456,6 +457,9 @@ class DartWorld:
             ankle = {int(i): k for k, i in enumerate(self.dart_idx)}
             self._ankle_pin = [int(self.pin_q_idx[ankle[int(i)]]) for i in self.ankle_dofs]
             self._cmd_buf = np.zeros(self.ndof)   # zero outside the servo joints, always
+            # the same index sets as slices where they are ranges (views, not gathers)
+            self._cmd_pin_sel, self._cmd_dart_sel = index_slice(self._cmd_pin), \
+                index_slice(self._cmd_dart)
 
     def _set_commands(self, cmd, q_ref):
         self.skel.setCommands(cmd)

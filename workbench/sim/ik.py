@@ -108,7 +108,7 @@ class _Reduced:
         self.fid_right = mr.getFrameId(km.spec.right_sole)
         self.fid_torso = mr.getFrameId(km.spec.torso_frame)
         # the index sets as slices where they are ranges (TALOS: q[:19] moves, q[19:] locked)
-        self.q_sel, self.lock_sel = _as_slice(self.q_idx), _as_slice(self.locked_q)
+        self.q_sel, self.lock_sel = index_slice(self.q_idx), index_slice(self.locked_q)
         self.q_lock_bytes = self.q_lock.tobytes()
 
     def at_locks(self, q0) -> bool:
@@ -117,10 +117,12 @@ class _Reduced:
         return q.tobytes() == self.q_lock_bytes or bool((q == self.q_lock).all())
 
 
-def _as_slice(idx: np.ndarray):
-    """idx as a slice if it is a contiguous ascending range, else idx."""
-    if len(idx) and np.array_equal(idx, np.arange(idx[0], idx[0] + len(idx))):
-        return slice(int(idx[0]), int(idx[0]) + len(idx))
+def index_slice(idx: np.ndarray):
+    """idx (1-D integer indices) as a slice if it is a contiguous ascending range, else idx:
+    indexing with it gives the same numbers, as a view instead of a gather."""
+    n = len(idx)
+    if n and np.array_equal(idx, np.arange(idx[0], idx[0] + n)):
+        return slice(int(idx[0]), int(idx[0]) + n)
     return idx
 
 

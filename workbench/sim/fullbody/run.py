@@ -165,9 +165,9 @@ class _Loop:
                 t3 = pc()
                 if i % per_solve == 0:
                     plan = ctrl.step(t, np.array((xix, xiy)), np.array((pdx, pdy)))
-                    p = plan.p
-                    if plan.status != failed and math.isfinite(p[0]) and math.isfinite(p[1]):
-                        pdx, pdy = float(p[0]), float(p[1])
+                    p0x, p0y = plan.p.tolist()
+                    if plan.status != failed and math.isfinite(p0x) and math.isfinite(p0y):
+                        pdx, pdy = p0x, p0y
                     log.add(plan)
                     if adaptive:
                         swing.follow(ctrl.walk)
