@@ -15,10 +15,16 @@ It prints, per run, whether the walk completes, the real-time factor and the tim
 (physics / IK / COM reference / MPC / rest, and what "rest" is made of on the new path), then
 the ratios: controller time / physics time, and RTF new / RTF old. The RTF here is simulated
 time / (wall time - setup): the loop and the metrics after it, the same definition for every
-path.
+path. Also the ceiling of RTF new / RTF old that physics leaves: the old run's busy time over
+the new run's physics time (the ratio if the new controller cost nothing).
+
+The machine is shared: ``--repeat N`` runs every scenario's paths N times, interleaved, and
+prints the median of each ratio over the repetitions (one run of old and new side by side per
+repetition).
 
     .venv/bin/python benchmarks/bench_fullbody.py            # both scenarios, three paths
     .venv/bin/python benchmarks/bench_fullbody.py --no-push  # nominal only
+    .venv/bin/python benchmarks/bench_fullbody.py --paths old,new/c --repeat 3  # medians
     .venv/bin/python benchmarks/bench_fullbody.py --paths new/c --duration 3
     .venv/bin/python benchmarks/bench_fullbody.py --ablation # + the pushed walk with the previous
                                                              #   open-loop COM reference etc.
@@ -171,7 +177,8 @@ def report(name, m):
 
 
 def compare(label: str, res: dict) -> dict:
-    """Ratios of one scenario's runs: controller / physics of each, RTF of each over old."""
+    """Ratios of one scenario's runs: controller / physics of each, RTF of each over old, and
+    the ceiling physics leaves that ratio (old busy time / this path's physics time)."""
     out = {}
     old = res.get("old")
     for p, m in res.items():
@@ -179,10 +186,24 @@ def compare(label: str, res: dict) -> dict:
         out[p] = {"controller_over_physics": s["controller"] / s["physics"], "rtf": s["rtf"]}
         line = f"[{label}] {p}: controller / physics {s['controller'] / s['physics']:.2f}"
         if old is not None and p != "old":
-            r = s["rtf"] / split(old)["rtf"]
-            out[p]["rtf_over_old"] = r
-            line += f", RTF {p} / RTF old {r:.2f}"
+            so = split(old)
+            r = s["rtf"] / so["rtf"]
+            ceiling = (so["physics"] + so["controller"]) / s["physics"]
+            out[p].update(rtf_over_old=r, rtf_over_old_ceiling=ceiling)
+            line += (f", RTF {p} / RTF old {r:.2f} (physics-bound ceiling {ceiling:.2f}: "
+                     "the ratio if its controller cost nothing)")
         print(line)
+    return out
+
+
+def medians(label: str, reps: list) -> dict:
+    """The median of each path's ratios over the repetitions of one scenario."""
+    import statistics
+    out = {}
+    for p in reps[0]:
+        out[p] = {k: statistics.median(r[p][k] for r in reps) for k in reps[0][p]}
+        keys = ", ".join(f"{k} {v:.2f}" for k, v in out[p].items())
+        print(f"[{label}] {p}, median of {len(reps)} runs: {keys}")
     return out
 
 
@@ -196,6 +217,8 @@ def main():
                     help=f"comma-separated subset of {', '.join(PATHS)}")
     ap.add_argument("--old-rev", default=OLD_REV, help="git revision of the old path")
     ap.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="run each scenario's paths this many times, interleaved; medians")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
     ap.add_argument("--scenario-json", help=argparse.SUPPRESS)
     ap.add_argument("--pkg", help=argparse.SUPPRESS)
@@ -214,11 +237,18 @@ def main():
         pkg = build_loop(tmp) if "new/c" in paths else None
         print(OLD_REST)
         for sc in scenarios:
-            res = {}
-            for p in paths:
-                res[p] = m = run_worker(p, scenario_dict(sc, a.duration), pkg, old_tree)
-                report(f"{sc}, {p}", m)
-            out[sc] = {"runs": res, "ratios": compare(sc, res)}
+            reps, runs = [], []
+            for k in range(a.repeat):
+                label = sc if a.repeat == 1 else f"{sc} #{k + 1}"
+                res = {}
+                for p in paths:
+                    res[p] = m = run_worker(p, scenario_dict(sc, a.duration), pkg, old_tree)
+                    report(f"{label}, {p}", m)
+                runs.append(res)
+                reps.append(compare(label, res))
+            out[sc] = {"runs": runs[-1], "ratios": reps[-1]}
+            if a.repeat > 1:
+                out[sc].update(all_runs=runs, all_ratios=reps, median=medians(sc, reps))
     if a.boundary:
         from workbench.study.push_boundary import push_boundary
         # the whole walk: a large push can end in a fall seconds later (-y, 18.75 N s: at 7.9 s)
