@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import pathlib
@@ -212,6 +213,21 @@ class _Loop:
                               measure=t_meas, monitor=t_mon, record=t_rec)
 
 
+@contextlib.contextmanager
+def single_threaded_blas():
+    """numpy's BLAS on one thread while the loop runs (restored after): the IK's matrices are
+    18 x 18, so threads only cost, and on one core a BLAS thread competes with the loop for it
+    (measured: the IK's median time per tick after a DART step about halves). The same
+    routines, single-threaded at these sizes either way: the same numbers."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:         # the dependency is declared; without it the default threads
+        yield
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
+
+
 def run_fullbody(design: Design, scenario: Scenario | None = None,
                  workdir: pathlib.Path | None = None,
                  controller: Callable[[Design, Walk], Controller] | None = None) -> RunResult:
@@ -246,7 +262,8 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     n_ticks = round(float(opts["duration"] or S.design.duration) / world.dt)
     loop = _Loop(S, world, ctrl, opts, scenario, n_ticks)
     t_loop0 = time.perf_counter()
-    n = loop.run()
+    with single_threaded_blas():
+        n = loop.run()
     t_loop1 = time.perf_counter()
     loop.zmp_margins()
     walk = ctrl.walk if loop.adaptive else S.walk       # the walk as executed
