@@ -20,7 +20,9 @@ the new run's physics time (the ratio if the new controller cost nothing).
 
 The machine is shared: ``--repeat N`` runs every scenario's paths N times, interleaved, and
 prints the median of each ratio over the repetitions (one run of old and new side by side per
-repetition).
+repetition); ``--clock cpu`` times every split of every path (the workers' ``time.perf_counter``)
+with the process's CPU clock (``time.process_time``) instead of the wall clock, so that the time
+other processes hold the core is not counted (the same code and the same definitions otherwise).
 
     .venv/bin/python benchmarks/bench_fullbody.py            # both scenarios, three paths
     .venv/bin/python benchmarks/bench_fullbody.py --no-push  # nominal only
@@ -62,9 +64,11 @@ OLD_REST = """\
   trace recording 18 (Recorder.record with keyword dicts, fancy-indexed foot rows),
   sensor 16 (deque of arrays, 2-vector numpy ops), walk phase lookup 10 (searchsorted per
   tick), COM 9, foot poses 5, MPC bookkeeping (plan checks, solve log).
-The new loop: 2-vectors as floats, one trace row per tick, the phase of every tick looked up
-before the loop, the ZMP margin computed after the loop from the recorded sole transforms
-(same polygon-rebuild rule), the fall check on a finite-sum fast path, every part timed."""
+The new loop: 2-vectors as floats, one trace row per tick (Python lists, into arrays after the
+loop), the phase of every tick looked up before the loop, the ZMP margin computed after the loop
+from the recorded sole transforms (same polygon-rebuild rule), the fall check on Python floats,
+DART's state read once a tick, the IK without its generic frame loop and numpy's per-call
+checks, numpy's BLAS on one thread, every part timed."""
 
 
 def design():
@@ -80,7 +84,10 @@ def scenario_dict(name: str, duration: float | None) -> dict:
 
 
 # ---- worker: one walk, metrics as JSON on the last line of stdout -------------------------
-def worker(path: str, scenario: dict, pkg: str | None) -> None:
+def worker(path: str, scenario: dict, pkg: str | None, clock: str = "wall") -> None:
+    import time
+    if clock == "cpu":          # before any import of the package under test
+        time.perf_counter = time.process_time
     import workbench
     from workbench.config import Scenario
     from workbench.sim.fullbody import run_fullbody
@@ -121,12 +128,13 @@ def export_old(rev: str, out: pathlib.Path) -> pathlib.Path:
     return dest
 
 
-def run_worker(path: str, scenario: dict, pkg, old_tree) -> dict:
+def run_worker(path: str, scenario: dict, pkg, old_tree, clock: str = "wall") -> dict:
     env = dict(os.environ)
     if path == "old":
         # the exported tree first on the path (ahead of any editable install of this tree)
         env["PYTHONPATH"] = os.pathsep.join([str(old_tree), env.get("PYTHONPATH", "")])
-    cmd = [sys.executable, __file__, "--worker", path, "--scenario-json", json.dumps(scenario)]
+    cmd = [sys.executable, __file__, "--worker", path, "--scenario-json", json.dumps(scenario),
+           "--clock", clock]
     if pkg:
         cmd += ["--pkg", str(pkg)]
     r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=ROOT)
@@ -217,6 +225,8 @@ def main():
                     help=f"comma-separated subset of {', '.join(PATHS)}")
     ap.add_argument("--old-rev", default=OLD_REV, help="git revision of the old path")
     ap.add_argument("--duration", type=float, default=None, help="simulated time [s]")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="time the splits with the wall clock or the process's CPU clock")
     ap.add_argument("--repeat", type=int, default=1,
                     help="run each scenario's paths this many times, interleaved; medians")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
@@ -224,7 +234,7 @@ def main():
     ap.add_argument("--pkg", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.worker:
-        return worker(a.worker, json.loads(a.scenario_json), a.pkg)
+        return worker(a.worker, json.loads(a.scenario_json), a.pkg, a.clock)
     paths = [p for p in a.paths.split(",") if p]
     if unknown := set(paths) - set(PATHS):
         ap.error(f"unknown paths {sorted(unknown)}")
@@ -242,7 +252,8 @@ def main():
                 label = sc if a.repeat == 1 else f"{sc} #{k + 1}"
                 res = {}
                 for p in paths:
-                    res[p] = m = run_worker(p, scenario_dict(sc, a.duration), pkg, old_tree)
+                    res[p] = m = run_worker(p, scenario_dict(sc, a.duration), pkg, old_tree,
+                                            a.clock)
                     report(f"{label}, {p}", m)
                 runs.append(res)
                 reps.append(compare(label, res))

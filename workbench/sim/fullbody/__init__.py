@@ -49,8 +49,10 @@ The parts, one job each: `options` (the options and their checks), `preparation`
 design for the robot, initial configuration, reachability), `sensor.ZMPSensor`,
 `com_reference` (`COMReference`, `FeedforwardReference`), `swing.SwingPlanner` (sole targets),
 `monitor` (`FallMonitor`, `SupportMetrics`: ZMP margin, foot slip), `metrics` (trace and
-metrics) and `run` (the loop: per tick it works on floats and writes one trace row; the
-ZMP margin is computed after it from the recorded sole transforms; every part is timed, see
+metrics) and `run` (the loop: per tick it works on floats, reads DART's state once and
+appends one row of Python floats per record, written into the trace arrays after the loop; the
+ZMP margin and the replay's soles and support polygons are computed after it from the recorded
+sole transforms; numpy's BLAS runs on one thread meanwhile; every part is timed, see
 `run.TIMED`). The push boundary (many runs) is study logic:
 `workbench.study.push_boundary`.
 """
