@@ -9,11 +9,20 @@ soles and the torso orientation where asked; only the free flyer and the model f
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
+from numpy.linalg import _umath_linalg
 
 from workbench.errors import SpecError
 from workbench.sim.robot import RobotSpec
+
+LOCAL = pin.LOCAL
+#: the LAPACK solve (gesv) behind `numpy.linalg.solve` of a vector right-hand side, without its
+#: per-call argument checks (~5 us): the same routine, so the same numbers. The IK's normal
+#: matrix is damped positive definite, never singular.
+_solve1 = _umath_linalg.solve1
 
 
 class KinematicModel:
@@ -98,6 +107,23 @@ class _Reduced:
         self.fid_left = mr.getFrameId(km.spec.left_sole)
         self.fid_right = mr.getFrameId(km.spec.right_sole)
         self.fid_torso = mr.getFrameId(km.spec.torso_frame)
+        # the index sets as slices where they are ranges (TALOS: q[:19] moves, q[19:] locked)
+        self.q_sel, self.lock_sel = index_slice(self.q_idx), index_slice(self.locked_q)
+        self.q_lock_bytes = self.q_lock.tobytes()
+
+    def at_locks(self, q0) -> bool:
+        """Whether q0's locked joints are at the locks (bitwise equal first, then by value)."""
+        q = q0[self.lock_sel]
+        return q.tobytes() == self.q_lock_bytes or bool((q == self.q_lock).all())
+
+
+def index_slice(idx: np.ndarray):
+    """idx (1-D integer indices) as a slice if it is a contiguous ascending range, else idx:
+    indexing with it gives the same numbers, as a view instead of a gather."""
+    n = len(idx)
+    if n and np.array_equal(idx, np.arange(idx[0], idx[0] + n)):
+        return slice(int(idx[0]), int(idx[0]) + n)
+    return idx
 
 
 class WholeBodyIK:
@@ -124,6 +150,7 @@ class WholeBodyIK:
         self._e = np.zeros(18)
         self._dv = np.zeros(km.model.nv)
         self._damp = damping * np.eye(len(km.ik_v))
+        self._w_col, self._neg_w = self.w[:, None], -self.w
         self._red: _Reduced | None = None
 
     def residual(self, q, com, left: pin.SE3, right: pin.SE3, torso_R, cols=None):
@@ -155,7 +182,7 @@ class WholeBodyIK:
         if self._red is None:
             self._red = _Reduced(self.km, np.asarray(q0, float))
         red = self._red
-        return red if (q0[red.locked_q] == red.q_lock).all() else None
+        return red if red.at_locks(q0) else None
 
     def solve(self, q0, com, left, right, torso_R, iters=2, tol=1e-7, final_check=True):
         """A few Gauss-Newton steps from q0; returns (q, task error norm).
@@ -164,30 +191,51 @@ class WholeBodyIK:
         red = self._reduced_for(q0)
         if red is None:
             return self._solve_full(q0, com, left, right, torso_R, iters, tol, final_check)
-        m, d, w, J = red.model, red.data, self.w, self._Jc
-        fids = (red.fid_left, red.fid_right, red.fid_torso)
-        qr = q0[red.q_idx]
+        qr = q0[red.q_sel]
         nrm = np.inf
         moved = converged = False
         for _ in range(iters):
-            e, Js = self._residual(m, d, fids, qr, com, left, right, torso_R, J, slice(None))
-            nrm = float(np.sqrt(e @ e))
+            e, Js = self._residual_reduced(red, qr, com, left, right, torso_R)
+            nrm = math.sqrt(e @ e)
             if nrm < tol:
                 converged = True
                 break
-            Js *= w[:, None]
+            Js *= self._w_col
             H = Js.T @ Js
             H += self._damp
-            qr = pin.integrate(m, qr, -np.linalg.solve(H, Js.T @ (w * e)))
+            # -H^-1 J^T W e: the right-hand side negated instead of the solution (exactly the
+            # same numbers: rounding is symmetric in the sign)
+            qr = pin.integrate(red.model, qr, _solve1(H, Js.T @ (self._neg_w * e),
+                                                      signature="dd->d"))
             moved = True
         if not moved:
             return q0, nrm
         if final_check and not converged:
-            e, _ = self._residual(m, d, fids, qr, com, left, right, torso_R, J, slice(None))
-            nrm = float(np.sqrt(e @ e))
+            e, _ = self._residual_reduced(red, qr, com, left, right, torso_R)
+            nrm = math.sqrt(e @ e)
         out = q0.copy()
-        out[red.q_idx] = qr
+        out[red.q_sel] = qr
         return out, nrm
+
+    def _residual_reduced(self, red: _Reduced, qr, com, left, right, torso_R):
+        """`_residual` on the reduced model, the same operations in the same order (so the
+        same numbers) without its generic frame loop and column selection: the per-tick form."""
+        m, d, J, e = red.model, red.data, self._Jc, self._e
+        pin.computeJointJacobians(m, d, qr)
+        Jcom = pin.jacobianCenterOfMass(m, d, False)
+        err = left.actInv(pin.updateFramePlacement(m, d, red.fid_left))
+        e[0:6] = pin.log6(err).vector
+        np.matmul(pin.Jlog6(err), pin.getFrameJacobian(m, d, red.fid_left, LOCAL), out=J[0:6])
+        err = right.actInv(pin.updateFramePlacement(m, d, red.fid_right))
+        e[6:12] = pin.log6(err).vector
+        np.matmul(pin.Jlog6(err), pin.getFrameJacobian(m, d, red.fid_right, LOCAL), out=J[6:12])
+        np.subtract(d.com[0], com, out=e[12:15])
+        J[12:15] = Jcom
+        er = torso_R.T @ pin.updateFramePlacement(m, d, red.fid_torso).rotation
+        e[15:18] = pin.log3(er)
+        np.matmul(pin.Jlog3(er), pin.getFrameJacobian(m, d, red.fid_torso, LOCAL)[3:6],
+                  out=J[15:18])
+        return e, J
 
     def _solve_full(self, q0, com, left, right, torso_R, iters, tol, final_check):
         """`solve` on the full model (the IK joints' columns)."""

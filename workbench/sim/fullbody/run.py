@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import pathlib
@@ -116,8 +117,8 @@ class _Loop:
         sensor, com_ref, ctrl, log = self.sensor, self.com_ref, self.ctrl, self.log
         q_ref = S.q0.copy()
         pdx, pdy = float(self.c0[0]), float(self.c0[1])
-        z_com, pin_idx, omega, per_solve = S.spec.com_height, world.pin_q_idx, self.omega, \
-            self.per_solve
+        z_com, omega, per_solve = S.spec.com_height, self.omega, self.per_solve
+        sole_left, sole_right = world.sole_boxes()
         ik_iters, ik_settle, push_at = self.ik_iters, self.ik_settle, self.push_at
         replay, replay_every = self.replay, self.replay.every
         payload = world.payload_kg != 0.0
@@ -126,8 +127,11 @@ class _Loop:
         adaptive = self.adaptive
         ph_idx = None if adaptive else np.maximum(S.walk.phase_index(rec.t), 0).tolist()
         support_of: dict = {}
-        measured, control, contact, sole_T = rec.measured, rec.control, rec.contact, rec.sole_T
-        feet_at, feet_samples = rec.feet_at, rec.feet_samples
+        # the per-tick records as Python lists (the arrays are filled after the loop: no numpy
+        # call per tick)
+        measured, control, feet_at, soles = rec.rows.measured, rec.rows.control, \
+            rec.rows.feet_at, rec.rows.soles
+        feet_samples = rec.feet_samples
         t_phys = t_ik = t_com = t_mpc = t_meas = t_mon = t_rec = 0.0
         pc = time.perf_counter
         failed = Status.FAILED
@@ -138,14 +142,18 @@ class _Loop:
                 # ---- measure ----
                 t0 = pc()
                 c, cv = skel.getCOM(), skel.getCOMLinearVelocity()
+                # DART's state, read once: the fall check and the servo commands use it
+                pos, vel = skel.getPositions(), skel.getVelocities()
                 zx, zy, _, f_left, f_right = world.contact_zmp()
-                cx, cy = float(c[0]), float(c[1])
-                xix, xiy = cx + float(cv[0]) / omega, cy + float(cv[1]) / omega
-                if f_left > 0.0 or f_right > 0.0:
-                    T = sole_T[i]
-                    T[0], T[1] = world.sole_transforms()
-                    contact[i] = (f_left > 0.0, f_right > 0.0)
-                measured[i] = (cx, cy, c[2], xix, xiy, zx, zy, f_left, f_right)
+                cx, cy, cz = c.tolist()
+                cvx, cvy, _ = cv.tolist()
+                xix, xiy = cx + cvx / omega, cy + cvy / omega
+                in_left, in_right = f_left > 0.0, f_right > 0.0
+                if in_left or in_right:
+                    # the sole boxes in contact (the ZMP margin reads only those)
+                    soles.append((i, sole_left.getWorldTransform().matrix() if in_left else None,
+                                  sole_right.getWorldTransform().matrix() if in_right else None))
+                measured.append((cx, cy, cz, xix, xiy, zx, zy, f_left, f_right))
                 # ---- monitor ----
                 t1 = pc()
                 pi = swing.phase_index(t) if adaptive else ph_idx[i]
@@ -157,7 +165,7 @@ class _Loop:
                 if sup is None:
                     sides = {f.side for f in ph.feet}
                     sup = support_of[pi] = ("left" in sides, "right" in sides)
-                reason = falls.check_fast(world, c, cv, f_left, f_right, *sup)
+                reason = falls.check_fast(world, c, cv, f_left, f_right, *sup, pos, vel)
                 if reason:
                     self.fall = (t, reason)
                     self.n_monitored = i
@@ -167,19 +175,19 @@ class _Loop:
                 feet = support.feet(world, pi, ph)
                 if feet is not None:
                     feet_samples.append(feet)
-                feet_at[i] = len(feet_samples) - 1
+                feet_at.append(len(feet_samples) - 1)
                 # ---- sensor ----
                 t2 = pc()
                 px, py = sensor.update_xy(zx, zy)
                 if i % replay_every == 0:
-                    replay.sample(i, (f_left > 0.0, f_right > 0.0))
+                    replay.sample(i, (in_left, in_right))
                 # ---- MPC ----
                 t3 = pc()
                 if i % per_solve == 0:
                     plan = ctrl.step(t, np.array((xix, xiy)), np.array((pdx, pdy)))
-                    p = plan.p
-                    if plan.status != failed and math.isfinite(p[0]) and math.isfinite(p[1]):
-                        pdx, pdy = float(p[0]), float(p[1])
+                    p0x, p0y = plan.p.tolist()
+                    if plan.status != failed and math.isfinite(p0x) and math.isfinite(p0y):
+                        pdx, pdy = p0x, p0y
                     log.add(plan)
                     if adaptive:
                         swing.follow(ctrl.walk)
@@ -194,13 +202,13 @@ class _Loop:
                                       final_check=False)
                 if i > ik_settle and err > self.ik_err_max:
                     self.ik_err_max = err
-                v_ref = (q_new[pin_idx] - q_ref[pin_idx]) / dt
-                q_ref = q_new
                 t6 = pc()
-                control[i] = (px, py, pdx, pdy, xcx, xcy)
+                control.append((px, py, pdx, pdy, xcx, xcy))
                 # ---- physics ----
                 t7 = pc()
-                world.command(q_ref, v_ref)
+                # servo commands: q_new, and its rate from q_ref (DART's positions read above)
+                world.command_step(q_new, q_ref, dt, pos)
+                q_ref = q_new
                 f = push_at.get(i)
                 if f is not None:
                     world.push(f)
@@ -217,8 +225,26 @@ class _Loop:
             self.n_monitored = i + 1
             return i + 1
         finally:
+            t0 = pc()
+            rec.fill()
+            t_rec += pc() - t0
             self.times.update(physics=t_phys, ik=t_ik, com_ref=t_com, mpc=t_mpc,
                               measure=t_meas, monitor=t_mon, record=t_rec)
+
+
+@contextlib.contextmanager
+def single_threaded_blas():
+    """numpy's BLAS on one thread while the loop runs (restored after): the IK's matrices are
+    18 x 18, so threads only cost, and on one core a BLAS thread competes with the loop for it
+    (measured: the IK's median time per tick after a DART step about halves). The same
+    routines, single-threaded at these sizes either way: the same numbers."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:         # the dependency is declared; without it the default threads
+        yield
+        return
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield
 
 
 def run_fullbody(design: Design, scenario: Scenario | None = None,
@@ -255,7 +281,8 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     n_ticks = round(float(opts["duration"] or S.design.duration) / world.dt)
     loop = _Loop(S, world, ctrl, opts, scenario, n_ticks)
     t_loop0 = time.perf_counter()
-    n = loop.run()
+    with single_threaded_blas():
+        n = loop.run()
     t_loop1 = time.perf_counter()
     loop.zmp_margins()
     walk = ctrl.walk if loop.adaptive else S.walk       # the walk as executed
