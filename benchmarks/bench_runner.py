@@ -8,15 +8,28 @@
    (timing metrics excluded).
 
     .venv/bin/python benchmarks/bench_runner.py [--designs 40] [--no-dask]
+
+4. With ``--cold-sweep STUDY``: the wall time of ``workbench run STUDY --workers 2`` (report
+   included) of this tree with a fresh build cache (builds included) and again with that cache
+   filled, side by side with the same command of each ``--tree LABEL=DIR`` (another checkout,
+   e.g. the commit before the C backend: ``git worktree add /tmp/old <sha>``), each with a fresh
+   cache too, in one run; ``--rounds`` alternates them and takes the median.
+
+    .venv/bin/python benchmarks/bench_runner.py --cold-sweep studies/schedule_sweep.toml \
+        --tree old=/tmp/old [--rounds 1]
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 from workbench.study import DaskExecutor, LocalExecutor, Store, parse_study, run_study
 
@@ -41,11 +54,58 @@ def timed_run(study, out: Path, executor) -> tuple[float, dict]:
     return wall, rows
 
 
+RUN_CLI = "import sys; from workbench.cli import main; sys.exit(main())"
+
+
+def cli_run_wall(tree: Path, study: Path, out: Path, cache: Path) -> float:
+    """Wall time [s] of ``workbench run study --out out --workers 2`` of the code of tree, its
+    build cache in cache (both through the environment: older trees have no --cache-dir)."""
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(
+               str(p) for p in (tree / "_boot", tree) if p.is_dir()),
+           "CPMPC_CACHE_DIR": str(cache), "XDG_CACHE_HOME": str(cache.parent / "xdg")}
+    t0 = time.perf_counter()
+    # cwd outside every tree: ``python -c`` puts the working directory first on sys.path
+    subprocess.run([sys.executable, "-c", RUN_CLI, "run", str(study.resolve()), "--out",
+                    str(out), "--workers", "2", "--quiet"], env=env, cwd=out.parent,
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def cold_sweep(study: Path, trees: list[str], rounds: int) -> None:
+    """Part 4 of the module docstring."""
+    here = Path(__file__).resolve().parents[1]
+    others = [(lb, Path(d).resolve()) for lb, d in (t.split("=", 1) for t in trees)]
+    walls: dict[str, list[float]] = {}
+    with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+        for r in range(rounds):
+            for label, tree in [*others, ("new", here)]:
+                base = Path(tmp) / f"{label}{r}"
+                base.mkdir()
+                walls.setdefault(label, []).append(
+                    cli_run_wall(tree, study, base / "cold", base / "cache"))
+                if label == "new":
+                    walls.setdefault("new, builds cached", []).append(
+                        cli_run_wall(tree, study, base / "cached", base / "cache"))
+                print(f"round {r + 1}: {label}: {walls[label][-1]:.2f} s", flush=True)
+    med = {k: float(np.median(v)) for k, v in walls.items()}
+    print(f"{study.name}, 2 workers, report included, median of {rounds} round(s):")
+    for k, v in med.items():
+        print(f"  {k:22} {v:7.2f} s" + "".join(
+            f"   {lb} / this: {med[lb] / v:.2f}x" for lb, _ in others if k != lb))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--designs", type=int, default=40)
     ap.add_argument("--no-dask", action="store_true")
+    ap.add_argument("--cold-sweep", type=Path, default=None, metavar="STUDY",
+                    help="time STUDY's cold run against --tree checkouts (part 4) instead")
+    ap.add_argument("--tree", action="append", default=[], metavar="LABEL=DIR")
+    ap.add_argument("--rounds", type=int, default=1)
     args = ap.parse_args()
+    if args.cold_sweep:
+        cold_sweep(args.cold_sweep, args.tree, args.rounds)
+        return
     study = parse_study(study_text(args.designs), "bench_runner")
     n = len(study.designs)
     print(f"{n} designs x 1 scenario (nominal 11 s walk); cores: {os.cpu_count()}; "

@@ -162,6 +162,33 @@ def test_soft_and_terminal_fallbacks_agree_split_or_coupled(pkg, lib):
         assert int(Status.FALLBACK_TERMINAL) in seen
 
 
+@pytest.mark.parametrize("terminal", ["none", "hard"])
+def test_sparse_map_of_the_qp_data_after_g_equals_casadis(terminal, rng):
+    # the package's A nonzeros and row bounds (cpmpc_data.c) against CasADi's qp_data
+    from workbench.codegen.emit import rest_map
+    from workbench.mpc import QPProblem
+
+    pb = QPProblem.for_design(design("daqp", **{"mpc.terminal": terminal}))
+    rm = rest_map(pb)
+    shapes = [(2,), (2,), (2, pb.Np), (2, pb.n_rows), (pb.n_rows,), (pb.n_rows,)]
+    for _ in range(3):
+        args = [rng.normal(size=s) for s in shapes]
+        outs = pb.qp_data(*args)
+        want = np.concatenate([np.array(outs[1].nonzeros()), np.ravel(outs[2]),
+                               np.ravel(outs[3])])
+        flat = [np.ravel(a, order="F") for a in args]  # the C layout of each argument
+        got = np.array(rm["c"], dtype=float)
+        for r in range(len(got)):
+            for k in range(rm["rowptr"][r], rm["rowptr"][r + 1]):
+                got[r] += rm["val"][k] * flat[rm["arg"][k]][rm["off"][k]]
+        assert len(got) == pb.A_sparsity.nnz() + 2 * (pb.n_rows + pb.n_term)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    # the ZMP rows' coefficients and bounds are copies: one coefficient 1 each
+    one = np.flatnonzero(np.diff(rm["rowptr"]) == 1)
+    copies = one[(rm["val"][rm["rowptr"][one]] == 1) & (rm["c"][one] == 0)]
+    assert len(copies) >= 4 * pb.n_rows
+
+
 def test_c_reference_matches_python(pkg, lib):
     d, p = pkg
     ctrl = MPCController(d, plugin=p.solver)

@@ -86,6 +86,15 @@ def test_designs_of_one_qp_shape_share_one_compiled_library(cache):
         assert np.max(np.abs(c.trace["xi"] - simulate_nominal(d, PUSH).trace["xi"])) <= 1e-9
 
 
+def test_a_daqp_shape_build_compiles_no_casadi_code(cache):
+    # its QPs go to DAQP directly and its QP data come from cpmpc_rt.c: no cpmpc_gen.c
+    d = Design.from_dict({"mpc.schedule": "table1", "walk.n_steps": 2})
+    lib = loop.LoopLibrary.load(loop_build.build_loop(d, cache=cache).library_dir).lib
+    assert hasattr(lib, "cpmpc_loop_tick") and hasattr(lib, "cpmpc_step")
+    for sym in ("cpmpc_qp", "cpmpc_qp_soft", "cpmpc_soft_a", "cpmpc_qp_checkout"):
+        assert not hasattr(lib, sym), sym
+
+
 def test_a_new_controller_at_a_freed_ones_address_sets_the_solver_up_again(cache):
     # jobs in one worker: the next design's numbers may sit where the last one's were
     designs = [Design.from_dict({"mpc.schedule": s, **SHORT}) for s in

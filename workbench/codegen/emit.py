@@ -43,12 +43,36 @@ def unconstrained_function(problem: QPProblem) -> ca.Function:
                        ["xi", "p_prev", "xi_ref"], ["P"])
 
 
+def gradient_function(problem: QPProblem) -> ca.Function:
+    """``cpmpc_qp_g``: the tick's gradient g of the QP data (it depends on xi, p_prev, xi_ref
+    only); the rest of the QP data is the sparse affine map of `rest_map`."""
+    syms = problem.param_syms
+    return ca.Function("cpmpc_qp_g", syms[:3], [problem.qp_data(*syms)[0]],
+                       ["xi", "p_prev", "xi_ref"], ["g"])
+
+
 def casadi_functions(step) -> list[ca.Function]:
-    """The functions of ``cpmpc_gen.c`` from a Python step (`FallbackSolver`): QP data, soft
-    constraint matrix, unconstrained feedback, main and soft QP solvers."""
+    """The functions of ``cpmpc_gen.c`` from a Python step (`FallbackSolver`): the gradient of
+    the QP data, soft constraint matrix, unconstrained feedback, main and soft QP solvers."""
     problem = step.problem
-    return [problem.qp_data, problem.soft_a_function(), unconstrained_function(problem),
-            step.qp.main, step.qp.soft]
+    return [gradient_function(problem), problem.soft_a_function(),
+            unconstrained_function(problem), step.qp.main, step.qp.soft]
+
+
+def rest_map(problem: QPProblem) -> dict[str, np.ndarray]:
+    """The QP data after g (A's nonzeros, lba, uba) as out = c + J flat over the numerical
+    nonzeros of J (`QPProblem.affine_map`, the map the Python path evaluates), in CSR form with
+    each column as (input, offset) of the step's arguments (xi, p_prev, xi_ref, con_a, con_lb,
+    con_ub): mostly copies of con_a and the bounds, plus the terminal rows' bounds."""
+    J, c = problem.affine_map()
+    ng = 2 * problem.M
+    J, c = J[ng:], c[ng:]
+    lens = [2, 2, 2 * problem.Np, 2 * problem.n_rows, problem.n_rows, problem.n_rows]
+    start = np.concatenate([[0], np.cumsum(lens)])
+    rows, cols = np.nonzero(J)  # row-major order
+    arg = np.searchsorted(start, cols, side="right") - 1
+    return {"rowptr": np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=len(c)))]),
+            "arg": arg, "off": cols - start[arg], "val": J[rows, cols], "c": c}
 
 
 def generate_c(functions: list[ca.Function], d: Path, solver: str) -> np.ndarray:
@@ -109,6 +133,9 @@ def config_header(ctrl: MPCController, solver: str, sz) -> str:
         ("extern const casadi_int cpmpc_a_colind[], cpmpc_a_row[], cpmpc_as_colind[], "
          "cpmpc_as_row[];"),
         "extern const double cpmpc_h_dense[], cpmpc_h_nz[], cpmpc_hs_nz[];",
+        "extern const int cpmpc_qd_rowptr[], cpmpc_qd_off[];",
+        "extern const unsigned char cpmpc_qd_arg[];",
+        "extern const double cpmpc_qd_val[], cpmpc_qd_c[];",
         "#endif", ""]
     return "\n".join(lines)
 
@@ -124,6 +151,15 @@ def _walk_data(ctrl: MPCController) -> list[str]:
              f"{walk.n_steps}, walk_feet, {float(walk.t_init)!r}, "
              f"{float(walk.t_ds)!r}, {float(walk.t_ss)!r}, "
              f"{0 if preview == 'all' else int(preview)}}};")]
+
+
+def _rest_data(pb: QPProblem) -> list[str]:
+    rm = rest_map(pb)
+    return [c_array("int", "cpmpc_qd_rowptr", rm["rowptr"]),
+            c_array("unsigned char", "cpmpc_qd_arg", rm["arg"]),
+            c_array("int", "cpmpc_qd_off", rm["off"]),
+            c_array("double", "cpmpc_qd_val", rm["val"]),
+            c_array("double", "cpmpc_qd_c", rm["c"])]
 
 
 def data_source(ctrl: MPCController) -> str:
@@ -143,7 +179,8 @@ def data_source(ctrl: MPCController) -> str:
              c_array("double", "cpmpc_hs_nz", np.array(pb.H_soft.nonzeros())),
              c_array("double", "cpmpc_control_starts", sched.control_starts()),
              c_array("double", "cpmpc_pred_times", sched.prediction_times()),
-             *_walk_data(ctrl), ""]
+             "/* the QP data after g: out = c + J flat, J's nonzeros row by row (emit.rest_map) */",
+             *_rest_data(pb), *_walk_data(ctrl), ""]
     return "\n".join(lines)
 
 
@@ -194,6 +231,14 @@ def write_sources(ctrl: MPCController, d: Path) -> dict:
     sz = generate_c(casadi_functions(ctrl.solver), d, solver)
     (d / "cpmpc_config.h").write_text(config_header(ctrl, solver, sz))
     (d / "cpmpc_data.c").write_text(data_source(ctrl))
+    write_templates(ctrl, d, solver)
+    nv, na = sizes(ctrl.solver.problem)
+    return {"sz_arg": int(sz[0]), "sz_res": int(sz[1]), "sz_iw": int(sz[2]),
+            "sz_w": int(sz[3]), "n_vars": nv, "n_rows": na}
+
+
+def write_templates(ctrl: MPCController, d: Path, solver: str) -> None:
+    """The package's template sources (copied and rendered) and, for daqp, DAQP's sources."""
     for name in TEMPLATE_FILES:
         shutil.copy(TEMPLATES / name, d / name)
     sub = placeholders(ctrl, solver)
@@ -201,6 +246,3 @@ def write_sources(ctrl: MPCController, d: Path) -> dict:
         (d / name).write_text(render(template, sub, solver))
     if solver == "daqp":
         copy_daqp(d)
-    nv, na = sizes(ctrl.solver.problem)
-    return {"sz_arg": int(sz[0]), "sz_res": int(sz[1]), "sz_iw": int(sz[2]),
-            "sz_w": int(sz[3]), "n_vars": nv, "n_rows": na}

@@ -36,10 +36,10 @@ import numpy as np
 from ..config import Design
 from ..model.walk import Walk
 from ..mpc import MPCController, QPProblem
-from .build import DAQP_UNIT, build_shared, compile_daqp
+from .build import DAQP_UNIT, STEP_SOURCES, build_shared, compile_daqp
 from .cache import BuildCache, stable_key
 from .checks import GENERATOR, MARKER, BuildError, compiler
-from .emit import TEMPLATES, c_array, config_header, generate_c, write_sources
+from .emit import GEN_SOURCE, TEMPLATES, c_array, config_header, generate_c, write_templates
 
 LIBRARY = "libcpmpc_loop.so"
 DAQP_OBJECT = "daqp.o"
@@ -50,7 +50,19 @@ RT_HEADER = "cpmpc_rt.h"
 #: longest walk the C reference of a shape build holds (steps): the package's
 #: CPMPC_REF_MAX_SEGMENTS = max(256, n_steps + 2); longer walks get a build of their own
 REF_STEPS = 254
-FORMAT = 2
+FORMAT = 3
+#: a daqp shape build's ``cpmpc_gen.h``: CasADi's scalar types only (no generated code), and
+#: the work-vector sizes of its step (the QP data's 6 inputs and 4 outputs, from cpmpc_rt.c)
+GEN_HEADER = "cpmpc_gen.h"
+NO_GEN_HEADER = """/* cpmpc_gen.h of a daqp loop build: no CasADi-generated code */
+#ifndef casadi_real
+#define casadi_real double
+#endif
+#ifndef casadi_int
+#define casadi_int long long int
+#endif
+"""
+NO_GEN_SIZES = (6, 4, 1, 1)
 _CODE = [Path(__file__).parent, Path(__file__).parents[1] / "mpc"]
 
 
@@ -166,19 +178,32 @@ def _daqp_object(src: Path, cache: BuildCache) -> Path:
 
 
 def _build_shape(design: Design, walk: Walk, tmp: Path, cache: BuildCache) -> dict:
-    """Write and compile the shape build of a design's QP into ``tmp/LIBRARY``."""
+    """Write and compile the shape build of a design's QP into ``tmp/LIBRARY``.
+
+    daqp: no CasADi-generated C at all (the step's QPs go to DAQP directly, its QP data come
+    from ``cpmpc_rt.c``), so the build compiles only the templates; other plugins: their
+    CasADi conics and the soft constraint matrix in ``cpmpc_gen.c``.
+    """
     src = tmp / "src"
     src.mkdir()
     ctrl = MPCController(design, walk)  # the conic solvers as the Python step has them
-    write_sources(ctrl, src)           # templates, DAQP, headers; REF_MAX_SEGMENTS from walk
     step, problem = ctrl.solver, ctrl.solver.problem
-    sz = generate_c([problem.soft_a_function(), step.qp.main, step.qp.soft], src, step.qp.plugin)
-    (src / "cpmpc_config.h").write_text(_runtime_config(config_header(ctrl, step.qp.plugin, sz)))
+    plugin = step.qp.plugin
+    write_templates(ctrl, src, plugin)  # templates, DAQP, headers; REF_MAX_SEGMENTS from walk
+    sources = STEP_SOURCES
+    if plugin == "daqp":
+        (src / GEN_HEADER).write_text(NO_GEN_HEADER)
+        sz = np.array(NO_GEN_SIZES)
+        sources = tuple(s for s in STEP_SOURCES if s != GEN_SOURCE)
+    else:
+        sz = generate_c([problem.soft_a_function(), step.qp.main, step.qp.soft], src, plugin)
+    (src / "cpmpc_config.h").write_text(_runtime_config(config_header(ctrl, plugin, sz)))
     (src / "cpmpc_data.c").write_text(_shape_data(problem))
     for name in (*LOOP_SOURCES, RT_HEADER):
         shutil.copy(TEMPLATES / name, src / name)
-    (src / MARKER).write_text(json.dumps({"generator": GENERATOR, "solver": step.qp.plugin}))
-    daqp = _daqp_object(src, cache) if step.qp.plugin == "daqp" else None
+    (src / MARKER).write_text(json.dumps({"generator": GENERATOR, "solver": plugin,
+                                          "sources": list(sources)}))
+    daqp = _daqp_object(src, cache) if plugin == "daqp" else None
     build_shared(src, tmp / LIBRARY, extra_sources=LOOP_SOURCES, daqp_object=daqp)
     shutil.rmtree(src)
     return {"example_design": design.name}

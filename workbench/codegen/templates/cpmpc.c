@@ -41,10 +41,18 @@ static casadi_real q_x[NV], s_x[NS];
 static int g_ready = 0;
 static int g_n_qp = 0;
 
+/* whether x holds no inf and no NaN: x - x is +0 for a finite value and NaN otherwise, and a
+ * sum with a NaN in it is NaN; four independent sums, which the compiler pairs into vector
+ * operations (no branch per value) */
 static int all_finite(const casadi_real* x, int n) {
-  int i;
-  for (i = 0; i < n; ++i) if (!isfinite(x[i])) return 0;
-  return 1;
+  casadi_real a0 = 0, a1 = 0, a2 = 0, a3 = 0;
+  int i = 0;
+  for (; i + 4 <= n; i += 4) {
+    a0 += x[i] - x[i]; a1 += x[i + 1] - x[i + 1];
+    a2 += x[i + 2] - x[i + 2]; a3 += x[i + 3] - x[i + 3];
+  }
+  for (; i < n; ++i) a0 += x[i] - x[i];
+  return a0 + a1 + a2 + a3 == 0;
 }
 
 /* Conic's own input check (CasADi refuses lba > uba or NaN bounds before calling the plugin) */
@@ -112,7 +120,10 @@ static size_t arena_base = 0;
 
 /* ---------------- the main QP, warm-started -----------------------------------------------
  * The same QP as CasADi's generated DAQP call (H, g, A, the bounds, equality rows marked
- * active and immutable, DAQP's default settings), on a DAQP workspace that persists across
+ * active and immutable, DAQP's default settings) but without the simple bounds -inf <= P <= inf
+ * that call passes (no bound of them can ever be added to the working set, so the iterates on
+ * the rows are the same; DAQP's update_d and add_infeasible no longer spend n^2/2 flops each on
+ * them per call), on a DAQP workspace that persists across
  * ticks: the Cholesky factor of H (constant) is computed once, M = A R^-1 again only when A
  * changes (rotated support polygons), and the working set and its LDL factors of the previous
  * tick's optimum are where the next solve starts (DAQP's dual active set iterates from any
@@ -128,8 +139,8 @@ typedef struct {
   DAQPWorkspace work;
   DAQPProblem qp;
   DAQPSettings set;
-  c_float H[NV * NV], A[NA * NV], bl[NV + NA], bu[NV + NA], f[NV];
-  int sense[NV + NA], sn[NV + NA];
+  c_float H[NV * NV], A[NA * NV], bl[NA], bu[NA], f[NV];
+  int sense[NA], sn[NA];
   int n, na;            /* variables, rows */
   int ready, warm;      /* set up; the working set is the previous optimum's */
   long a_version;       /* the version of A that A (and M) hold */
@@ -211,7 +222,7 @@ static void wqp_fill_a(wqp* q, int axis) {
 }
 
 static int wqp_setup(wqp* q) {
-  q->qp.n = q->n; q->qp.m = q->n + q->na; q->qp.ms = q->n;
+  q->qp.n = q->n; q->qp.m = q->na; q->qp.ms = 0;  /* no simple bounds (see wqp_solve) */
   q->qp.H = q->H; q->qp.f = q->f; q->qp.A = q->A; q->qp.blower = q->bl; q->qp.bupper = q->bu;
   q->qp.sense = q->sense;
   daqp_default_settings(&q->set);
@@ -230,17 +241,16 @@ static int wqp_solve(wqp* q, int axis, const c_float* g, const c_float* lb, cons
   int mask = UPDATE_v + UPDATE_d;
   if (new_a) { wqp_fill_a(q, axis); q->a_version = a_version; }
   cold = !q->warm || new_a;
-  for (i = 0; i < n; ++i) q->sn[i] = 0;
   for (i = 0; i < na; ++i) {
-    q->sn[n + i] = lb[i] == ub[i] ? 5 : 0;  /* as CasADi's call marks them */
-    if (!q->sn[n + i] && ub[i] - lb[i] < DEFAULT_ZERO_TOL) cold = 1;  /* DAQP would mark it */
+    q->sn[i] = lb[i] == ub[i] ? 5 : 0;  /* as CasADi's call marks them */
+    if (!q->sn[i] && ub[i] - lb[i] < DEFAULT_ZERO_TOL) cold = 1;  /* DAQP would mark it */
   }
-  for (i = 0; i < n; ++i) { q->bl[i] = -INFINITY; q->bu[i] = INFINITY; q->f[i] = g[i]; }
-  for (i = 0; i < na; ++i) { q->bl[n + i] = lb[i]; q->bu[n + i] = ub[i]; }
+  for (i = 0; i < n; ++i) q->f[i] = g[i];
+  for (i = 0; i < na; ++i) { q->bl[i] = lb[i]; q->bu[i] = ub[i]; }
   if (new_a) mask += UPDATE_M;
-  if (memcmp(q->sn, q->sense, sizeof(int) * (size_t)(n + na)) != 0) cold = 1;
+  if (memcmp(q->sn, q->sense, sizeof(int) * (size_t)na) != 0) cold = 1;
   q->warm = 0;
-  memcpy(q->sense, q->sn, sizeof(int) * (size_t)(n + na));
+  memcpy(q->sense, q->sn, sizeof(int) * (size_t)na);
   if (!q->ready) {
     if (!wqp_setup(q)) return 0;
   } else {
@@ -438,14 +448,19 @@ static size_t arena_high = 0;
 static int arena_overflow = 0;
 #endif
 
-/* ---------------- the QP solvers: CasADi-generated conics in cpmpc_gen.c ------------------- */
-static int mem_qp = 0, mem_soft = 0;
+/* ---------------- the QP solvers: CasADi-generated conics in cpmpc_gen.c ------------------- *
+ * (not with daqp: its QPs go to DAQP directly, above, so a daqp step calls no CasADi conic and
+ * a loop build of workbench.codegen.loop_build compiles none) */
 static casadi_real q_cost, q_lam_a[NA], q_lam_x[NV], s_cost, s_lam_a[2 * NR], s_lam_x[NS];
-
+#ifdef CPMPC_SOLVER_DAQP
+static void solver_init(void) {}
+#else
+static int mem_qp = 0, mem_soft = 0;
 static void solver_init(void) {
   mem_qp = cpmpc_qp_checkout();
   mem_soft = cpmpc_qp_soft_checkout();
 }
+#endif
 #ifndef CPMPC_SOLVER_DAQP  /* daqp: solve_main_warm */
 static int solve_main(const casadi_real* lba, const casadi_real* uba, casadi_real* x) {
   static casadi_real lbx[NV], ubx[NV];
@@ -474,6 +489,29 @@ static int solve_soft(casadi_real* x) {
 #define SOLVER_STATIC_BYTES (sizeof q_cost + sizeof q_lam_a + sizeof q_lam_x + sizeof s_cost \
   + sizeof s_lam_a + sizeof s_lam_x + ARENA_BYTES + WARM_STATIC_BYTES)
 
+
+#ifdef CPMPC_RT_H  /* a shared loop build: the QP data from the run-time design (cpmpc_rt.c) */
+static void qp_data(const casadi_real** arg, casadi_real** res) {
+  cpmpc_qp_data(arg, res, g_iw, g_w, 0);
+}
+#else
+/* The QP data of the tick: g generated by CasADi (cpmpc_qp_g, as in cpmpc_lfb), then A's
+ * nonzeros and the row bounds as c + J flat over J's nonzeros (cpmpc_data.c): copies of con_a
+ * and the bounds, and the terminal rows' bounds, without a branch per value. res: g, A's
+ * nonzeros, lba, uba (consecutive in the sparse map's row order). */
+static void qp_data(const casadi_real** arg, casadi_real** res) {
+  static const int len[3] = {CPMPC_A_NNZ, NA, NA};
+  int o, r, k, row = 0;
+  cpmpc_qp_g(arg, res, g_iw, g_w, 0);  /* res[0] = g */
+  for (o = 0; o < 3; ++o)
+    for (r = 0; r < len[o]; ++r, ++row) {
+      casadi_real v = cpmpc_qd_c[row];
+      for (k = cpmpc_qd_rowptr[row]; k < cpmpc_qd_rowptr[row + 1]; ++k)
+        v += cpmpc_qd_val[k] * arg[cpmpc_qd_arg[k]][cpmpc_qd_off[k]];
+      res[o + 1][r] = v;
+    }
+}
+#endif
 
 int cpmpc_init(void) {
   if (!g_ready) { solver_init(); g_ready = 1; }
@@ -525,11 +563,11 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
     g_n_qp = 0;
     goto hold;
   }
-  /* QP data (g, A, bounds) of the tick: generated by CasADi from workbench.mpc.QPProblem */
+  /* QP data (g, A, bounds) of the tick, from workbench.mpc.QPProblem (see qp_data) */
   g_arg[0] = xi; g_arg[1] = p_prev; g_arg[2] = xi_ref; g_arg[3] = con_a; g_arg[4] = con_lb;
   g_arg[5] = con_ub;
   g_res[0] = q_g; g_res[1] = q_a; g_res[2] = q_lba; g_res[3] = q_uba;
-  cpmpc_qp_data(g_arg, g_res, g_iw, g_w, 0);
+  qp_data(g_arg, g_res);
   g_n_qp = 1;
 #ifdef CPMPC_SOLVER_DAQP
   update_a();
