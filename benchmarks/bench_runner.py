@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import tempfile
@@ -57,41 +58,47 @@ def timed_run(study, out: Path, executor) -> tuple[float, dict]:
 RUN_CLI = "import sys; from workbench.cli import main; sys.exit(main())"
 
 
-def cli_run_wall(tree: Path, study: Path, out: Path, cache: Path) -> float:
-    """Wall time [s] of ``workbench run study --out out --workers 2`` of the code of tree, its
-    build cache in cache (both through the environment: older trees have no --cache-dir)."""
+def cli_run_wall(tree: Path, study: Path, out: Path, cache: Path) -> tuple[float, float]:
+    """Wall and CPU time [s] (user + system of the command and its workers) of ``workbench run
+    study --out out --workers 2`` of the code of tree, its build cache in cache (both through
+    the environment: older trees have no --cache-dir)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
                str(p) for p in (tree / "_boot", tree) if p.is_dir()),
            "CPMPC_CACHE_DIR": str(cache), "XDG_CACHE_HOME": str(cache.parent / "xdg")}
-    t0 = time.perf_counter()
+    t0, r0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     # cwd outside every tree: ``python -c`` puts the working directory first on sys.path
     subprocess.run([sys.executable, "-c", RUN_CLI, "run", str(study.resolve()), "--out",
                     str(out), "--workers", "2", "--quiet"], env=env, cwd=out.parent,
                    check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t0
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return (time.perf_counter() - t0,
+            r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
 
 
 def cold_sweep(study: Path, trees: list[str], rounds: int) -> None:
     """Part 4 of the module docstring."""
     here = Path(__file__).resolve().parents[1]
     others = [(lb, Path(d).resolve()) for lb, d in (t.split("=", 1) for t in trees)]
-    walls: dict[str, list[float]] = {}
+    runs: dict[str, list[tuple[float, float]]] = {}
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
         for r in range(rounds):
             for label, tree in [*others, ("new", here)]:
                 base = Path(tmp) / f"{label}{r}"
                 base.mkdir()
-                walls.setdefault(label, []).append(
+                runs.setdefault(label, []).append(
                     cli_run_wall(tree, study, base / "cold", base / "cache"))
                 if label == "new":
-                    walls.setdefault("new, builds cached", []).append(
+                    runs.setdefault("new, builds cached", []).append(
                         cli_run_wall(tree, study, base / "cached", base / "cache"))
-                print(f"round {r + 1}: {label}: {walls[label][-1]:.2f} s", flush=True)
-    med = {k: float(np.median(v)) for k, v in walls.items()}
-    print(f"{study.name}, 2 workers, report included, median of {rounds} round(s):")
-    for k, v in med.items():
-        print(f"  {k:22} {v:7.2f} s" + "".join(
-            f"   {lb} / this: {med[lb] / v:.2f}x" for lb, _ in others if k != lb))
+                w, c = runs[label][-1]
+                print(f"round {r + 1}: {label}: {w:.2f} s wall, {c:.2f} s CPU", flush=True)
+    print(f"{study.name}, 2 workers, report included, median of {rounds} round(s) "
+          "(CPU: user + system of the command and its workers; less sensitive to other load):")
+    for i, what in ((0, "wall"), (1, "CPU")):
+        med = {k: float(np.median([x[i] for x in v])) for k, v in runs.items()}
+        for k, v in med.items():
+            print(f"  {what:4} {k:22} {v:7.2f} s" + "".join(
+                f"   {lb} / this: {med[lb] / v:.2f}x" for lb, _ in others if k != lb))
 
 
 def main() -> None:
