@@ -129,7 +129,7 @@ def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = (),
             scratch.append(daqp_object)
         objs.append(str(daqp_object))
     base = ADAPT_STEP_SOURCES if meta.get("adapt") == "location" else STEP_SOURCES
-    base = tuple(meta.get("sources", base))  # a loop build says which it compiles
+    base = tuple(meta.get("shared_sources", base))  # a loop build says which it compiles
     cmd = cc.split() + ["-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
                         *(str(pkg / s) for s in (*base, *extra_sources)), *objs,
                         "-o", str(out)]

@@ -202,7 +202,7 @@ def _build_shape(design: Design, walk: Walk, tmp: Path, cache: BuildCache) -> di
     for name in (*LOOP_SOURCES, RT_HEADER):
         shutil.copy(TEMPLATES / name, src / name)
     (src / MARKER).write_text(json.dumps({"generator": GENERATOR, "solver": plugin,
-                                          "sources": list(sources)}))
+                                          "shared_sources": list(sources)}))
     daqp = _daqp_object(src, cache) if plugin == "daqp" else None
     build_shared(src, tmp / LIBRARY, extra_sources=LOOP_SOURCES, daqp_object=daqp)
     shutil.rmtree(src)
