@@ -216,3 +216,23 @@ def test_contact_zmp_matches_com_zmp_standing(talos):
             assert fz == pytest.approx(w.skel.getMass() * 9.81, rel=1e-3)
     assert max(errs) < 1e-3
     assert np.allclose(zmp, [0.03, 0.015], atol=2e-3)   # where the IK put the COM
+
+
+def test_the_models_touchdown_freeze_floors_an_adapting_designs_freeze(tmp_path, talos):
+    """``walk.touchdown_freeze`` (TALOS 0.2 s) raises an adapting design's mpc.t_touchdown_min
+    to it on that robot, keeps a larger one, and leaves a fixed design as it is; a negative
+    one is refused naming the key."""
+    from workbench.sim.fullbody.preparation import design_for_robot
+
+    spec, km = talos
+    assert spec.touchdown_freeze == 0.2
+    for own, expected in ((0.1, 0.2), (0.35, 0.35)):
+        d = Design.from_dict({**D_KEYS, "robot.model": "talos", "mpc.adapt": "location",
+                              "mpc.t_touchdown_min": own}, source="s")
+        assert design_for_robot(d, spec, km.mass).mpc.t_touchdown_min == expected
+    d = Design.from_dict({**D_KEYS, "robot.model": "talos"}, source="s")
+    assert design_for_robot(d, spec, km.mass).mpc.t_touchdown_min == d.mpc.t_touchdown_min
+    p = _variant(tmp_path, "touchdown_freeze = 0.2\n", "touchdown_freeze = -0.1\n")
+    with pytest.raises(SpecError) as e:
+        load_robot_spec(p)
+    assert e.value.key == "walk.touchdown_freeze" and e.value.source == str(p)
