@@ -166,8 +166,12 @@ def test_report_links_the_replay_and_embeds_the_filmstrip(study):
     assert "alt='Filmstrip of D, dart, push" in page
     replay = out / "replay" / "dart_D_push.html"
     text = replay.read_text()
-    # nothing from the network: the scripts are the two files beside the page
-    assert re.findall(r"<script src='([^']+)'", text) == ["meshcat.min.js", "talos_robot.js"]
+    # nothing from the network: the scripts are the three files beside the page, the pages'
+    # code written once per directory, not into every page
+    assert re.findall(r"<script src='([^']+)'", text) == ["meshcat.min.js", "talos_robot.js",
+                                                           "replay_page.js"]
+    from workbench.report.replay import JS
+    assert (out / "replay" / "replay_page.js").read_text() == JS and "MeshCat.THREE" not in text
     assert "http://" not in text and "https://" not in text
     sizes = {p.name: p.stat().st_size for p in (out / "replay").iterdir()}
     print("replay sizes [B]:", sizes)

@@ -1,15 +1,16 @@
 """The interactive 3D replay of a full-body run: one offline HTML page per run.
 
-A report directory gets ``replay/`` with three kinds of files:
+A report directory gets ``replay/`` with four kinds of files:
 
 * ``meshcat.min.js``: the viewer, meshcat's JS bundle (three.js inside) as its wheel ships it,
   copied once per directory (about 0.85 MB);
 * ``<robot>_robot.js``: the robot's kinematic tree and decimated meshes (`replay_robot`), once
   per directory and robot (about 0.26 MB for TALOS);
+* ``replay_page.js``: the pages' code (`JS`), once per directory;
 * ``<stage>_<design>_<scenario>.html``: one run, its 50 Hz samples (`ReplayRecorder` in the
-  trace) quantised to int16 (about 0.1 MB for an 11 s walk), and the page's code.
+  trace) quantised to int16 (about 0.1 MB for an 11 s walk).
 
-A page loads the two shared files by relative ``<script src>`` (works from ``file://``), nothing
+A page loads the three shared files by relative ``<script src>`` (works from ``file://``), nothing
 from the network. The browser computes the forward kinematics from the joint positions. The
 floor shows the walk's planned footprints (grey), the soles as they are (orange in contact), the
 support polygon (the convex hull of the soles in contact, green), the CP (red), the desired ZMP
@@ -33,8 +34,8 @@ from workbench.report.replay_robot import b64, robot_asset
 #: the trace keys a replay needs (recorded by `workbench.sim.fullbody.replay_rec`)
 REPLAY_KEYS = ("replay_t", "replay_base", "replay_q", "replay_joint_names", "replay_soles",
                "replay_contact", "replay_support", "t", "xi", "p", "p_meas")
-#: the directory of a report's replays and the viewer's file there
-REPLAY_DIR, VIEWER_FILE = "replay", "meshcat.min.js"
+#: the directory of a report's replays, the viewer's file and the pages' code there
+REPLAY_DIR, VIEWER_FILE, PAGE_FILE = "replay", "meshcat.min.js", "replay_page.js"
 #: the push arrow stays this long after the push ends [s] (a 0.1 s push spans 5 frames)
 PUSH_SHOWN = 0.5
 #: the measured ZMP is shown averaged over this window [s] (DART's 1 ms contact chatter)
@@ -112,8 +113,9 @@ def run_data(trace: dict, title: str) -> dict:
 
 
 def write_assets(replay_dir: Path, model: str) -> str:
-    """The viewer and the robot's file in `replay_dir` (written when missing); returns the robot
-    file's name."""
+    """The viewer and the robot's file in `replay_dir` (written when missing) and the pages'
+    code (written when it differs: it changes with this module); returns the robot file's
+    name."""
     import meshcat
 
     replay_dir.mkdir(parents=True, exist_ok=True)
@@ -126,6 +128,9 @@ def write_assets(replay_dir: Path, model: str) -> str:
     robot_file = replay_dir / f"{name}_robot.js"
     if not robot_file.exists():
         robot_file.write_text(f"window.REPLAY_ROBOT = {asset};\n")
+    page_js = replay_dir / PAGE_FILE
+    if not page_js.exists() or page_js.read_text() != JS:
+        page_js.write_text(JS)
     return robot_file.name
 
 
@@ -151,7 +156,7 @@ def write_replay(trace: dict, path: Path, title: str, model: str = "talos") -> P
         "<b style='color:#f80'>&#9633;</b> soles <b style='color:#999'>&#9633;</b> planned "
         "footprints <b style='color:#d0d'>&#10140;</b> push <span id='push'></span></div></div>\n"
         f"<script src='{VIEWER_FILE}'></script>\n<script src='{e(robot_file)}'></script>\n"
-        f"<script>window.REPLAY_RUN = {data};</script>\n<script>{JS}</script>\n"
+        f"<script>window.REPLAY_RUN = {data};</script>\n<script src='{PAGE_FILE}'></script>\n"
         "</body></html>\n")
     path.write_text(page)
     return path
