@@ -26,7 +26,7 @@ ADAPT_TEMPLATES = TEMPLATES / "adapt"
 #: templates of ``templates/adapt`` copied as they are
 ADAPT_TEMPLATE_FILES = ("cpmpc_adapt.c", "cpmpc_test.c", "cpmpc_bench.c", "vectors.h")
 #: templates of ``templates/`` shared with the fixed designs' packages, copied as they are
-SHARED_FILES = ("heapcheck.c",)
+SHARED_FILES = ("heapcheck.c", "cpmpc_arena.h")
 #: package file -> its template (in ``templates/`` or ``templates/adapt``)
 ADAPT_RENDERED = {"cpmpc.h": "adapt/cpmpc.h", "Makefile": "Makefile.in",
                   "CMakeLists.txt": "CMakeLists.txt.in", "README.md": "adapt/README.md.in"}

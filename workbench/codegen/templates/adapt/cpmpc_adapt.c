@@ -87,35 +87,9 @@ static int solution_holds(const casadi_real* x, int n, const casadi_int* colind,
 }
 
 #ifdef CPMPC_SOLVER_DAQP
-/* ---------------- DAQP without the heap --------------------------------------------------------
- * CasADi's generated DAQP call runs setup_daqp / free_daqp_* on every solve, which malloc and
- * free the DAQP workspace. cpmpc_daqp.c compiles DAQP's sources with malloc/calloc/realloc/
- * free defined (preprocessor) to the functions below: a bump allocator on a static arena,
- * rewound before each QP solve (the same allocator as the fixed designs' cpmpc.c). */
-#include <stddef.h>
-static union { double d; long long l; void* p; unsigned char b[CPMPC_DAQP_ARENA]; } arena;
-static size_t arena_top = 0, arena_high = 0;
-static int arena_overflow = 0;
-void* cpmpc_daqp_malloc(size_t n) {
-  size_t a = (arena_top + 15) & ~(size_t)15;
-  if (a + n > sizeof arena.b) { arena_overflow = 1; return 0; }
-  arena_top = a + n;
-  if (arena_top > arena_high) arena_high = arena_top;
-  return arena.b + a;
-}
-void* cpmpc_daqp_calloc(size_t k, size_t n) {
-  unsigned char* p = (unsigned char*)cpmpc_daqp_malloc(k * n);
-  if (p) memset(p, 0, k * n);
-  return p;
-}
-void* cpmpc_daqp_realloc(void* old, size_t n) {
-  void* p = cpmpc_daqp_malloc(n);  /* DAQP does not realloc; kept for completeness */
-  if (p && old) memcpy(p, old, n);
-  return p;
-}
-void cpmpc_daqp_free(void* p) { (void)p; }
+/* DAQP without the heap: the static arena and its allocator */
+#include "cpmpc_arena.h"
 #define ARENA_REWIND() (arena_top = 0)
-#define ARENA_BYTES sizeof arena
 #else
 #define ARENA_REWIND() ((void)0)
 #define ARENA_BYTES 0
