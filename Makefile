@@ -23,6 +23,7 @@ bench: venv
 	$(BIN)/python benchmarks/bench_plugins.py
 	taskset -c 0 $(BIN)/python benchmarks/bench_walk.py --cold
 	$(BIN)/python benchmarks/bench_codegen.py --designs C,D,Dh
+	taskset -c 0 $(BIN)/python benchmarks/bench_loop_step.py
 	taskset -c 0 $(BIN)/python benchmarks/bench_fullbody.py
 	$(BIN)/python benchmarks/bench_runner.py
 

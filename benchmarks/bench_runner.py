@@ -58,13 +58,18 @@ def timed_run(study, out: Path, executor) -> tuple[float, dict]:
 RUN_CLI = "import sys; from workbench.cli import main; sys.exit(main())"
 
 
-def cli_run_wall(tree: Path, study: Path, out: Path, cache: Path) -> tuple[float, float]:
+def cli_run_wall(tree: Path, study: Path, out: Path, cache: Path,
+                 mpl: Path | None = None) -> tuple[float, float]:
     """Wall and CPU time [s] (user + system of the command and its workers) of ``workbench run
     study --out out --workers 2`` of the code of tree, its build cache in cache (both through
-    the environment: older trees have no --cache-dir)."""
+    the environment: older trees have no --cache-dir); matplotlib's configuration and font
+    cache in mpl (shared by the runs: matplotlib builds its font cache once per machine, not
+    per study)."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
                str(p) for p in (tree / "_boot", tree) if p.is_dir()),
            "CPMPC_CACHE_DIR": str(cache), "XDG_CACHE_HOME": str(cache.parent / "xdg")}
+    if mpl is not None:
+        env["MPLCONFIGDIR"] = str(mpl)
     t0, r0 = time.perf_counter(), resource.getrusage(resource.RUSAGE_CHILDREN)
     # cwd outside every tree: ``python -c`` puts the working directory first on sys.path
     subprocess.run([sys.executable, "-c", RUN_CLI, "run", str(study.resolve()), "--out",
@@ -81,15 +86,18 @@ def cold_sweep(study: Path, trees: list[str], rounds: int) -> None:
     others = [(lb, Path(d).resolve()) for lb, d in (t.split("=", 1) for t in trees)]
     runs: dict[str, list[tuple[float, float]]] = {}
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
+        mpl = Path(tmp) / "matplotlib"  # built once here, as on a machine that has plotted
+        subprocess.run([sys.executable, "-c", "import matplotlib.pyplot"], check=True,
+                       env={**os.environ, "MPLCONFIGDIR": str(mpl)})
         for r in range(rounds):
             for label, tree in [*others, ("new", here)]:
                 base = Path(tmp) / f"{label}{r}"
                 base.mkdir()
                 runs.setdefault(label, []).append(
-                    cli_run_wall(tree, study, base / "cold", base / "cache"))
+                    cli_run_wall(tree, study, base / "cold", base / "cache", mpl))
                 if label == "new":
                     runs.setdefault("new, builds cached", []).append(
-                        cli_run_wall(tree, study, base / "cached", base / "cache"))
+                        cli_run_wall(tree, study, base / "cached", base / "cache", mpl))
                 w, c = runs[label][-1]
                 print(f"round {r + 1}: {label}: {w:.2f} s wall, {c:.2f} s CPU", flush=True)
     print(f"{study.name}, 2 workers, report included, median of {rounds} round(s) "

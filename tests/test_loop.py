@@ -64,7 +64,7 @@ def test_inputs_computed_in_c_equal_the_python_ones(cache, rng):
             np.testing.assert_allclose(x, y, rtol=0, atol=1e-12)
 
 
-def test_designs_of_one_qp_shape_share_one_compiled_library(cache):
+def test_daqp_designs_of_every_shape_share_one_sized_library(cache):
     a = Design.from_dict({"mpc.schedule": "uniform_80ms_x20", "walk.n_steps": 2})
     first = loop_build.build_loop(a, cache=cache)
     # another walk: the same numbers and library, nothing built
@@ -77,16 +77,42 @@ def test_designs_of_one_qp_shape_share_one_compiled_library(cache):
     again = loop_build.build_loop(other, cache=cache)
     assert again.library_dir == first.library_dir
     assert not np.allclose(again.numbers["h_nz"], first.numbers["h_nz"])
-    # another shape (the hard terminal rows): another library
-    hard = loop_build.build_loop(a.with_updates(**{"mpc.terminal": "hard"}), cache=cache)
-    assert hard.library_dir != first.library_dir
-    # and the shared library walks each design as its own Python path does
-    for d in (a, other):
+    # other shapes (control and prediction samples, the hard terminal rows): the same library,
+    # its sizes and A's sparsity are data too
+    shapes = [a.with_updates(**{"mpc.schedule": s}) for s in ("table1", "table2_3")]
+    hard = a.with_updates(**{"mpc.terminal": "hard"})
+    for d in (*shapes, hard):
+        b = loop_build.build_loop(d, cache=cache)
+        assert b.library_dir == first.library_dir
+        assert list(b.numbers["sizes"][:4]) != list(first.numbers["sizes"][:4])
+    # the exact hull in double support (8 rows per sample, not 2): another library
+    hull = loop_build.build_loop(a.with_updates(**{"mpc.ds_polygon": "hull"}), cache=cache)
+    assert hull.library_dir != first.library_dir
+    # and the one library walks each design as its own Python path does, alternating
+    for d in (a, other, *shapes, hard, a):
         c = simulate_nominal(d, PUSH, controller=loop.CompiledLoopController(d, cache=cache))
-        assert np.max(np.abs(c.trace["xi"] - simulate_nominal(d, PUSH).trace["xi"])) <= 1e-9
+        py = simulate_nominal(d, PUSH)
+        assert np.max(np.abs(c.trace["xi"] - py.trace["xi"])) <= 1e-9
+        np.testing.assert_array_equal(c.trace["solve_status"], py.trace["solve_status"])
 
 
-def test_a_daqp_shape_build_compiles_no_casadi_code(cache):
+def test_a_design_past_the_maxima_gets_a_larger_sized_build(cache):
+    # 70 control samples per axis: past the smallest maxima (64), into the next (128)
+    rows = [{"control_period": 0.02, "control_samples": 70, "prediction_dt": 0.02}]
+    d = Design.from_dict({"mpc.schedule": {"rows": rows}, **SHORT})
+    small = loop_build.build_loop(Design.from_dict({"mpc.schedule": "table1", **SHORT}),
+                                  cache=cache)
+    big = loop_build.build_loop(d, cache=cache)
+    assert big.library_dir != small.library_dir
+    lib_small, lib_big = (loop.LoopLibrary.load(b.library_dir) for b in (small, big))
+    assert (lib_small.M, lib_small.Np) == (64, 256) and lib_small.sized
+    assert (lib_big.M, lib_big.Np) == (128, 256) and lib_big.fits(70, 70, 2)
+    assert not lib_small.fits(70, 70, 2)
+    c = simulate_nominal(d, PUSH, controller=loop.CompiledLoopController(d, cache=cache))
+    assert np.max(np.abs(c.trace["p"] - simulate_nominal(d, PUSH).trace["p"])) <= 1e-9
+
+
+def test_a_daqp_sized_build_compiles_no_casadi_code(cache):
     # its QPs go to DAQP directly and its QP data come from cpmpc_rt.c: no cpmpc_gen.c
     d = Design.from_dict({"mpc.schedule": "table1", "walk.n_steps": 2})
     lib = loop.LoopLibrary.load(loop_build.build_loop(d, cache=cache).library_dir).lib

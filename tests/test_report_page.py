@@ -15,6 +15,7 @@ import pytest
 from workbench.report import analysis as an
 from workbench.report.build import _pareto, write_report
 from workbench.report.document import SORT_JS, Document
+from workbench.report.figures import FigurePool
 from workbench.report.units import column, fmt_mm, significant
 from workbench.study import LocalExecutor, parse_study, run_study
 from workbench.study.result import OK
@@ -186,7 +187,7 @@ def draw(rows, tmp_path):
     doc = Document("t")
     fig_dir = tmp_path / "fig"
     fig_dir.mkdir()
-    _pareto(rows, fig_dir, doc)
+    _pareto(rows, fig_dir, doc, FigurePool(workers=1))  # in this process: the spy sees it
     return doc, sorted(p.name for p in fig_dir.iterdir())
 
 
@@ -283,3 +284,23 @@ def test_step_counts_and_qp_size_of_full_body_rows_documented():
     spec.loader.exec_module(mod)
     missing = [k for k in (*done, *size) if k not in mod.documented()]
     assert not missing
+
+
+def _cannot_draw(path):
+    raise ValueError(f"cannot draw {path.name}")
+
+
+def test_figures_drawn_in_worker_processes_equal_those_drawn_here(tmp_path):
+    from workbench.report.figures import pareto_figure
+
+    series = {"a": [(1.0, 2.0, "d1"), (2.0, 1.0, "d2"), (3.0, 3.0, "d3")], "b": [(1.5, 2.5, "e")]}
+    with FigurePool(workers=2) as pool:
+        drawn = pool.draw(pareto_figure, tmp_path / "pool.png", series, "x", "y")
+        assert drawn == tmp_path / "pool.png"
+    here = FigurePool(workers=1).draw(pareto_figure, tmp_path / "here.png", series, "x", "y")
+    assert drawn.read_bytes() == here.read_bytes()
+    # a drawing that fails in a worker fails the report at wait, with its error
+    pool = FigurePool(workers=2)
+    pool.draw(_cannot_draw, tmp_path / "b.png")
+    with pytest.raises(ValueError, match="cannot draw b.png"):
+        pool.wait()

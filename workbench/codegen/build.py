@@ -111,6 +111,27 @@ def compile_daqp(pkg: Path, obj: Path) -> Path:
     return obj
 
 
+#: the flags of the step's sources in a shared library (`build_shared`, `compile_objects`)
+SHARED_FLAGS = ("-O2", "-fPIC")
+
+
+def compile_objects(pkg: Path, sources: tuple[str, ...]) -> list[Path]:
+    """The sources of a package compiled (`SHARED_FLAGS`) into objects beside them, in one
+    compiler call."""
+    pkg = Path(pkg).resolve()
+    _run(compiler().split() + [*SHARED_FLAGS, "-I", str(pkg), "-c",
+                               *(str(pkg / s) for s in sources)], pkg, "shared library build")
+    return [pkg / Path(s).with_suffix(".o").name for s in sources]
+
+
+def link_shared(objects: list[Path], out: Path) -> Path:
+    """Objects linked into the shared library out (as `build_shared` links)."""
+    out = Path(out).resolve()
+    _run(compiler().split() + ["-shared", "-Wl,-Bsymbolic", *(str(o) for o in objects),
+                               "-o", str(out), "-lm"], out.parent, "shared library link")
+    return out
+
+
 def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = (),
                  daqp_object: Path | None = None) -> Path:
     """Compile the package's sources (and ``extra_sources`` of the same directory) into a
@@ -130,7 +151,7 @@ def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = (),
         objs.append(str(daqp_object))
     base = ADAPT_STEP_SOURCES if meta.get("adapt") == "location" else STEP_SOURCES
     base = tuple(meta.get("shared_sources", base))  # a loop build says which it compiles
-    cmd = cc.split() + ["-O2", "-fPIC", "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
+    cmd = cc.split() + [*SHARED_FLAGS, "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
                         *(str(pkg / s) for s in (*base, *extra_sources)), *objs,
                         "-o", str(out)]
     _run(cmd + ["-lm"], pkg, "shared library build")

@@ -28,10 +28,10 @@ from ..model.walk import Walk
 from ..mpc import HorizonInputs, Plan, Status
 from .cache import BuildCache
 from .checks import BuildError, check_solver, check_solver_options, compiler
-from .loop_build import LIBRARY, build_loop, library_cached
+from .loop_build import LIBRARY, build_loop, library_cached, sized_maxima
 
 #: estimates of the auto choice [us per MPC tick, s per build] (this machine class; `choose`)
-PY_TICK_US, PY_TICK_US_PER_VAR, C_TICK_US, BUILD_S = 150.0, 12.0, 25.0, 0.6
+PY_TICK_US, PY_TICK_US_PER_VAR, C_TICK_US, BUILD_S = 150.0, 12.0, 25.0, 0.9
 
 
 @dataclass(frozen=True)
@@ -55,6 +55,16 @@ def _c_blocker(design: Design) -> tuple[str, bool] | None:
     except BuildError as e:
         return str(e), True
     return None
+
+
+def build_group(qp_shape: tuple) -> tuple:
+    """What designs of this `Design.qp_shape` share one compiled loop build with: daqp designs
+    every design of the same maxima and rows per sample (a sized build, `loop_build`), the
+    other plugins the designs of their shape."""
+    m, n_pred, rows, _hard, solver, options = qp_shape
+    if solver == "daqp":
+        return ("sized", *sized_maxima(m, n_pred), rows, options)
+    return ("shape", *qp_shape)
 
 
 def python_tick_us(design: Design) -> float:
@@ -113,7 +123,10 @@ class _Design(ctypes.Structure):
                 ("control_starts", ctypes.c_void_p), ("pred_times", ctypes.c_void_p),
                 ("omega", ctypes.c_double), ("slack_weight", ctypes.c_double),
                 ("n_out", ctypes.c_int), ("n_flat", ctypes.c_int), ("j_rowptr", ctypes.c_void_p),
-                ("j_col", ctypes.c_void_p), ("j_val", ctypes.c_void_p), ("j_c", ctypes.c_void_p)]
+                ("j_col", ctypes.c_void_p), ("j_val", ctypes.c_void_p), ("j_c", ctypes.c_void_p),
+                ("m", ctypes.c_int), ("np", ctypes.c_int), ("r", ctypes.c_int),
+                ("nterm", ctypes.c_int), ("a_nnz", ctypes.c_int), ("as_nnz", ctypes.c_int),
+                ("a_colind", ctypes.c_void_p), ("a_row", ctypes.c_void_p)]
 
 
 _LIBRARIES: dict[Path, LoopLibrary] = {}
@@ -134,9 +147,17 @@ class LoopLibrary:
         lib.cpmpc_loop_inputs.argtypes = [vp, vp, vp, c_double, vp, vp, vp, vp]
         lib.cpmpc_loop_inputs.restype = c_int
         lib.cpmpc_last_n_qp.restype = c_int
-        sizes = (ctypes.c_int * 4)()
+        sizes = (ctypes.c_int * 5)()
         lib.cpmpc_loop_sizes(sizes)
-        self.M, self.Np, self.R, self.max_steps = (int(v) for v in sizes)
+        # M, Np, R: the one shape of a shape build, the maxima of a sized one
+        self.M, self.Np, self.R, self.max_steps, sized = (int(v) for v in sizes)
+        self.sized = bool(sized)
+
+    def fits(self, m: int, n_pred: int, r: int) -> bool:
+        """Whether a QP of these sizes runs on this library."""
+        if self.sized:
+            return m <= self.M and n_pred <= self.Np and r == self.R
+        return (m, n_pred, r) == (self.M, self.Np, self.R)
 
     @classmethod
     def load(cls, path: Path) -> LoopLibrary:
@@ -164,7 +185,7 @@ class CompiledLoopController:
         self.build_s = build.build_s
         lib = LoopLibrary.load(build.library_dir)
         sched, m = design.schedule, design.mpc
-        if (lib.M, lib.Np, lib.R) != (sched.n_vars_per_axis, sched.n_pred, m.rows_per_sample):
+        if not lib.fits(sched.n_vars_per_axis, sched.n_pred, m.rows_per_sample):
             raise ValueError("the loop library was built for another QP shape")
         self.lib = lib
         inputs = HorizonInputs(design, self.walk)  # the reference and times the Python path has
@@ -172,12 +193,14 @@ class CompiledLoopController:
         self._set_design(build.numbers)
         self._set_walk(m.ds_polygon, m.preview)
         self._xi, self._pp = np.zeros(2), np.zeros(2)
-        self._p, self._P = np.zeros(2), np.zeros((lib.M, 2))
+        self._sizes = (sched.n_vars_per_axis, sched.n_pred, m.rows_per_sample)
+        self._p, self._P = np.zeros(2), np.zeros((sched.n_vars_per_axis, 2))
         self._addr = [a.ctypes.data for a in (self._xi, self._pp, self._p, self._P)]
 
     def _set_design(self, numbers: dict) -> None:
-        arr = {k: np.ascontiguousarray(v, dtype=np.int32 if k in ("j_rowptr", "j_col")
-                                       else float) for k, v in numbers.items()}
+        kind = {"j_rowptr": np.int32, "j_col": np.int32, "a_colind": np.int64,
+                "a_row": np.int64, "sizes": np.int64}
+        arr = {k: np.ascontiguousarray(v, dtype=kind.get(k, float)) for k, v in numbers.items()}
         self._numbers = arr
         ptr = {k: v.ctypes.data for k, v in arr.items()}
         self._design = _Design(next(_GENERATIONS), ptr["h_dense"], ptr["h_nz"], ptr["hs_nz"],
@@ -185,7 +208,8 @@ class CompiledLoopController:
                                float(numbers["omega"]), float(numbers["slack_weight"]),
                                len(arr["j_c"]),
                                int(numbers["n_flat"]), ptr["j_rowptr"], ptr["j_col"],
-                               ptr["j_val"], ptr["j_c"])
+                               ptr["j_val"], ptr["j_c"], *(int(v) for v in arr["sizes"]),
+                               ptr["a_colind"], ptr["a_row"])
         self._dp = ctypes.addressof(self._design)
 
     def _set_walk(self, mode: str, preview) -> None:
@@ -214,10 +238,10 @@ class CompiledLoopController:
 
     def qp_inputs(self, t: float, xi, p_prev) -> tuple:
         """The step's inputs as the C tick computes them (as `HorizonInputs` returns them)."""
-        lib = self.lib
-        xi_ref, con_a = np.zeros((lib.Np, 2)), np.zeros((lib.M * lib.R, 2))
-        lb, ub = np.zeros(lib.M * lib.R), np.zeros(lib.M * lib.R)
-        if lib.lib.cpmpc_loop_inputs(self._dp, self._wp, self._sp, t, *(
+        m, n_pred, r = self._sizes
+        xi_ref, con_a = np.zeros((n_pred, 2)), np.zeros((m * r, 2))
+        lb, ub = np.zeros(m * r), np.zeros(m * r)
+        if self.lib.lib.cpmpc_loop_inputs(self._dp, self._wp, self._sp, t, *(
                 x.ctypes.data for x in (xi_ref, con_a, lb, ub))) != 0:
             raise RuntimeError("the C reference cannot hold this walk")
         return np.asarray(xi, float), np.asarray(p_prev, float), xi_ref, con_a, lb, ub

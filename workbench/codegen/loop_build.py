@@ -1,21 +1,26 @@
 """The cached builds of the compiled MPC step that the simulation loops use (`loop`).
 
-Two kinds of cache entries (`cache.BuildCache`):
+Three kinds of cache entries (`cache.BuildCache`):
 
-* **shape builds** (``libcpmpc_loop.so``): the step sources of one QP *shape* (control samples,
-  prediction samples, rows per sample, terminal rows, the sparsity of H, A and the soft A, the
-  plugin and its options) plus ``cpmpc_loop.c`` (a whole tick in C) and ``cpmpc_rt.c`` (the QP
-  data from run-time numbers), compiled into one shared library; no test vectors, no ``make
-  test``. Keyed by that shape, the longest walk its C reference holds, the CasADi version, the
-  compiler and the source of the code generator itself;
-* **design numbers** (``numbers.npz``): what a design of that shape adds at run time: H, the
-  affine map of the tick's QP data, the schedule's times, omega, the slack weight. Keyed by the
-  design's QP (schedule rows with their weights, omega, rows per sample, terminal option, slack
-  weight, plugin, options).
+* **sized builds** (``libcpmpc_loop.so``, the daqp plugin): the step sources with every size
+  (control samples M, prediction samples Np, rows per sample R, terminal rows) and the sparsity
+  of A as run-time data, within compile-time maxima (`sized_shape`: M up to 64, Np up to 256,
+  the design's R, terminal rows included), plus ``cpmpc_loop.c`` (a whole tick in C) and
+  ``cpmpc_rt.c`` (the QP data from run-time numbers), compiled into one shared library; no
+  test vectors, no ``make test``. Keyed by those maxima, the longest walk its C reference
+  holds, the compiler and the source of the code generator itself. So one build serves every
+  daqp design up to the maxima: all 40 schedules of `schedule_sweep` (box double support)
+  share one; a hull double support (R = 8) is a second;
+* **shape builds** (the other plugins, whose QP solvers are CasADi-generated C of fixed
+  sizes): the same for one QP *shape* (M, Np, R, terminal rows, the sparsity of H, A and the
+  soft A, the plugin and its options), the CasADi version in the key too;
+* **design numbers** (``numbers.npz``): what a design adds at run time: its sizes and the
+  sparsity of A, H, the affine map of the tick's QP data, the schedule's times, omega, the
+  slack weight. Keyed by the design's QP (schedule rows with their weights, omega, rows per
+  sample, terminal option, slack weight, plugin, options).
 
-So every design of one shape shares one compiled library (in `schedule_sweep`, 40 schedules
-share 9), and designs that differ only in their walk, pushes or simulation settings share their
-numbers too. The robot package (`package.generate_package`) compiles the numbers in and stays
+Designs that differ only in their walk, pushes or simulation settings share their numbers
+too. The robot package (`package.generate_package`) compiles the numbers in and stays
 the one that verifies C against Python on its vectors; the loop path is held to the Python path
 by the tests (whole walks within 1e-9 m).
 """
@@ -27,6 +32,7 @@ import hashlib
 import json
 import shutil
 import subprocess
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,10 +42,21 @@ import numpy as np
 from ..config import Design
 from ..model.walk import Walk
 from ..mpc import MPCController, QPProblem
-from .build import DAQP_UNIT, STEP_SOURCES, build_shared, compile_daqp
+from ..mpc.status import c_tolerance_defines
+from .build import DAQP_UNIT, STEP_SOURCES, build_shared, compile_daqp, compile_objects, link_shared
 from .cache import BuildCache, stable_key
 from .checks import GENERATOR, MARKER, BuildError, compiler
-from .emit import GEN_SOURCE, TEMPLATES, c_array, config_header, generate_c, write_templates
+from .emit import (
+    TEMPLATES,
+    c_array,
+    config_header,
+    copy_daqp,
+    generate_c,
+    render,
+    shape_placeholders,
+    step_arena_bytes,
+    write_templates,
+)
 
 LIBRARY = "libcpmpc_loop.so"
 DAQP_OBJECT = "daqp.o"
@@ -50,7 +67,9 @@ RT_HEADER = "cpmpc_rt.h"
 #: longest walk the C reference of a shape build holds (steps): the package's
 #: CPMPC_REF_MAX_SEGMENTS = max(256, n_steps + 2); longer walks get a build of their own
 REF_STEPS = 254
-FORMAT = 3
+FORMAT = 4
+#: the smallest maxima of a sized build (`sized_shape`)
+SIZED_M, SIZED_NP = 64, 256
 #: a daqp shape build's ``cpmpc_gen.h``: CasADi's scalar types only (no generated code), and
 #: the work-vector sizes of its step (the QP data's 6 inputs and 4 outputs, from cpmpc_rt.c)
 GEN_HEADER = "cpmpc_gen.h"
@@ -109,18 +128,49 @@ def _sparsity(sp: ca.Sparsity) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def _pow2_at_least(n: int, lo: int) -> int:
+    return max(lo, 1 << max(0, int(n) - 1).bit_length())
+
+
+def sized_maxima(m: int, n_pred: int) -> tuple[int, int]:
+    """The (M, Np) maxima of the sized build of a QP of m control and n_pred prediction
+    samples: powers of two of at least `SIZED_M` and `SIZED_NP`."""
+    return _pow2_at_least(m, SIZED_M), _pow2_at_least(n_pred, SIZED_NP)
+
+
+def sized_shape(problem: QPProblem, options: dict, walk: Walk) -> dict:
+    """The maxima of the sized build that runs a daqp design's QP (`sized_maxima`, the
+    design's R, two terminal rows)."""
+    M, Np = sized_maxima(problem.M, problem.Np)
+    return {"kind": "sized", "M": M, "Np": Np, "R": problem.R, "n_term": 2, "plugin": "daqp",
+            "options": options, "ref_steps": ref_steps(walk)}
+
+
+def sized_limits(shape: dict) -> dict[str, int]:
+    """The buffer sizes of a sized build (the ``CPMPC_*_MAX`` of its cpmpc_config.h): A has 2
+    nonzeros per ZMP row and at most NV per terminal row, the soft QP's A three times the ZMP
+    rows' (`QPProblem`: [A_z I; A_z -I])."""
+    m, r, nt = shape["M"], shape["R"], shape["n_term"]
+    nr, nv = m * r, 2 * m
+    return {"M": m, "NP": shape["Np"], "R": r, "NR": nr, "NTERM": nt, "NV": nv, "NA": nr + nt,
+            "A_NNZ": 2 * nr + nt * nv, "AS_NNZ": 6 * nr}
+
+
 def _shape(problem: QPProblem, design: Design, walk: Walk) -> dict:
-    """The compiler-independent part of the shape key of a design's QP."""
+    """The compiler-independent part of the key of the build that runs a design's QP."""
     m = design.mpc
-    return {"M": problem.M, "Np": problem.Np, "R": problem.R, "n_term": problem.n_term,
+    if m.solver == "daqp":
+        return sized_shape(problem, m.solver_options, walk)
+    return {"kind": "shape", "M": problem.M, "Np": problem.Np, "R": problem.R,
+            "n_term": problem.n_term,
             "H": _sparsity(problem.H.sparsity()), "A": _sparsity(problem.A_sparsity),
             "A_soft": _sparsity(problem.A_soft_sparsity), "plugin": m.solver,
             "options": m.solver_options, "ref_steps": ref_steps(walk)}
 
 
 def shape_key(shape: dict) -> dict:
-    """Everything a shape build's C depends on."""
-    return {"generator": GENERATOR, "format": FORMAT, "what": "shape build", **shape,
+    """Everything a sized or shape build's C depends on."""
+    return {"generator": GENERATOR, "format": FORMAT, "what": f"{shape['kind']} build", **shape,
             "casadi": ca.__version__, "compiler": _compiler_version(compiler()),
             "code": code_fingerprint()}
 
@@ -136,7 +186,12 @@ def numbers_of(problem: QPProblem) -> dict[str, np.ndarray]:
     J, c = problem.affine_map()
     rowptr, col, val = _csr(J)
     sched = problem.schedule
-    return {"h_dense": np.array(problem.H).T.ravel(), "h_nz": np.array(problem.H.nonzeros()),
+    A = problem.A_sparsity
+    return {"sizes": np.array([problem.M, problem.Np, problem.R, problem.n_term, A.nnz(),
+                               problem.A_soft_sparsity.nnz()]),
+            "a_colind": np.array(A.colind(), dtype=np.int64),
+            "a_row": np.array(A.row(), dtype=np.int64),
+            "h_dense": np.array(problem.H).T.ravel(), "h_nz": np.array(problem.H.nonzeros()),
             "hs_nz": np.array(problem.H_soft.nonzeros()), "hinv": np.linalg.inv(problem.H_np),
             "control_starts": sched.control_starts(), "pred_times": sched.prediction_times(),
             "omega": np.array(problem.omega), "slack_weight": np.array(problem.slack_weight),
@@ -163,6 +218,46 @@ def _shape_data(problem: QPProblem) -> str:
                       c_array("casadi_int", "cpmpc_as_row", As.row()), ""])
 
 
+def sized_config(shape: dict) -> str:
+    """``cpmpc_config.h`` of a sized build: the maxima as numbers, the sizes from the run-time
+    design (cpmpc_rt.h, CPMPC_RT_SIZES), the tolerances and the DAQP arena of the maxima."""
+    lim = sized_limits(shape)
+    lines = [f"/* cpmpc_config.h - a sized daqp loop build ({GENERATOR}): buffers for up to "
+             "these sizes */", "#ifndef CPMPC_CONFIG_H", "#define CPMPC_CONFIG_H",
+             '#include "cpmpc_gen.h"', "#define CPMPC_RT_SIZES 1",
+             *(f"#define CPMPC_{k}_MAX {v}" for k, v in lim.items()),
+             *(f"#define CPMPC_SZ_{k} {v}" for k, v in zip(("ARG", "RES", "IW", "W"),
+                                                           NO_GEN_SIZES)),
+             *c_tolerance_defines(),
+             f"#define CPMPC_REF_MAX_SEGMENTS {shape['ref_steps'] + 2}",
+             "#define CPMPC_SOLVER_DAQP 1",
+             f"#define CPMPC_DAQP_ARENA {step_arena_bytes(lim['M'], lim['NR'], lim['NTERM'])}",
+             f'#include "{RT_HEADER}"', "#endif", ""]
+    return "\n".join(lines)
+
+
+def _build_sized(shape: dict, tmp: Path, cache: BuildCache) -> dict:
+    """Write and compile the sized build of these maxima into ``tmp/LIBRARY`` (no design: the
+    step's sources, cpmpc.h of the maxima, DAQP's unit from the cache)."""
+    src = tmp / "src"
+    src.mkdir()
+    for name in ("cpmpc.c", "cpmpc_arena.h", "cpmpc_ref.c", *LOOP_SOURCES, RT_HEADER):
+        shutil.copy(TEMPLATES / name, src / name)
+    sub = shape_placeholders("sized loop build", "daqp", shape["M"], shape["Np"], shape["R"],
+                             shape["n_term"])
+    (src / "cpmpc.h").write_text(render("cpmpc.h", sub, "daqp"))
+    copy_daqp(src)
+    (src / GEN_HEADER).write_text(NO_GEN_HEADER)
+    (src / "cpmpc_config.h").write_text(sized_config(shape))
+    # DAQP's unit (when not cached) and the step's sources compile at once (two compilers)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        daqp = pool.submit(_daqp_object, src, cache)
+        objects = compile_objects(src, ("cpmpc.c", "cpmpc_ref.c", *LOOP_SOURCES))
+        link_shared([*objects, daqp.result()], tmp / LIBRARY)
+    shutil.rmtree(src)
+    return {"maxima": sized_limits(shape)}
+
+
 def _daqp_object(src: Path, cache: BuildCache) -> Path:
     """DAQP's unit compiled once per compiler and code (no design in it), from the cache."""
     key = {"generator": GENERATOR, "format": FORMAT, "what": "daqp object",
@@ -178,33 +273,23 @@ def _daqp_object(src: Path, cache: BuildCache) -> Path:
 
 
 def _build_shape(design: Design, walk: Walk, tmp: Path, cache: BuildCache) -> dict:
-    """Write and compile the shape build of a design's QP into ``tmp/LIBRARY``.
-
-    daqp: no CasADi-generated C at all (the step's QPs go to DAQP directly, its QP data come
-    from ``cpmpc_rt.c``), so the build compiles only the templates; other plugins: their
-    CasADi conics and the soft constraint matrix in ``cpmpc_gen.c``.
-    """
+    """Write and compile the shape build of a design's QP into ``tmp/LIBRARY``: the CasADi
+    conics of its plugin (not daqp: `_build_sized`) and the soft constraint matrix in
+    ``cpmpc_gen.c``, the templates, the sparsity patterns."""
     src = tmp / "src"
     src.mkdir()
     ctrl = MPCController(design, walk)  # the conic solvers as the Python step has them
     step, problem = ctrl.solver, ctrl.solver.problem
     plugin = step.qp.plugin
-    write_templates(ctrl, src, plugin)  # templates, DAQP, headers; REF_MAX_SEGMENTS from walk
-    sources = STEP_SOURCES
-    if plugin == "daqp":
-        (src / GEN_HEADER).write_text(NO_GEN_HEADER)
-        sz = np.array(NO_GEN_SIZES)
-        sources = tuple(s for s in STEP_SOURCES if s != GEN_SOURCE)
-    else:
-        sz = generate_c([problem.soft_a_function(), step.qp.main, step.qp.soft], src, plugin)
+    write_templates(ctrl, src, plugin)  # templates, headers; REF_MAX_SEGMENTS from walk
+    sz = generate_c([problem.soft_a_function(), step.qp.main, step.qp.soft], src, plugin)
     (src / "cpmpc_config.h").write_text(_runtime_config(config_header(ctrl, plugin, sz)))
     (src / "cpmpc_data.c").write_text(_shape_data(problem))
     for name in (*LOOP_SOURCES, RT_HEADER):
         shutil.copy(TEMPLATES / name, src / name)
     (src / MARKER).write_text(json.dumps({"generator": GENERATOR, "solver": plugin,
-                                          "shared_sources": list(sources)}))
-    daqp = _daqp_object(src, cache) if plugin == "daqp" else None
-    build_shared(src, tmp / LIBRARY, extra_sources=LOOP_SOURCES, daqp_object=daqp)
+                                          "shared_sources": list(STEP_SOURCES)}))
+    build_shared(src, tmp / LIBRARY, extra_sources=LOOP_SOURCES)
     shutil.rmtree(src)
     return {"example_design": design.name}
 
@@ -245,8 +330,13 @@ def build_loop(design: Design, walk: Walk | None = None, cache: BuildCache | Non
     num = _numbers_entry(design, walk, cache)
     shape = json.loads((num.path / "manifest.json").read_text())["shape"]
     key = shape_key(shape)
-    lib = cache.get(stable_key(key), lambda tmp: _build_shape(design, walk, tmp, cache),
-                    meta={"key_data": key})
+    if shape["kind"] == "sized":
+        def build(tmp: Path) -> dict:
+            return _build_sized(shape, tmp, cache)
+    else:
+        def build(tmp: Path) -> dict:
+            return _build_shape(design, walk, tmp, cache)
+    lib = cache.get(stable_key(key), build, meta={"key_data": key})
     with np.load(num.path / NUMBERS) as z:
         numbers = {k: z[k] for k in z.files}
     return LoopBuild(numbers, lib.path, num.build_s + lib.build_s)

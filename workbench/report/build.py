@@ -20,6 +20,7 @@ from workbench.report import analysis as an
 from workbench.report import stepping
 from workbench.report.document import Document, to_html, to_markdown
 from workbench.report.figures import (
+    FigurePool,
     cp_zmp_figure,
     filmstrip_figure,
     pareto_figure,
@@ -146,7 +147,7 @@ def _filmstrip(r: Row, trace: dict, model: str, png: Path, doc: Document) -> Non
                  "contact, red dot: CP, magenta: push)")
 
 
-def _trace_figures(r: Row, trace: dict, fig_dir: Path, doc: Document,
+def _trace_figures(r: Row, trace: dict, fig_dir: Path, doc: Document, figs: FigurePool,
                    model: str | None = None) -> None:
     """The CP/ZMP figure of one trace and, for a full-body trace, its QP solutions and its
     filmstrip."""
@@ -154,7 +155,7 @@ def _trace_figures(r: Row, trace: dict, fig_dir: Path, doc: Document,
     title = (f"{r.design} / {r.stage} / {r.scenario}: CP error rms "
              f"{_mm(r.metrics.get('cp_err_rms_mm'))} mm, max "
              f"{_mm(r.metrics.get('cp_err_max_mm'))} mm")
-    png = cp_zmp_figure(trace, title, fig_dir / f"cpzmp_{name}.png")
+    png = figs.draw(cp_zmp_figure, fig_dir / f"cpzmp_{name}.png", trace, title)
     doc.img(png, f"CP (left) and ZMP (right) of {r.design}, {r.stage}, {r.scenario}")
     if r.stage == "dart" and len(trace.get("solve_t", ())) > 1:
         png = qp_solution_figure(trace, f"{r.design} / {r.stage} / {r.scenario}: QP solutions",
@@ -165,7 +166,8 @@ def _trace_figures(r: Row, trace: dict, fig_dir: Path, doc: Document,
         _filmstrip(r, trace, model, fig_dir / f"film_{name}.png", doc)
 
 
-def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> None:
+def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document,
+             figs: FigurePool) -> None:
     for sel in an.traces_to_draw(rows, TRACE_ARTIFACT):
         if sel.scenario is not None:
             doc.p(f"{sel.total} traces; shown: {len(sel.rows)}, of scenario "
@@ -179,7 +181,7 @@ def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document) -> No
                 continue
             if all(k in trace for k in TRACE_KEYS):
                 model = _robot_model(r, out_dir) if r.stage == "dart" else None
-                _trace_figures(r, trace, fig_dir, doc, model)
+                _trace_figures(r, trace, fig_dir, doc, figs, model)
 
 
 def _replays(rows: list[Row], out_dir: Path, doc: Document) -> None:
@@ -207,7 +209,7 @@ def _replays(rows: list[Row], out_dir: Path, doc: Document) -> None:
         doc.links(links)
 
 
-def _pareto(rows: list[Row], fig_dir: Path, doc: Document) -> None:
+def _pareto(rows: list[Row], fig_dir: Path, doc: Document, figs: FigurePool) -> None:
     """The Pareto figures over the axes that vary (`analysis.pareto_plots`), under their
     heading (none: no heading)."""
     plots = an.pareto_plots(rows)
@@ -216,8 +218,8 @@ def _pareto(rows: list[Row], fig_dir: Path, doc: Document) -> None:
         doc.p("CP error rms [mm] (y, lower is better) against each axis on which the study's "
               "designs differ; every point is labelled with its design.")
     for p in plots:
-        png = pareto_figure(p.series, p.xlabel, "CP error rms [mm]", fig_dir / f"{p.name}.png",
-                            logx=p.logx, maximise_x=p.maximise_x)
+        png = figs.draw(pareto_figure, fig_dir / f"{p.name}.png", p.series, p.xlabel,
+                        "CP error rms [mm]", logx=p.logx, maximise_x=p.maximise_x)
         doc.img(png, p.caption)
 
 
@@ -338,8 +340,13 @@ def _machine(rows: list[Row], meta: dict, doc: Document) -> None:
           "have been shared; compare them within one report, not across reports.")
 
 
-def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document, list[Row]]:
-    """The report document and the rows it covers (those of the latest run's job list)."""
+def build_document(store: Store, out_dir: Path, fig_dir: Path,
+                   figs: FigurePool | None = None) -> tuple[Document, list[Row]]:
+    """The report document and the rows it covers (those of the latest run's job list); its
+    Pareto and CP/ZMP figures drawn by figs (default: a `FigurePool` waited for here)."""
+    if figs is None:
+        with FigurePool() as own:
+            return build_document(store, out_dir, fig_dir, own)
     meta = {k: store.get_meta(k) for k in META_KEYS}
     jobs = meta["jobs"] or []
     rows = store.rows([tuple(j[:3]) for j in jobs]) if jobs else store.rows()
@@ -360,9 +367,9 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path) -> tuple[Document
     stepping.footprint_views(rows, out_dir, fig_dir, doc)
     if meta["search"]:
         _search(rows, meta["search"], doc)
-    _pareto(rows, fig_dir, doc)
+    _pareto(rows, fig_dir, doc, figs)
     doc.h(2, "CP and ZMP")
-    _figures(rows, out_dir, fig_dir, doc)
+    _figures(rows, out_dir, fig_dir, doc, figs)
     _replays(rows, out_dir, doc)
     doc.h(2, "Study spec")
     doc.p(f"File: {meta['study_path']}")

@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import multiprocessing as mp
+import os
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path
 
 import matplotlib
@@ -12,6 +15,47 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from workbench.report.analysis import pareto_front
+
+
+class FigurePool:
+    """Figures drawn in forked worker processes while the report is assembled (a study report
+    draws several, each a few tenths of a second of matplotlib): `draw` returns the figure's
+    path at once, `wait` returns when every figure is written (and raises the first error of
+    a drawing). One process, or no ``fork`` on this platform: drawn in this process, as
+    called.
+
+    Args:
+        workers: processes (default: the CPUs, at most 4)."""
+
+    def __init__(self, workers: int | None = None):
+        n = min(4, os.cpu_count() or 1) if workers is None else workers
+        fork = "fork" in mp.get_all_start_methods()
+        self._pool = (ProcessPoolExecutor(n, mp_context=mp.get_context("fork"))
+                      if n > 1 and fork else None)
+        self._futures: list[Future] = []
+
+    def draw(self, fn, path: Path, *args, **kwargs) -> Path:
+        """``fn(*args, path=path, **kwargs)``, now or in a worker; returns path."""
+        if self._pool is None:
+            return fn(*args, path=path, **kwargs)
+        self._futures.append(self._pool.submit(fn, *args, path=path, **kwargs))
+        return path
+
+    def wait(self) -> None:
+        try:
+            for f in self._futures:
+                f.result()
+        finally:
+            self._futures = []
+            if self._pool is not None:
+                self._pool.shutdown(cancel_futures=True)
+                self._pool = None
+
+    def __enter__(self) -> FigurePool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.wait()
 
 
 def pareto_figure(series: dict[str, list[tuple[float, float, str]]], xlabel: str,
@@ -33,7 +77,9 @@ def pareto_figure(series: dict[str, list[tuple[float, float, str]]], xlabel: str
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    fig.tight_layout()
+    # fixed margins (for this size, these fonts): tight_layout would draw the figure twice,
+    # and a report draws many of them
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.11, top=0.97)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -64,8 +110,8 @@ def cp_zmp_figure(trace: dict, title: str, path: Path) -> Path:
     axes[1, 0].set_xlabel("t [s]")
     axes[1, 1].set_xlabel("t [s]")
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    fig.subplots_adjust(left=0.085, right=0.99, bottom=0.09, top=0.92, wspace=0.22, hspace=0.08)
+    fig.savefig(path, dpi=100)  # fixed margins, as `pareto_figure`
     plt.close(fig)
     return path
 

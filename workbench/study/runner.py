@@ -85,19 +85,21 @@ class RunSummary:
     failures: list = field(default_factory=list)
 
 
-#: stages whose walks run an MPC in the loop (they share the compiled build of a QP shape)
+#: stages whose walks run an MPC in the loop (they share compiled builds of their QPs)
 MPC_STAGES = ("nominal", "dart")
 
 
 def plan(study: Study, store: Store, out_dir: str, retry_failed: bool) -> tuple[list, list]:
     """All jobs of the study and those still to run, each to-do job knowing how many to-do
-    walks share its MPC's compiled build (all walks of designs of one QP shape)."""
+    walks share its MPC's compiled build (`workbench.codegen.loop.build_group`)."""
     jobs = study.jobs(out_dir)
     status = store.status_of()
     todo = [
         j for j in jobs if j.key not in status or (retry_failed and status[j.key] != OK)
     ]
-    shape = {d.hash: d.qp_shape for d in study.designs}
+    from workbench.codegen.loop import build_group
+
+    shape = {d.hash: build_group(d.qp_shape) for d in study.designs}
     shares = Counter(shape[j.design_hash] for j in todo if j.stage in MPC_STAGES)
     todo = [replace(j, shares=shares[shape[j.design_hash]]) if j.stage in MPC_STAGES else j
             for j in todo]

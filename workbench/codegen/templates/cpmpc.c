@@ -26,6 +26,13 @@
 #define NR CPMPC_NR          /* ZMP rows */
 #define NA CPMPC_NA          /* all rows of the main QP (NR + terminal) */
 #define NS (CPMPC_NV + CPMPC_NR) /* variables of the soft QP */
+/* the sizes of the static buffers: the sizes above in a package; in a sized loop build of
+ * workbench.codegen.loop_build (cpmpc_rt.h, CPMPC_RT_SIZES) the sizes above are the run-time
+ * design's and these their compile-time maxima */
+#define NV_MAX CPMPC_NV_MAX
+#define NR_MAX CPMPC_NR_MAX
+#define NA_MAX CPMPC_NA_MAX
+#define NS_MAX (CPMPC_NV_MAX + CPMPC_NR_MAX)
 
 /* CasADi work vectors (sizes from the generated *_SZ_* macros, maxima in cpmpc_config.h) */
 static const casadi_real* g_arg[CPMPC_SZ_ARG];
@@ -34,10 +41,11 @@ static casadi_int g_iw[CPMPC_SZ_IW];
 static casadi_real g_w[CPMPC_SZ_W];
 
 /* QP data of the tick */
-static casadi_real q_g[NV], q_a[CPMPC_A_NNZ], q_lba[NA], q_uba[NA];
-static casadi_real q_lba2[NA], q_uba2[NA];
-static casadi_real s_g[NS], s_a[CPMPC_AS_NNZ], s_lba[2 * NR], s_uba[2 * NR], s_lbx[NS], s_ubx[NS];
-static casadi_real q_x[NV], s_x[NS];
+static casadi_real q_g[NV_MAX], q_a[CPMPC_A_NNZ_MAX], q_lba[NA_MAX], q_uba[NA_MAX];
+static casadi_real q_lba2[NA_MAX], q_uba2[NA_MAX];
+static casadi_real s_g[NS_MAX], s_a[CPMPC_AS_NNZ_MAX], s_lba[2 * NR_MAX], s_uba[2 * NR_MAX];
+static casadi_real s_lbx[NS_MAX], s_ubx[NS_MAX];
+static casadi_real q_x[NV_MAX], s_x[NS_MAX];
 static int g_ready = 0;
 static int g_n_qp = 0;
 
@@ -74,7 +82,7 @@ static int values_differ(const double* a, const double* b, int n) {
  * a NaN row (a NaN in con_a) holds nowhere, as in Python */
 static int rows_hold(const casadi_real* a_nz, const casadi_real* x, const casadi_real* lb,
                      const casadi_real* ub, int nrow) {
-  static casadi_real ax[NA];
+  static casadi_real ax[NA_MAX];
   int c, k;
   for (k = 0; k < NA; ++k) ax[k] = 0;
   for (c = 0; c < NV; ++c)
@@ -113,15 +121,15 @@ typedef struct {
   DAQPWorkspace work;
   DAQPProblem qp;
   DAQPSettings set;
-  c_float H[NV * NV], A[NA * NV], bl[NA], bu[NA], f[NV];
-  int sense[NA], sn[NA];
+  c_float H[NV_MAX * NV_MAX], A[NA_MAX * NV_MAX], bl[NA_MAX], bu[NA_MAX], f[NV_MAX];
+  int sense[NA_MAX], sn[NA_MAX];
   int n, na;            /* variables, rows */
   int ready, warm;      /* set up; the working set is the previous optimum's */
   long a_version;       /* the version of A that A (and M) hold */
 } wqp;
 /* the whole main QP, and its x and y halves when the tick's rows split (below) */
 static wqp w_full, w_ax[2];
-static casadi_real w_anz[CPMPC_A_NNZ];  /* the nonzeros of A of version a_version */
+static casadi_real w_anz[CPMPC_A_NNZ_MAX];  /* the nonzeros of A of version a_version */
 static long a_version = 0;              /* 0: none yet */
 
 /* ---------------- x and y apart -----------------------------------------------------------
@@ -133,12 +141,12 @@ static long a_version = 0;              /* 0: none yet */
  * axes: then the whole QP is solved. The two halves are set up at the first tick that splits,
  * with that tick's row counts; a later split with other counts solves the whole QP. */
 static int ax_h = -1;                   /* H = diag(H_x, H_x) exactly: -1 not yet checked */
-static int ax_rows[2][NA], ax_cnt[2];   /* this A's rows of each axis */
+static int ax_rows[2][NA_MAX], ax_cnt[2];   /* this A's rows of each axis */
 static int ax_split = 0;                /* this A splits, with the halves' row counts */
-static int sx_rows[2][NR], sx_cnt[2];   /* the soft QP's: the ZMP rows of each axis */
+static int sx_rows[2][NR_MAX], sx_cnt[2];   /* the soft QP's: the ZMP rows of each axis */
 static int sx_split = 0;                /* the ZMP rows split, with the soft halves' counts */
 static int sx_half_nr[2] = {-1, -1};    /* the rows the soft halves were set up with */
-static c_float ax_lb[2][NA], ax_ub[2][NA], ax_x[2][NV];
+static c_float ax_lb[2][NA_MAX], ax_ub[2][NA_MAX], ax_x[2][NV_MAX];
 
 static int h_block_diagonal(void) {
   int i, j, m = CPMPC_M;
@@ -152,12 +160,12 @@ static int h_block_diagonal(void) {
 /* whether the current A (w_anz) splits: ax_split, ax_rows / ax_cnt of each axis (all rows,
  * for the main QP), sx_split, sx_rows / sx_cnt (the ZMP rows, for the soft QP) */
 static void split_rows(void) {
-  static int touch[NA];
+  static int touch[NA_MAX];
   int c, k, r, t;
   ax_split = sx_split = 0;
   if (ax_h < 0) ax_h = h_block_diagonal();
   if (!ax_h) return;
-  memset(touch, 0, sizeof touch);
+  memset(touch, 0, sizeof(int) * (size_t)NA);
   for (c = 0; c < NV; ++c)
     for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
       if (w_anz[k] != 0) touch[cpmpc_a_row[k]] |= c < CPMPC_M ? 1 : 2;  /* NaN touches */
@@ -182,7 +190,7 @@ static void split_rows(void) {
 /* DAQP's dense row-major A of q from the current nonzeros: all rows (axis < 0) or an axis's */
 static void wqp_fill_a(wqp* q, int axis) {
   int c, k, r;
-  memset(q->A, 0, sizeof q->A);
+  memset(q->A, 0, sizeof(c_float) * (size_t)q->na * (size_t)q->n);  /* the rows used */
   if (axis < 0) {
     for (c = 0; c < NV; ++c)
       for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
@@ -247,7 +255,7 @@ static int wqp_solve(wqp* q, int axis, const c_float* g, const c_float* lb, cons
  * then is a workspace's dense A written again and its M = A R^-1 recomputed, when next used */
 static void update_a(void) {
   if (a_version && !values_differ(q_a, w_anz, CPMPC_A_NNZ)) return;
-  memcpy(w_anz, q_a, sizeof w_anz);
+  memcpy(w_anz, q_a, sizeof(casadi_real) * (size_t)CPMPC_A_NNZ);
   ++a_version;
   split_rows();
 }
@@ -288,16 +296,17 @@ typedef struct {
   DAQPWorkspace work;
   DAQPProblem qp;
   DAQPSettings set;
-  c_float H[NS * NS], A[2 * NR * NS], bl[NS + 2 * NR], bu[NS + 2 * NR], f[NS];
-  int sense[NS + 2 * NR];
-  c_float L0[NR * (NR + 1) / 2], D0[NR], lam0[NR];  /* {s >= 0} activated */
-  int WS0[NR], sense0[NS + 2 * NR], n0;
+  c_float H[NS_MAX * NS_MAX], A[2 * NR_MAX * NS_MAX], bl[NS_MAX + 2 * NR_MAX];
+  c_float bu[NS_MAX + 2 * NR_MAX], f[NS_MAX];
+  int sense[NS_MAX + 2 * NR_MAX];
+  c_float L0[NR_MAX * (NR_MAX + 1) / 2], D0[NR_MAX], lam0[NR_MAX];  /* {s >= 0} activated */
+  int WS0[NR_MAX], sense0[NS_MAX + 2 * NR_MAX], n0;
   int nv, nr;           /* ZMP variables, ZMP rows (= slacks) */
   int ready;
   long a_version;
 } sqp;
 static sqp s_full, s_ax[2];
-static c_float sx_lb[2][NR], sx_ub[2][NR], sx_x[2][NS];
+static c_float sx_lb[2][NR_MAX], sx_ub[2][NR_MAX], sx_x[2][NS_MAX];
 
 static void sqp_save(sqp* s) {
   DAQPWorkspace* w = &s->work;
@@ -322,11 +331,11 @@ static void sqp_restore(sqp* s) {
 
 /* the rows [Az I; Az -I] of s from the current nonzeros: all ZMP rows (axis < 0) or an axis's */
 static void sqp_fill_a(sqp* s, int axis) {
-  static int loc[NA];
+  static int loc[NA_MAX];
   int c, k, r, j, n = s->nv + s->nr, c0 = axis < 0 ? 0 : axis * CPMPC_M;
   for (r = 0; r < NA; ++r) loc[r] = axis < 0 && r < NR ? r : -1;
   if (axis >= 0) for (j = 0; j < s->nr; ++j) loc[sx_rows[axis][j]] = j;
-  memset(s->A, 0, sizeof s->A);
+  memset(s->A, 0, sizeof(c_float) * (size_t)(2 * s->nr) * (size_t)n);  /* the rows used */
   for (c = c0; c < c0 + s->nv; ++c)
     for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
       if ((j = loc[cpmpc_a_row[k]]) >= 0)
@@ -336,7 +345,7 @@ static void sqp_fill_a(sqp* s, int axis) {
 
 static int sqp_setup(sqp* s, int axis) {
   int i, j, n = s->nv + s->nr, off = axis < 0 ? 0 : axis * CPMPC_M;
-  memset(s->H, 0, sizeof s->H);
+  memset(s->H, 0, sizeof(c_float) * (size_t)n * (size_t)n);
   for (j = 0; j < s->nv; ++j)
     for (i = 0; i < s->nv; ++i) s->H[j * n + i] = cpmpc_h_dense[(j + off) * NV + i + off];
   for (i = s->nv; i < n; ++i) s->H[i * n + i] = CPMPC_SLACK_WEIGHT;
@@ -410,10 +419,22 @@ static int solve_soft_warm(const casadi_real* lb, const casadi_real* ub, casadi_
     for (j = 0; j < sx_cnt[k]; ++j) x[NV + sx_rows[k][j]] = sx_x[k][m + j];
   return 1;
 }
+/* a workspace as before its first set-up (without clearing its data arrays: a sized build's
+ * are megabytes, and each is written before it is read) */
+static void wqp_clear(wqp* q) {
+  memset(&q->work, 0, sizeof q->work); memset(&q->qp, 0, sizeof q->qp);
+  memset(&q->set, 0, sizeof q->set);
+  q->n = q->na = 0; q->ready = q->warm = 0; q->a_version = 0;
+}
+static void sqp_clear(sqp* s) {
+  memset(&s->work, 0, sizeof s->work); memset(&s->qp, 0, sizeof s->qp);
+  memset(&s->set, 0, sizeof s->set);
+  s->n0 = s->nv = s->nr = 0; s->ready = 0; s->a_version = 0;
+}
 #define WARM_STATIC_BYTES (sizeof w_full + sizeof w_ax + sizeof w_anz + sizeof ax_rows \
-  + sizeof ax_lb + sizeof ax_ub + sizeof ax_x + sizeof sx_rows + NA * sizeof(int) /* touch */ \
+  + sizeof ax_lb + sizeof ax_ub + sizeof ax_x + sizeof sx_rows + NA_MAX * sizeof(int) /* touch */ \
   + sizeof s_full + sizeof s_ax + sizeof sx_lb + sizeof sx_ub + sizeof sx_x \
-  + NA * sizeof(int) /* sqp_fill_a */)
+  + NA_MAX * sizeof(int) /* sqp_fill_a */)
 #else
 #define ARENA_REWIND() ((void)0)
 #define ARENA_BYTES 0
@@ -425,7 +446,8 @@ static int arena_overflow = 0;
 /* ---------------- the QP solvers: CasADi-generated conics in cpmpc_gen.c ------------------- *
  * (not with daqp: its QPs go to DAQP directly, above, so a daqp step calls no CasADi conic and
  * a loop build of workbench.codegen.loop_build compiles none) */
-static casadi_real q_cost, q_lam_a[NA], q_lam_x[NV], s_cost, s_lam_a[2 * NR], s_lam_x[NS];
+static casadi_real q_cost, q_lam_a[NA_MAX], q_lam_x[NV_MAX], s_cost, s_lam_a[2 * NR_MAX];
+static casadi_real s_lam_x[NS_MAX];
 #ifdef CPMPC_SOLVER_DAQP
 static void solver_init(void) {}
 #else
@@ -437,7 +459,7 @@ static void solver_init(void) {
 #endif
 #ifndef CPMPC_SOLVER_DAQP  /* daqp: solve_main_warm */
 static int solve_main(const casadi_real* lba, const casadi_real* uba, casadi_real* x) {
-  static casadi_real lbx[NV], ubx[NV];
+  static casadi_real lbx[NV_MAX], ubx[NV_MAX];
   int i;
   if (!well_posed(lba, uba, NA)) return 0;
   memset(g_arg, 0, sizeof g_arg); memset(g_res, 0, sizeof g_res);
@@ -496,7 +518,7 @@ int cpmpc_init(void) {
 static void project_first(const double p_prev[2], const double* a, const double* lb,
                           const double* ub, double out[2]) {
   double p0 = p_prev[0], p1 = p_prev[1];
-  double corr[CPMPC_R][2], before[CPMPC_R][2], b0 = 0, b1 = 0;
+  double corr[CPMPC_R_MAX][2], before[CPMPC_R_MAX][2], b0 = 0, b1 = 0;
   int it, k;
   memset(corr, 0, sizeof corr);
   for (it = 0; it < CPMPC_PROJECTION_ITERS; ++it) {
@@ -524,9 +546,9 @@ static void project_first(const double p_prev[2], const double* a, const double*
   out[0] = p0; out[1] = p1;
 }
 
-int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2 * CPMPC_NP],
-               const double con_a[2 * CPMPC_NR], const double con_lb[CPMPC_NR],
-               const double con_ub[CPMPC_NR], double p[2], double P[2 * CPMPC_M]) {
+int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2 * CPMPC_NP_MAX],
+               const double con_a[2 * CPMPC_NR_MAX], const double con_lb[CPMPC_NR_MAX],
+               const double con_ub[CPMPC_NR_MAX], double p[2], double P[2 * CPMPC_M_MAX]) {
   const casadi_real* x = 0;
   double h[2];
   int status = CPMPC_FAILED, i;
@@ -553,9 +575,9 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
 #endif
     x = q_x; status = CPMPC_OK;
   }
-#if CPMPC_NTERM > 0
-  if (!x) {
-    memcpy(q_lba2, q_lba, sizeof q_lba); memcpy(q_uba2, q_uba, sizeof q_uba);
+  if (CPMPC_NTERM > 0 && !x) {
+    memcpy(q_lba2, q_lba, sizeof(casadi_real) * (size_t)NA);
+    memcpy(q_uba2, q_uba, sizeof(casadi_real) * (size_t)NA);
     for (i = NR; i < NA; ++i) { q_lba2[i] = -INFINITY; q_uba2[i] = INFINITY; }
     g_n_qp = 2;
 #ifdef CPMPC_SOLVER_DAQP  /* the warm workspace: terminal rows free, never active */
@@ -567,7 +589,6 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
       x = q_x; status = CPMPC_FALLBACK_TERMINAL;
     }
   }
-#endif
   if (!x) {
 #ifdef CPMPC_SOLVER_DAQP
     g_n_qp += 1;
@@ -601,8 +622,8 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
 }
 
 int cpmpc_unconstrained(const double xi[2], const double p_prev[2],
-                        const double xi_ref[2 * CPMPC_NP], double P[2 * CPMPC_M]) {
-  static casadi_real xo[NV];
+                        const double xi_ref[2 * CPMPC_NP_MAX], double P[2 * CPMPC_M_MAX]) {
+  static casadi_real xo[NV_MAX];
   int i;
   g_arg[0] = xi; g_arg[1] = p_prev; g_arg[2] = xi_ref;
   g_res[0] = xo;
@@ -624,10 +645,11 @@ void cpmpc_reset(void) {
  * next main QP sets its solver up again, H factored anew */
 void cpmpc_reload(void) {
 #ifdef CPMPC_SOLVER_DAQP
-  /* every persistent workspace is set up again, from the bottom of the arena */
-  memset(&w_full, 0, sizeof w_full); memset(w_ax, 0, sizeof w_ax);
+  /* every persistent workspace is set up again, from the bottom of the arena (their data
+   * arrays are written again before they are read: H, A at set-up and on a new A) */
+  wqp_clear(&w_full); wqp_clear(&w_ax[0]); wqp_clear(&w_ax[1]);
   a_version = 0; ax_h = -1; ax_split = 0;
-  memset(&s_full, 0, sizeof s_full); memset(s_ax, 0, sizeof s_ax);  /* H_soft too */
+  sqp_clear(&s_full); sqp_clear(&s_ax[0]); sqp_clear(&s_ax[1]);  /* H_soft too */
   sx_split = 0; sx_half_nr[0] = sx_half_nr[1] = -1;
   arena_base = arena_top = 0;
 #endif
@@ -640,5 +662,5 @@ unsigned long cpmpc_static_bytes(void) {
   return (unsigned long)(sizeof g_arg + sizeof g_res + sizeof g_iw + sizeof g_w + sizeof q_g
       + sizeof q_a + sizeof q_lba + sizeof q_uba + sizeof q_lba2 + sizeof q_uba2 + sizeof s_g
       + sizeof s_a + sizeof s_lba + sizeof s_uba + sizeof s_lbx + sizeof s_ubx + sizeof q_x
-      + sizeof s_x + NA * sizeof(casadi_real) /* rows_hold */ + SOLVER_STATIC_BYTES);
+      + sizeof s_x + NA_MAX * sizeof(casadi_real) /* rows_hold */ + SOLVER_STATIC_BYTES);
 }

@@ -31,8 +31,9 @@ static int phase_of(const cpmpc_supports* s, double t) {
 
 /* the step's inputs at time t [s] (of the design in use); 0, or -1 if the walk is too long */
 int cpmpc_loop_inputs(const cpmpc_rt_design* d, const cpmpc_walk* w, const cpmpc_supports* s,
-                      double t, double xi_ref[2 * CPMPC_NP], double con_a[2 * CPMPC_NR],
-                      double con_lb[CPMPC_NR], double con_ub[CPMPC_NR]) {
+                      double t, double xi_ref[2 * CPMPC_NP_MAX],
+                      double con_a[2 * CPMPC_NR_MAX], double con_lb[CPMPC_NR_MAX],
+                      double con_ub[CPMPC_NR_MAX]) {
   int i, r;
   cpmpc_rt_use(d);
   if (cpmpc_reference(w, t, xi_ref) != 0) return -1;
@@ -52,16 +53,24 @@ int cpmpc_loop_inputs(const cpmpc_rt_design* d, const cpmpc_walk* w, const cpmpc
 /* one tick of design d: the status of cpmpc_step, or -1 (walk too long for the C reference) */
 int cpmpc_loop_tick(const cpmpc_rt_design* d, const cpmpc_walk* w, const cpmpc_supports* s,
                     double t, const double xi[2], const double p_prev[2], double p[2],
-                    double P[2 * CPMPC_M]) {
-  static double xi_ref[2 * CPMPC_NP], con_a[2 * CPMPC_NR], con_lb[CPMPC_NR], con_ub[CPMPC_NR];
+                    double P[2 * CPMPC_M_MAX]) {
+  static double xi_ref[2 * CPMPC_NP_MAX], con_a[2 * CPMPC_NR_MAX], con_lb[CPMPC_NR_MAX];
+  static double con_ub[CPMPC_NR_MAX];
   if (cpmpc_loop_inputs(d, w, s, t, xi_ref, con_a, con_lb, con_ub) != 0) return -1;
   return cpmpc_step(xi, p_prev, xi_ref, con_a, con_lb, con_ub, p, P);
 }
 
-/* the sizes the library was built for: M, NP, R, and the longest walk (steps) it previews */
-void cpmpc_loop_sizes(int out[4]) {
-  out[0] = CPMPC_M;
-  out[1] = CPMPC_NP;
-  out[2] = CPMPC_R;
+/* the sizes the library was built for: M, NP, R (a sized build: their maxima), the longest
+ * walk (steps) it previews, and whether it is sized (1: any design within those maxima, the
+ * terminal rows of CPMPC_NTERM_MAX included; 0: the one shape) */
+void cpmpc_loop_sizes(int out[5]) {
+  out[0] = CPMPC_M_MAX;
+  out[1] = CPMPC_NP_MAX;
+  out[2] = CPMPC_R_MAX;
   out[3] = CPMPC_REF_MAX_SEGMENTS - 2;
+#ifdef CPMPC_RT_SIZES
+  out[4] = 1;
+#else
+  out[4] = 0;
+#endif
 }

@@ -33,7 +33,7 @@ static void zmp_of(const cpmpc_walk* w, int i, double p[2]) {
   } else { p[0] = 0; p[1] = 0; }
 }
 
-int cpmpc_reference(const cpmpc_walk* w, double t, double xi_ref[2 * CPMPC_NP]) {
+int cpmpc_reference(const cpmpc_walk* w, double t, double xi_ref[2 * CPMPC_NP_MAX]) {
   static double xi_ini[MAXSEG][2], zmp[MAXSEG][2];
   const double om = CPMPC_OMEGA;
   int n1 = w->n_steps + 1, jw, last, i, k, c;

@@ -5,14 +5,15 @@
 
 const cpmpc_rt_design* cpmpc_rt = 0;
 
-#define NFLAT (4 + 2 * CPMPC_NP + 4 * CPMPC_NR)
+#define NFLAT_MAX (4 + 2 * CPMPC_NP_MAX + 4 * CPMPC_NR_MAX)
 #define NOUT (CPMPC_NV + CPMPC_A_NNZ + 2 * CPMPC_NA)
-static double rt_flat[NFLAT], rt_out[NOUT];
+#define NOUT_MAX (CPMPC_NV_MAX + CPMPC_A_NNZ_MAX + 2 * CPMPC_NA_MAX)
+static double rt_flat[NFLAT_MAX], rt_out[NOUT_MAX];
 
 /* flat = (xi, p_prev, xi_ref, con_a, con_lb, con_ub), as the CasADi function's inputs (the
  * first n_args given, the others zero); rt_out[0 .. n_rows) = c + J flat */
 static void affine(const casadi_real** arg, int n_args, int n_rows) {
-  static const int len[6] = {2, 2, 2 * CPMPC_NP, 2 * CPMPC_NR, CPMPC_NR, CPMPC_NR};
+  const int len[6] = {2, 2, 2 * CPMPC_NP, 2 * CPMPC_NR, CPMPC_NR, CPMPC_NR};
   const cpmpc_rt_design* d = cpmpc_rt;
   int a, k, r, o = 0;
   for (a = 0; a < 6; ++a) {

@@ -239,9 +239,10 @@ class TouchdownDetector:
 
     A robot pushed sideways rolls onto its swing foot before the walk says it lands, and even
     an unpushed sole meets the ground some milliseconds before its arc ends (up to ~20 ms on
-    TALOS: the arc's last millimetre is slow); a fixed design keeps its plan (the IK presses the sole towards its
-    arc), an adapting one re-plans from where and when the foot really landed
-    (`AdaptiveController.land`): the support of its MPC is then the one the robot stands on.
+    TALOS: the arc's last millimetre is slow); a fixed design keeps its plan (the IK presses
+    the sole towards its arc), an adapting one re-plans from where and when the foot really
+    landed (`AdaptiveController.land`): the support of its MPC is then the one the robot
+    stands on.
 
     Args:
         weight: the robot's weight [N]."""
