@@ -4,6 +4,7 @@ corruption, and the fall-back without a compiler."""
 
 from __future__ import annotations
 
+import ctypes
 import multiprocessing as mp
 import time
 from pathlib import Path
@@ -11,11 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.codegen import loop, loop_build
+from workbench.codegen import collect_vectors, loop, loop_build
 from workbench.codegen.cache import MANIFEST, MARKER, BuildCache
 from workbench.config import Design, Scenario
 from workbench.errors import SpecError
 from workbench.mpc import MPCController
+from workbench.mpc.problem import PARAM_NAMES
 from workbench.sim.nominal import simulate_nominal
 
 PUSH = Scenario.from_dict({"name": "push", "pushes": [
@@ -94,6 +96,44 @@ def test_daqp_designs_of_every_shape_share_one_sized_library(cache):
         py = simulate_nominal(d, PUSH)
         assert np.max(np.abs(c.trace["xi"] - py.trace["xi"])) <= 1e-9
         np.testing.assert_array_equal(c.trace["solve_status"], py.trace["solve_status"])
+
+
+def test_the_sized_build_solves_the_package_vectors(cache):
+    # a hard terminal and pushes: the main QP, the terminal and the soft fallbacks and the
+    # hold-previous projection of the sized build, each against the cold Python solution of
+    # the package's test vectors (the package's own `make test` rule: status equal, P within
+    # 1e-9 m)
+    d = Design.from_dict({"mpc.schedule": "table1", "mpc.terminal": "hard"})
+    v = collect_vectors(d, n_vectors=300)
+    assert set(np.unique(v["status"])) == {0, 1, 2, 3}
+    c = loop.CompiledLoopController(d, cache=cache)
+    assert c.lib.sized
+    c.qp_inputs(0.0, np.zeros(2), np.zeros(2))  # makes d the library's design
+    step = c.lib.lib.cpmpc_step
+    step.argtypes, step.restype = [ctypes.c_void_p] * 8, ctypes.c_int
+    p, P = np.zeros(2), np.zeros((d.schedule.n_vars_per_axis, 2))
+    for k in range(len(v["status"])):
+        args = [np.ascontiguousarray(v[n][k], dtype=float) for n in PARAM_NAMES]
+        st = step(*(a.ctypes.data for a in args), p.ctypes.data, P.ctypes.data)
+        assert st == v["status"][k], k
+        assert np.max(np.abs(P - v["P"][k])) <= 1e-9, k
+
+
+def test_numbers_past_the_maxima_are_refused_by_the_c_side(cache):
+    d = Design.from_dict({"mpc.schedule": "table1", **SHORT})
+    c = loop.CompiledLoopController(d, cache=cache)
+    good = loop_build.build_loop(d, cache=cache).numbers
+    xi = np.zeros(2)
+    c.step(0.0, xi, xi)
+    for k, v in ((0, c.lib.M + 1), (4, 10 ** 6)):  # control samples, A's nonzeros
+        bad = {**good, "sizes": good["sizes"].copy()}
+        bad["sizes"][k] = v
+        c._set_design(bad)
+        with pytest.raises(RuntimeError, match="do not fit the loop library"):
+            c.step(0.0, xi, xi)
+    c._set_design(good)  # and the library still runs the design that fits
+    got = simulate_nominal(d, PUSH, controller=c).trace["p"]
+    assert np.max(np.abs(got - simulate_nominal(d, PUSH).trace["p"])) <= 1e-9
 
 
 def test_a_design_past_the_maxima_gets_a_larger_sized_build(cache):

@@ -129,6 +129,9 @@ class _Design(ctypes.Structure):
                 ("a_colind", ctypes.c_void_p), ("a_row", ctypes.c_void_p)]
 
 
+#: the negative codes of cpmpc_loop_tick / cpmpc_loop_inputs
+_LOOP_ERRORS = {-1: "the C reference cannot hold this walk",
+                -2: "the design's numbers do not fit the loop library (sizes past its maxima)"}
 _LIBRARIES: dict[Path, LoopLibrary] = {}
 #: a new number for every controller's numbers: the C side sets its solver up again when the
 #: design in use changes, and a freed controller's address can be the next one's
@@ -232,7 +235,7 @@ class CompiledLoopController:
         st = self.lib.lib.cpmpc_loop_tick(self._dp, self._wp, self._sp, t, *self._addr)
         dt = time.perf_counter() - t0
         if st < 0:
-            raise RuntimeError("the C reference cannot hold this walk")
+            raise RuntimeError(_LOOP_ERRORS.get(st, f"cpmpc_loop_tick returned {st}"))
         return Plan(float(t), self._p.copy(), self._P.copy(), t + self.t_control, Status(st), dt,
                     int(self.lib.lib.cpmpc_last_n_qp()))
 
@@ -241,9 +244,10 @@ class CompiledLoopController:
         m, n_pred, r = self._sizes
         xi_ref, con_a = np.zeros((n_pred, 2)), np.zeros((m * r, 2))
         lb, ub = np.zeros(m * r), np.zeros(m * r)
-        if self.lib.lib.cpmpc_loop_inputs(self._dp, self._wp, self._sp, t, *(
-                x.ctypes.data for x in (xi_ref, con_a, lb, ub))) != 0:
-            raise RuntimeError("the C reference cannot hold this walk")
+        st = self.lib.lib.cpmpc_loop_inputs(self._dp, self._wp, self._sp, t, *(
+            x.ctypes.data for x in (xi_ref, con_a, lb, ub)))
+        if st != 0:
+            raise RuntimeError(_LOOP_ERRORS.get(st, f"cpmpc_loop_inputs returned {st}"))
         return np.asarray(xi, float), np.asarray(p_prev, float), xi_ref, con_a, lb, ub
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from ..config import Design, Scenario
+from ..model.polygons import INACTIVE
 from ..mpc import MPCController, RecordingController, Status
 from ..mpc.problem import PARAM_NAMES
 from ..sim.nominal import simulate_nominal
@@ -125,15 +126,31 @@ def real_inputs(ticks: list, keep: list[int], rng) -> tuple[list, list[str]]:
     return inputs, tags
 
 
+def _cross(lb: float, ub: float) -> tuple[float, float]:
+    """The bounds of a row crossed by 2 cm beyond each of its finite bounds: a two-sided row
+    swapped (lb' = ub + 2 cm, ub' = lb - 2 cm), a one-sided row (the other bound at
+    `INACTIVE`, the hull rows) about its finite bound b (b + 2 cm, b - 2 cm): swapping that
+    one would cross it by 1e6 m, a QP whose slack cost (~1e16) leaves P undetermined at the
+    micrometre."""
+    if lb <= -INACTIVE:
+        lb = ub
+    elif ub >= INACTIVE:
+        ub = lb
+    return ub + 0.02, lb - 0.02
+
+
 def synthetic_inputs(ticks: list, n_soft: int, n_nan: int, n_rows: int,
                      rng) -> tuple[list, list[str]]:
-    """Random real ticks with one row's bounds crossed by 2 cm, then ticks with a NaN CP."""
+    """Random real ticks with one row's bounds crossed by 2 cm (`_cross`; a row of the
+    polygon: not a padding row without coefficients or bounds), then ticks with a NaN CP."""
     inputs, tags = [], []
     for _ in range(n_soft):
         tag, t, inp = ticks[int(rng.integers(len(ticks)))]
         xi, pp, xr, a, lb, ub = (np.array(x, float, copy=True) for x in inp)
-        r = int(rng.integers(n_rows))
-        lb[r], ub[r] = ub[r] + 0.02, lb[r] - 0.02
+        rows = [r for r in range(n_rows) if np.any(a[r] != 0)
+                and (lb[r] > -INACTIVE or ub[r] < INACTIVE)]
+        r = rows[int(rng.integers(len(rows)))]
+        lb[r], ub[r] = _cross(lb[r], ub[r])
         inputs.append((xi, pp, xr, a, lb, ub))
         tags.append(f"crossed_row{r}:{tag}@{t:.3f}")
     for _ in range(n_nan):

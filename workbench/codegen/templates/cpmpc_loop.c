@@ -29,13 +29,14 @@ static int phase_of(const cpmpc_supports* s, double t) {
   return lo;
 }
 
-/* the step's inputs at time t [s] (of the design in use); 0, or -1 if the walk is too long */
+/* the step's inputs at time t [s] of design d; 0, -1 if the walk is too long for the C
+ * reference, -2 if d does not fit this build (cpmpc_rt_use) */
 int cpmpc_loop_inputs(const cpmpc_rt_design* d, const cpmpc_walk* w, const cpmpc_supports* s,
                       double t, double xi_ref[2 * CPMPC_NP_MAX],
                       double con_a[2 * CPMPC_NR_MAX], double con_lb[CPMPC_NR_MAX],
                       double con_ub[CPMPC_NR_MAX]) {
   int i, r;
-  cpmpc_rt_use(d);
+  if (cpmpc_rt_use(d) != 0) return -2;
   if (cpmpc_reference(w, t, xi_ref) != 0) return -1;
   for (i = 0; i < CPMPC_M; ++i) {
     int j = phase_of(s, t + cpmpc_control_starts[i]);
@@ -50,13 +51,14 @@ int cpmpc_loop_inputs(const cpmpc_rt_design* d, const cpmpc_walk* w, const cpmpc
   return 0;
 }
 
-/* one tick of design d: the status of cpmpc_step, or -1 (walk too long for the C reference) */
+/* one tick of design d: the status of cpmpc_step, or the negative code of cpmpc_loop_inputs */
 int cpmpc_loop_tick(const cpmpc_rt_design* d, const cpmpc_walk* w, const cpmpc_supports* s,
                     double t, const double xi[2], const double p_prev[2], double p[2],
                     double P[2 * CPMPC_M_MAX]) {
   static double xi_ref[2 * CPMPC_NP_MAX], con_a[2 * CPMPC_NR_MAX], con_lb[CPMPC_NR_MAX];
   static double con_ub[CPMPC_NR_MAX];
-  if (cpmpc_loop_inputs(d, w, s, t, xi_ref, con_a, con_lb, con_ub) != 0) return -1;
+  int r = cpmpc_loop_inputs(d, w, s, t, xi_ref, con_a, con_lb, con_ub);
+  if (r != 0) return r;
   return cpmpc_step(xi, p_prev, xi_ref, con_a, con_lb, con_ub, p, P);
 }
 

@@ -52,11 +52,27 @@ int cpmpc_lfb(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi
   return 0;
 }
 
-void cpmpc_rt_use(const cpmpc_rt_design* d) {
+/* whether d fits this build: a sized build's buffers hold its sizes, the affine map its rows */
+static int fits(const cpmpc_rt_design* d) {
+#ifdef CPMPC_RT_SIZES
+  int nr = d->m * d->r, nv = 2 * d->m, na = nr + d->nterm;
+  if (d->m < 1 || d->m > CPMPC_M_MAX || d->np < 1 || d->np > CPMPC_NP_MAX || d->r < 1 ||
+      d->r > CPMPC_R_MAX || d->nterm < 0 || d->nterm > CPMPC_NTERM_MAX ||
+      d->a_nnz < 0 || d->a_nnz > CPMPC_A_NNZ_MAX || d->as_nnz < 0 ||
+      d->as_nnz > CPMPC_AS_NNZ_MAX || d->a_colind[nv] != d->a_nnz) return 0;
+  return d->n_out == nv + d->a_nnz + 2 * na && d->n_flat == 4 + 2 * d->np + 4 * nr;
+#else
+  return d->n_out == NOUT && d->n_flat == 4 + 2 * CPMPC_NP + 4 * CPMPC_NR;
+#endif
+}
+
+int cpmpc_rt_use(const cpmpc_rt_design* d) {
   static long generation = -1;
   if (d != cpmpc_rt || d->generation != generation) {
+    if (!fits(d)) return -1;
     cpmpc_rt = d;
     generation = d->generation;
     cpmpc_reload();
   }
+  return 0;
 }

@@ -43,8 +43,9 @@ int cpmpc_qp_data(const casadi_real** arg, casadi_real** res, casadi_int* iw, ca
 int cpmpc_lfb(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w,
               int mem);
 /* make d the design of the next steps (the solver is set up again when it changes: another
- * address or another generation) */
-void cpmpc_rt_use(const cpmpc_rt_design* d);
+ * address or another generation); 0, or -1 (nothing changed) if d does not fit this build
+ * (sizes past its maxima, an affine map of other sizes) */
+int cpmpc_rt_use(const cpmpc_rt_design* d);
 void cpmpc_reload(void);
 
 #define CPMPC_SLACK_WEIGHT (cpmpc_rt->slack_weight)
