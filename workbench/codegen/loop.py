@@ -129,6 +129,8 @@ class _Design(ctypes.Structure):
                 ("a_colind", ctypes.c_void_p), ("a_row", ctypes.c_void_p)]
 
 
+#: the statuses by code (an enum call per tick costs more than the tuple lookup)
+_STATUS = tuple(sorted(Status, key=int))
 #: the negative codes of cpmpc_loop_tick / cpmpc_loop_inputs
 _LOOP_ERRORS = {-1: "the C reference cannot hold this walk",
                 -2: "the design's numbers do not fit the loop library (sizes past its maxima)"}
@@ -199,6 +201,7 @@ class CompiledLoopController:
         self._sizes = (sched.n_vars_per_axis, sched.n_pred, m.rows_per_sample)
         self._p, self._P = np.zeros(2), np.zeros((sched.n_vars_per_axis, 2))
         self._addr = [a.ctypes.data for a in (self._xi, self._pp, self._p, self._P)]
+        self._tick, self._n_qp = lib.lib.cpmpc_loop_tick, lib.lib.cpmpc_last_n_qp
 
     def _set_design(self, numbers: dict) -> None:
         kind = {"j_rowptr": np.int32, "j_col": np.int32, "a_colind": np.int64,
@@ -232,12 +235,12 @@ class CompiledLoopController:
         self._xi[:] = xi
         self._pp[:] = p_prev
         t0 = time.perf_counter()
-        st = self.lib.lib.cpmpc_loop_tick(self._dp, self._wp, self._sp, t, *self._addr)
+        st = self._tick(self._dp, self._wp, self._sp, t, *self._addr)
         dt = time.perf_counter() - t0
         if st < 0:
             raise RuntimeError(_LOOP_ERRORS.get(st, f"cpmpc_loop_tick returned {st}"))
-        return Plan(float(t), self._p.copy(), self._P.copy(), t + self.t_control, Status(st), dt,
-                    int(self.lib.lib.cpmpc_last_n_qp()))
+        return Plan(float(t), self._p.copy(), self._P.copy(), t + self.t_control, _STATUS[st],
+                    dt, self._n_qp())
 
     def qp_inputs(self, t: float, xi, p_prev) -> tuple:
         """The step's inputs as the C tick computes them (as `HorizonInputs` returns them)."""

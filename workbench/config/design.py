@@ -411,7 +411,15 @@ class Design:
                 json.dumps(m.solver_options, sort_keys=True))
 
     def make_walk(self) -> Walk:
-        """The design's `Walk` (footprints and timing)."""
+        """The design's `Walk` (footprints and timing): made once per design (both are
+        immutable), then the same object."""
+        walk = self.__dict__.get("_walk")
+        if walk is None:
+            walk = self._make_walk()
+            object.__setattr__(self, "_walk", walk)
+        return walk
+
+    def _make_walk(self) -> Walk:
         w, m = self.walk, self.model
         timing = dict(t_init=w.t_init, t_ds=w.t_ds, t_ss=w.t_ss, t_final=w.t_final,
                       foot_length=m.foot_length, foot_width=m.foot_width)

@@ -72,13 +72,18 @@ def rectangles_overlap(a: np.ndarray, b: np.ndarray, tol: float = 1e-9) -> bool:
     return True
 
 
-def distance_outside(points: np.ndarray, verts: np.ndarray) -> np.ndarray:
-    """Euclidean distance [m] of points (n, 2) to a CCW convex polygon; 0 inside."""
+def distance_outside(points: np.ndarray, verts: np.ndarray, planes=None) -> np.ndarray:
+    """Euclidean distance [m] of points (n, 2) to a CCW convex polygon; 0 inside. planes: its
+    `halfplanes`, if known."""
     points = np.atleast_2d(points)
-    n, b = halfplanes(verts)
-    inside = (points @ n.T - b <= 0).all(axis=1)
+    n, b = halfplanes(verts) if planes is None else planes
+    out = np.zeros(len(points))
+    # the distance to the edges of the points not inside only (each point's own arithmetic)
+    k = np.flatnonzero(~(points @ n.T - b <= 0).all(axis=1))
+    if len(k) == 0:
+        return out
     a, e = verts, np.roll(verts, -1, axis=0) - verts
-    rel = points[:, None, :] - a[None]
+    rel = points[k, None, :] - a[None]
     s = np.clip(np.einsum("nkj,kj->nk", rel, e) / np.einsum("kj,kj->k", e, e), 0.0, 1.0)
-    d = np.linalg.norm(rel - s[..., None] * e[None], axis=2).min(axis=1)
-    return np.where(inside, 0.0, d)
+    out[k] = np.linalg.norm(rel - s[..., None] * e[None], axis=2).min(axis=1)
+    return out

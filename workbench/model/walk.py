@@ -98,6 +98,9 @@ class Walk:
     t_ss_steps: tuple | None = None
     check_overlap: bool = field(default=True, repr=False, compare=False)
     _starts: np.ndarray = field(init=False, repr=False, compare=False)
+    #: (phase index, mode) -> support polygon (read-only), (index, "planes") -> the true
+    #: polygon's `halfplanes`: a walk is immutable
+    _polygons: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if len(self.footprints) < 3:
@@ -121,6 +124,7 @@ class Walk:
             t0 = self.t_init + k * self.t_step if uniform else t0 + self.t_ds + ss[k - 1]
         starts.append(t0)
         object.__setattr__(self, "_starts", np.array(starts))
+        object.__setattr__(self, "_polygons", {})
         if not self.check_overlap:
             return
         for i in range(len(self.footprints) - 1):
@@ -221,8 +225,17 @@ class Walk:
         """CCW vertices of the support polygon of a phase.
 
         mode: "box" (double support approximated by the axis-aligned bounding box of both feet,
-        the paper's approximation), "hull" or "true" (exact convex hull of both feet).
+        the paper's approximation), "hull" or "true" (exact convex hull of both feet). The
+        array is read-only (computed once per phase and mode).
         """
+        key = (index, mode)
+        v = self._polygons.get(key)
+        if v is None:
+            v = self._polygons[key] = self._polygon(index, mode)
+            v.flags.writeable = False
+        return v
+
+    def _polygon(self, index: int, mode: str) -> np.ndarray:
         feet = self.phase_feet(index)
         corners = np.vstack([f.corners(self.foot_length, self.foot_width) for f in feet])
         if len(feet) == 1:
@@ -316,21 +329,34 @@ class Walk:
         """Distance [m] of ZMPs p (K, 2) outside the true support polygon at times ts (K,)."""
         ts = np.atleast_1d(np.asarray(ts, float))
         p = np.atleast_2d(p)
-        idx = np.maximum(self.phase_index(ts), 0)
         out = np.zeros(len(ts))
-        for i in np.unique(idx):
-            m = idx == i
-            out[m] = distance_outside(p[m], self.polygon_of_phase(int(i), "true"))
+        for a, b, i in _runs(np.maximum(self.phase_index(ts), 0)):
+            v = self.polygon_of_phase(i, "true")
+            planes = self._polygons.get((i, "planes"))
+            if planes is None:
+                planes = self._polygons[i, "planes"] = halfplanes(v)
+            out[a:b] = distance_outside(p[a:b], v, planes)
         return out
 
     def bounds_of_true_polygon(self, ts) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounds (lo, hi), each (K, 2), of the true support polygon at ts."""
         idx = np.maximum(self.phase_index(np.atleast_1d(ts)), 0)
         lo, hi = np.zeros((len(idx), 2)), np.zeros((len(idx), 2))
-        for i in np.unique(idx):
-            v = self.polygon_of_phase(int(i), "true")
-            lo[idx == i], hi[idx == i] = v.min(axis=0), v.max(axis=0)
+        for a, b, i in _runs(idx):
+            v = self.polygon_of_phase(i, "true")
+            lo[a:b], hi[a:b] = v.min(axis=0), v.max(axis=0)
         return lo, hi
+
+
+def _runs(idx: np.ndarray) -> list[tuple[int, int, int]]:
+    """(start, end, value) of the runs of equal values of idx (1-D): the ticks of one phase,
+    contiguous in a time series."""
+    if len(idx) == 0:
+        return []
+    cut = np.flatnonzero(np.diff(idx)) + 1
+    starts = np.concatenate([[0], cut])
+    ends = np.concatenate([cut, [len(idx)]])
+    return list(zip(starts.tolist(), ends.tolist(), idx[starts].tolist()))
 
 
 def _other(side: str) -> str:
