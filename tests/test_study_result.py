@@ -70,3 +70,26 @@ def test_resolve_design_of_a_real_study_file():
 def test_resolve_design_of_a_missing_file(tmp_path):
     with pytest.raises(SpecError, match="nope.toml: file: expected an existing study file"):
         resolve_design(tmp_path / "nope.toml", "D")
+
+
+def test_trace_files_round_trip_and_deflate_what_compresses(tmp_path):
+    import zipfile
+
+    from workbench.study.traces import load_trace, save_trace
+
+    rng = np.random.default_rng(3)
+    trace = {"t": np.arange(5001) * 1e-3, "noise": rng.normal(size=(5001, 2)),
+             "held": np.repeat(rng.normal(size=(50, 2)), 100, axis=0),
+             "status": np.zeros(50, dtype=np.int64), "nan": np.array([np.nan, np.inf, -0.0])}
+    path = tmp_path / "trace.npz"
+    save_trace(trace, path)
+    back = load_trace(path)
+    with np.load(path) as z:  # numpy's own reader: a plain .npz
+        assert sorted(z.files) == sorted(trace)
+    for k, v in trace.items():
+        assert back[k].dtype == v.dtype and back[k].shape == v.shape
+        assert back[k].tobytes() == v.tobytes(), k  # bit for bit (-0.0, NaN)
+    kind = {i.filename: i.compress_type for i in zipfile.ZipFile(path).infolist()}
+    assert kind["noise.npy"] == zipfile.ZIP_STORED      # random floats: deflate gains nothing
+    assert kind["held.npy"] == zipfile.ZIP_DEFLATED     # piecewise constant: it does
+    assert kind["t.npy"] == zipfile.ZIP_DEFLATED
