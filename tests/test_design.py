@@ -1,5 +1,6 @@
 """Design and scenario validation: one clear error naming the file, the key, the expectation."""
 
+import numpy as np
 import pytest
 
 from workbench.config import KEYS, Design, Scenario
@@ -68,3 +69,15 @@ def test_walk_with_overlapping_footprints_is_refused_with_the_key():
     with pytest.raises(SpecError, match=r"study.toml: walk: expected a consistent walk .*overlap"):
         Design.from_dict({"walk.kind": "footprints", "walk.footprints": [
             [0, -0.095, 0], [0, 0.095, 0], [0.05, 0.03, 0]]}, source="study.toml")
+
+
+def test_an_initial_double_support_too_short_for_the_reference_is_refused():
+    # the CP reference's initial ZMP divides by 1 - exp(-omega t_init): at 1e-300 s that is 0
+    # (found by tests/test_properties.py); 10 ms is the shortest accepted
+    from workbench.model.reference import CPReference
+
+    with pytest.raises(SpecError, match=r"walk.t_init: expected a positive number in \[0.01"):
+        Design.from_dict({"walk.t_init": 1e-300})
+    d = Design.from_dict({"walk.t_init": 0.01})
+    ref = CPReference(d.make_walk(), d.omega, d.mpc.preview)
+    assert np.all(np.isfinite(ref.xi(np.linspace(0.0, 0.05, 11), t_now=0.0)))

@@ -51,7 +51,7 @@ def study_error(tmp_path, base="", push="{ t = 2.0, dv = [0.0, 0.1] }", stages="
 # --- ranges ---------------------------------------------------------------------------------
 @pytest.mark.parametrize("key,value,words", [
     ("walk.t_ss", 800.0, "(0, 5] [s]"),          # seconds meant as ms: ran until the timeout
-    ("walk.t_init", 0.0, "(0, 60] [s]"),
+    ("walk.t_init", 0.0, "[0.01, 60] [s]"),
     ("model.z_com", 80.0, "[0.1, 3] [m]"),       # cm meant as m
     ("sim.dt", 1.0, "(0, 0.1] [s]"),
     ("walk.stride", 20.0, "[0, 1.5] [m]"),

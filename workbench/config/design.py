@@ -116,7 +116,7 @@ RANGES: dict[str, tuple] = {
     "walk.stride": (0.0, 1.5, False),
     "walk.lateral": (0.0, 1.5, True),
     "walk.yaw_per_step": (-math.pi / 2, math.pi / 2, False),
-    "walk.t_init": (0.0, 60.0, True),
+    "walk.t_init": (0.01, 60.0, False),  # the initial ZMP divides by 1 - exp(-omega t_init)
     "walk.t_ds": (0.0, 5.0, False),
     "walk.t_ss": (0.0, 5.0, True),
     "walk.t_final": (0.0, 60.0, False),
