@@ -218,10 +218,13 @@ def test_valid_design_runs_a_short_walk(d, dv, push):
     if not m["diverged"]:  # ran the whole walk, every number finite
         assert math.isclose(m["sim_time_s"], design.duration, abs_tol=2 * design.sim.dt)
         assert all(math.isfinite(v) for v in m.values() if isinstance(v, float))
-    if not push and design.schedule.q.max() > 0 and design.schedule.horizon >= 0.2:
-        # a valid design that weighs its CP over a horizon of some length does not lose its
-        # own nominal walk (preview 1 or t_ds = 0 track it loosely: 16 mm at the end has been
-        # seen; q = 0 everywhere tracks nothing, and a 5 ms horizon with r = q diverges)
+    sched = design.schedule
+    if not push and 0 < sched.r.max() <= sched.q.max() and sched.horizon >= 0.2:
+        # a valid design that weighs its CP over a horizon of some length, at least as much as
+        # its ZMP changes, does not lose its own nominal walk (preview 1 or t_ds = 0 track it
+        # loosely: 16 mm at the end has been seen; q = 0 everywhere tracks nothing, a 5 ms
+        # horizon with r = q diverges, and r = 4 q over 0.24 s lets the CP run off: 199 mm in
+        # 2.3 s, growing)
         assert not m["diverged"] and m["cp_err_final_mm"] < 50.0, m
 
 

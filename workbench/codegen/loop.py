@@ -3,13 +3,14 @@
 ``mpc.backend``: ``"python"`` is the CasADi path; ``"c"`` the compiled one; ``"auto"`` (the
 default) takes C when a compiler is there, the plugin generates C, and the build is cached or
 costs less than the Python MPC time it saves over the walks that share it (`choose`; the study
-runner counts the walks of one QP shape). Without a compiler, ``"c"`` and ``"auto"`` run the
-Python step and say so in the ``mpc_backend_reason`` column.
+runner counts the walks that share a build: `build_group`). Without a compiler, ``"c"`` and
+``"auto"`` run the Python step and say so in the ``mpc_backend_reason`` column.
 
 `CompiledLoopController` is a `workbench.mpc.Controller` whose whole tick (the CP reference
 over the horizon, the support rows of each control sample, the step with its fallback chain)
-is one call into a shared build of its QP shape (`loop_build`), with the design's numbers, the
-walk and its phase table passed as data.
+is one call into a shared build (`loop_build`: a sized build for daqp, a build of its QP
+shape for the other plugins), with the design's numbers (with daqp its sizes too), the walk
+and its phase table passed as data.
 """
 
 from __future__ import annotations
@@ -141,7 +142,8 @@ _GENERATIONS = itertools.count()
 
 
 class LoopLibrary:
-    """ctypes view of a shape build: one per process (`load`), whatever the designs using it."""
+    """ctypes view of a sized or shape build: one per process (`load`), whatever the designs
+    using it."""
 
     def __init__(self, path: Path):
         self.path = Path(path)
@@ -191,7 +193,8 @@ class CompiledLoopController:
         lib = LoopLibrary.load(build.library_dir)
         sched, m = design.schedule, design.mpc
         if not lib.fits(sched.n_vars_per_axis, sched.n_pred, m.rows_per_sample):
-            raise ValueError("the loop library was built for another QP shape")
+            raise ValueError("the loop library was built for another QP shape (or smaller "
+                             "maxima)")
         self.lib = lib
         inputs = HorizonInputs(design, self.walk)  # the reference and times the Python path has
         self.reference, self.t_control = inputs.reference, inputs.t_control

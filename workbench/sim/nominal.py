@@ -64,10 +64,12 @@ class _Flow:
         i0, L = (np.array([sg[j] for sg in segments], dtype=int) for j in (0, 1))
         x0, xi0, pe, p = (np.array([sg[j] for sg in segments]) for j in (2, 3, 4, 5))
         s = np.repeat(np.arange(len(segments)), L)
-        ticks = np.arange(L.sum()) - np.repeat(np.cumsum(L) - L, L) + i0[s]
-        ep, em, sh = self.coefficients(ticks - i0[s])
-        X[ticks] = pe[s] + em * (x0[s] - pe[s]) + sh * (xi0[s] - pe[s])
-        XI[ticks] = pe[s] + ep * (xi0[s] - pe[s])
+        k = np.arange(L.sum()) - np.repeat(np.cumsum(L) - L, L)  # ticks into each stretch
+        ticks = k + i0[s]
+        ep, em, sh = self.coefficients(k)
+        pes, xi0s = pe[s], xi0[s]
+        X[ticks] = pes + em * (x0[s] - pes) + sh * (xi0s - pes)
+        XI[ticks] = pes + ep * (xi0s - pes)
         Pz[ticks] = p[s]
         X[i0], XI[i0] = x0, xi0  # the exact states at the starts
         return X, XI, Pz

@@ -79,8 +79,8 @@ class Job:
     scenario_hash: str
     scenario_params: dict
     workdir: str
-    #: walks of this run that share the compiled MPC build of the design's QP shape (the auto
-    #: backend counts them; not part of the key)
+    #: walks of this run that share the compiled MPC build of the design's QP
+    #: (`workbench.codegen.loop.build_group`; the auto backend counts them; not part of the key)
     shares: int = 1
 
     @property
