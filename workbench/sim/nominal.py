@@ -48,12 +48,15 @@ class _Flow:
         return ep, em, 0.5 * (ep - em)
 
     def end(self, x0, xi0, pe, L: int):
-        """(x, xi) L ticks after (x0, xi0) under the equivalent ZMP pe."""
+        """(x, xi) L ticks after (x0, xi0) under the equivalent ZMP pe (each an (x, y) pair of
+        floats: the same operations as `fill`'s on arrays, without a numpy call per solve)."""
         c = self._end.get(L)
         if c is None:
-            c = self._end[L] = self.coefficients(L)
+            c = self._end[L] = tuple(float(v.item()) for v in self.coefficients(L))
         ep, em, sh = c
-        return pe + em * (x0 - pe) + sh * (xi0 - pe), pe + ep * (xi0 - pe)
+        (x0x, x0y), (xi0x, xi0y), (px, py) = x0, xi0, pe
+        return ((px + em * (x0x - px) + sh * (xi0x - px), py + em * (x0y - py) + sh * (xi0y - py)),
+                (px + ep * (xi0x - px), py + ep * (xi0y - py)))
 
     def fill(self, segments: list, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The states (x, xi) and the applied ZMP p at every tick of the stretches
@@ -102,26 +105,35 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     acc = pushes.force / float(design.model.mass)
     shift = -zmp_equivalent_of_force(0.0, acc, omega)  # p - shift: the ZMP with the push force
     flow = _Flow(omega, dt)
-    x = walk.footprints[0].center * 0.5 + walk.footprints[1].center * 0.5
-    xi, p_prev, p = x.copy(), x.copy(), x.copy()
+    x0 = walk.footprints[0].center * 0.5 + walk.footprints[1].center * 0.5
+    # the state, the applied ZMP and the previous one as (x, y) pairs of floats
+    x = xi = p_prev = p = tuple(x0.tolist())
     ts = np.arange(n_ticks + 1) * dt
     log, segments = SolveLog(), []
     xi_ref_all = ctrl.reference.xi(ts)
     lim = float(design.sim.diverge_m) ** 2
     last, broke = n_ticks, False
     events = _events(n_ticks, per_solve, pushes, acc)
-    for i0, i1 in zip(events[:-1], events[1:]):
-        if i0 in pushes.dv:
-            xi = xi + pushes.dv[i0] / omega
+    # per stretch, as Python floats: its push, its force's ZMP shift, the reference at its start
+    dv_of = {int(k): tuple((v / omega).tolist()) for k, v in pushes.dv.items()}
+    starts = events[:-1]
+    shifts = shift[starts].tolist()
+    refs = None if adaptive else xi_ref_all[starts].tolist()
+    for k, (i0, i1) in enumerate(zip(starts.tolist(), events[1:].tolist())):
+        dxi = dv_of.get(i0)
+        if dxi is not None:
+            xi = (xi[0] + dxi[0], xi[1] + dxi[1])
         if i0 % per_solve == 0:
-            plan = ctrl.step(i0 * dt, xi, p_prev)
-            p = p_prev = np.asarray(plan.p, float)
+            plan = ctrl.step(i0 * dt, np.array(xi), np.array(p_prev))
+            p = p_prev = tuple(np.asarray(plan.p, float).tolist())
             log.add(plan)
-        pe = p - shift[i0]
+        sx, sy = shifts[k]
+        pe = (p[0] - sx, p[1] - sy)
         segments.append((i0, i1 - i0, x, xi, pe, p))
-        e = xi - (ctrl.reference.xi(i0 * dt)[0] if adaptive else xi_ref_all[i0])
-        if not e @ e <= lim:  # off its reference (or not finite) at this tick: the run ends
-            last, broke = int(i0), True
+        rx, ry = ctrl.reference.xi(i0 * dt)[0].tolist() if adaptive else refs[k]
+        ex, ey = xi[0] - rx, xi[1] - ry
+        if not ex * ex + ey * ey <= lim:  # off its reference (or not finite): the run ends
+            last, broke = i0, True
             break
         x, xi = flow.end(x, xi, pe, i1 - i0)
     else:
