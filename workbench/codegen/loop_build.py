@@ -64,14 +64,14 @@ NUMBERS = "numbers.npz"
 #: the loop's own sources (templates) compiled with the step's
 LOOP_SOURCES = ("cpmpc_loop.c", "cpmpc_rt.c")
 RT_HEADER = "cpmpc_rt.h"
-#: longest walk the C reference of a shape build holds (steps): the package's
+#: longest walk the C reference of a loop build holds (steps): the package's
 #: CPMPC_REF_MAX_SEGMENTS = max(256, n_steps + 2); longer walks get a build of their own
 REF_STEPS = 254
 FORMAT = 4
 #: the smallest maxima of a sized build (`sized_shape`)
 SIZED_M, SIZED_NP = 64, 256
-#: a daqp shape build's ``cpmpc_gen.h``: CasADi's scalar types only (no generated code), and
-#: the work-vector sizes of its step (the QP data's 6 inputs and 4 outputs, from cpmpc_rt.c)
+#: a sized build's ``cpmpc_gen.h``: CasADi's scalar types only (no generated code), and the
+#: work-vector sizes of its step (the QP data's 6 inputs and 4 outputs, from cpmpc_rt.c)
 GEN_HEADER = "cpmpc_gen.h"
 NO_GEN_HEADER = """/* cpmpc_gen.h of a daqp loop build: no CasADi-generated code */
 #ifndef casadi_real
@@ -272,7 +272,7 @@ def _daqp_object(src: Path, cache: BuildCache) -> Path:
     return cache.get(stable_key(key), build, meta={"key_data": key}).path / DAQP_OBJECT
 
 
-def _build_shape(design: Design, walk: Walk, tmp: Path, cache: BuildCache) -> dict:
+def _build_shape(design: Design, walk: Walk, tmp: Path) -> dict:
     """Write and compile the shape build of a design's QP into ``tmp/LIBRARY``: the CasADi
     conics of its plugin (not daqp: `_build_sized`) and the soft constraint matrix in
     ``cpmpc_gen.c``, the templates, the sparsity patterns."""
@@ -335,7 +335,7 @@ def build_loop(design: Design, walk: Walk | None = None, cache: BuildCache | Non
             return _build_sized(shape, tmp, cache)
     else:
         def build(tmp: Path) -> dict:
-            return _build_shape(design, walk, tmp, cache)
+            return _build_shape(design, walk, tmp)
     lib = cache.get(stable_key(key), build, meta={"key_data": key})
     with np.load(num.path / NUMBERS) as z:
         numbers = {k: z[k] for k in z.files}

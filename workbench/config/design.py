@@ -403,9 +403,10 @@ class Design:
 
     @property
     def qp_shape(self) -> tuple:
-        """What fixes the structure of the MPC's QP (one compiled build serves every design of
-        one shape): control samples, prediction samples, rows per sample, hard terminal rows,
-        the plugin and its options; not the numbers (weights, sampling times, omega)."""
+        """What fixes the structure of the MPC's QP (which compiled loop build a design shares
+        is a function of it, `workbench.codegen.loop.build_group`): control samples,
+        prediction samples, rows per sample, hard terminal rows, the plugin and its options;
+        not the numbers (weights, sampling times, omega)."""
         s, m = self.schedule, self.mpc
         return (s.n_vars_per_axis, s.n_pred, m.rows_per_sample, m.terminal == "hard", m.solver,
                 json.dumps(m.solver_options, sort_keys=True))
