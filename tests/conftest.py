@@ -22,3 +22,21 @@ def _build_cache(tmp_path_factory):
         os.environ.pop(ENV, None)
     else:
         os.environ[ENV] = old
+
+
+@pytest.fixture
+def private_tmpfs(tmp_path):
+    """tmp_path, once a tmpfs can be mounted on it in a private mount namespace (unshare -m, as
+    root); the test is skipped with the reason otherwise. The test mounts it itself, inside the
+    namespace of its own ``unshare -m`` command."""
+    import os
+    import shutil
+    import subprocess
+
+    if shutil.which("unshare") is None or os.geteuid() != 0:
+        pytest.skip("needs unshare and root (a private mount namespace with a tmpfs)")
+    probe = subprocess.run(["unshare", "-m", "sh", "-c", f"mount -t tmpfs tmpfs {tmp_path}"],
+                           capture_output=True, text=True, check=False)
+    if probe.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here: " + probe.stderr.strip()[:200])
+    return tmp_path

@@ -20,14 +20,11 @@ from __future__ import annotations
 
 import os
 import resource
-import shutil
 import signal
 import sqlite3
 import subprocess
 import sys
 from pathlib import Path
-
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -145,14 +142,9 @@ print("rows", db.execute("PRAGMA integrity_check").fetchone()[0],
 """
 
 
-def test_real_full_file_system_one_line_committed_rows_kept_and_resumed(tmp_path):
+def test_real_full_file_system_one_line_committed_rows_kept_and_resumed(private_tmpfs):
     """A tmpfs of 8 MB in a private mount namespace (root only)."""
-    if shutil.which("unshare") is None or os.geteuid() != 0:
-        pytest.skip("needs unshare and root (a private mount namespace with a tmpfs)")
-    probe = subprocess.run(["unshare", "-m", "sh", "-c", f"mount -t tmpfs tmpfs {tmp_path}"],
-                           capture_output=True, text=True, check=False)
-    if probe.returncode != 0:
-        pytest.skip("cannot mount a tmpfs here: " + probe.stderr.strip()[:200])
+    tmp_path = private_tmpfs
     one, eight = studies(tmp_path)
     (tmp_path / "fill.py").write_text(FILL)
     (tmp_path / "rows.py").write_text(ROWS)

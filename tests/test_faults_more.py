@@ -168,19 +168,13 @@ def test_cli_output_dir_read_only_mid_run_exits_2_with_one_line(tmp_path, monkey
     assert "readonly database" in err[0] and "1 results committed" in err[0], err
 
 
-def test_real_read_only_file_system_one_line_results_kept(tmp_path):
+def test_real_read_only_file_system_one_line_results_kept(private_tmpfs):
     """On a tmpfs of a private mount namespace (root): a run, the file system remounted
     read-only, a second run refused in one line (exit 2), remounted writable, the rest runs."""
-    import shutil
     import subprocess
     import sys
 
-    if shutil.which("unshare") is None or os.geteuid() != 0:
-        pytest.skip("needs unshare and root (a private mount namespace with a tmpfs)")
-    probe = subprocess.run(["unshare", "-m", "sh", "-c", f"mount -t tmpfs tmpfs {tmp_path}"],
-                           capture_output=True, text=True, check=False)
-    if probe.returncode != 0:
-        pytest.skip("cannot mount a tmpfs here: " + probe.stderr.strip()[:200])
+    tmp_path = private_tmpfs
     one = tmp_path / "one.toml"
     one.write_text(SHORT.split("[[designs]]\nname = \"B\"")[0])
     three = tmp_path / "three.toml"
