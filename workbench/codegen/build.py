@@ -111,8 +111,10 @@ def compile_daqp(pkg: Path, obj: Path) -> Path:
     return obj
 
 
-#: the flags of the step's sources in a shared library (`build_shared`, `compile_objects`)
+#: the flags of the step's sources in a shared library (`build_shared`, `compile_objects`),
+#: and of its link (`build_shared`, `link_shared`; ``-lm`` after the inputs)
 SHARED_FLAGS = ("-O2", "-fPIC")
+LINK_FLAGS = ("-shared", "-Wl,-Bsymbolic")
 
 
 def compile_objects(pkg: Path, sources: tuple[str, ...]) -> list[Path]:
@@ -127,16 +129,15 @@ def compile_objects(pkg: Path, sources: tuple[str, ...]) -> list[Path]:
 def link_shared(objects: list[Path], out: Path) -> Path:
     """Objects linked into the shared library out (as `build_shared` links)."""
     out = Path(out).resolve()
-    _run(compiler().split() + ["-shared", "-Wl,-Bsymbolic", *(str(o) for o in objects),
-                               "-o", str(out), "-lm"], out.parent, "shared library link")
+    _run(compiler().split() + [*LINK_FLAGS, *(str(o) for o in objects), "-o", str(out), "-lm"],
+         out.parent, "shared library link")
     return out
 
 
-def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = (),
-                 daqp_object: Path | None = None) -> Path:
+def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = ()) -> Path:
     """Compile the package's sources (and ``extra_sources`` of the same directory) into a
     shared library for ctypes (PIC), DAQP included (from the package's own sources: the same
-    code as ``make``; ``daqp_object``: that unit compiled already, e.g. cached)."""
+    code as ``make``)."""
     pkg = Path(pkg).resolve()  # the compiler runs inside the package: paths must be absolute
     meta = json.loads((pkg / MARKER).read_text())
     cc = compiler()
@@ -145,13 +146,11 @@ def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = (),
     out.parent.mkdir(parents=True, exist_ok=True)
     objs, scratch = [], []
     if meta["solver"] == "daqp":
-        if daqp_object is None:
-            daqp_object = compile_daqp(pkg, out.with_name(out.stem + "_daqp.o"))
-            scratch.append(daqp_object)
+        daqp_object = compile_daqp(pkg, out.with_name(out.stem + "_daqp.o"))
+        scratch.append(daqp_object)
         objs.append(str(daqp_object))
     base = ADAPT_STEP_SOURCES if meta.get("adapt") == "location" else STEP_SOURCES
-    base = tuple(meta.get("shared_sources", base))  # a loop build says which it compiles
-    cmd = cc.split() + [*SHARED_FLAGS, "-shared", "-Wl,-Bsymbolic", "-I", str(pkg),
+    cmd = cc.split() + [*SHARED_FLAGS, *LINK_FLAGS, "-I", str(pkg),
                         *(str(pkg / s) for s in (*base, *extra_sources)), *objs,
                         "-o", str(out)]
     _run(cmd + ["-lm"], pkg, "shared library build")

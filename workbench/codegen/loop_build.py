@@ -43,7 +43,7 @@ from ..config import Design
 from ..model.walk import Walk
 from ..mpc import MPCController, QPProblem
 from ..mpc.status import c_tolerance_defines
-from .build import DAQP_UNIT, STEP_SOURCES, build_shared, compile_daqp, compile_objects, link_shared
+from .build import DAQP_UNIT, build_shared, compile_daqp, compile_objects, link_shared
 from .cache import BuildCache, stable_key
 from .checks import GENERATOR, MARKER, BuildError, compiler
 from .emit import (
@@ -287,8 +287,7 @@ def _build_shape(design: Design, walk: Walk, tmp: Path) -> dict:
     (src / "cpmpc_data.c").write_text(_shape_data(problem))
     for name in (*LOOP_SOURCES, RT_HEADER):
         shutil.copy(TEMPLATES / name, src / name)
-    (src / MARKER).write_text(json.dumps({"generator": GENERATOR, "solver": plugin,
-                                          "shared_sources": list(STEP_SOURCES)}))
+    (src / MARKER).write_text(json.dumps({"generator": GENERATOR, "solver": plugin}))
     build_shared(src, tmp / LIBRARY, extra_sources=LOOP_SOURCES)
     shutil.rmtree(src)
     return {"example_design": design.name}

@@ -22,6 +22,8 @@ TRACE_COMPRESSLEVEL = 1
 #: trace: 7 ms and 822 kB, against 39 ms and 668 kB with numpy's savez_compressed
 STORE_ABOVE = 0.8
 _SAMPLE = 1 << 13
+#: the entries' time stamp (numpy's own savez writes this one too)
+_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def _npy(a: np.ndarray) -> bytes:
@@ -42,10 +44,6 @@ def save_trace(trace: dict, path: str | Path) -> None:
             z.writestr(zipfile.ZipInfo(f"{k}.npy", date_time=_DATE), data,
                        compress_type=zipfile.ZIP_STORED if store else zipfile.ZIP_DEFLATED,
                        compresslevel=None if store else TRACE_COMPRESSLEVEL)
-
-
-#: the entries' time stamp (numpy's own savez writes this one too)
-_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def load_trace(path: str | Path) -> dict:
