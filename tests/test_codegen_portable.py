@@ -21,12 +21,42 @@ SYSROOT = Path("/usr/aarch64-linux-gnu")
 ELF_MACHINE_AARCH64 = 183
 
 
-def _missing_cross_tools() -> str | None:
-    for tool, pkg in ((CROSS_CC, "gcc-aarch64-linux-gnu"), (CROSS_AR, "binutils-aarch64-linux-gnu"),
-                      (QEMU, "qemu-user"), ("make", "make"), ("cc", "gcc")):
+#: (tool, Debian package) the cross test needs; .ci/run installs each one (a test checks)
+CROSS_TOOLS = ((CROSS_CC, "gcc-aarch64-linux-gnu"), (CROSS_AR, "binutils-aarch64-linux-gnu"),
+               (QEMU, "qemu-user"), ("make", "make"), ("cc", "gcc"))
+#: the aarch64 C library headers, which gcc-aarch64-linux-gnu only recommends
+CROSS_LIBC_DEV = "libc6-dev-arm64-cross"
+CI_RUN = Path(__file__).resolve().parents[1] / ".ci" / "run"
+
+
+def _missing_cross_tools(tmp: Path) -> str | None:
+    """Why the cross build cannot run here (None: it can): a tool missing, or the cross
+    compiler unable to build a C program that includes the C library (the headers missing)."""
+    for tool, pkg in CROSS_TOOLS:
         if shutil.which(tool) is None:
             return f"{tool} not installed (Debian package {pkg}; .ci/run installs it)"
+    src = tmp / "probe.c"
+    src.write_text("#include <stdio.h>\n#include <math.h>\n"
+                   "int main(void) { printf(\"%g\\n\", sqrt(2.0)); return 0; }\n")
+    r = subprocess.run([CROSS_CC, "-c", str(src), "-o", str(tmp / "probe.o")],
+                       capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        return (f"{CROSS_CC} cannot compile against the aarch64 C library (Debian package "
+                f"{CROSS_LIBC_DEV}; .ci/run installs it): {r.stderr.strip()[-400:]}")
     return None
+
+
+def test_ci_installs_every_debian_package_the_cross_test_needs():
+    """The cross build's headers: .ci/run installs the aarch64 C library headers beside the cross
+    compiler (with --no-install-recommends, gcc-aarch64-linux-gnu alone leaves them out and the
+    build stops at bits/libc-header-start.h), and every other package this test probes for."""
+    text = CI_RUN.read_text()
+    installed = set(re.findall(r'missing="\$missing ([\w.+-]+)"', text))
+    assert CROSS_LIBC_DEV in installed, text
+    for tool, pkg in CROSS_TOOLS:
+        if pkg in ("make", "gcc", "binutils-aarch64-linux-gnu"):
+            continue    # on every machine / a dependency of the cross gcc
+        assert pkg in installed, (tool, pkg)
 
 
 def test_daqp_headers_are_the_ones_casadi_generates_against():
@@ -67,7 +97,7 @@ def test_package_builds_daqp_from_its_sources(small_pkg):
 
 
 def test_aarch64_package_passes_its_own_vectors_under_qemu(small_pkg, tmp_path):
-    why = _missing_cross_tools()
+    why = _missing_cross_tools(tmp_path)
     if why:
         pytest.skip(why)
     pkg = tmp_path / "pkg"
@@ -78,6 +108,9 @@ def test_aarch64_package_passes_its_own_vectors_under_qemu(small_pkg, tmp_path):
         cmd.insert(2, "LDFLAGS=-static")
     r = subprocess.run(cmd, cwd=pkg, capture_output=True, text=True, timeout=900, check=False)
     out = r.stdout + r.stderr
+    # make's own output when the cross build or the run fails, not a missing file's error
+    assert r.returncode == 0 and (pkg / "cpmpc_test").is_file(), \
+        f"make exited {r.returncode}:\n{out[-4000:]}"
     # the test program is an aarch64 executable (ELF e_machine), not a host one
     head = (pkg / "cpmpc_test").read_bytes()[:20]
     assert head[:4] == b"\x7fELF" and int.from_bytes(head[18:20], "little") == \

@@ -6,10 +6,11 @@ from __future__ import annotations
 import os
 import signal
 import sqlite3
-import threading
-import time
+import sys
+from pathlib import Path
 
 import pytest
+from distributed.diagnostics.plugin import SchedulerPlugin, WorkerPlugin
 
 from workbench.cli import main
 from workbench.errors import SpecError
@@ -33,66 +34,97 @@ mpc.schedule = "table1"
 """
 
 
-def kill_a_busy_worker(address: str, times: int, killed: list, suspicious: list,
-                       stop: threading.Event) -> None:
-    """SIGKILL the worker process running the first study task seen, and again the worker
-    running that same task next, `times` kills in all; record the task's suspicious count."""
-    from distributed import Client
+class KillerPlugin(WorkerPlugin):
+    """A Dask worker plugin that makes a worker SIGKILL itself from inside a study task.
 
-    with Client(address, set_as_default=False, timeout="10s") as client:
-        while not stop.is_set() and len(killed) < times:
-            pids = client.run(os.getpid)
-            for worker, keys in client.processing().items():
-                keys = [k for k in keys if str(k).startswith("wb-")
-                        and (not killed or k == killed[0])]
-                if keys and worker in pids:
-                    time.sleep(0.05 if killed else 0.2)  # inside the job, not at its start
-                    os.kill(pids[worker], signal.SIGKILL)
-                    killed.append(keys[0])
+    In each worker process (a restarted one too) it wraps `executors.execute_job`, which the
+    study's Dask task calls: on entering a job it claims the next of `times` kills by linking a
+    file named ``kill-K`` into `claims` (atomic: one worker wins each claim), the first kill for
+    any job, the later ones only for the job of the first (its design hash is the claim file's
+    content), and then kills its own process. Nothing polls another process, nothing waits on a
+    delay: the kill happens when the task is running, whatever the machine's load."""
+
+    name = "wb-killer"
+
+    def __init__(self, claims: str, times: int):
+        self.claims, self.times = claims, times
+
+    def setup(self, worker):
+        from workbench.study import executors
+
+        real = getattr(executors.execute_job, "__wrapped__", executors.execute_job)
+        claims, times = Path(self.claims), self.times
+
+        def execute_job(job):
+            for k in range(times):
+                claim = claims / f"kill-{k}"
+                if k > 0 and (claims / "kill-0").read_text() != job.design_hash:
                     break
-            time.sleep(0.02)
-        # the scheduler saw the task's worker die under it (a "suspicious" task), while the
-        # study's client holds it
-        while killed and not stop.is_set():
-            n = client.run_on_scheduler(_suspicious, killed[0])
-            if n is None:
-                break
-            suspicious.append(n)
-            time.sleep(0.05)
+                tmp = claims / f"tmp-{os.getpid()}-{k}"
+                tmp.write_text(job.design_hash)
+                try:
+                    os.link(tmp, claim)
+                except FileExistsError:
+                    continue
+                finally:
+                    tmp.unlink()
+                os.kill(os.getpid(), signal.SIGKILL)
+            return real(job)
+
+        execute_job.__wrapped__ = real
+        executors.execute_job = execute_job
 
 
-def _suspicious(key, dask_scheduler=None):
-    ts = dask_scheduler.tasks.get(key)
-    return None if ts is None else ts.suspicious
+class SuspiciousPlugin(SchedulerPlugin):
+    """A Dask scheduler plugin that records, on every task transition, the largest count of
+    workers that died under each study task (``TaskState.suspicious``)."""
+
+    name = "wb-suspicious"
+
+    def __init__(self):
+        self.seen: dict = {}
+
+    async def start(self, scheduler):
+        self.scheduler = scheduler
+
+    def transition(self, key, start, finish, *args, **kwargs):
+        ts = self.scheduler.tasks.get(key)
+        if ts is not None and str(key).startswith("wb-"):
+            self.seen[str(key)] = max(self.seen.get(str(key), 0), ts.suspicious)
+
+
+def _seen_suspicious(dask_scheduler=None):
+    return dict(dask_scheduler.plugins[SuspiciousPlugin.name].seen)
 
 
 def run_with_kills(tmp_path, times: int):
     distributed = pytest.importorskip("distributed")
+    import cloudpickle
     import dask
 
+    # the plugins are defined here, in a module the workers cannot import: send them by value
+    cloudpickle.register_pickle_by_value(sys.modules[__name__])
     study = parse_study(STUDY, "dask_kill.toml")
+    claims = tmp_path / "claims"
+    claims.mkdir()
     # one failure of a task is retried on another worker; a second one makes it failed
     with dask.config.set({"distributed.scheduler.allowed-failures": 1}), \
             distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                     host="127.0.0.1", dashboard_address=None) as cluster:
-        killed: list = []
-        suspicious: list = []
-        stop = threading.Event()
-        killer = threading.Thread(target=kill_a_busy_worker,
-                                  args=(cluster.scheduler_address, times, killed, suspicious,
-                                        stop), daemon=True)
-        killer.start()
-        try:
-            run_study(study, tmp_path / "out", DaskExecutor(cluster.scheduler_address),
-                      progress=False)
-        finally:
-            stop.set()
-            killer.join(30)
+                                     host="127.0.0.1", dashboard_address=None) as cluster, \
+            distributed.Client(cluster.scheduler_address, set_as_default=False) as client:
+        client.register_plugin(SuspiciousPlugin())
+        client.register_plugin(KillerPlugin(str(claims), times))
+        run_study(study, tmp_path / "out", DaskExecutor(cluster.scheduler_address),
+                  progress=False)
+        seen = client.run_on_scheduler(_seen_suspicious)
+    killed = [(claims / f"kill-{k}").read_text() for k in range(times)
+              if (claims / f"kill-{k}").exists()]
     with Store(tmp_path / "out") as store:
         rows = {r.design: r for r in store.rows()}
-    assert len(killed) == times, "the killer found no running study task"
+    assert len(killed) == times, f"{len(killed)} of {times} kills happened"
     assert sorted(rows) == ["A", "B", "C"]  # every job recorded exactly once
-    return killed[0], max(suspicious, default=0), rows
+    key = next(k for k in seen if k.endswith(killed[0]))
+    return killed[0], seen[key], rows
 
 
 @pytest.mark.slow
@@ -105,11 +137,12 @@ def test_dask_worker_killed_mid_job_is_retried_once_and_the_study_completes(tmp_
 
 @pytest.mark.slow
 def test_dask_job_killing_its_worker_twice_is_recorded_failed_and_the_study_completes(tmp_path):
-    key, _, rows = run_with_kills(tmp_path, 2)
+    design_hash, suspicious, rows = run_with_kills(tmp_path, 2)
+    assert suspicious == 2, "the second kill did not hit the same task while it ran"
     # the task under both kills, and any other task held by both killed workers, is failed
     # with the reason; the others ran
     failed = {r.design_hash: r for r in rows.values() if r.status != "ok"}
-    assert key.split("-")[-1] in failed, (key, failed)
+    assert design_hash in failed, (design_hash, failed)
     for r in failed.values():
         assert r.status == "failed" and "KilledWorker" in r.error, r.error
     assert all(r.status == "ok" for r in rows.values() if r.design_hash not in failed)
