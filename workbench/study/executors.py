@@ -15,6 +15,7 @@ becomes a failed result with its reason; the other jobs go on.
 from __future__ import annotations
 
 import collections
+import logging
 import multiprocessing as mp
 import os
 import pickle
@@ -35,6 +36,7 @@ from workbench.study.result import FAILED, JobResult, error_text
 from workbench.study.spec import Job
 
 OnResult = Callable[[Job, JobResult], None]
+log = logging.getLogger(__name__)
 
 
 def execute_job(job: Job) -> JobResult:
@@ -71,8 +73,9 @@ def _worker_main(conn, parent_pid: int) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         import workbench.study.stages  # noqa: F401  (import cost paid once, before the first job)
-    except Exception:
-        pass
+    except Exception as err:  # noqa: BLE001 - each job then fails with the reason (execute_job)
+        log.warning("worker %d: the stages fail to import (%s); its jobs will fail with the "
+                    "reason", os.getpid(), error_text(err))
     conn.send("ready")
     while True:
         try:
