@@ -8,7 +8,7 @@ soft vectors cross one row by 2 cm), qrqp cycles. Whether it stops at its iterat
 optimum depends on the last bits of g, and the C (CasADi's generated evaluation of g) and
 Python (numpy's) round differently. qrqp is at fault, not the C: daqp solves every one of these
 QPs. The packages leave such inputs out of their vectors (`codegen.vectors.is_reliable`: the
-reference must agree with daqp and survive +-1e-12 m on the CP, since 1e346ea) and now list
+reference must agree with daqp and survive +-1e-12 m on the CP and on the ZMP bounds) and list
 them by tag in ``cpmpc_package.json`` (and count them in a note of the command).
 """
 

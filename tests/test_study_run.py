@@ -81,11 +81,13 @@ def test_killed_run_loses_nothing_and_resumes_without_duplicates(tmp_path):
 
 
 def test_failing_and_timed_out_designs_are_recorded_and_the_others_go_on(tmp_path):
+    # "ok" (a 0.5 s walk) takes about 0.2-0.6 s on the loaded 2 cores, "slow" (200 steps on the
+    # Python MPC with 80 variables) 10-20 s: the 3 s timeout sits far from both
     study = load_study(write_study(
-        tmp_path, timeout=0.5, rs="[0.1]",
-        extra='[[designs]]\nname = "ok"\n[[designs]]\nname = "bad"\n'
-              'mpc.solver_options = { bogus_option = 1 }\n'
-              '[[designs]]\nname = "slow"\nwalk.n_steps = 40\n'
+        tmp_path, timeout=3, rs="[0.1]",
+        extra='[[designs]]\nname = "ok"\nmpc.backend = "python"\n'
+              '[[designs]]\nname = "bad"\nmpc.solver_options = { bogus_option = 1 }\n'
+              '[[designs]]\nname = "slow"\nwalk.n_steps = 200\nwalk.t_final = 60.0\n'
               'mpc.schedule = "uniform_40ms_x40"\nmpc.backend = "python"\n'))
     out = tmp_path / "out"
     summary = run_study(study, out, LocalExecutor(2), progress=False)
@@ -95,7 +97,7 @@ def test_failing_and_timed_out_designs_are_recorded_and_the_others_go_on(tmp_pat
     assert rows[("ok[r=0.1]", "nominal")].status == "ok"
     assert rows[("ok[r=0.1]", "push")].metrics["cp_err_rms_mm"] > 0
     assert "Unknown option: bogus_option" in rows[("bad[r=0.1]", "nominal")].error
-    assert rows[("slow[r=0.1]", "push")].error == "timed out after 0.5 s"
+    assert rows[("slow[r=0.1]", "push")].error == "timed out after 3 s"
 
 
 def test_rerun_runs_only_missing_changed_or_retried(tmp_path):

@@ -165,17 +165,29 @@ def _same(a, b, atol: float) -> bool:
     return a.status == b.status and np.allclose(a.P, b.P, rtol=0, atol=atol, equal_nan=True)
 
 
+#: the inputs moved by +-ROUNDOFF_SHIFT in `is_reliable`: the CP (0) and the ZMP rows' lower (4)
+#: and upper (5) bounds, where the C's and numpy's rounding differ
+ROUNDOFF_FIELDS, ROUNDOFF_SHIFT = (0, 4, 5), 1e-12
+
+
 def is_reliable(step, check, inp, sol) -> bool:
     """Whether a solution of a non-daqp plugin is a reference to test C against at 1e-9: the
-    daqp step agrees, and so do solves of the CP moved by +-1e-12.
+    daqp step agrees, and so do solves of the CP and of the ZMP bounds moved by +-1e-12.
 
     qrqp can stop at a non-optimal point on degenerate (crossed) QPs and cycles on some soft
-    ones: whether it converges can flip under round-off (1e-14 in g).
+    ones: whether it converges can flip under round-off (1e-14 in g). Moving the CP alone
+    missed soft vectors whose outcome flips with 1e-12 m on the bounds (casadi 3.8: a
+    crossed-row vector 5.7 cm off in C).
     """
     if not _same(cold_solve(check, inp), sol, 1e-6):
         return False
-    return all(_same(cold_solve(step, (inp[0] + eps,) + tuple(inp[1:])), sol, 1e-9)
-               for eps in (1e-12, -1e-12))
+    for j in ROUNDOFF_FIELDS:
+        for eps in (ROUNDOFF_SHIFT, -ROUNDOFF_SHIFT):
+            moved = list(inp)
+            moved[j] = np.asarray(inp[j], float) + eps
+            if not _same(cold_solve(step, tuple(moved)), sol, 1e-9):
+                return False
+    return True
 
 
 def reference_solutions(design: Design, step, plugin: str, inputs: list) -> tuple[list, list]:
