@@ -160,11 +160,14 @@ def test_dart_stage_robot_model_checked_before_any_job(tmp_path):
     msg = study_error(tmp_path, base='robot.model = "no_such_robot.toml"',
                       stages='stages = ["dart"]')
     assert "robot.model" in msg and "no_such_robot" in msg
-    # the same study without the dart stage does not need the file
+    # the same study without the dart stage needs the file too: a design that names a robot is
+    # resolved against it (its COM height, feet, lateral distance, mass) for every stage
     path = tmp_path / "nominal.toml"
     path.write_text(STUDY.format(base='robot.model = "no_such_robot.toml"', stages="",
                                  push="{ t = 2.0, dv = [0.0, 0.1] }"))
-    assert len(load_study(path).designs) == 1
+    with pytest.raises(SpecError) as err:
+        load_study(path)
+    assert err.value.key == "base.robot.model" and "no_such_robot" in str(err.value)
 
 
 def test_dart_default_robot_is_the_fullbody_default():

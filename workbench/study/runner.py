@@ -1,7 +1,9 @@
 """Run a study: plan the missing jobs, execute them, store every result as it lands.
 
 Resume is by key: a job whose (design hash, stage, scenario hash) already has a stored result is
-skipped (failed ones too, unless `retry_failed`). The current job list is written to the store so
+skipped (failed ones too, unless `retry_failed`), unless that result is stale: a file the job
+reads changed, or its resolved design did (`workbench.study.store.stale_reason`); a stale
+result, failed or not, runs again, and the run says how many and why. The current job list is written to the store so
 that the report shows exactly the designs of the study as it is now.
 
 An output directory that stops taking writes (read-only, full, a file size limit) ends the run
@@ -28,7 +30,7 @@ from workbench.errors import SpecError
 from workbench.study.progress import Best, Progress, expansion, main_metric
 from workbench.study.result import OK, JobResult
 from workbench.study.spec import Job, Study
-from workbench.study.store import OutDirLock, Store, check_out_dir
+from workbench.study.store import OutDirLock, Store, check_out_dir, stale_reason
 
 
 def project_version() -> str:
@@ -83,20 +85,41 @@ class RunSummary:
     #: every job of the study whose stored result failed (this run's or an earlier one's):
     #: ("design / stage / scenario", the error)
     failures: list = field(default_factory=list)
+    #: why stored results run again: reason -> how many (`stale_text`)
+    stale: dict = field(default_factory=dict)
+
+
+def stale_text(stale: dict) -> str:
+    """``3 stored results are stale: models/talos.toml changed`` (several reasons: each with
+    its count), or "" when none is."""
+    n = sum(stale.values())
+    if not n:
+        return ""
+    what = "; ".join(f"{why}" + (f" ({k})" if len(stale) > 1 else "") for why, k in
+                     sorted(stale.items(), key=lambda kv: -kv[1]))
+    return f"{n} stored result{'s are' if n != 1 else ' is'} stale: {what}"
 
 
 #: stages whose walks run an MPC in the loop (they share compiled builds of their QPs)
 MPC_STAGES = ("nominal", "dart")
 
 
-def plan(study: Study, store: Store, out_dir: str, retry_failed: bool) -> tuple[list, list]:
-    """All jobs of the study and those still to run, each to-do job knowing how many to-do
-    walks share its MPC's compiled build (`workbench.codegen.loop.build_group`)."""
+def plan(study: Study, store: Store, out_dir: str, retry_failed: bool,
+         stale: dict | None = None) -> tuple[list, list]:
+    """All jobs of the study and those still to run (missing, stale, or failed with
+    retry_failed), each to-do job knowing how many to-do walks share its MPC's compiled build
+    (`workbench.codegen.loop.build_group`). ``stale`` (if given) gets reason -> count of the
+    stored results that are stale."""
     jobs = study.jobs(out_dir)
-    status = store.status_of()
-    todo = [
-        j for j in jobs if j.key not in status or (retry_failed and status[j.key] != OK)
-    ]
+    stored = {r.key: r for r in store.rows()}
+    todo = []
+    for j in jobs:
+        row = stored.get(j.key)
+        why = stale_reason(row, j) if row is not None else None
+        if why is not None and stale is not None:
+            stale[why] = stale.get(why, 0) + 1
+        if row is None or why is not None or (retry_failed and row.status != OK):
+            todo.append(j)
     from workbench.codegen.loop import build_group
 
     shape = {d.hash: build_group(d.qp_shape) for d in study.designs}
@@ -157,7 +180,8 @@ def run_study(
         version = project_version()
         try:
             store.claim(study.name)
-            jobs, todo = plan(study, store, out_dir, retry_failed)
+            stale: dict = {}
+            jobs, todo = plan(study, store, out_dir, retry_failed, stale)
             store.set_meta(
                 study_path=study.path,
                 study_text=study.text,
@@ -170,10 +194,12 @@ def run_study(
             )
         except sqlite3.OperationalError as err:  # read-only or full before the first job
             raise unwritable(out_dir, err, len(store.status_of())) from None
-        summary = RunSummary(out_dir, len(jobs), len(jobs) - len(todo))
+        summary = RunSummary(out_dir, len(jobs), len(jobs) - len(todo), stale=stale)
         if progress:
             print(f"study {study.name}: {expansion(study)} -> {out_dir} "
                   f"({executor.describe()})", file=sys.stderr)
+        if stale:       # said even without progress: results are replaced
+            print(f"note: {stale_text(stale)}; they run again", file=sys.stderr)
         bar = Progress(len(todo), skipped=summary.skipped, enabled=progress,
                        best=stored_best(study, store, jobs, todo) if progress else None)
         bar.start()

@@ -3,6 +3,15 @@
 `load_study(path)` parses and validates a study file and expands it into resolved designs
 (`Design.to_dict()` of every sweep point) and scenarios, each with a stable hash. Every problem
 with the file raises `SpecError(file, key, expected, got)`. See studies/README.md for the format.
+
+A design that names a robot (``robot.model``) is resolved against it here, once: the robot's COM
+height, ZMP rectangle, lateral distance, mass and touchdown freeze
+(`workbench.sim.robot_design.design_for_robot`) are in the params every stage of it runs. A
+design without ``robot.model`` keeps its own numbers (today's defaults); its dart stage runs it
+on `DEFAULT_ROBOT`, whose numbers the full-body preparation puts in at run time.
+
+Every job also knows the files it reads (`Job.inputs`: role -> [path, SHA-256]); the store keeps
+them beside the result, and a result whose inputs changed is stale (`workbench.study.store`).
 """
 
 from __future__ import annotations
@@ -20,6 +29,7 @@ from workbench.config import KEYS, Design, Scenario
 from workbench.config.keys import flatten, is_free, suggest
 from workbench.config.schedule import load_schedule, named_tables
 from workbench.errors import SpecError
+from workbench.sim.robot_design import DEFAULT_ROBOT, changed_by_robot, file_digest
 from workbench.study.families import expand_family
 from workbench.study.stages import STAGES
 from workbench.study.sweep import AxisValue, expand_sweep
@@ -48,6 +58,11 @@ class DesignPoint:
     duration: float = field(default=0.0, compare=False)
     #: `Design.qp_shape`: the designs of one shape share a compiled MPC build
     qp_shape: tuple = field(default=(), compare=False)
+    #: the files every job of the design reads: role -> [path, sha256] (the robot model file and
+    #: its URDF of a design with ``robot.model``, a schedule file)
+    inputs: dict = field(default_factory=dict, compare=False)
+    #: key -> (the study's value, the robot's) of what the robot changed at resolution
+    changed: dict = field(default_factory=dict, compare=False)
 
 
 @dataclass(frozen=True)
@@ -82,6 +97,9 @@ class Job:
     #: walks of this run that share the compiled MPC build of the design's QP
     #: (`workbench.codegen.loop.build_group`; the auto backend counts them; not part of the key)
     shares: int = 1
+    #: the files the job reads, role -> [path, sha256] (`job_inputs`); with the params they
+    #: decide whether a stored result of the key is still valid (`workbench.study.store`)
+    inputs: dict = field(default_factory=dict, compare=False)
 
     @property
     def key(self) -> tuple[str, str, str]:
@@ -115,9 +133,22 @@ class Study:
                     workdir = Path(out_dir) / "runs" / d.hash / f"{st.name}-{slug}-{s.hash[:8]}"
                     jobs.append(
                         Job(d.name, d.hash, d.params, st.name, sname, s.hash, s.params,
-                            str(workdir))
+                            str(workdir), inputs=job_inputs(d, st.name))
                     )
         return jobs
+
+
+def job_inputs(design: DesignPoint, stage: str) -> dict:
+    """role -> [path, sha256] of the files a job reads: the design's (`DesignPoint.inputs`), and
+    for the dart stage the robot's model file, URDF, SRDF and meshes (the design's robot, else
+    `DEFAULT_ROBOT`). Digests are cached by path, mtime and size within the process."""
+    out = dict(design.inputs)
+    if stage == "dart":
+        from workbench.sim.robot_design import robot_inputs, robot_of
+
+        spec, _ = robot_of(design.params.get("robot.model") or DEFAULT_ROBOT)
+        out.update(robot_inputs(spec, full_body=True))
+    return out
 
 
 def _check_keys(flat: dict, source: str, where: str) -> None:
@@ -211,10 +242,13 @@ def _design_name(prefix: str | None, point: dict[str, AxisValue]) -> str:
 def _make_design(flat: dict, source: str, origin: dict[str, str], base_dir: Path) -> DesignPoint:
     """Validate one design; a bad value is reported under the study key it came from.
 
-    The hash covers every resolved parameter but the name (paths as written in the study), plus
-    the resolved schedule table, so editing a schedule file reruns the designs that use it. The
-    params handed to the stages carry a schedule file inline and the robot model path resolved
-    against the study directory, so that workers need not share the study's directory.
+    The hash covers every parameter of the design as the study gives it but the name (paths as
+    written in the study), plus the rows of a named or inline schedule table; the content of
+    the files the design reads (a schedule file, the robot model file and its URDF) is in its
+    `inputs`, beside the key. The params handed to the stages are the design resolved against
+    its robot (`resolve_robot_design`), with a schedule file inline and the robot model path
+    resolved against the study directory, so that workers need not share the study's
+    directory.
     """
     try:
         design = Design.from_dict(flat, source, base_dir)
@@ -224,15 +258,49 @@ def _make_design(flat: dict, source: str, origin: dict[str, str], base_dir: Path
         raise
     params = design.to_dict()
     hashed = {k: v for k, v in params.items() if k != "name"}
-    hashed["schedule.resolved"] = design.schedule.to_dict()["rows"]
+    inputs = {}
     sched = params["mpc.schedule"]
     if isinstance(sched, str) and sched not in named_tables():
-        params["mpc.schedule"] = load_schedule(sched, source, base_dir).to_dict()
+        table = load_schedule(sched, source, base_dir)
+        path = Path(sched) if os.path.isabs(sched) else base_dir / sched
+        if path.is_file():
+            inputs["mpc.schedule"] = [str(path), file_digest(path)]
+        else:  # pragma: no cover - load_schedule found it, so it is a file
+            hashed["schedule.resolved"] = design.schedule.to_dict()["rows"]
+    else:
+        hashed["schedule.resolved"] = design.schedule.to_dict()["rows"]
+        table = None
     model = params.get("robot.model")
     if isinstance(model, str) and not os.path.isabs(model) and (base_dir / model).exists():
-        params["robot.model"] = str((base_dir / model).resolve())
-    return DesignPoint(design.name, params, stable_hash(hashed), design.duration,
-                       design.qp_shape)
+        model = str((base_dir / model).resolve())
+    resolved, changed = design, {}
+    if isinstance(model, str) and model:
+        resolved = _resolve_robot(design.with_updates(**{"robot.model": model}) if model !=
+                                  params["robot.model"] else design, source,
+                                  origin.get("robot.model", "robot.model"))
+        changed = changed_by_robot(design, resolved)
+        from workbench.sim.robot_design import robot_inputs, robot_of
+
+        inputs.update(robot_inputs(robot_of(model)[0], full_body=False))
+    params = resolved.to_dict()
+    if table is not None:
+        params["mpc.schedule"] = table.to_dict()
+    return DesignPoint(design.name, params, stable_hash(hashed), resolved.duration,
+                       resolved.qp_shape, inputs, changed)
+
+
+def _resolve_robot(design: Design, source: str, key: str) -> Design:
+    """The design with its robot's numbers; a robot model that does not load, or a design the
+    robot's numbers make invalid, is one line naming the study key and the model file's."""
+    from workbench.sim.robot_design import resolve_robot_design
+
+    model = design.robot.get("model")
+    try:
+        return resolve_robot_design(design)
+    except SpecError as err:
+        where = "" if err.key == "robot.model" else f" ({err.source}: {err.key})"
+        raise SpecError(source, key, f"{err.expected} (resolving design {design.name} against "
+                        f"its robot){where}", err.got if err.got is not None else model) from None
 
 
 def _scenarios(raw: Any, source: str) -> tuple[ScenarioPoint, ...]:
@@ -380,9 +448,58 @@ def _designs(raw: dict, study_name: str, source: str,
     return tuple(designs), tuple(notes)
 
 
-#: the robot of a dart stage when a design names none (`workbench.sim.fullbody.preparation`'s
-#: DEFAULT_ROBOT; not imported here: that module loads DART)
-DEFAULT_ROBOT = "talos"
+def _robot_notes(designs: tuple[DesignPoint, ...], stages: tuple[StageSpec, ...],
+                 origin_keys: set[str]) -> list[str]:
+    """What the robot resolution did, said once: the numbers of each robot the designs name,
+    values the study set that a robot replaced, and the dart stage's robot of designs that name
+    none."""
+    notes, by_robot = [], {}
+    for d in designs:
+        model = d.params.get("robot.model")
+        if model:
+            by_robot.setdefault(model, []).append(d)
+    for model, ds in by_robot.items():
+        p = ds[0].params
+        notes.append(f"{len(ds)} designs resolved against robot {Path(model).name} in every "
+                     f"stage: model.z_com = {p['model.z_com']:g} m, ZMP rectangle "
+                     f"{p['model.foot_length']:g} x {p['model.foot_width']:g} m, walk.lateral = "
+                     f"{p['walk.lateral']:g} m, model.mass = {p['model.mass']:.4g} kg")
+        set_by_study = sorted({k for d in ds for k in d.changed if k in origin_keys})
+        if set_by_study:
+            notes.append(f"the robot {Path(model).name} replaces the study's "
+                         + ", ".join(set_by_study))
+    if "dart" in {s.name for s in stages}:
+        free = [d.name for d in designs if not d.params.get("robot.model")]
+        if free:
+            notes.append(f"{len(free)} designs name no robot.model: their dart stage runs them "
+                         f"on {DEFAULT_ROBOT} with its numbers, their nominal and codegen stages "
+                         "keep the design's own (set robot.model to resolve them everywhere)")
+    return notes
+
+
+#: designs x walk checked on a robot in this process (the full-body preparation of each once)
+_PREPARED: set = set()
+
+
+def _check_robot(d: DesignPoint, source: str) -> None:
+    """The dart stage's preparation of a design on its robot (posture, initial stance, every
+    step reachable), once per robot and walk; a failure is one line naming the study key and
+    the model file's key."""
+    walk_keys = {k: v for k, v in d.params.items() if k.startswith(("walk.", "robot.", "model."))}
+    key = stable_hash(walk_keys)
+    if key in _PREPARED:
+        return
+    from workbench.sim.fullbody.preparation import prepare
+
+    design = Design.from_dict(d.params, source)
+    try:
+        prepare(design)
+    except SpecError as err:
+        model = d.params.get("robot.model") or DEFAULT_ROBOT
+        raise SpecError(source, "robot.model", f"{err.expected} for the dart stage of design "
+                        f"{d.name} ({err.source}: {err.key})",
+                        err.got if err.got is not None else model) from None
+    _PREPARED.add(key)
 
 
 def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint, ...],
@@ -401,15 +518,17 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
                                     by_name[sname].to_dict()["pushes"])
     names = [s.name for s in stages]
     if "dart" in names:
-        from workbench.sim.robot import load_robot_spec
+        from workbench.sim.robot_design import robot_of
 
         for model in sorted({d.params.get("robot.model") or DEFAULT_ROBOT for d in designs}):
             try:
-                load_robot_spec(model)
+                robot_of(model)     # the model file, its URDF, frames, links and joints
             except SpecError as err:
                 where = "" if err.key == "robot.model" else f" ({err.source}: {err.key})"
                 raise SpecError(source, "robot.model", f"{err.expected} for the dart stage"
                                 + where, err.got if err.got is not None else model) from None
+        for d in designs:
+            _check_robot(d, source)
     if "codegen" in names:
         from workbench.codegen.checks import BuildError, check_adapt, compiler
 
@@ -421,6 +540,18 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
         except BuildError as err:
             raise SpecError(source, "study.stages", "a C compiler for the codegen stage",
                             str(err)) from None
+
+
+def _study_keys(raw: dict) -> set[str]:
+    """The design keys the study file sets anywhere (base, designs, sweep axes)."""
+    keys = set(flatten(raw.get("base", {})) if isinstance(raw.get("base"), dict) else {})
+    for d in raw.get("designs", []) if isinstance(raw.get("designs"), list) else []:
+        keys |= set(flatten(d)) if isinstance(d, dict) else set()
+    sweep = raw.get("sweep")
+    for b in sweep if isinstance(sweep, list) else [sweep] if sweep else []:
+        if isinstance(b, dict) and isinstance(b.get("axes"), dict):
+            keys |= set(flatten(b["axes"]))
+    return keys
 
 
 def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
@@ -438,6 +569,7 @@ def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
     scenarios = _scenarios(raw.get("scenarios"), source)
     stages = _stages(head.get("stages"), scenarios, source)
     _check_jobs(designs, scenarios, stages, source)
+    notes = notes + tuple(_robot_notes(designs, stages, _study_keys(raw)))
     return Study(
         name=name,
         path=source,

@@ -3,7 +3,13 @@
 The database lives in the study's output directory (`results.sqlite`). It is opened in WAL mode
 and every result is its own committed transaction, so a killed process loses no finished result.
 Rows are keyed by (design hash, stage, scenario hash): renaming a design or reordering axes does
-not rerun anything, a changed parameter does.
+not rerun anything, a changed parameter does. Beside the key a row keeps what the job read: its
+resolved params and the files (``inputs``: role -> [path, SHA-256], `workbench.study.spec.Job`);
+a stored result whose resolved design or files differ from the job's now is stale
+(`stale_reason`) and runs again, a stored failure too. A store written before the ``inputs``
+column existed is migrated in place (the column added, its rows without inputs): such a row is
+stale if its job reads files (a robot model, a schedule file), else it is valid while its params
+match.
 
 An output directory is this tool's: `check_out_dir` refuses a file, and a non-empty directory
 that holds neither a store, nor the lock file of a run (`LOCK_NAME`), nor only a report of this
@@ -137,9 +143,58 @@ CREATE TABLE IF NOT EXISTS results (
     finished_at REAL,
     host TEXT,
     version TEXT,
+    inputs TEXT,
     PRIMARY KEY (design_hash, stage, scenario_hash)
 );
 """
+#: the columns of `results`, in order (a store of an older version gets the last ones added)
+COLUMNS = ("design_hash", "stage", "scenario_hash", "design", "scenario", "params",
+           "scenario_params", "status", "metrics", "error", "artifacts", "wall_s", "started_at",
+           "finished_at", "host", "version", "inputs")
+#: params that do not decide a result: the name, the robot model's path (its content is an input)
+UNKEYED_PARAMS = ("name", "robot.model")
+
+
+def _keyed_params(params: dict) -> dict:
+    return {k: v for k, v in json_safe(params).items() if k not in UNKEYED_PARAMS}
+
+
+def display_path(path: str) -> str:
+    """A path relative to the working directory when it is below it, else as given."""
+    try:
+        rel = os.path.relpath(path)
+    except ValueError:
+        return path
+    return path if rel.startswith("..") else rel
+
+
+def stale_reason(row: Row, job) -> str | None:
+    """Why a stored row no longer holds the result of the job (None: it does): a file the job
+    reads changed (``models/talos.toml changed``), is read now or no more, the row predates
+    the record of inputs, or the resolved design differs (the keys named)."""
+    inputs = getattr(job, "inputs", None) or {}
+    if row.inputs is None:
+        if inputs:
+            return "stored without a record of the files it read (an older store)"
+    else:
+        changed = []
+        for role in sorted(set(inputs) | set(row.inputs)):
+            now, then = inputs.get(role), row.inputs.get(role)
+            if now is None:
+                changed.append(f"{role} no longer read")
+            elif then is None:
+                changed.append(f"{display_path(now[0])} read now")
+            elif now[1] != then[1]:
+                changed.append(f"{display_path(now[0])} changed")
+        if changed:
+            return ", ".join(changed)
+    now, then = _keyed_params(job.params), _keyed_params(row.params)
+    if now != then:
+        keys = sorted(k for k in set(now) | set(then) if now.get(k) != then.get(k))
+        return "the resolved design changed (" + ", ".join(keys[:4]) + (
+            ", ..." if len(keys) > 4 else "") + ")"
+    return None
+
 
 
 @dataclass(frozen=True)
@@ -162,6 +217,8 @@ class Row:
     finished_at: float | None
     host: str | None
     version: str | None
+    #: role -> [path, sha256] of the files the job read (None: stored by an older version)
+    inputs: dict | None = None
 
     @property
     def key(self) -> tuple[str, str, str]:
@@ -187,6 +244,7 @@ class Store:
             self.db.execute("PRAGMA journal_mode=WAL")
             self.db.execute("PRAGMA synchronous=NORMAL")
             self.db.executescript(SCHEMA)
+            self._migrate()
             self.db.commit()
             if self.db.execute("PRAGMA quick_check").fetchone()[0] != "ok":
                 raise sqlite3.DatabaseError("quick_check failed")
@@ -200,6 +258,13 @@ class Store:
             raise SpecError(str(self.path), DB_NAME, "an intact SQLite results store (it is "
                             f"damaged: {err}; move it aside to rerun every job, or restore a "
                             "copy; it is not replaced)") from None
+
+    def _migrate(self) -> None:
+        """Add the columns of `COLUMNS` a store of an older version lacks (``inputs``: NULL)."""
+        have = {r[1] for r in self.db.execute("PRAGMA table_info(results)")}
+        for col in COLUMNS:
+            if col not in have:
+                self.db.execute(f"ALTER TABLE results ADD COLUMN {col} TEXT")
 
     def close(self) -> None:
         self.db.close()
@@ -237,7 +302,8 @@ class Store:
         """Record the result of a job (replacing an earlier attempt), committed immediately."""
         with self.db:
             self.db.execute(
-                "INSERT OR REPLACE INTO results VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)",
+                f"INSERT OR REPLACE INTO results ({', '.join(COLUMNS)}) VALUES "
+                f"({', '.join('?' * len(COLUMNS))})",
                 (
                     job.design_hash,
                     job.stage,
@@ -255,12 +321,13 @@ class Store:
                     result.finished_at,
                     result.host,
                     version,
+                    json.dumps(json_safe(getattr(job, "inputs", None) or {}), sort_keys=True),
                 ),
             )
 
     def rows(self, keys: Iterable[tuple[str, str, str]] | None = None) -> list[Row]:
         """All rows, or those of the given keys in the given order (missing keys skipped)."""
-        cur = self.db.execute("SELECT * FROM results ORDER BY rowid")
+        cur = self.db.execute(f"SELECT {', '.join(COLUMNS)} FROM results ORDER BY rowid")
         found = {}
         for r in cur.fetchall():
             row = Row(
@@ -271,7 +338,8 @@ class Store:
                 json.loads(r[8]),
                 r[9],
                 json.loads(r[10]),
-                *r[11:],
+                *r[11:16],
+                json.loads(r[16]) if r[16] is not None else None,
             )
             found[row.key] = row
         if keys is None:

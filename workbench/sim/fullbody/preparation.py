@@ -14,11 +14,12 @@ from workbench.model.walk import Footprint, Walk
 from workbench.sim.dart_world import DartWorld
 from workbench.sim.ik import KinematicModel, WholeBodyIK, foot_pose, yaw_rotation
 from workbench.sim.robot import RobotSpec, load_robot_spec
+from workbench.sim.robot_design import DEFAULT_ROBOT, changed_by_robot, design_for_robot
 
 from .options import default_options
 
-#: the robot of a design without ``robot.model``
-DEFAULT_ROBOT = "talos"
+__all__ = ["DEFAULT_ROBOT", "Setup", "design_for_robot", "load_robot", "prepare",
+           "robot_model_path"]
 #: a posture's soles count as flat up to this tilt [deg] and as level up to this height gap [m]
 POSTURE_TILT_DEG, POSTURE_DZ = 1.0, 2e-3
 #: margin [rad] to the joint limits of the initial configuration
@@ -42,27 +43,15 @@ class Setup:
     walk: Walk
     q0: np.ndarray          # initial configuration (pinocchio), soles on the ground
     sole_z: float           # sole frame height when the sole box touches the ground [m]
+    #: key -> (design's value, robot's) of what the preparation changed: nothing for a design
+    #: resolved against its robot by the study (`workbench.sim.robot_design`); a design without
+    #: ``robot.model`` gets the default robot's numbers here
+    changed: dict = None
 
 
 def robot_model_path(design: Design) -> str:
     """The design's ``robot.model`` (a model name or a path), default `DEFAULT_ROBOT`."""
     return design.robot.get("model") or DEFAULT_ROBOT
-
-
-def design_for_robot(design: Design, spec: RobotSpec, mass: float) -> Design:
-    """The design with foot size (the sole shrunk by feet.zmp_margin), COM height, lateral
-    distance and mass of the robot model; an adapting design's ``mpc.t_touchdown_min`` at least
-    the model's ``walk.touchdown_freeze`` (how soon before touchdown its swing leg can still
-    follow a new target)."""
-    upd = {"model.z_com": spec.com_height,
-           "model.foot_length": spec.foot_length - 2 * spec.zmp_margin,
-           "model.foot_width": spec.foot_width - 2 * spec.zmp_margin, "walk.lateral": spec.lateral,
-           "model.mass": mass}
-    if design.mpc.adapt != "none":
-        upd["mpc.t_touchdown_min"] = max(float(design.mpc.t_touchdown_min), spec.touchdown_freeze)
-    if all(design.values.get(k) == v for k, v in upd.items()):
-        return design
-    return design.with_updates(**upd)
 
 
 def load_robot(design: Design) -> tuple[RobotSpec, KinematicModel]:
@@ -94,7 +83,7 @@ def prepare(design: Design, opts: dict | None = None, probe: DartWorld | None = 
     _check_posture(spec, km, design)
     q, sole_z = _initial_configuration(spec, km, ik, probe, walk)
     _check_reachable(spec, ik, walk, q, sole_z, design)
-    return Setup(spec, km, ik, d, d_mpc, walk, q, sole_z)
+    return Setup(spec, km, ik, d, d_mpc, walk, q, sole_z, changed_by_robot(design, d))
 
 
 def _check_posture(spec: RobotSpec, km: KinematicModel, design: Design) -> None:

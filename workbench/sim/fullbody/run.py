@@ -327,6 +327,9 @@ def _write_settings(workdir: pathlib.Path, S: Setup, opts: dict, world: DartWorl
            "mpc_model": {k: S.design_mpc.values[k] for k in
                          ("model.z_com", "model.mass", "model.foot_length", "model.foot_width",
                           "walk.lateral")},
-           "options": opts}
+           "options": opts,
+           # what the preparation changed in the design it was given: {} when the study
+           # resolved it against its robot (workbench.sim.robot_design)
+           "changed_by_robot": {k: list(v) for k, v in (S.changed or {}).items()}}
     workdir.mkdir(parents=True, exist_ok=True)
     (workdir / SETTINGS_FILE).write_text(json.dumps(out, indent=1, default=str))
