@@ -93,12 +93,15 @@ class CompiledLibrary:
         return int(self.lib.cpmpc_static_bytes())
 
 
-def verify_package(pkg: Path, lib: CompiledLibrary | None = None) -> dict:
-    """Run every test vector through the loaded library: max ZMP difference, status mismatches."""
+def verify_package(pkg: Path, lib: CompiledLibrary | None = None,
+                   indices: list[int] | None = None) -> dict:
+    """Run every test vector (or those of ``indices``) through the loaded library: max ZMP
+    difference, status mismatches."""
     lib = lib or CompiledLibrary(pkg)
     v = read_vectors(Path(pkg) / VECTORS)
     worst, mism = 0.0, 0
-    for i in range(len(v["xi"])):
+    idx = range(len(v["xi"])) if indices is None else indices
+    for i in idx:
         st, P = lib.step(*(v[name][i] for name in PARAM_NAMES))
         E = v["P"][i]
         both_nan = np.isnan(E) & np.isnan(P)
@@ -107,7 +110,7 @@ def verify_package(pkg: Path, lib: CompiledLibrary | None = None) -> dict:
         diff = np.where(both_nan, 0.0, np.abs(P - E))
         worst = max(worst, float(np.nanmax(diff)))
         mism += int(st != v["status"][i])
-    return {"n": len(v["xi"]), "max_zmp_diff_m": worst, "status_mismatches": mism}
+    return {"n": len(idx), "max_zmp_diff_m": worst, "status_mismatches": mism}
 
 
 class CompiledStep:

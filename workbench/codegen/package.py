@@ -60,9 +60,14 @@ class Package:
 
 
 def _metadata(design: Design, solver: str, vec: dict, counts: dict, info: dict) -> dict:
-    """The content of the package's `MARKER` file."""
+    """The content of the package's `MARKER` file; ``robot``: the model file and URDF of a
+    design that names one, with their SHA-256 (`robot_summary`), and ``n_dart_vectors``."""
+    from ..sim.robot_design import robot_summary
+
+    robot = robot_summary(design)
     return {"generator": GENERATOR, "format": PACKAGE_FORMAT,
             "design": design.to_dict(), "design_name": design.name, "solver": solver,
+            **({"robot": robot, "n_dart_vectors": vec.get("n_dart", 0)} if robot else {}),
             "casadi": ca.__version__, "n_vectors": len(vec["xi"]),
             "status_counts": counts, "n_active": vec["n_active"],
             "dropped_unreliable_reference": vec["dropped_unreliable"],
@@ -148,6 +153,10 @@ def generate_package(design: Design, out_dir, solver: str | None = FALLBACK_SOLV
     missing, build or test failing) with nothing left at out_dir but what was there before;
     a package that fails its test (`TestFailed`) is kept as ``<out>.failed-<timestamp>``.
     """
+    from ..sim.robot_design import resolve_robot_design
+
+    # the robot's numbers (a no-op for a design the study resolved, or one without a robot)
+    design = resolve_robot_design(design)
     solver, out_dir = check_inputs(design, out_dir, solver, force, verify)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))

@@ -14,7 +14,8 @@ from .adapt_library import CompiledAdaptLibrary, CompiledLocationSolver, verify_
 from .build import build_shared, make, parse_bench_output, parse_heapcheck_output
 from .checks import default_solver
 from .library import SHARED_LIBRARY, CompiledController, CompiledLibrary, verify_package
-from .package import generate_package
+from .package import TAGS, generate_package
+from .vectors import DART_TAG
 
 #: metrics that are wall-clock times (never compared between runs)
 TIMING_KEYS = ("qp_solve_median_us", "qp_solve_max_us", "wall_s")
@@ -70,6 +71,20 @@ def _compiled_loop(design: Design, solver: str, pkg_path: Path, lib_path: Path):
     return verify_package(pkg_path, lib), CompiledController(design, pkg_path, lib)
 
 
+def _dart_check(design: Design, pkg_path: Path, lib_path: Path) -> dict:
+    """``n_dart_vectors`` and ``dart_max_zmp_diff_m``: the package's vectors recorded in a DART
+    walk of the design (a design with a robot), run through the C step against Python."""
+    import json
+
+    tags = json.loads((pkg_path / TAGS).read_text())
+    idx = [i for i, t in enumerate(tags) if t.startswith(DART_TAG + "@")]
+    if not idx or design.mpc.adapt == "location":
+        return {}
+    ver = verify_package(pkg_path, CompiledLibrary(pkg_path, lib_path), indices=idx)
+    return {"n_dart_vectors": len(idx), "dart_max_zmp_diff_m": ver["max_zmp_diff_m"],
+            "dart_status_mismatches": ver["status_mismatches"]}
+
+
 def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, dict]:
     """Stage ``codegen``: package, C test, ctypes agreement, C timing, closed loop with the C
     step compared with the Python one. Keys of ``design.codegen``: solver, n_vectors."""
@@ -77,8 +92,9 @@ def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, 
     workdir = Path(workdir)
     pkg = generate_package(design, workdir / "package", solver, force=True,
                            n_vectors=int(design.codegen.get("n_vectors", KEYS["n_vectors"][0])))
-    ver, ctrl = _compiled_loop(design, solver, pkg.path,
-                               build_shared(pkg.path, workdir / "build" / SHARED_LIBRARY))
+    lib_path = build_shared(pkg.path, workdir / "build" / SHARED_LIBRARY)
+    ver, ctrl = _compiled_loop(design, solver, pkg.path, lib_path)
+    dart = _dart_check(design, pkg.path, lib_path)
     bench, heap = _measure_c(pkg.path)
     py = simulate_nominal(design, scenario).metrics
     cm = simulate_nominal(design, scenario, controller=ctrl)
@@ -87,7 +103,7 @@ def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, 
              if "max_footprint_diff_m" in ver else {})
     metrics = {"solver": solver, "n_vectors": pkg.n_vectors, "test_passed": pkg.test_passed,
                "test_failed": pkg.test_failed, "max_zmp_diff_m": ver["max_zmp_diff_m"],
-               "status_mismatches": ver["status_mismatches"], **adapt,
+               "status_mismatches": ver["status_mismatches"], **adapt, **dart,
                **{k: bench.get(b) for k, b in BENCH_METRICS.items()},
                "c_heap_allocs_in_step": heap,
                "closed_loop_same_metrics": not diff,

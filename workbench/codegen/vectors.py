@@ -4,8 +4,11 @@
 (`workbench.mpc.RecordingController`), solves each cold in Python and selects: every non-ok
 tick and every tick with an active ZMP row, the rest evenly thinned; ~2 % real ticks with one
 constraint interval crossed (infeasible: the soft fallback) and a few with a NaN measured CP
-(nothing solvable: the hold-previous-ZMP path). `write_vectors` / `read_vectors` are the binary
-format the C test and benchmark read (``vectors.h``).
+(nothing solvable: the hold-previous-ZMP path). A design that names a robot (``robot.model``,
+resolved against it by the study) also gets the MPC inputs of a short full-body walk of it in DART
+(`dart_ticks`: the initial double support and `DART_STEPS` steps), tagged ``dart:...``: its
+package is verified on the inputs the controller sees on the robot. `write_vectors` /
+`read_vectors` are the binary format the C test and benchmark read (``vectors.h``).
 """
 
 from __future__ import annotations
@@ -27,6 +30,10 @@ MAGIC = b"CPMPCV1\0"
 ACTIVE_TOL = 1e-7
 #: the plugin whose solution decides whether another plugin's is a reliable reference
 CHECK_PLUGIN = "daqp"
+#: steps of the DART walk whose MPC inputs test the package of a design with a robot
+DART_STEPS = 2
+#: the tag prefix of the vectors recorded in DART
+DART_TAG = "dart"
 
 
 def field_shapes(M: int, Np: int, NR: int) -> dict[str, tuple]:
@@ -61,6 +68,24 @@ def record_ticks(design: Design, ctrl: MPCController, scenarios: list[Scenario])
     for sc in scenarios:
         simulate_nominal(design, sc, controller=RecordingController(ctrl, sc.name, ticks))
         ctrl.solver.reset()
+    return ticks
+
+
+def dart_ticks(design: Design, solver: str) -> list:
+    """(tag, t, parameters) of every tick of a short full-body walk of the design in DART (its
+    robot's; the initial double support and `DART_STEPS` steps, no push), the MPC on the Python
+    step of `solver`: the inputs the controller meets on the robot."""
+    from ..sim.fullbody import run_fullbody
+
+    w = design.walk
+    duration = min(design.duration, float(w.t_init) + DART_STEPS * float(w.t_ds + w.t_ss))
+    ticks: list = []
+
+    def make(d: Design, walk):
+        return RecordingController(MPCController(d, walk, plugin=solver), DART_TAG, ticks)
+
+    run_fullbody(design, Scenario.from_dict({"name": DART_TAG, "duration": duration}),
+                 controller=make)
     return ticks
 
 
@@ -209,9 +234,18 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
     n_syn_soft = max(2, n_vectors // 50)
     n_syn_nan = max(2, n_vectors // 200)
     n_real = max(n_vectors - n_syn_soft - n_syn_nan, 1)
+    dart: list = []
+    if design.robot.get("model"):
+        dart = dart_ticks(design, solver)
+        n_dart = min(len(dart), max(8, n_vectors // 5))
+        n_real = max(n_real - n_dart, 1)
+        keep = spread(len(dart), [], n_dart, rng) if dart else []
     if solver != CHECK_PLUGIN:
         n_real += max(5, n_vectors // 50)  # room for the references dropped below
     inputs, tags = real_inputs(ticks, select_real(ticks, step, n_real, rng), rng)
+    if dart:
+        d_inputs, d_tags = real_inputs(dart, keep, rng)
+        inputs, tags = inputs + d_inputs, tags + d_tags
     syn, syn_tags = synthetic_inputs(ticks, n_syn_soft, n_syn_nan, pb.n_rows, rng)
     inputs, tags = inputs + syn, tags + syn_tags
     sols, dropped = reference_solutions(design, step, solver, inputs)
@@ -223,6 +257,7 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
             "status": np.array([int(s.status) for s in sols], int), "tags": tags,
             "n_active": sum(has_active_row(inp, s.P, pb.R) for inp, s in zip(inputs, sols)),
             "dropped_unreliable": len(dropped), "dropped_tags": [all_tags[k] for k in dropped],
+            "n_dart": sum(t.startswith(DART_TAG + "@") for t in tags),
             "M": pb.M, "Np": pb.Np, "NR": pb.n_rows}
 
 

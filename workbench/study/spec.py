@@ -298,9 +298,21 @@ def _resolve_robot(design: Design, source: str, key: str) -> Design:
     try:
         return resolve_robot_design(design)
     except SpecError as err:
-        where = "" if err.key == "robot.model" else f" ({err.source}: {err.key})"
-        raise SpecError(source, key, f"{err.expected} (resolving design {design.name} against "
-                        f"its robot){where}", err.got if err.got is not None else model) from None
+        raise robot_error(err, source, key, design.name, model, "the robot") from None
+
+
+def robot_error(err: SpecError, source: str, key: str, design: str, model: str,
+                what: str) -> SpecError:
+    """One line for a robot model that does not load or fit a design: the model file's key
+    first (a missing file: the study's key), then the design and the study key it came from."""
+    if err.key == "robot.model":                      # the model file itself is missing
+        return SpecError(source, key, f"{err.expected} for {what} of design {design}",
+                         err.got if err.got is not None else model)
+    if err.source == source:                          # the robot's numbers break the design
+        return SpecError(source, key, f"a robot whose numbers make design {design} valid "
+                         f"({Path(model).name} sets {err.key}, expected {err.expected})", err.got)
+    return SpecError(err.source, err.key, f"{err.expected} ({what} of design {design}, "
+                     f"{source}: {key})", err.got)
 
 
 def _scenarios(raw: Any, source: str) -> tuple[ScenarioPoint, ...]:
@@ -496,9 +508,7 @@ def _check_robot(d: DesignPoint, source: str) -> None:
         prepare(design)
     except SpecError as err:
         model = d.params.get("robot.model") or DEFAULT_ROBOT
-        raise SpecError(source, "robot.model", f"{err.expected} for the dart stage of design "
-                        f"{d.name} ({err.source}: {err.key})",
-                        err.got if err.got is not None else model) from None
+        raise robot_error(err, source, "robot.model", d.name, model, "the dart stage") from None
     _PREPARED.add(key)
 
 

@@ -132,7 +132,7 @@ def _initial_configuration(spec: RobotSpec, km: KinematicModel, ik: WholeBodyIK,
     if err > IK_TOL_STANDING or lim:
         raise SpecError(spec.source, "walk.com_height", "a COM height the legs reach standing "
                         "on the initial feet", f"{spec.com_height} m (IK error {err:.2g}, joints "
-                        f"at limits {lim})")
+                        f"at limits {lim[:3]}{' ...' if len(lim) > 3 else ''})")
     return q, sole_z
 
 
