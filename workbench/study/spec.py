@@ -498,7 +498,7 @@ def _check_robot(d: DesignPoint, source: str) -> None:
     step reachable), once per robot and walk; a failure is one line naming the study key and
     the model file's key."""
     walk_keys = {k: v for k, v in d.params.items() if k.startswith(("walk.", "robot.", "model."))}
-    key = stable_hash(walk_keys)
+    key = stable_hash([walk_keys, job_inputs(d, "dart")])     # the robot's files by content
     if key in _PREPARED:
         return
     from workbench.sim.fullbody.preparation import prepare
