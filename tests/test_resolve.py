@@ -7,7 +7,6 @@ not taken from the code under test."""
 import json
 import math
 import re
-import shutil
 import sqlite3
 import tomllib
 from pathlib import Path

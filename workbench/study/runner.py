@@ -3,8 +3,8 @@
 Resume is by key: a job whose (design hash, stage, scenario hash) already has a stored result is
 skipped (failed ones too, unless `retry_failed`), unless that result is stale: a file the job
 reads changed, or its resolved design did (`workbench.study.store.stale_reason`); a stale
-result, failed or not, runs again, and the run says how many and why. The current job list is written to the store so
-that the report shows exactly the designs of the study as it is now.
+result, failed or not, runs again, and the run says how many and why. The current job list is
+written to the store so that the report shows exactly the designs of the study as it is now.
 
 An output directory that stops taking writes (read-only, full, a file size limit) ends the run
 with one line (`unwritable`), whether the store or a job's own files (its trace) hit it first: a

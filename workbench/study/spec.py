@@ -138,12 +138,21 @@ class Study:
         return jobs
 
 
+def full_body(design: DesignPoint, stage: str) -> bool:
+    """Whether the job walks the robot in DART: the dart stage, and the codegen stage of a design
+    with a robot and fixed footprints (its package's test vectors include a short DART walk,
+    `workbench.codegen.vectors.dart_ticks`)."""
+    return stage == "dart" or (stage == "codegen" and bool(design.params.get("robot.model"))
+                               and design.params.get("mpc.adapt", "none") == "none")
+
+
 def job_inputs(design: DesignPoint, stage: str) -> dict:
     """role -> [path, sha256] of the files a job reads: the design's (`DesignPoint.inputs`), and
-    for the dart stage the robot's model file, URDF, SRDF and meshes (the design's robot, else
-    `DEFAULT_ROBOT`). Digests are cached by path, mtime and size within the process."""
+    for a job that walks the robot in DART (`full_body`) the robot's model file, URDF, SRDF and
+    meshes (the design's robot, else `DEFAULT_ROBOT`). Digests are cached by path, mtime and
+    size within the process."""
     out = dict(design.inputs)
-    if stage == "dart":
+    if full_body(design, stage):
         from workbench.sim.robot_design import robot_inputs, robot_of
 
         spec, _ = robot_of(design.params.get("robot.model") or DEFAULT_ROBOT)
@@ -537,7 +546,8 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
                 where = "" if err.key == "robot.model" else f" ({err.source}: {err.key})"
                 raise SpecError(source, "robot.model", f"{err.expected} for the dart stage"
                                 + where, err.got if err.got is not None else model) from None
-        for d in designs:
+    for d in designs:
+        if any(full_body(d, n) for n in names):
             _check_robot(d, source)
     if "codegen" in names:
         from workbench.codegen.checks import BuildError, check_adapt, compiler
