@@ -172,10 +172,16 @@ def test_talos_package_has_the_robots_numbers_and_passes_its_dart_vectors(tmp_pa
     assert max(float(tags[i].split("@")[1]) for i in dart) > 0.9 + 0.1   # into the first step
     from workbench.codegen.build import build_shared
 
-    lib = CompiledLibrary(tmp_path / "pkg", build_shared(tmp_path / "pkg", tmp_path / "b.so"))
-    ver = verify_package(tmp_path / "pkg", lib, indices=dart)
+    so = build_shared(tmp_path / "pkg", tmp_path / "b.so")
+    ver = verify_package(tmp_path / "pkg", CompiledLibrary(tmp_path / "pkg", so), indices=dart)
     assert ver["n"] == len(dart) and ver["max_zmp_diff_m"] <= 1e-9
     assert ver["status_mismatches"] == 0
+    # the codegen stage's columns of them
+    from workbench.codegen.stage import _dart_check
+
+    m = _dart_check(design, tmp_path / "pkg", so)
+    assert m["n_dart_vectors"] == len(dart) and m["dart_max_zmp_diff_m"] <= 1e-9
+    assert m["dart_status_mismatches"] == 0
 
 
 # --- results keyed by what they read ---------------------------------------------------------

@@ -6,7 +6,7 @@ tick and every tick with an active ZMP row, the rest evenly thinned; ~2 % real t
 constraint interval crossed (infeasible: the soft fallback) and a few with a NaN measured CP
 (nothing solvable: the hold-previous-ZMP path). A design that names a robot (``robot.model``,
 resolved against it by the study) also gets the MPC inputs of a short full-body walk of it in DART
-(`dart_ticks`: the initial double support and `DART_STEPS` steps), tagged ``dart:...``: its
+(`dart_ticks`: the initial double support and `DART_STEPS` steps), tagged ``dart@<t>``: its
 package is verified on the inputs the controller sees on the robot. `write_vectors` /
 `read_vectors` are the binary format the C test and benchmark read (``vectors.h``).
 """

@@ -34,21 +34,32 @@ ROBOT_KEYS = ("model.z_com", "model.foot_length", "model.foot_width", "walk.late
 
 _DIGESTS: dict[tuple, str] = {}
 _ROBOTS: dict[tuple, tuple] = {}
+_MESHES: dict[tuple, list] = {}
 
 
 def file_digest(path: str | os.PathLike) -> str:
     """SHA-256 (hex) of a file's content, cached by (path, mtime_ns, size) in this process."""
-    p = pathlib.Path(path)
-    st = p.stat()
-    key = (str(p.resolve()), st.st_mtime_ns, st.st_size)
+    p = os.fspath(path)
+    st = os.stat(p)
+    key = (p, st.st_mtime_ns, st.st_size)
     d = _DIGESTS.get(key)
     if d is None:
-        d = _DIGESTS[key] = hashlib.sha256(p.read_bytes()).hexdigest()
+        with open(p, "rb") as f:
+            d = _DIGESTS[key] = hashlib.sha256(f.read()).hexdigest()
     return d
 
 
 def mesh_files(spec: RobotSpec) -> list[tuple[str, pathlib.Path]]:
-    """(URI as written, file) of every mesh of the URDF, sorted by URI."""
+    """(URI as written, file) of every mesh of the URDF, sorted by URI (cached by the URDF's
+    content)."""
+    key = (str(spec.urdf), file_digest(spec.urdf), tuple(sorted(map(str, spec.packages.items()))))
+    hit = _MESHES.get(key)
+    if hit is None:
+        hit = _MESHES[key] = _mesh_files(spec)
+    return hit
+
+
+def _mesh_files(spec: RobotSpec) -> list[tuple[str, pathlib.Path]]:
     out = []
     for uri in sorted(set(re.findall(r'<mesh[^>]*filename="([^"]+)"', spec.urdf.read_text()))):
         m = PACKAGE_URI.match(uri)

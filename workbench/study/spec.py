@@ -124,7 +124,7 @@ class Study:
     def jobs(self, out_dir: str | os.PathLike) -> list[Job]:
         """All design x stage x scenario jobs, design-major, with their work directories."""
         by_name = {s.name: s for s in self.scenarios}
-        jobs = []
+        jobs, robots = [], {}
         for d in self.designs:
             for st in self.stages:
                 for sname in st.scenarios:
@@ -133,7 +133,7 @@ class Study:
                     workdir = Path(out_dir) / "runs" / d.hash / f"{st.name}-{slug}-{s.hash[:8]}"
                     jobs.append(
                         Job(d.name, d.hash, d.params, st.name, sname, s.hash, s.params,
-                            str(workdir), inputs=job_inputs(d, st.name))
+                            str(workdir), inputs=job_inputs(d, st.name, robots))
                     )
         return jobs
 
@@ -146,17 +146,21 @@ def full_body(design: DesignPoint, stage: str) -> bool:
                                and design.params.get("mpc.adapt", "none") == "none")
 
 
-def job_inputs(design: DesignPoint, stage: str) -> dict:
+def job_inputs(design: DesignPoint, stage: str, robots: dict | None = None) -> dict:
     """role -> [path, sha256] of the files a job reads: the design's (`DesignPoint.inputs`), and
     for a job that walks the robot in DART (`full_body`) the robot's model file, URDF, SRDF and
     meshes (the design's robot, else `DEFAULT_ROBOT`). Digests are cached by path, mtime and
-    size within the process."""
+    size within the process; ``robots`` (model -> its inputs) saves the look-up for the
+    jobs of one listing."""
     out = dict(design.inputs)
     if full_body(design, stage):
         from workbench.sim.robot_design import robot_inputs, robot_of
 
-        spec, _ = robot_of(design.params.get("robot.model") or DEFAULT_ROBOT)
-        out.update(robot_inputs(spec, full_body=True))
+        model = design.params.get("robot.model") or DEFAULT_ROBOT
+        robots = {} if robots is None else robots
+        if model not in robots:
+            robots[model] = robot_inputs(robot_of(model)[0], full_body=True)
+        out.update(robots[model])
     return out
 
 
@@ -502,12 +506,12 @@ def _robot_notes(designs: tuple[DesignPoint, ...], stages: tuple[StageSpec, ...]
 _PREPARED: set = set()
 
 
-def _check_robot(d: DesignPoint, source: str) -> None:
+def _check_robot(d: DesignPoint, source: str, robots: dict) -> None:
     """The dart stage's preparation of a design on its robot (posture, initial stance, every
     step reachable), once per robot and walk; a failure is one line naming the study key and
     the model file's key."""
     walk_keys = {k: v for k, v in d.params.items() if k.startswith(("walk.", "robot.", "model."))}
-    key = stable_hash([walk_keys, job_inputs(d, "dart")])     # the robot's files by content
+    key = stable_hash([walk_keys, job_inputs(d, "dart", robots)])   # the robot's files
     if key in _PREPARED:
         return
     from workbench.sim.fullbody.preparation import prepare
@@ -546,9 +550,10 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
                 where = "" if err.key == "robot.model" else f" ({err.source}: {err.key})"
                 raise SpecError(source, "robot.model", f"{err.expected} for the dart stage"
                                 + where, err.got if err.got is not None else model) from None
+    robots: dict = {}
     for d in designs:
         if any(full_body(d, n) for n in names):
-            _check_robot(d, source)
+            _check_robot(d, source, robots)
     if "codegen" in names:
         from workbench.codegen.checks import BuildError, check_adapt, compiler
 

@@ -28,8 +28,10 @@ class _Backend:
     """The MPC backend of one job: the choice, and a controller factory recording its build.
 
     lazy: choose when the factory is called, on the design it is given (the dart stage: the
-    design the MPC runs, with the robot's numbers; choosing on the study's design would look up,
-    and make, the cached numbers of a design no controller runs)."""
+    design the MPC runs: the study's design when it names its robot (resolved at study time),
+    the default robot's numbers for one that names none, another COM height with the
+    ``mismatch_z_com`` option; choosing on the study's design would look up, and make, the
+    cached numbers of a design no controller runs)."""
 
     def __init__(self, design: Design, shares: int, lazy: bool = False):
         from workbench.codegen import loop
