@@ -97,6 +97,24 @@ def test_study_resolves_a_robot_design_once_and_keeps_a_plain_one(tmp_path):
     assert any("resolved against robot talos" in n for n in study.notes)
 
 
+def test_each_job_names_the_files_it_reads(tmp_path):
+    study = load_study(write_study(tmp_path, stages='["nominal", "codegen", "dart"]'))
+    roles = {(j.design, j.stage): set(j.inputs) for j in study.jobs(tmp_path / "out")}
+    body = {"robot.model", "robot.urdf", "robot.srdf", "robot.meshes"}
+    assert roles[("robot", "nominal")] == {"robot.model", "robot.urdf"}
+    assert roles[("robot", "codegen")] == body          # its vectors: a short DART walk
+    assert roles[("robot", "dart")] == body
+    assert roles[("plain", "nominal")] == roles[("plain", "codegen")] == set()
+    assert roles[("plain", "dart")] == body             # the default robot, talos
+    job = next(j for j in study.jobs(tmp_path / "out") if j.design == "plain"
+               and j.stage == "dart")
+    assert Path(job.inputs["robot.model"][0]).name == "talos.toml"
+    import hashlib
+
+    assert job.inputs["robot.model"][1] == hashlib.sha256(TALOS.read_bytes()).hexdigest()
+    assert any("1 designs name no robot.model" in n for n in study.notes)
+
+
 def test_paper_nominal_designs_and_keys_unchanged():
     """Designs without a robot: the params are Design.to_dict() and the hash the one stores
     were keyed by before (params without the name, plus the named table's rows)."""
@@ -266,6 +284,8 @@ def test_a_store_of_an_older_version_is_migrated(tmp_path):
     ({'"leg_left_4_joint",': '"leg_left_44_joint",'}, '["nominal"]', "ik.joints"),
     ({"com_height = 0.87": "com_height = 1.3"}, '["dart"]', "walk.com_height"),
     ({"lateral = 0.17": "lateral = 0.05"}, '["nominal"]', "walk.lateral"),
+    ({'group_state = "half_sitting"': 'group_state = "half_sitting"\n'
+      'joints = { leg_left_5_joint = 0.4 }'}, '["dart"]', "posture"),
 ])
 def test_bad_robot_model_is_one_line_exit_2_before_any_job(tmp_path, capsys, edit, stages, key):
     model = copy_model(tmp_path, edit=edit)

@@ -260,11 +260,19 @@ class Store:
                             "copy; it is not replaced)") from None
 
     def _migrate(self) -> None:
-        """Add the columns of `COLUMNS` a store of an older version lacks (``inputs``: NULL)."""
+        """Add the columns of `COLUMNS` a store of an older version lacks (``inputs``: NULL).
+        A store that takes no writes (read-only: `workbench report` of a kept directory) is
+        read as it is, the missing columns as NULL."""
         have = {r[1] for r in self.db.execute("PRAGMA table_info(results)")}
+        self._select = []
         for col in COLUMNS:
             if col not in have:
-                self.db.execute(f"ALTER TABLE results ADD COLUMN {col} TEXT")
+                try:
+                    self.db.execute(f"ALTER TABLE results ADD COLUMN {col} TEXT")
+                except sqlite3.OperationalError:
+                    self._select.append(f"NULL AS {col}")
+                    continue
+            self._select.append(col)
 
     def close(self) -> None:
         self.db.close()
@@ -327,7 +335,7 @@ class Store:
 
     def rows(self, keys: Iterable[tuple[str, str, str]] | None = None) -> list[Row]:
         """All rows, or those of the given keys in the given order (missing keys skipped)."""
-        cur = self.db.execute(f"SELECT {', '.join(COLUMNS)} FROM results ORDER BY rowid")
+        cur = self.db.execute(f"SELECT {', '.join(self._select)} FROM results ORDER BY rowid")
         found = {}
         for r in cur.fetchall():
             row = Row(

@@ -254,7 +254,10 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
 
     Args:
         design: the design (``robot.model`` names the robot model file, default "talos"; its foot
-            size, COM height, lateral distance and mass replace the design's).
+            size, COM height, lateral distance and mass replace the design's: a study resolves
+            a design that names its robot once, at load time, so the preparation's
+            `design_for_robot` changes nothing then; ``changed_by_robot`` in `SETTINGS_FILE`
+            says what it changed).
         scenario: pushes and ``extra`` options (see `OPTIONS`).
         workdir: if given, `SETTINGS_FILE` is written there: the resolved robot
             model (file, URDF, feet, COM height, actuation) and controller options used (the
