@@ -308,3 +308,17 @@ def test_unreachable_walk_of_the_default_robot_dart_stage_exit_2(tmp_path, capsy
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "walk.max_stride" in err and "talos.toml" in err
     assert not (tmp_path / "out").exists()
+
+
+def test_study_values_the_robot_replaces_are_said_and_equal_designs_run_once(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(STUDY.format(model="talos", stages='["nominal"]') + """
+[[designs]]
+name = "robot_tall"
+robot.model = "talos"
+model.z_com = 0.95
+""")
+    study = load_study(p)
+    assert [d.name for d in study.designs] == ["robot", "plain"]
+    assert any("robot_tall is identical to robot once resolved" in n for n in study.notes)
+    assert any("replaces the study's model.z_com" in n for n in study.notes)

@@ -91,7 +91,9 @@ KEYS: dict[str, tuple] = {
     "sim.dt": (0.001, _NUM, "plant integration and metrics sampling [s]"),
     "sim.duration": (None, _NUM, "simulated time [s] (default: the whole walk)"),
     "sim.diverge_m": (0.5, _NUM, "CP error at which a run counts as diverged [m]"),
-    "robot.model": (None, _STR, "robot model TOML (dart stage)"),
+    "robot.model": (None, _STR, "robot model TOML (a name of models/ or a path): its COM "
+                    "height, ZMP rectangle, lateral distance and mass in every stage (unset: the "
+                    "design's own; the dart stage runs talos)"),
 }
 ENUMS = {
     "walk.kind": ("straight", "turning", "footprints"),

@@ -452,7 +452,7 @@ def _designs(raw: dict, study_name: str, source: str,
     and the notes on the duplicates dropped."""
     base, entries = _entries(raw, source)
     points = _sweep_points(raw.get("sweep"), source)
-    designs, names, by_hash, notes = [], set(), {}, []
+    designs, names, by_hash, by_resolved, notes = [], set(), {}, {}, []
     for i_entry, entry in enumerate(entries):
         for point in points:
             flat = {**base, **entry, **{k: av.value for k, av in point.items()}}
@@ -467,8 +467,15 @@ def _designs(raw: dict, study_name: str, source: str,
             if dp.hash in by_hash:
                 notes.append(f"design {dp.name} is identical to {by_hash[dp.hash]}; run once")
                 continue
+            same = stable_hash([{k: v for k, v in dp.params.items() if k != "name"},
+                                dp.inputs])
+            if dp.changed and same in by_resolved:
+                notes.append(f"design {dp.name} is identical to {by_resolved[same]} once "
+                             "resolved against its robot; run once")
+                continue
             names.add(dp.name)
             by_hash[dp.hash] = dp.name
+            by_resolved[same] = dp.name
             designs.append(dp)
     return tuple(designs), tuple(notes)
 
