@@ -550,13 +550,15 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
     if "dart" in names:
         from workbench.sim.robot_design import robot_of
 
-        for model in sorted({d.params.get("robot.model") or DEFAULT_ROBOT for d in designs}):
+        first: dict = {}
+        for d in designs:
+            first.setdefault(d.params.get("robot.model") or DEFAULT_ROBOT, d.name)
+        for model, name in sorted(first.items()):
             try:
                 robot_of(model)     # the model file, its URDF, frames, links and joints
             except SpecError as err:
-                where = "" if err.key == "robot.model" else f" ({err.source}: {err.key})"
-                raise SpecError(source, "robot.model", f"{err.expected} for the dart stage"
-                                + where, err.got if err.got is not None else model) from None
+                raise robot_error(err, source, "robot.model", name, model,
+                                  "the dart stage") from None
     robots: dict = {}
     for d in designs:
         if any(full_body(d, n) for n in names):
