@@ -254,7 +254,10 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
 
     Args:
         design: the design (``robot.model`` names the robot model file, default "talos"; its foot
-            size, COM height, lateral distance and mass replace the design's).
+            size, COM height, lateral distance and mass replace the design's: a study resolves
+            a design that names its robot once, at load time, so the preparation's
+            `design_for_robot` changes nothing then; ``changed_by_robot`` in `SETTINGS_FILE`
+            says what it changed).
         scenario: pushes and ``extra`` options (see `OPTIONS`).
         workdir: if given, `SETTINGS_FILE` is written there: the resolved robot
             model (file, URDF, feet, COM height, actuation) and controller options used (the
@@ -327,6 +330,9 @@ def _write_settings(workdir: pathlib.Path, S: Setup, opts: dict, world: DartWorl
            "mpc_model": {k: S.design_mpc.values[k] for k in
                          ("model.z_com", "model.mass", "model.foot_length", "model.foot_width",
                           "walk.lateral")},
-           "options": opts}
+           "options": opts,
+           # what the preparation changed in the design it was given: {} when the study
+           # resolved it against its robot (workbench.sim.robot_design)
+           "changed_by_robot": {k: list(v) for k, v in (S.changed or {}).items()}}
     workdir.mkdir(parents=True, exist_ok=True)
     (workdir / SETTINGS_FILE).write_text(json.dumps(out, indent=1, default=str))
