@@ -44,7 +44,7 @@ def test_report_from_a_stored_study(tmp_path):
     md = (out / "report.md").read_text()
     html = (out / "report.html").read_text()
 
-    assert "| rank | design | status | CP error rms [mm]" in md  # units in the headers
+    assert "| rank | design | status | flags | CP error rms [mm]" in md  # units in the headers
     assert "CP error rms [mm] = `cp_err_rms_mm`" in md        # the metric's name below
     assert "stage nominal, scenario push" in md
     assert "| A | uniform_40ms_x40 | 40x40 |" in md          # schedule tables side by side

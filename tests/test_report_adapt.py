@@ -230,9 +230,20 @@ def test_footprint_panels_against_the_traces_and_the_walks(tiny_study):
         dv = e.largest.scenario_params["pushes"][0]["dv"]
         np.testing.assert_allclose(jump, np.array(dv) / design.omega, atol=1e-15)
         np.testing.assert_allclose(trace["xi"][i + 1] - trace["xi"][i], jump, atol=2e-3)
-    # the location design survives a larger push early in the swing than the fixed one
-    b = {(e.design, e.t): e.boundary for e in entries}
-    assert b[("loc", 1.2)] > b[("fixed", 1.2)]
+    # each boundary, from the stored rows by hand: the largest push with every push up to it
+    # neither diverged nor commanding the ZMP more than 1 mm off the true support (this CP
+    # plant applies the commanded ZMP as it is: a walk that needs it off the feet did not
+    # survive physically)
+    for e in entries:
+        tried = sorted((r.scenario_params["pushes"][0]["dv"][1], r) for r in rows
+                       if r.design == e.design and r.scenario_params.get("pushes")
+                       and r.scenario_params["pushes"][0]["t"] == e.t)
+        expect = 0.0
+        for dv, r in tried:
+            if r.metrics["diverged"] or r.metrics["zmp_violation_max_mm"] > 1.0:
+                break
+            expect = dv
+        assert e.boundary == pytest.approx(expect)
 
 
 def test_report_of_the_tiny_study_has_both_figures_and_a_short_verdict(tiny_study, tmp_path):
@@ -247,8 +258,136 @@ def test_report_of_the_tiny_study_has_both_figures_and_a_short_verdict(tiny_stud
     assert "## Push boundary against push time" in md
     assert "## Footprints, planned against executed" in md
     figs = {p.name for p in (out / "figures").iterdir()}
-    assert {"boundary_time_nominal.png", "footprints_nominal_py.png"} <= figs
+    assert {"boundary_time_nominal.png", "footprints_nominal_py.png",
+            "cp_error_nominal.png"} <= figs
+    assert "![CP error |xi - xi_ref| [mm] over time (nominal" in md
     line = next(ln for ln in md.splitlines() if ln.startswith("Best CP tracking (nominal):"))
-    # 9 scenarios, 6 of them with both walks kept (a_0.2 and the 0.4 pushes lose the fixed one)
-    assert "of the 6 scenarios compared (of 9:" in line
+    # 9 scenarios, 5 of them with both walks kept and on the feet (the 0.4 pushes diverge, the
+    # 0.2 ones command the ZMP off the feet on this plant, or diverge)
+    with Store(out, create=False) as store:
+        stored = store.rows()
+    kept = {r.scenario for r in stored if not r.metrics["diverged"]
+            and r.metrics["zmp_violation_max_mm"] <= 1.0}
+    both = [s for s in kept if sum(1 for r in stored if r.scenario == s and not
+                                   r.metrics["diverged"]
+                                   and r.metrics["zmp_violation_max_mm"] <= 1.0) == 2]
+    assert f"of the {len(both)} scenarios compared (of 9:" in line
     assert "a_0.1" not in line  # the pushed scenarios are counted, not listed
+
+
+# --- figures a reader can read -----------------------------------------------------------------
+def synthetic_panel(title, shift=0.0):
+    """A top-view panel of five footprints (the fields `stepping.footprint_panel` gives)."""
+    centres = np.array([[0.0, 0.1], [0.0, -0.1], [0.2, 0.1], [0.4, -0.1], [0.4, 0.1]])
+    exe = centres + np.array([[0, 0], [0, 0], [0.0, shift], [0, 0], [0, 0]])
+    half = np.array([[0.1, 0.05], [-0.1, 0.05], [-0.1, -0.05], [0.1, -0.05]])
+    t = np.linspace(0, 3, 300)
+    xi = np.c_[t * 0.15, 0.08 * np.sin(3 * t)]
+    return {"title": title, "plan": centres, "exec": exe, "corners_plan": centres[:, None] + half,
+            "corners_exec": exe[:, None] + half,
+            "sides": ["left", "right", "left", "right", "left"], "td_plan": np.arange(5.0),
+            "td_exec": np.arange(5.0), "xi": xi, "p": xi * 0.9, "push": (xi[100], (0.0, 0.1)),
+            "note": "push_0.3"}
+
+
+def inside(inner, outer, tol=0.5) -> bool:
+    return (inner.x0 >= outer.x0 - tol and inner.x1 <= outer.x1 + tol
+            and inner.y0 >= outer.y0 - tol and inner.y1 <= outer.y1 + tol)
+
+
+@pytest.mark.parametrize("grid", ["single", "grid"])
+def test_footprints_figure_is_readable(tmp_path, grid):
+    """The measured failure was one panel at 272 x 597 px, its title and half its legend cut
+    off, no axis labels: now the whole title and the legend are inside the canvas (the
+    renderer's extents), the legend inside an axes, the axes in metres."""
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    from workbench.report.figures import FOOTPRINT_MIN_WIDTH, footprints_canvas, footprints_figure
+
+    title = ("footprints for the largest push survived, push +y (to the left) (nominal), a "
+             "title as long as a design with a long name makes it")
+    if grid == "single":
+        panels = [[synthetic_panel("C[adapt=location_timing], push at 2.3 s: >= 0.9 m/s", 0.05)]]
+    else:
+        panels = [[synthetic_panel(f"D{i}, push at {t} s", 0.03 * i) for t in (2.0, 2.3, 2.75)]
+                  for i in range(2)]
+        panels[1][2] = {"title": "D1, push at 2.75 s", "note": "no push survived"}
+    fig = footprints_canvas(panels, title)
+    renderer = fig.canvas.get_renderer()
+    canvas = fig.bbox
+    sup = fig._suptitle
+    assert sup.get_text().replace("\n", " ") == title  # the whole title, wrapped if need be
+    assert inside(sup.get_window_extent(renderer), canvas)
+    legends = [(ax, ax.get_legend()) for ax in fig.axes if ax.get_legend() is not None]
+    assert len(legends) == 1
+    ax, leg = legends[0]
+    assert inside(leg.get_window_extent(renderer), ax.get_window_extent(renderer))
+    assert len(leg.get_texts()) == 6
+    drawn = [a for a in fig.axes if a.axison]
+    assert len(drawn) == (1 if grid == "single" else 5)
+    assert {a.get_xlabel() for a in drawn} <= {"x [m]", ""}
+    assert {a.get_ylabel() for a in drawn} <= {"y [m]", ""}
+    for a in drawn:  # every panel's title inside the canvas
+        assert inside(a.title.get_window_extent(renderer), canvas)
+    bottom = [a for a in drawn if a.get_xlabel() == "x [m]"]
+    assert len(bottom) == (1 if grid == "single" else 3)   # the lowest panel of each column
+    assert sum(a.get_ylabel() == "y [m]" for a in drawn) == (1 if grid == "single" else 2)
+    assert fig.get_figwidth() >= FOOTPRINT_MIN_WIDTH
+    plt.close(fig)
+    png = footprints_figure(panels, title, tmp_path / "f.png")
+    w, h = Image.open(png).size
+    assert w >= 0.9 * FOOTPRINT_MIN_WIDTH * 80 and h >= 150
+
+
+def test_cp_error_panels_show_each_design_at_its_boundary_and_its_first_failure():
+    rows = ladder_rows()
+    for r in rows:
+        r.artifacts["trace"] = "x.npz"
+    panels = an.cp_error_panels(rows, "trace")["nominal"]
+    assert len(panels) == 4  # (+y, +x) x (2.0, 2.3 s)
+    for q in panels:
+        direction, t = q.title.split()[1], float(q.title.split()[3])
+        for d, (_, bounds) in SURVIVES.items():
+            top = bounds[(direction, t)]
+            got = {(r.scenario, failed) for r, failed in q.runs if r.design == d}
+            want = set()
+            if top > 0:
+                want.add((f"{direction}_{t}_{top}", False))
+            bigger = [s for s in SIZES if s > top + 1e-12]
+            if bigger:
+                want.add((f"{direction}_{t}_{bigger[0]}", True))
+            assert got == want, (q.title, d)
+    # without ladders: the pushed scenarios, every design, a failure dashed
+    rows = [row(d, s, [{"t": 1.0, "dv": [0.0, 0.3]}] if s == "push" else (),
+                cp_err_rms_mm=1.0, diverged=(d == "B" and s == "push")) for d in "AB"
+            for s in ("nominal", "push")]
+    for r in rows:
+        r.artifacts["trace"] = "x.npz"
+    (q,) = an.cp_error_panels(rows, "trace")["nominal"]
+    assert q.title == "scenario push" and [(r.design, f) for r, f in q.runs] == \
+        [("A", False), ("B", True)]
+
+
+def test_cp_error_figure_marks_pushes_and_ends(tmp_path, monkeypatch):
+    import matplotlib.axes
+
+    from workbench.report.figures import cp_error_figure
+
+    spans, notes = [], []
+    orig_span, orig_annotate = matplotlib.axes.Axes.axvspan, matplotlib.axes.Axes.annotate
+    monkeypatch.setattr(matplotlib.axes.Axes, "axvspan",
+                        lambda self, a, b, **kw: spans.append((a, b)) or orig_span(self, a, b,
+                                                                                   **kw))
+    monkeypatch.setattr(matplotlib.axes.Axes, "annotate",
+                        lambda self, s, *a, **kw: notes.append(s) or orig_annotate(self, s, *a,
+                                                                                   **kw))
+    t = np.linspace(0, 3, 301)
+    runs = [{"label": "A 0.2 m/s", "t": t, "err_mm": 5 + 0 * t, "dashed": False, "end": None},
+            {"label": "B 0.3 m/s", "t": t[:200], "err_mm": np.exp(t[:200]), "dashed": True,
+             "end": "diverged at 1.99 s"}]
+    png = cp_error_figure([{"title": "push +y at 1.2 s", "runs": runs,
+                            "pushes": [(1.2, 1.3)]}], "CP error over time (nominal)",
+                          tmp_path / "e.png")
+    assert png.read_bytes()[:4] == b"\x89PNG"
+    assert spans == [(1.2, 1.3)] and notes == ["diverged at 1.99 s"]

@@ -131,8 +131,9 @@ def test_numbers_rounded_per_unit_and_right_aligned(page):
         assert cells["design"]["attrs"].get("class") is None  # text stays left
     assert "td.num { text-align: right" in p.style and "text-align: left" in p.style
     assert any(h["attrs"].get("class") == "num" for h in ranked["th"])
-    # markdown: numeric columns right-aligned in the separator row
-    sep = next(line for line in md.splitlines() if line.startswith("|---:|---|---|---:|"))
+    # markdown: numeric columns right-aligned in the separator row (rank, design, status,
+    # flags, then the metrics)
+    sep = next(line for line in md.splitlines() if line.startswith("|---:|---|---|---|---:|"))
     assert sep.count("---:") >= 5
 
 
@@ -220,13 +221,16 @@ def test_varying_push_c_time_and_variables(tmp_path, monkeypatch):
     plots = {p.axis: p for p in an.pareto_plots(rows)}
     assert list(plots) == ["push_boundary", an.C_STEP_METRIC, "n_vars_per_axis"]
     push = plots["push_boundary"].series["nominal"]
-    # boundaries by construction: A survives both (0.3), B fails at 0.3 (0.1), C at 0.1 (0)
-    assert sorted(push) == [(0.0, 1.5, "C"), (0.1, 2.0, "B"), (0.3, 3.0, "A")]
+    # boundaries by construction: A survives both (0.3, the top of the ladder: ">="), B fails
+    # at 0.3 (0.1), C at 0.1 (below the smallest push: "<")
+    assert sorted(push) == [(0.0, 1.5, "C (< 0.1)"), (0.1, 2.0, "B"), (0.3, 3.0, "A (>= 0.3)")]
     assert plots["push_boundary"].maximise_x
+    # the other figures: the unpushed scenario only (a pushed walk is in the push figure)
+    assert list(plots["n_vars_per_axis"].series) == ["nominal/nominal"]
     seen = labels(monkeypatch)
     _, files = draw(rows, tmp_path)
     assert files == ["pareto_c_time.png", "pareto_nvars.png", "pareto_push_boundary.png"]
-    assert seen.count("A") == 1 + 3 + 3  # push, C time (3 scenarios), variables (3 scenarios)
+    assert seen.count("A (>= 0.3)") == 1 and seen.count("A") == 2  # C time, variables
 
 
 def test_nothing_varies_no_heading(tmp_path):
@@ -304,3 +308,44 @@ def test_figures_drawn_in_worker_processes_equal_those_drawn_here(tmp_path):
     pool.draw(_cannot_draw, tmp_path / "b.png")
     with pytest.raises(ValueError, match="cannot draw b.png"):
         pool.wait()
+
+
+def test_pareto_labels_do_not_overlap_and_stay_inside(tmp_path):
+    """Twelve designs with long names close together (the measured failure: labels on top of
+    each other and cut off at the right edge): every label drawn, none overlapping another or
+    a point, all inside the axes."""
+    import matplotlib.pyplot as plt
+
+    from workbench.report.figures import place_labels
+
+    names = [f"{c}[adapt={a}]" for c in "CD" for a in ("none", "location", "location_timing")]
+    names += [n + ",r=0.3" for n in names]
+    rng = __import__("numpy").random.default_rng(3)
+    # ten in a cluster (a few percent of the axes), two far away
+    pts = [(0.7 + 0.004 * i + 0.002 * rng.random(), 3.0 + 0.03 * (i % 4) + 0.01 * rng.random())
+           for i in range(len(names) - 2)] + [(0.9, 5.0), (0.65, 4.5)]
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    ax.scatter(*zip(*pts))
+    ax.margins(0.12)
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.11, top=0.97)
+    fig.canvas.draw()
+    anns = place_labels(ax, pts, names)
+    r = fig.canvas.get_renderer()
+    from matplotlib.text import Text
+
+    for a in anns:
+        a.update_positions(r)
+    boxes = [Text.get_window_extent(a, r) for a in anns]  # the text (not its leader line)
+    frame = ax.get_window_extent(r)
+    assert [a.get_text() for a in anns] == names
+    for i, b in enumerate(boxes):
+        assert b.x0 >= frame.x0 - 0.5 and b.x1 <= frame.x1 + 0.5, names[i]
+        assert b.y0 >= frame.y0 - 0.5 and b.y1 <= frame.y1 + 0.5, names[i]
+        for c in boxes[i + 1:]:
+            assert not b.overlaps(c) or min(b.x1, c.x1) - max(b.x0, c.x0) < 0.5 \
+                or min(b.y1, c.y1) - max(b.y0, c.y0) < 0.5
+    disp = ax.transData.transform(pts)
+    for b in boxes:  # no label covers a point's centre
+        assert not any(b.x0 < x < b.x1 and b.y0 < y < b.y1 for x, y in disp)
+    fig.savefig(tmp_path / "labels.png", dpi=110)
+    plt.close(fig)

@@ -84,8 +84,234 @@ def test_push_boundary_and_c_step():
     assert pareto_set(axes, varying_axes(axes)) == ["A", "B"]
 
 
-def test_no_question_for_one_design():
-    assert verdict([row("A", "nominal", cp_err_rms_mm=1.0)]) == []
+def test_one_design_is_judged_by_what_happened_to_it():
+    """Nothing to compare: the verdict says survived or fell, when and why."""
+    (a,) = verdict([row("A", "nominal", cp_err_rms_mm=1.0, diverged=False, sim_time_s=3.0)])
+    assert a.question == "Outcome (A, nominal, nominal)" and a.winner == "survived"
+    assert "no divergence, no fall over 3.00 s" in a.short
+
+
+def dart_row(design, scenario, fell, t=None, reason="", **metrics):
+    r = row(design, scenario, stage="dart", cp_err_rms_mm=12.0, fell=fell, fall_time_s=t,
+            fall_reason=reason, steps_completed=1, n_steps=1, ended_standing=not fell,
+            sim_time_s=t if fell else 3.0, **metrics)
+    return r
+
+
+def test_single_run_says_survived_or_fell_when_and_why(tmp_path):
+    from workbench.report.build import _verdict
+    from workbench.report.document import Document, to_markdown
+
+    fell = dart_row("D", "push", True, 1.43, "torso_tilt")
+    (a,) = verdict([fell])
+    assert a.winner == "fell at 1.43 s"
+    assert a.short == ("Outcome (D, dart, push): fell at 1.43 s: torso_tilt: the torso or the "
+                       "base tilted past the fall limit")
+    # the report's verdict starts with that line
+    doc = Document("t")
+    _verdict([fell], doc)
+    md = to_markdown(doc, tmp_path).splitlines()
+    first = md[md.index("## Verdict") + 2]
+    assert first == "- " + a.short
+    assert "No question to answer" not in "\n".join(md)
+    (b,) = verdict([dart_row("D", "push", False)])
+    assert b.winner == "survived" and "ends standing" in b.short
+    # a reason the monitor may add later is shown as stored
+    (c,) = verdict([dart_row("D", "push", True, 2.0, "new_reason")])
+    assert c.short.endswith("fell at 2.00 s: new_reason")
+    # one design in many scenarios: how many survived, the first that did not
+    rows = [dart_row("D", f"s{k}", k >= 4, 1.0 + k / 10, "lost_contact") for k in range(6)]
+    (m,) = verdict(rows)
+    assert m.question == "Outcome (D, dart)" and m.winner == "4 of 6 survived"
+    assert m.short == ("Outcome (D, dart): survived 4 of 6; s4: fell at 1.40 s (lost_contact: "
+                       "the support feet carried too little of the weight for too long) and 1 "
+                       "more")
+
+
+def test_differences_within_the_resolution_are_ties():
+    """The measured case: 0.0017 mm between two CP errors of 3 mm is a tie, said so; the
+    resolution is 0.01 mm or 0.1 % (whichever is larger), timings 0.1 us or 5 %."""
+    from workbench.report import analysis as an
+
+    rows = [row("loc", "nominal", cp_err_rms_mm=3.0207, zmp_rate_rms=0.7270),
+            row("fixed", "nominal", cp_err_rms_mm=3.0224, zmp_rate_rms=0.7277),
+            row("D", "nominal", cp_err_rms_mm=13.8, zmp_rate_rms=1.62)]
+    v = by_question(rows)
+    cp = v["Best CP tracking (nominal)"]
+    assert cp.winner == "loc, fixed"
+    assert "loc 3.02 mm ties with fixed 3.02 mm (within 0.01 mm or 0.1 %)" in cp.numbers
+    assert "a tie" in cp.why and "the next, D, is 10.8 mm behind" in cp.why
+    assert cp.short.startswith("Best CP tracking (nominal): a tie between loc and fixed "
+                               "(0.0017 mm apart, within 0.01 mm or 0.1 %)")
+    assert "a tie between loc and fixed" in v["Smoothest ZMP (nominal)"].short
+    # the rule, against a hand computation: |a - b| <= max(abs, rel * max(|a|, |b|))
+    for metric, a, b, tie in [("cp_err_rms_mm", 3.0207, 3.0224, True),
+                              ("cp_err_rms_mm", 3.0, 3.011, False),
+                              ("cp_err_rms_mm", 200.0, 200.19, True),   # 0.1 % of 200 mm
+                              ("cp_err_rms_mm", 200.0, 200.21, False),
+                              ("c_step_median_us", 12.0, 12.55, True),  # 4.4 % < 5 %
+                              ("c_step_median_us", 1.46, 1.59, False),  # 8 %
+                              ("n_vars_per_axis", 9, 9, True), ("n_vars_per_axis", 9, 8, False)]:
+        assert an.same(metric, a, b) == tie, (metric, a, b)
+    # a clear winner is still one
+    rows[1] = row("fixed", "nominal", cp_err_rms_mm=3.5, zmp_rate_rms=0.9)
+    cp = by_question(rows)["Best CP tracking (nominal)"]
+    assert cp.winner == "loc" and cp.short.startswith("Best CP tracking (nominal): loc (CP "
+                                                      "error rms 3.02 mm against fixed 3.5 mm)")
+
+
+def ladder(design, survive, sizes=(0.05, 0.1, 0.2, 0.3), t=1.0, **extra):
+    return [row(design, f"dv{dv}_{t}", pushes=[{"t": t, "dv": [0.0, dv]}], cp_err_rms_mm=1.0,
+                diverged=dv > survive + 1e-12, sim_time_s=2.0 if dv > survive else 3.0,
+                **extra) for dv in sizes]
+
+
+def test_ladder_ends_are_at_least_the_top_and_below_the_bottom(tmp_path):
+    from workbench.report import analysis as an
+    from workbench.report.build import _push_boundary
+    from workbench.report.document import Document, to_markdown
+
+    rows = ladder("A", 0.3) + ladder("B", 0.0) + ladder("C", 0.1)
+    e = {x.design: x for x in an.boundary_entries(rows)}
+    assert e["A"].at_top and e["A"].text == ">= 0.3"
+    assert e["B"].at_bottom and e["B"].text == "< 0.05" and e["B"].boundary == 0.0
+    assert not e["C"].at_top and not e["C"].at_bottom and e["C"].text == "0.1"
+    pb = by_question(rows)["Largest push boundary (nominal)"]
+    assert pb.winner == "A" and pb.numbers == ">= 0.3 m/s against C 0.1 m/s"
+    assert "or more (the top of the ladder)" in pb.why
+    # in the table
+    doc = Document("t")
+    _push_boundary(rows, tmp_path, doc)
+    md = to_markdown(doc, tmp_path)
+    assert "| A | >= 0.3 | none (every push tried survived) |" in md
+    assert "| B | < 0.05 | 0.05 | diverged at 2.00 s: the CP left its reference" in md
+    assert "| C | 0.1 | 0.2 |" in md
+    # two designs at the top tie: the ladder does not separate them
+    rows = ladder("A", 0.3) + ladder("E", 0.3) + ladder("C", 0.1)
+    pb = by_question(rows)["Largest push boundary (nominal)"]
+    assert pb.winner == "A, E"
+    assert pb.short == ("Largest push boundary (nominal): a tie between A and E at >= 0.3 m/s "
+                        "(the top of the ladder), ahead of C 0.1 m/s")
+
+
+def test_ladder_ends_in_the_figures(tmp_path, monkeypatch):
+    import matplotlib.axes
+
+    from workbench.report import analysis as an
+    from workbench.report.figures import boundary_time_figure, push_boundary_figure
+
+    texts: list[str] = []
+    orig_text, orig_annotate = matplotlib.axes.Axes.text, matplotlib.axes.Axes.annotate
+
+    def text(self, x, y, s, *a, **kw):
+        texts.append(s)
+        return orig_text(self, x, y, s, *a, **kw)
+
+    def annotate(self, s, *a, **kw):
+        texts.append(s)
+        return orig_annotate(self, s, *a, **kw)
+
+    monkeypatch.setattr(matplotlib.axes.Axes, "text", text)
+    monkeypatch.setattr(matplotlib.axes.Axes, "annotate", annotate)
+    rows = ladder("A", 0.3) + ladder("B", 0.0) + ladder("C", 0.1)
+    rows += ladder("A", 0.3, t=1.5) + ladder("B", 0.0, t=1.5) + ladder("C", 0.1, t=1.5)
+    entries = {}
+    for e in an.boundary_entries(rows):
+        entries.setdefault(e.key, []).append(e)
+    assert len(entries) == 2
+    push_boundary_figure(entries, tmp_path / "pb.png")
+    assert texts.count(">=") == 2 and texts.count("< 0.05") == 2  # A and B at both times
+    texts.clear()
+    data = an.boundary_over_time(rows)["nominal"]
+    boundary_time_figure(data, an.design_styles(rows), "t", tmp_path / "bt.png")
+    assert texts.count(">=") == 2 and texts.count("< 0.05") == 2
+
+
+def test_flags_in_every_table_and_no_win_for_a_flagged_run(tmp_path):
+    """Diverged, fell, left the support (commanded ZMP > 1 mm outside the true support; an old
+    row without zmp_saturated_s is judged on the violation alone)."""
+    from workbench.report import analysis as an
+    from workbench.report.build import _rank_tables, write_csv
+    from workbench.report.document import Document, to_markdown
+
+    rows = [row("off", "nominal", cp_err_rms_mm=1.0, zmp_violation_max_mm=151.0,
+                zmp_saturated_s=0.2),
+            row("old", "nominal", cp_err_rms_mm=1.5, zmp_violation_max_mm=60.0),  # old row
+            row("edge", "nominal", cp_err_rms_mm=1.8, zmp_violation_max_mm=0.9),
+            row("lost", "nominal", cp_err_rms_mm=0.5, diverged=True, sim_time_s=2.31),
+            row("ok", "nominal", cp_err_rms_mm=2.0, zmp_violation_max_mm=0.0),
+            row("ok2", "nominal", cp_err_rms_mm=3.0, zmp_violation_max_mm=0.0)]
+    assert [an.flags(r) for r in rows] == [["left support"], ["left support"], [], ["diverged"],
+                                           [], []]
+    assert an.flag_text(rows[0]) == "left support (151 mm)"
+    assert an.flag_text(rows[3]) == "diverged at 2.31 s"
+    fell = row("fallen", "nominal", stage="dart", fell=True, fall_time_s=1.43,
+               fall_reason="torso_tilt")
+    assert an.flag_text(fell) == "fell at 1.43 s (torso_tilt)"
+    assert an.outcome(rows[0]) == ("left the support", "the commanded ZMP left the true support "
+                                   "by 151 mm (more than 1 mm), the applied ZMP was saturated "
+                                   "for 0.2 s")
+    # the unflagged run with the smallest error wins
+    cp = by_question(rows)["Best CP tracking (nominal)"]
+    assert cp.winner == "edge"
+    # the ranked table: flagged runs last, each with its flags
+    doc = Document("t")
+    _rank_tables(rows, doc)
+    md = to_markdown(doc, tmp_path)
+    lines = [ln for ln in md.splitlines() if ln.startswith("| ") and "design" not in ln]
+    assert [ln.split(" | ")[1] for ln in lines] == ["edge", "ok", "ok2", "lost", "off", "old"]
+    assert "| lost | ok | diverged at 2.31 s |" in md and "| off | ok | left support (151 mm) |" \
+        in md
+    # results.csv
+    import csv
+
+    write_csv(rows, tmp_path / "r.csv")
+    got = {r["design"]: r["flags"] for r in csv.DictReader(open(tmp_path / "r.csv"))}
+    assert got == {"off": "left_support", "old": "left_support", "edge": "", "lost": "diverged",
+                   "ok": "", "ok2": ""}
+    # a push survived only by leaving the support is no survival
+    rows = ladder("A", 0.3, zmp_violation_max_mm=0.0)
+    rows[2].metrics["zmp_violation_max_mm"] = 40.0  # 0.2 m/s: the ZMP off the feet
+    (e,) = an.boundary_entries(rows)
+    assert e.boundary == 0.1 and e.first_fail[0] == 0.2
+
+
+def test_pareto_sets_and_figures_leave_flagged_runs_out():
+    from workbench.report import analysis as an
+
+    rows = [row("A", "nominal", cp_err_rms_mm=4.0, zmp_rate_rms=0.5),
+            row("B", "nominal", cp_err_rms_mm=3.0, zmp_rate_rms=0.9),
+            # would dominate both, but its ZMP left the feet / it diverged
+            row("X", "nominal", cp_err_rms_mm=1.0, zmp_rate_rms=0.3, zmp_violation_max_mm=50.0),
+            row("Y", "nominal", cp_err_rms_mm=200.0, zmp_rate_rms=0.1, diverged=True)]
+    p = by_question(rows)["Pareto set"]
+    assert p.winner == "A, B"
+    axes = design_axes(rows)
+    assert "X" not in axes or not axes["X"]
+    (plot,) = an.pareto_plots(rows)
+    assert sorted(d for _, _, d in plot.series["nominal/nominal"]) == ["A", "B"]
+    # designs equal within resolution on every axis are one trade-off, named together
+    rows.append(row("A2", "nominal", cp_err_rms_mm=4.001, zmp_rate_rms=0.5002))
+    p = by_question(rows)["Pareto set"]
+    assert p.winner == "A, B, A2" and "A (= A2: equal within resolution)" in p.numbers
+
+
+def test_first_lines_are_one_recommendation_per_question(tmp_path):
+    from workbench.report.build import _verdict
+    from workbench.report.document import Document
+
+    rows = [row("A", "nominal", cp_err_rms_mm=4.0, zmp_rate_rms=0.5),
+            row("B", "nominal", cp_err_rms_mm=3.0, zmp_rate_rms=0.9)]
+    rows += ladder("A", 0.2) + ladder("B", 0.1)
+    doc = Document("t")
+    _verdict(rows, doc)
+    assert doc.blocks[0] == ("h", 2, "Verdict")
+    kind, lines = doc.blocks[1]
+    questions = [a.question for a in verdict(rows)]
+    assert questions == ["Best CP tracking (nominal)", "Smoothest ZMP (nominal)",
+                         "Largest push boundary (nominal)", "Pareto set"]
+    assert kind == "bullets" and len(lines) == len(questions)
+    assert [ln.split(":")[0] for ln in lines] == questions
 
 
 STUDY = """

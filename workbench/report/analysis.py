@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from workbench.config import KEYS, Design, Schedule, load_schedule
 from workbench.study.store import Row
@@ -43,6 +43,144 @@ def finite(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
+# --- flags: runs that are not a clean result ---------------------------------------------------
+#: a run whose commanded ZMP left the true support polygon by more than this [mm] "left the
+#: support" (`zmp_violation_max_mm`; docs/results.md, "Flags")
+SUPPORT_TOL_MM = 1.0
+#: the flags a run can carry, in the order they are shown
+FLAGS = ("diverged", "fell", "left support")
+#: what a dart run's `fall_reason` means (`workbench.sim.fullbody.monitor`)
+FALL_REASONS = {
+    "torso_tilt": "the torso or the base tilted past the fall limit",
+    "lost_contact": "the support feet carried too little of the weight for too long",
+    "com_height": "the COM dropped below the fall height",
+    "blowup": "the state blew up (joint or COM speed)",
+    "nan": "the simulation state became NaN",
+}
+
+
+def flags(row: Row) -> list[str]:
+    """The flags of a run (`FLAGS`): the CP diverged (CP model), the robot fell (DART), or the
+    commanded ZMP left the true support by more than `SUPPORT_TOL_MM`. A run with a flag is
+    not a survival (push boundaries), ranks after the others and is left out of the Pareto
+    sets and figures. A failed job has no flags (it has no result)."""
+    if not row.ok:
+        return []
+    m = row.metrics
+    out = []
+    if m.get("diverged"):
+        out.append("diverged")
+    if m.get("fell"):
+        out.append("fell")
+    if finite(m.get("zmp_violation_max_mm")) and m["zmp_violation_max_mm"] > SUPPORT_TOL_MM:
+        out.append("left support")
+    return out
+
+
+def flagged(row: Row) -> bool:
+    """Whether a run carries a flag (`flags`)."""
+    return bool(flags(row))
+
+
+def clean(row: Row, metric: str | None = None) -> bool:
+    """The job ran, the run carries no flag and (given) `metric` is a finite number: a point
+    of a Pareto set or figure, a candidate of a ranking question."""
+    return row.ok and not flagged(row) and (metric is None or finite(row.metrics.get(metric)))
+
+
+def _s(v) -> str:
+    return f"{v:.3g}"
+
+
+def outcome(row: Row) -> tuple[str, str]:
+    """(what happened, why) of one run, in words: ("survived", "walked to its end and stands")
+    / ("fell at 1.43 s", "torso_tilt: the torso ...") / ("diverged at 2.31 s", ...) / ("left
+    the support", "the commanded ZMP was 151 mm outside ...") / ("failed", the error)."""
+    m = row.metrics
+    if not row.ok:
+        line = (row.error or "").strip().splitlines()
+        return "failed", (line[0] if line else "the job failed")[:160]
+    f = flags(row)
+    notes = []
+    if "left support" in f:
+        sat = m.get("zmp_saturated_s")
+        notes.append(f"the commanded ZMP left the true support by {_s(m['zmp_violation_max_mm'])} "
+                     f"mm (more than {SUPPORT_TOL_MM:g} mm)"
+                     + (f", the applied ZMP was saturated for {_s(sat)} s" if finite(sat)
+                        and sat > 0 else ""))
+    if "fell" in f:
+        t, reason = m.get("fall_time_s"), str(m.get("fall_reason") or "")
+        what = f"fell at {t:.2f} s" if finite(t) else "fell"
+        why = (f"{reason}: {FALL_REASONS[reason]}" if reason in FALL_REASONS
+               else reason or "fall reason not stored")
+        return what, "; ".join([why] + notes)
+    if "diverged" in f:
+        t = m.get("sim_time_s")
+        what = f"diverged at {t:.2f} s" if finite(t) else "diverged"
+        err = m.get("cp_err_max_mm")
+        why = ("the CP left its reference by more than sim.diverge_m"
+               + (f" ({_s(err)} mm)" if finite(err) else ""))
+        return what, "; ".join([why] + notes)
+    if notes:
+        return "left the support", "; ".join(notes)
+    if m.get("ended_standing") is False:
+        done, n = m.get("steps_completed"), m.get("n_steps")
+        return "survived", ("did not fall, but did not end standing"
+                            + (f" ({done} of {n} steps)" if finite(done) and finite(n) else ""))
+    t = m.get("sim_time_s")
+    return "survived", ("no divergence, no fall" + (f" over {t:.2f} s" if finite(t) else "")
+                        + (", ends standing" if m.get("ended_standing") else ""))
+
+
+def flag_text(row: Row) -> str:
+    """The flags of a run as a table cell: "" (none), "diverged at 2.31 s", "fell at 1.43 s
+    (torso_tilt)", "left support (151 mm)", joined by "; "."""
+    m, out = row.metrics, []
+    for f in flags(row):
+        if f == "diverged":
+            t = m.get("sim_time_s")
+            out.append(f"diverged at {t:.2f} s" if finite(t) else "diverged")
+        elif f == "fell":
+            t, reason = m.get("fall_time_s"), m.get("fall_reason")
+            out.append((f"fell at {t:.2f} s" if finite(t) else "fell")
+                       + (f" ({reason})" if reason else ""))
+        else:
+            out.append(f"left support ({_s(m['zmp_violation_max_mm'])} mm)")
+    return "; ".join(out)
+
+
+# --- resolution: differences that are ties ----------------------------------------------------
+#: unit -> (absolute, relative) resolution of a metric: two values are a tie when they differ by
+#: no more than the larger of the two (docs/results.md, "Ties"). Millimetres: the 0.01 mm the
+#: report shows, or 0.1 %; m/s (ZMP rate, push): 0.001 m/s or 0.1 %; timings (us): 0.1 us or
+#: 5 % (wall-clock medians on a shared machine vary by a few percent between runs); counts:
+#: exact
+RESOLUTION = {"mm": (0.01, 1e-3), "m/s": (1e-3, 1e-3), "us": (0.1, 0.05), "s": (1e-3, 1e-3),
+              "m": (1e-6, 1e-3), "count": (0.5, 0.0), "": (1e-9, 1e-3)}
+#: metrics whose resolution is not their unit's
+METRIC_RESOLUTION = {"push_boundary": (1e-9, 1e-9)}  # rungs of a ladder: equal or not
+
+
+def resolution(metric: str) -> tuple[float, float]:
+    """(absolute, relative) resolution of a metric (`RESOLUTION` by its unit)."""
+    from workbench.report.units import column
+
+    if metric in METRIC_RESOLUTION:
+        return METRIC_RESOLUTION[metric]
+    return RESOLUTION.get(column(metric).unit, RESOLUTION[""])
+
+
+def tol(metric: str, a: float, b: float) -> float:
+    """The largest difference of a and b that is a tie for `metric`."""
+    absolute, rel = resolution(metric)
+    return max(absolute, rel * max(abs(a), abs(b)))
+
+
+def same(metric: str, a: float, b: float) -> bool:
+    """Whether a and b are equal within the metric's resolution (a tie)."""
+    return abs(a - b) <= tol(metric, a, b)
+
+
 # --- rankings and tables ----------------------------------------------------------------------
 def groups(rows: list[Row]) -> dict[tuple[str, str], list[Row]]:
     """Rows by (stage, scenario), in order of first appearance."""
@@ -62,13 +200,13 @@ def by_stage(rows: list[Row]) -> dict[str, list[Row]]:
 
 def _rank_key(r: Row):
     v = r.metrics.get(RANK_METRIC)
-    lost = bool(r.metrics.get("diverged") or r.metrics.get("fell"))  # a lost walk ranks last
+    lost = flagged(r)  # a lost walk (or one that left the support) ranks last
     return (not r.ok, lost, not finite(v), v if finite(v) else 0.0, r.design)
 
 
 def ranked(rows: list[Row]) -> list[Row]:
-    """ok rows by increasing CP tracking error (diverged or fallen runs after the others),
-    then the failed ones."""
+    """ok rows by increasing CP tracking error (flagged runs, `flags`, after the others), then
+    the failed ones."""
     return sorted(rows, key=_rank_key)
 
 
@@ -108,9 +246,10 @@ def schedules(rows: list[Row]) -> list[tuple[Row, Schedule | None, str | None]]:
 
 # --- push boundaries --------------------------------------------------------------------------
 def survived(row: Row) -> bool:
-    """The job ran and the walk neither diverged nor fell."""
-    m = row.metrics
-    return row.ok and not m.get("diverged") and not m.get("fell")
+    """The job ran and the run carries no flag: it neither diverged nor fell, and its
+    commanded ZMP stayed on the true support (`flags`; on a CP-model plant that applied the
+    commanded ZMP as it was, a walk whose ZMP left the feet did not survive physically)."""
+    return row.ok and not flagged(row)
 
 
 def push_magnitude(scenario: dict, mass: float) -> float:
@@ -168,6 +307,27 @@ class Boundary:
     def at_top(self) -> bool:
         """The design survived every push tried: the boundary is at least this (">=")."""
         return self.first_fail is None and self.largest is not None
+
+    @property
+    def at_bottom(self) -> bool:
+        """The smallest push tried already failed: the boundary is below it ("<")."""
+        return self.largest is None and self.first_fail is not None
+
+    @property
+    def text(self) -> str:
+        """The boundary as the ladder bounds it [m/s]: ">= 1.2" at its top, "< 0.1" at its
+        bottom (the smallest push tried), else the largest push survived ("0.4")."""
+        return ladder_text(self.boundary, self.at_top, self.first_fail[0] if self.at_bottom
+                           else None)
+
+
+def ladder_text(boundary: float, at_top: bool, bottom: float | None = None,
+                unit: str = "") -> str:
+    """">= top", "< bottom" or the boundary, to 3 significant digits (`Boundary.text`)."""
+    u = f" {unit}" if unit else ""
+    if bottom is not None:
+        return f"< {bottom:.3g}{u}"
+    return (">= " if at_top else "") + f"{boundary:.3g}{u}"
 
 
 def boundary_entries(rows: list[Row]) -> list[Boundary]:
@@ -307,7 +467,7 @@ def search(rows: list[Row], spec: dict) -> Search:
     nominal = [r for r in rows if r.stage == "nominal"]
     budgets: dict[int, list[Row]] = {}
     for r in nominal:
-        if r.scenario == scenario and r.ok and finite(r.metrics.get(metric)):
+        if r.scenario == scenario and clean(r, metric):  # a flagged run wins nothing
             budgets.setdefault(int(r.metrics.get("n_vars_per_axis", 0)), []).append(r)
     bounds = push_boundaries(nominal).get("nominal", {}) if spec["push_boundary"] else {}
     out, winners = [], []
@@ -342,7 +502,8 @@ Series = dict[str, list[tuple[float, float, str]]]
 
 
 def _ranked_ok(rows: list[Row]) -> list[Row]:
-    return [r for r in rows if r.ok and finite(r.metrics.get(RANK_METRIC))]
+    """The points of a Pareto figure: unflagged runs with a CP error (`clean`)."""
+    return [r for r in rows if clean(r, RANK_METRIC)]
 
 
 def nvars_series(rows: list[Row]) -> Series:
@@ -381,16 +542,16 @@ def smoothness_series(rows: list[Row]) -> Series:
 
 def push_series(rows: list[Row]) -> Series:
     """Per push-boundary key ("stage" or "stage +y", `push_boundaries`): (the design's push
-    boundary [m/s], its mean RANK_METRIC over the stage's unpushed scenarios, design); designs
-    without an unpushed result are left out."""
+    boundary [m/s], its mean RANK_METRIC over the stage's unpushed, unflagged runs, label);
+    designs without such a run are left out. The label is the design, with the ladder's end
+    when the boundary is at one ("A (>= 0.3)", "B (< 0.1)")."""
     series: Series = {}
-    for key, by_design in push_boundaries(rows).items():
-        stage = key.split()[0]
-        for design, (boundary, _) in by_design.items():
-            track = [r.metrics[RANK_METRIC] for r in _ranked_ok(rows) if r.stage == stage
-                     and r.design == design and not r.scenario_params.get("pushes")]
-            if track:
-                series.setdefault(key, []).append((boundary, sum(track) / len(track), design))
+    for e in boundary_entries(rows):
+        track = [r.metrics[RANK_METRIC] for r in _ranked_ok(rows) if r.stage == e.stage
+                 and r.design == e.design and not r.scenario_params.get("pushes")]
+        if track:
+            label = e.design + (f" ({e.text})" if e.at_top or e.at_bottom else "")
+            series.setdefault(e.key, []).append((e.boundary, sum(track) / len(track), label))
     return series
 
 
@@ -407,16 +568,53 @@ class ParetoPlot:
     caption: str
 
 
-def varies(series: Series, rel: float = 1e-9) -> bool:
-    """Whether the x values of the series' points differ (beyond `rel` relative)."""
+def varies(series: Series, axis: str | None = None) -> bool:
+    """Whether the x values of the series' points differ (by more than the resolution of the
+    metric `axis`, `same`; else by more than 1e-9 relative)."""
     xs = [x for pts in series.values() for x, _, _ in pts]
-    return len(xs) > 1 and max(xs) - min(xs) > rel * max(1.0, abs(max(xs)))
+    if len(xs) < 2:
+        return False
+    if axis is None:
+        return max(xs) - min(xs) > 1e-9 * max(1.0, abs(max(xs)))
+    return not same(axis, min(xs), max(xs))
+
+
+#: at most this many series (stage/scenario, or push groups) in one Pareto figure
+MAX_SERIES = 4
+
+
+def _few_series(series: Series, rows: list[Row]) -> tuple[Series, int]:
+    """The series a Pareto figure draws, and how many it leaves out: of "stage/scenario"
+    series, those of unpushed scenarios when a stage has some (a pushed walk is compared in
+    the push-boundary figure); at most `MAX_SERIES`, in order."""
+    pushed = {(r.stage, r.scenario) for r in rows if r.scenario_params.get("pushes")}
+    calm_stages = {k.split("/")[0] for k in series
+                   if "/" in k and tuple(k.split("/", 1)) not in pushed}
+    keep = {k: v for k, v in series.items()
+            if "/" not in k or k.split("/")[0] not in calm_stages
+            or tuple(k.split("/", 1)) not in pushed}
+    few = dict(list(keep.items())[:MAX_SERIES])
+    return few, len(series) - len(few)
 
 
 def pareto_plots(rows: list[Row]) -> list[ParetoPlot]:
     """The Pareto figures over the axes that vary in the study: CP tracking against
     smoothness (ZMP rate), push boundary, C step time and decision variables, each only when
-    its x values differ between the points (no figure for an axis the study holds fixed)."""
+    its x values differ between the points (no figure for an axis the study holds fixed).
+    Flagged runs (`flags`) are no points; a figure draws the series `_few_series` keeps and
+    its caption says how many it left out."""
+    out = []
+    for p in _pareto_candidates(rows):
+        few, left = _few_series(p.series, rows)
+        if not varies(few, p.axis):
+            continue
+        caption = p.caption + (f"; {left} more series (pushed scenarios or push groups) left "
+                               "out, see the tables" if left else "")
+        out.append(replace(p, series=few, caption=caption))
+    return out
+
+
+def _pareto_candidates(rows: list[Row]) -> list[ParetoPlot]:
     candidates = [
         ParetoPlot("zmp_rate_rms", "ZMP rate rms [m/s] (zmp_rate_rms)", smoothness_series(rows),
                    False, False, "pareto_smoothness",
@@ -424,7 +622,8 @@ def pareto_plots(rows: list[Row]) -> list[ParetoPlot]:
         ParetoPlot("push_boundary", "push boundary [m/s] (larger is better)", push_series(rows),
                    True, False, "pareto_push_boundary",
                    "CP tracking error (unpushed scenarios, mean) against the push boundary "
-                   "(lines: Pareto fronts)"),
+                   "(>=: every push tried survived; <: the smallest already failed; lines: "
+                   "Pareto fronts)"),
         ParetoPlot(C_STEP_METRIC, f"C solve time [us] ({C_STEP_METRIC})", c_time_series(rows),
                    False, True, "pareto_c_time",
                    "CP tracking error against the C solve time of the generated code"),
@@ -433,7 +632,7 @@ def pareto_plots(rows: list[Row]) -> list[ParetoPlot]:
                    "CP tracking error against the number of decision variables per axis "
                    "(lines: Pareto fronts)"),
     ]
-    return [p for p in candidates if varies(p.series)]
+    return candidates
 
 
 # --- traces and timings -----------------------------------------------------------------------
@@ -470,6 +669,60 @@ def traces_to_draw(rows: list[Row], artifact: str) -> list[TraceSelection]:
             first = first or srows[0].scenario
             chosen = [r for r in chosen if r.scenario == first]
         out.append(TraceSelection(stage, chosen, len(srows), first))
+    return out
+
+
+@dataclass(frozen=True)
+class ErrorPanel:
+    """One panel of a stage's CP-error-over-time figure: its title and its runs, each (row,
+    whether it is drawn as a failure: dashed)."""
+
+    stage: str
+    title: str
+    runs: list[tuple[Row, bool]]
+
+
+#: at most this many panels in a stage's CP-error-over-time figure
+MAX_ERROR_PANELS = 6
+
+
+def cp_error_panels(rows: list[Row], artifact: str) -> dict[str, list[ErrorPanel]]:
+    """Per stage with traces (`artifact`), the panels of its CP error over time: with push
+    ladders, one panel per push group (direction, time) with each design's largest push
+    survived and its first failure; else one panel per pushed scenario (every scenario when
+    none has a push) with each design's run; at most `SMALL_STUDY` designs and
+    `MAX_ERROR_PANELS` panels."""
+    entries = boundary_entries(rows)
+    traced = [r for r in rows if r.ok and artifact in r.artifacts]
+    out: dict[str, list[ErrorPanel]] = {}
+    for stage, srows in by_stage(traced).items():
+        se = [e for e in entries if e.stage == stage]
+        panels = []
+        if se:
+            designs = list(dict.fromkeys(e.design for e in se))[:SMALL_STUDY]
+            for direction, t in dict.fromkeys((e.direction, e.t) for e in se):
+                runs = []
+                for e in se:
+                    if e.design not in designs or (e.direction, e.t) != (direction, t):
+                        continue
+                    if e.largest is not None and artifact in e.largest.artifacts:
+                        runs.append((e.largest, False))
+                    if e.first_fail and e.first_fail[1].ok and \
+                            artifact in e.first_fail[1].artifacts:
+                        runs.append((e.first_fail[1], True))
+                if runs:
+                    panels.append(ErrorPanel(stage, f"push {direction} at {t:g} s: the largest "
+                                             "push survived (solid), the first failure (dashed)",
+                                             runs))
+        else:
+            pushed = [r for r in srows if r.scenario_params.get("pushes")]
+            pool = pushed or srows
+            designs = list(dict.fromkeys(r.design for r in pool))[:SMALL_STUDY]
+            for scen in dict.fromkeys(r.scenario for r in pool):
+                panels.append(ErrorPanel(stage, f"scenario {scen}", [
+                    (r, flagged(r)) for r in pool if r.scenario == scen and r.design in designs]))
+        if panels:
+            out[stage] = panels
     return out
 
 

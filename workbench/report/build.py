@@ -29,7 +29,7 @@ from workbench.report.figures import (
 )
 from workbench.report.replay import REPLAY_DIR, has_replay, write_replay
 from workbench.report.units import column
-from workbench.report.verdict import verdict
+from workbench.report.verdict import recommendations, verdict
 from workbench.study.store import Row, Store
 from workbench.study.traces import TRACE_ARTIFACT, load_trace
 
@@ -75,13 +75,14 @@ def write_csv(rows: list[Row], path: Path) -> Path:
             if k not in metric_keys:
                 metric_keys.append(k)
     params = an.varying_params(rows)
-    head = ["design", "stage", "scenario", "status", *metric_keys, *params,
+    head = ["design", "stage", "scenario", "status", "flags", *metric_keys, *params,
             "error", "job_wall_s", "host", "version", "design_hash", "scenario_hash"]
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(head)
         for r in rows:
-            w.writerow([r.design, r.stage, r.scenario, r.status,
+            w.writerow([r.design, r.stage, r.scenario, r.status, " ".join(
+                        f.replace(" ", "_") for f in an.flags(r)),
                         *[r.metrics.get(k) for k in metric_keys],
                         *[_param_cell(r.params.get(k)) for k in params],
                         r.error or "", r.wall_s, r.host, r.version, r.design_hash,
@@ -130,21 +131,54 @@ def _robot_model(r: Row, out_dir: Path) -> str:
     return str(r.params.get("robot.model") or "talos")
 
 
+def film_frames(r: Row, trace: dict, n: int = FILMSTRIP_FRAMES) -> tuple[np.ndarray, dict]:
+    """The replay samples of a filmstrip and what happens at some of them: `n` equally spaced
+    samples, where the nearest of them is moved to each push's start ("push"), to a sample
+    just after it ("push + 0.2 s"), and to the fall (the last sample of a run that fell, "fell
+    at t s"), so that the strip always shows them. Returns (sorted unique sample indices,
+    index -> mark)."""
+    t = np.asarray(trace["replay_t"], float)
+    last = len(t) - 1
+    frames = list(np.linspace(0, last, n).round().astype(int))
+    events: dict[int, str] = {}
+    for t0, _ in np.asarray(trace.get("push_t", np.zeros((0, 2))), float).reshape(-1, 2):
+        k = int(min(np.searchsorted(t, t0 - 1e-9), last))
+        events.setdefault(k, "push")
+        k2 = int(min(np.searchsorted(t, t0 + 0.2 - 1e-9), last))
+        events.setdefault(k2, "push + 0.2 s")
+    if r.metrics.get("fell"):
+        tf = r.metrics.get("fall_time_s")
+        k = last if not an.finite(tf) else int(min(np.searchsorted(t, tf - 1e-9), last))
+        events[k] = f"fell at {tf:.2f} s" if an.finite(tf) else "fell"
+    fixed = set()
+    for k in sorted(events):  # each event takes the nearest equally spaced frame not taken
+        free = [i for i in range(len(frames)) if i not in fixed]
+        if not free:
+            break
+        i = min(free, key=lambda i: abs(frames[i] - k))
+        frames[i] = k
+        fixed.add(i)
+    frames_u = np.unique(np.asarray(frames, int))
+    return frames_u, {k: v for k, v in events.items() if k in set(frames_u.tolist())}
+
+
 def _filmstrip(r: Row, trace: dict, model: str, png: Path, doc: Document) -> None:
-    """The filmstrip of a full-body trace (`FILMSTRIP_FRAMES` equally spaced samples)."""
+    """The filmstrip of a full-body trace (`film_frames`: equally spaced samples with the
+    pushes and the fall)."""
     from workbench.report.replay_robot import skeleton
 
-    frames = np.unique(np.linspace(0, len(trace["replay_t"]) - 1, FILMSTRIP_FRAMES).round()
-                       .astype(int))
+    frames, marks = film_frames(r, trace)
     pts, segs, labels = skeleton(model, trace["replay_base"][frames], trace["replay_q"][frames],
                                  trace["replay_joint_names"])
     full = np.zeros((len(trace["replay_t"]),) + pts.shape[1:])
     full[frames] = pts
+    what, _ = an.outcome(r)
     filmstrip_figure(full, segs, labels, trace, frames,
-                     f"{r.design} / {r.stage} / {r.scenario}: the walk", png)
+                     f"{r.design} / {r.stage} / {r.scenario}: the walk ({what})", png, marks)
     doc.img(png, f"Filmstrip of {r.design}, {r.stage}, {r.scenario}: the robot from the side "
                  "and from the front (left leg and arm blue, right red; orange: soles in "
-                 "contact, red dot: CP, magenta: push)")
+                 "contact, red dot: CP, magenta: push; frames at the push and the fall named "
+                 "in red)")
 
 
 def _trace_figures(r: Row, trace: dict, fig_dir: Path, doc: Document, figs: FigurePool,
@@ -166,8 +200,70 @@ def _trace_figures(r: Row, trace: dict, fig_dir: Path, doc: Document, figs: Figu
         _filmstrip(r, trace, model, fig_dir / f"film_{name}.png", doc)
 
 
+def _error_runs(panel: an.ErrorPanel, out_dir: Path, colours: dict[str, str]) -> list[dict]:
+    """The runs of a CP-error panel: each trace's CP error norm [mm] over time."""
+    runs = []
+    for r, failed in panel.runs:
+        try:
+            tr = load_trace(out_dir / r.artifacts[TRACE_ARTIFACT])
+        except (OSError, ValueError):
+            continue
+        if not all(k in tr for k in ("t", "xi", "xi_ref")):
+            continue
+        err = np.linalg.norm(np.asarray(tr["xi"], float) - np.asarray(tr["xi_ref"], float),
+                             axis=1) * 1e3
+        pushes = r.scenario_params.get("pushes") or []
+        size = (" " + an.ladder_text(an.push_magnitude(
+            r.scenario_params, float(r.params.get("model.mass") or an.DEFAULT_MASS)), False)
+            + " m/s") if pushes else ""
+        colour = colours.setdefault(r.design, f"C{len(colours) % 10}")
+        flags = ", ".join(an.flags(r))
+        runs.append({"label": f"{r.design}{size}" + (f" ({flags})" if flags else ""),
+                     "t": np.asarray(tr["t"], float),
+                     "err_mm": err, "dashed": failed, "colour": colour,
+                     "end": an.outcome(r)[0] if r.metrics.get("diverged")
+                     or r.metrics.get("fell") else None})
+    return runs
+
+
+def _push_spans(rows: list[Row]) -> list[tuple[float, float]]:
+    """The pushes of the scenarios of some rows: (start, end) [s], each once."""
+    spans = []
+    for r in rows:
+        for p in r.scenario_params.get("pushes") or []:
+            span = (float(p["t"]), float(p["t"]) + float(p.get("duration", 0.0)))
+            if span not in spans:
+                spans.append(span)
+    return spans
+
+
+def _cp_error(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document,
+              figs: FigurePool) -> None:
+    """The CP error over time of each stage with traces (`analysis.cp_error_panels`), the
+    pushes shaded and the ends of the runs that fell or diverged marked."""
+    from workbench.report.figures import cp_error_figure
+
+    for stage, panels in an.cp_error_panels(rows, TRACE_ARTIFACT).items():
+        colours: dict[str, str] = {}
+        drawn = []
+        for q in panels[:an.MAX_ERROR_PANELS]:
+            runs = _error_runs(q, out_dir, colours)
+            if runs:
+                drawn.append({"title": q.title, "runs": runs,
+                              "pushes": _push_spans([r for r, _ in q.runs])})
+        if not drawn:
+            continue
+        png = figs.draw(cp_error_figure, fig_dir / f"cp_error_{_slug(stage)}.png", drawn,
+                        f"CP error over time ({stage})")
+        left = len(panels) - len(drawn)
+        doc.img(png, f"CP error |xi - xi_ref| [mm] over time ({stage}; log scale above 10 mm): "
+                     "pushes shaded magenta, a run that fell or diverged ends with an x"
+                     + (f"; {left} more panels left out" if left > 0 else ""))
+
+
 def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document,
              figs: FigurePool) -> None:
+    _cp_error(rows, out_dir, fig_dir, doc, figs)
     for sel in an.traces_to_draw(rows, TRACE_ARTIFACT):
         if sel.scenario is not None:
             doc.p(f"{sel.total} traces; shown: {len(sel.rows)}, of scenario "
@@ -198,14 +294,16 @@ def _replays(rows: list[Row], out_dir: Path, doc: Document) -> None:
             continue
         name = f"{_slug(r.stage)}_{_slug(r.design)}_{_slug(r.scenario)}.html"
         title = f"{r.design} / {r.stage} / {r.scenario}"
-        write_replay(trace, out_dir / REPLAY_DIR / name, title, _robot_model(r, out_dir))
+        fall = ((float(r.metrics["fall_time_s"]), str(r.metrics.get("fall_reason") or ""))
+                if r.metrics.get("fell") and an.finite(r.metrics.get("fall_time_s")) else None)
+        write_replay(trace, out_dir / REPLAY_DIR / name, title, _robot_model(r, out_dir), fall)
         links.append((title, f"{REPLAY_DIR}/{name}"))
     if links:
         doc.h(2, "3D replays")
         doc.p("Each full-body run in 3D, in the browser, offline (the viewer and the robot's "
               "meshes are files beside the pages in replay/): play/pause, a time slider, the "
               "soles, the support polygon, the CP, the desired and the measured ZMP on the "
-              "floor and the push as an arrow.")
+              "floor, the push as an arrow, and \"fell at t s\" (why) from a fall on.")
         doc.links(links)
 
 
@@ -224,23 +322,30 @@ def _pareto(rows: list[Row], fig_dir: Path, doc: Document, figs: FigurePool) -> 
 
 
 def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document) -> None:
-    bounds = an.push_boundaries(rows)
-    for stage, by_design in bounds.items():
+    by_key: dict[str, list[an.Boundary]] = {}
+    for e in an.boundary_entries(rows):
+        by_key.setdefault(e.key, []).append(e)
+    for key, entries in by_key.items():
         lines = []
-        for design, (boundary, first_fail) in by_design.items():
-            lines.append([design, round(boundary, 4),
-                          round(first_fail[0], 4) if first_fail else "none tried",
-                          (_first_line(first_fail[1].error) or "diverged or fell")
-                          if first_fail else ""])
-        lines.sort(key=lambda x: -x[1])
-        doc.h(2, f"Push boundary ({stage})")
+        for e in sorted(entries, key=lambda e: (-e.boundary, e.at_bottom, e.design)):
+            if e.first_fail:
+                mag, r = e.first_fail
+                what, why = an.outcome(r)
+                fail, reason = f"{mag:.3g}", (f"{what}: {why}" if r.ok
+                                               else _first_line(r.error))
+            else:
+                fail, reason = "none (every push tried survived)", ""
+            lines.append([e.design, e.text, fail, reason])
+        doc.h(2, f"Push boundary ({key})")
         doc.p("Largest push (velocity change [m/s]) survived together with every smaller push "
-              "tried (ok, not diverged, not fallen).")
+              "tried (ok and no flag: not diverged, not fallen, commanded ZMP on the true "
+              "support); >= x: every push tried survived, the boundary is at least the "
+              "largest; < x: the smallest push tried already failed.")
         doc.table(["design", "boundary [m/s]", "first failure [m/s]", "reason"], lines)
-    if bounds:
-        png = push_boundary_figure({k: {d: b[0] for d, b in v.items()} for k, v in bounds.items()},
-                                   fig_dir / "push_boundary.png")
-        doc.img(png, "Push boundary of each design, per stage and push direction")
+    if by_key:
+        png = push_boundary_figure(by_key, fig_dir / "push_boundary.png")
+        doc.img(png, "Push boundary of each design, per stage and push direction (>= : the top "
+                     "of the ladder tried, < : below its smallest push)")
 
 
 def _search(rows: list[Row], spec: dict, doc: Document) -> None:
@@ -281,19 +386,36 @@ def _rank_tables(rows: list[Row], doc: Document) -> None:
     for (stage, scenario), grows in an.groups(rows).items():
         cols = an.rank_columns(stage, grows)
         doc.h(3, f"stage {stage}, scenario {scenario}")
-        lines = [[i if r.ok else "-", r.design, r.status,
+        lines = [[i if r.ok else "-", r.design, r.status, an.flag_text(r),
                   *[r.metrics.get(c) for c in cols]] for i, r in enumerate(an.ranked(grows), 1)]
-        doc.table(["rank", "design", "status", *[column(c) for c in cols]], lines)
+        doc.table(["rank", "design", "status", "flags", *[column(c) for c in cols]], lines)
 
 
 def _verdict(rows: list[Row], doc: Document) -> None:
-    """The verdict (`verdict.verdict`): one paragraph a question, winner, numbers and why."""
+    """The verdict (`verdict.verdict`): first the recommendation of each question, a line each
+    (`verdict.recommendations`), then one paragraph a question: winner, numbers and why."""
     answers = verdict(rows)
     doc.h(2, "Verdict")
     if not answers:
-        doc.p("No question to answer: fewer than two designs have results to compare.")
+        doc.p("No result to judge: no job of this study has a result yet."
+              if not any(r.ok for r in rows) else
+              "No question to answer: no metric the verdict compares was measured.")
+        return
+    doc.bullets(recommendations(answers, rows))
+    if any(not a.question.startswith("Outcome") for a in answers):
+        doc.p(f"Differences within a metric's resolution are ties ({_resolution_note()}); runs "
+              "flagged diverged, fell or left support (commanded ZMP more than "
+              f"{an.SUPPORT_TOL_MM:g} mm outside the true support) win nothing and are no "
+              "points of a Pareto set; push boundaries at the ends of the ladder tried are >= "
+              "its top or < its smallest push.")
     for a in answers:
         doc.p(f"{a.question}: {a.winner}. {a.numbers}. Why: {a.why}")
+
+
+def _resolution_note() -> str:
+    names = {"mm": "millimetres", "m/s": "m/s (ZMP rate)", "us": "timings"}
+    return "; ".join(f"{label}: {an.RESOLUTION[u][0]:g} {u} or {an.RESOLUTION[u][1] * 100:g} %"
+                     for u, label in names.items())
 
 
 def _summary(rows: list[Row], meta: dict, store: Store, doc: Document) -> None:

@@ -16,7 +16,8 @@ from workbench.report.units import Column, as_column, cell
 @dataclass
 class Document:
     """Blocks: ("h", level, text), ("p", text), ("table", headers, rows), ("code", text),
-    ("img", path, caption), ("links", [(text, relative address), ...])."""
+    ("img", path, caption), ("links", [(text, relative address), ...]), ("bullets", [text,
+    ...])."""
 
     title: str
     blocks: list = field(default_factory=list)
@@ -31,6 +32,10 @@ class Document:
         """A table; a header is a string ("boundary [m/s]") or a `units.Column` (a metric's
         header with its unit, the metric's name and its formatter)."""
         self.blocks.append(("table", [as_column(h) for h in headers], rows))
+
+    def bullets(self, items: list[str]) -> None:
+        """A list of plain lines."""
+        self.blocks.append(("bullets", list(items)))
 
     def code(self, text: str) -> None:
         self.blocks.append(("code", text))
@@ -103,6 +108,8 @@ def to_markdown(doc: Document, base: Path) -> str:
             out += [f"- [{h}](#{anchor(h)})" for h in doc.headings()] + [""]
         elif b[0] == "links":
             out += [f"- [{text}]({href})" for text, href in b[1]] + [""]
+        elif b[0] == "bullets":
+            out += [f"- {text}" for text in b[1]] + [""]
     return "\n".join(out)
 
 
@@ -184,6 +191,8 @@ def to_html(doc: Document) -> str:
         elif b[0] == "links":
             out.append("<ul class='links'>" + "".join(
                 f"<li><a href='{e(href)}'>{e(text)}</a></li>" for text, href in b[1]) + "</ul>")
+        elif b[0] == "bullets":
+            out.append("<ul>" + "".join(f"<li>{e(text)}</li>" for text in b[1]) + "</ul>")
         elif b[0] == "code":
             out.append(f"<pre>{e(b[1])}</pre>")
         elif b[0] == "table":

@@ -58,29 +58,96 @@ class FigurePool:
         self.wait()
 
 
+#: label offsets tried around a point [points]: near first, then farther (with a leader line)
+_LABEL_OFFSETS = [(dx * r, dy * r) for r in (4, 12, 24, 40)
+                  for dx, dy in ((1, 1), (1, -1), (-1, 1), (-1, -1), (0, 1.2), (0, -1.2),
+                                 (1.3, 0), (-1.3, 0))]
+
+
+def _overlap(a, b) -> float:
+    """Overlap area of two boxes (x0, y0, x1, y1)."""
+    w = min(a[2], b[2]) - max(a[0], b[0])
+    h = min(a[3], b[3]) - max(a[1], b[1])
+    return w * h if w > 0 and h > 0 else 0.0
+
+
+def place_labels(ax, points: list[tuple[float, float]], labels: list[str],
+                 fontsize: float = 6.0, obstacles: list | None = None) -> list:
+    """Label every point without overlaps where it can: for each label, the first offset of
+    `_LABEL_OFFSETS` whose box stays inside the axes and overlaps no label placed before, no
+    point and no `obstacles` (display boxes, e.g. the legend); else the offset that overlaps
+    least. Far labels get a thin leader line. Returns the annotations."""
+    from matplotlib.font_manager import FontProperties
+
+    fig = ax.figure
+    renderer = fig.canvas.get_renderer()
+    scale = fig.dpi / 72.0
+    frame = ax.get_window_extent(renderer)
+    inside = (frame.x0, frame.y0, frame.x1, frame.y1)
+    disp = ax.transData.transform(np.asarray(points, float).reshape(-1, 2))
+    r = 2.5 * scale
+    taken = [(x - r, y - r, x + r, y + r) for x, y in disp]
+    taken += [tuple(b) for b in (obstacles or [])]
+    font = FontProperties(size=fontsize)
+    out = []
+    for (x, y), label in zip(disp, labels):
+        w, h, _ = renderer.get_text_width_height_descent(label, font, ismath=False)
+        best, best_cost = None, None
+        for dx, dy in _LABEL_OFFSETS:
+            ox, oy = dx * scale, dy * scale
+            x0 = x + ox if dx >= 0 else x + ox - w
+            if dx == 0:
+                x0 = x - w / 2
+            y0 = y + oy if dy >= 0 else y + oy - h
+            box = (x0, y0, x0 + w, y0 + h)
+            out_of = (max(0.0, inside[0] - box[0]) + max(0.0, box[2] - inside[2])
+                      + max(0.0, inside[1] - box[1]) + max(0.0, box[3] - inside[3]))
+            cost = sum(_overlap(box, t) for t in taken) + 1e3 * out_of
+            if best_cost is None or cost < best_cost:
+                best, best_cost = (dx, dy, box), cost
+            if cost == 0:
+                break
+        dx, dy, box = best
+        ha = "center" if dx == 0 else ("left" if dx > 0 else "right")
+        va = "bottom" if dy >= 0 else "top"
+        far = abs(dx) > 5 or abs(dy) > 5
+        out.append(ax.annotate(label, ax.transData.inverted().transform((x, y)),
+                               xytext=(dx, dy), textcoords="offset points", fontsize=fontsize,
+                               ha=ha, va=va,
+                               arrowprops={"arrowstyle": "-", "lw": 0.4, "color": "0.4"}
+                               if far else None))
+        taken.append(box)
+    return out
+
+
 def pareto_figure(series: dict[str, list[tuple[float, float, str]]], xlabel: str,
                   ylabel: str, path: Path, logx: bool = False, maximise_x: bool = False) -> Path:
     """Scatter of (x, y, label) per series with each series' Pareto front drawn; every point
-    labelled (y minimised; x minimised, or maximised with `maximise_x`)."""
+    labelled (y minimised; x minimised, or maximised with `maximise_x`), the labels placed
+    where they overlap nothing (`place_labels`), the legend inside the axes."""
     fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    pts_all, labels = [], []
     for name, pts in series.items():
         xy = [(x, y) for x, y, _ in pts]
         sc = ax.scatter([p[0] for p in xy], [p[1] for p in xy], s=18, alpha=0.7, label=name)
         front = pareto_front(xy, maximise_x)
         ax.plot([xy[i][0] for i in front], [xy[i][1] for i in front], "-",
                 color=sc.get_facecolor()[0], lw=1)
-        for (x, y), (_, _, label) in zip(xy, pts):
-            ax.annotate(label, (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        pts_all += xy
+        labels += [label for _, _, label in pts]
     if logx:
         ax.set_xscale("log")
+    ax.margins(x=0.12, y=0.12)  # room for the labels of the outer points
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    leg = ax.legend(fontsize=7, loc="best", framealpha=0.85)
     # fixed margins (for this size, these fonts): tight_layout would draw the figure twice,
     # and a report draws many of them
-    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.11, top=0.97)
-    fig.savefig(path, dpi=110)
+    fig.subplots_adjust(left=0.11, right=0.97, bottom=0.11, top=0.97)
+    fig.canvas.draw()
+    place_labels(ax, pts_all, labels, obstacles=[leg.get_window_extent().extents])
+    fig.savefig(path, dpi=110, bbox_inches="tight", pad_inches=0.1)  # long tick labels fit
     plt.close(fig)
     return path
 
@@ -145,19 +212,32 @@ def qp_solution_figure(trace: dict, title: str, path: Path, horizon: float | Non
     return path
 
 
-def push_boundary_figure(bounds: dict[str, dict[str, float]], path: Path) -> Path:
-    """Grouped bars: the push boundary [m/s] of each design, one bar per stage and direction."""
-    designs = list(dict.fromkeys(d for v in bounds.values() for d in v))
-    keys = list(bounds)
+def push_boundary_figure(entries: dict, path: Path) -> Path:
+    """Grouped bars: the push boundary [m/s] of each design, one bar per stage and direction
+    (`entries`: key -> its `analysis.Boundary` entries); a bar at the top of the ladder is
+    marked ">=", one below its smallest push "< x"."""
+    designs = list(dict.fromkeys(e.design for v in entries.values() for e in v))
+    keys = list(entries)
     width = 0.8 / max(len(keys), 1)
     fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(designs) + 2), 3.8))
     x = np.arange(len(designs))
+    top = max([e.boundary for v in entries.values() for e in v] + [1e-3])
     for i, k in enumerate(keys):
-        ax.bar(x + (i - (len(keys) - 1) / 2) * width,
-               [bounds[k].get(d, np.nan) for d in designs], width, label=k)
+        by = {e.design: e for e in entries[k]}
+        xs = x + (i - (len(keys) - 1) / 2) * width
+        ax.bar(xs, [by[d].boundary if d in by else np.nan for d in designs], width, label=k)
+        for xi, d in zip(xs, designs):
+            e = by.get(d)
+            if e is not None and (e.at_top or e.at_bottom):
+                ax.text(xi, e.boundary + 0.01 * top, ">=" if e.at_top else e.text, ha="center",
+                        va="bottom", fontsize=6, rotation=90 if e.at_bottom else 0)
     ax.set_xticks(x, designs, rotation=20, ha="right", fontsize=8)
     ax.set_ylabel("push boundary [m/s]")
+    ax.set_ylim(0, top * 1.15)
     ax.grid(alpha=0.3, axis="y")
+    if any(e.at_top or e.at_bottom for v in entries.values() for e in v):
+        ax.set_title(">=: every push tried survived (top of the ladder); < x: the smallest "
+                     "push x already failed", fontsize=7)
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path, dpi=100)
@@ -166,11 +246,14 @@ def push_boundary_figure(bounds: dict[str, dict[str, float]], path: Path) -> Pat
 
 
 def filmstrip_figure(points: np.ndarray, segments: list, labels: list, trace: dict,
-                     frames: np.ndarray, title: str, path: Path) -> Path:
+                     frames: np.ndarray, title: str, path: Path,
+                     marks: dict | None = None) -> Path:
     """The walk as a filmstrip: the stick figure (`replay_robot.skeleton`: points (k, p, 3),
     segments, labels) at the replay samples `frames`, seen from the side (x-z, top row) and
     from the front (y-z, bottom row), with the soles in contact, the CP (red) and the push
-    arrow while it acts."""
+    arrow while it acts. `marks`: frame -> what happens there ("push", "fell"), written under
+    its time (in red)."""
+    marks = marks or {}
     t = trace["replay_t"]
     n = len(frames)
     fig, axes = plt.subplots(2, n, figsize=(1.5 * n, 4.4), sharey=True)
@@ -204,7 +287,9 @@ def filmstrip_figure(points: np.ndarray, segments: list, labels: list, trace: di
             ax.set_aspect("equal")
             ax.set_xticks([])
             if row == 0:
-                ax.set_title(f"{tk:.2f} s", fontsize=8)
+                mark = marks.get(int(k))
+                ax.set_title(f"{tk:.2f} s" + (f"\n{mark}" if mark else ""), fontsize=8,
+                             color="C3" if mark else "k")
             if c == 0:
                 ax.set_ylabel(f"{'side (x)' if h == 0 else 'front (y)'}: z [m]", fontsize=8)
     fig.suptitle(title, fontsize=9)
@@ -225,7 +310,8 @@ def boundary_time_figure(data: dict, styles: dict[str, tuple[str, str]], title: 
     """The push boundary against the push time, one panel per push direction: `data` is
     direction -> design -> `analysis.Boundary` entries by push time; `styles` design ->
     (colour group, line-style group) (`analysis.design_styles`). A boundary at the top of the
-    ladder (every push tried survived) is a triangle marked ">=" ."""
+    ladder (every push tried survived) is a triangle marked ">=", one below its smallest push
+    (that push already failed) a triangle down marked "< x"."""
     dirs = sorted(data, key=lambda d: list(DIRECTIONS).index(d) if d in DIRECTIONS else 9)
     colours = list(dict.fromkeys(styles[d][0] for v in data.values() for d in v))
     lines = list(dict.fromkeys(styles[d][1] for v in data.values() for d in v))
@@ -243,6 +329,10 @@ def boundary_time_figure(data: dict, styles: dict[str, tuple[str, str]], title: 
                 if e.at_top:
                     ax.plot(e.t, e.boundary, "^", color=colour, ms=10, mfc="none", mew=1.3)
                     ax.annotate(">=", (e.t, e.boundary), xytext=(5, 4),
+                                textcoords="offset points", fontsize=7, color=colour)
+                elif e.at_bottom:
+                    ax.plot(e.t, e.boundary, "v", color=colour, ms=10, mfc="none", mew=1.3)
+                    ax.annotate(e.text, (e.t, e.boundary), xytext=(5, -10),
                                 textcoords="offset points", fontsize=7, color=colour)
         ax.set_title(f"push {DIRECTIONS.get(direction, direction)}", fontsize=9)
         ax.set_xlabel("push time [s]")
@@ -263,24 +353,61 @@ def _foot(ax, corners: np.ndarray, colour: str, filled: bool) -> None:
     ax.add_patch(poly)
 
 
+def fit_title(fig, text: str, fontsize: float = 9.0, y: float | None = None):
+    """The figure's suptitle, wrapped onto as many lines as it needs to fit the figure's
+    width (measured with the renderer)."""
+    import textwrap
+
+    from matplotlib.font_manager import FontProperties
+
+    renderer = fig.canvas.get_renderer()
+    width = fig.get_figwidth() * fig.dpi * 0.96
+    w, _, _ = renderer.get_text_width_height_descent(text, FontProperties(size=fontsize),
+                                                     ismath=False)
+    if w > width:
+        chars = max(10, int(len(text) * width / w))
+        text = "\n".join(textwrap.wrap(text, chars))
+    kw = {} if y is None else {"y": y}
+    return fig.suptitle(text, fontsize=fontsize, **kw)
+
+
 def footprints_figure(panels: list[list[dict | None]], title: str, path: Path) -> Path:
+    """The footprints figure (`footprints_canvas`) written to `path` (80 dpi, the empty
+    margins cut off)."""
+    fig = footprints_canvas(panels, title)
+    fig.savefig(path, dpi=80, bbox_inches="tight", pad_inches=0.1)
+    plt.close(fig)
+    return path
+
+
+def footprints_canvas(panels: list[list[dict | None]], title: str):
     """Top views of the footprints, planned (dashed outlines) against executed (filled; left
     foot blue, right red), with the CP path, the ZMP and the push as the CP jump it causes
     (magenta arrow). `panels` is a grid (rows of panels, None: an empty cell); a panel holds
     "title", "plan" and "exec" ((n, 2) centres [m]), "corners_plan" and "corners_exec"
     ((n, 4, 2)), "sides" (n,), "td_plan" and "td_exec" ((n,) touchdown times [s]), "xi" and
     "p" ((k, 2)), "push" ((2,) CP before the push, (2,) its jump) or None, and "note"; a
-    panel with only "title" and "note" is a cell that says why nothing is drawn."""
+    panel with only "title" and "note" is a cell that says why nothing is drawn.
+
+    Readable at any grid size: the axes in metres (x [m] under the bottom row, y [m] left of
+    the first column), the title wrapped to the figure's width, the legend inside the first
+    drawn panel, at least `FOOTPRINT_MIN_WIDTH` inches wide. Returns the matplotlib figure
+    (laid out at 80 dpi; the caller saves and closes it)."""
     n_rows, n_cols = len(panels), max(len(r) for r in panels)
     pts = np.vstack([np.vstack([q["corners_exec"].reshape(-1, 2), q["corners_plan"]
                                 .reshape(-1, 2), q["xi"]]) for r in panels for q in r
                      if q and "plan" in q])
     lo, hi = pts.min(axis=0) - 0.05, pts.max(axis=0) + 0.05
-    span = hi - lo
-    w = 3.4
-    h = max(0.8, (w - 0.6) * span[1] / span[0]) + 0.6  # (less the tick labels)
-    fig, axes = plt.subplots(n_rows, n_cols, figsize=(w * n_cols, h * n_rows + 0.7),
-                             squeeze=False)
+    w = max(3.4, FOOTPRINT_MIN_WIDTH / n_cols)
+    per_m = (w - 1.0) / (hi[0] - lo[0])  # inches per metre (less the tick and axis labels)
+    hi[1] += LEGEND_ROOM / per_m  # room above the walk for the legend of the first panel
+    h_axes = max(1.2, per_m * (hi[1] - lo[1]))
+    extra = h_axes / per_m - (hi[1] - lo[1])  # a short walk: its panels as high as that
+    lo[1], hi[1] = lo[1] - extra / 2, hi[1] + extra / 2
+    h = h_axes + 0.75
+    fig, axes = plt.subplots(n_rows, n_cols, figsize=(w * n_cols, h * n_rows + 0.9),
+                             squeeze=False, dpi=80)
+    legend_ax = None
     for i, row in enumerate(panels):
         for j in range(n_cols):
             ax = axes[i, j]
@@ -314,8 +441,13 @@ def footprints_figure(panels: list[list[dict | None]], title: str, path: Path) -
             ax.tick_params(labelsize=6)
             ax.grid(alpha=0.25)
             ax.set_title(q["title"], fontsize=7)
+            if not any(_drawn(panels, k, j) for k in range(i + 1, n_rows)):
+                ax.set_xlabel("x [m]", fontsize=7)  # the lowest panel of its column
+            if not any(_drawn(panels, i, k) for k in range(j)):
+                ax.set_ylabel("y [m]", fontsize=7)  # the first panel of its row
             if q.get("note"):
                 ax.text(0.02, 0.03, q["note"], transform=ax.transAxes, fontsize=6)
+            legend_ax = legend_ax or ax
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -324,10 +456,75 @@ def footprints_figure(panels: list[list[dict | None]], title: str, path: Path) -
                Patch(fill=False, ls="--", label="planned"), Line2D([], [], color="C2", label="CP"),
                Line2D([], [], color="0.5", lw=0.5, label="ZMP"),
                Line2D([], [], color="m", marker=">", label="push (CP jump)")]
-    fig.legend(handles=handles, loc="upper center", ncol=len(handles), fontsize=7,
-               bbox_to_anchor=(0.5, 1.0 - 0.35 / fig.get_figheight()))
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout(rect=(0, 0, 1, 1.0 - 0.6 / fig.get_figheight()))
-    fig.savefig(path, dpi=80)
+    legend_ax.legend(handles=handles, loc="upper left", ncol=3, fontsize=5.5, framealpha=0.85,
+                     borderpad=0.3, handlelength=1.5, columnspacing=0.8, labelspacing=0.2)
+    layout_titled(fig, title)
+    return fig
+
+
+def layout_titled(fig, title: str, fontsize: float = 9.0):
+    """Tight layout under a title that fits the figure's width (`fit_title`), the title just
+    above the axes (equal-aspect panels leave their cells higher than they are); save with
+    ``bbox_inches="tight"`` to cut the empty margins. Returns the title."""
+    sup = fit_title(fig, title, fontsize)
+    fig.tight_layout(rect=(0, 0, 1, 1.0 - (0.25 + 0.16 * title_lines(fig)) / fig.get_figheight()))
+    renderer = fig.canvas.get_renderer()
+    top = max(ax.get_tightbbox(renderer).y1 for ax in fig.axes if ax.axison)
+    sup.set_y(min(top / (fig.get_figheight() * fig.dpi) + 0.01, 0.995))
+    sup.set_va("bottom")
+    return sup
+
+
+def _drawn(panels, i: int, j: int) -> bool:
+    """Whether the grid's cell (i, j) is a drawn panel."""
+    q = panels[i][j] if j < len(panels[i]) else None
+    return q is not None and "plan" in q
+
+
+#: room above the walk in each footprints panel [in], for the legend (two rows)
+LEGEND_ROOM = 0.32
+#: the footprints figure is at least this wide [in] (a single panel's title fits)
+FOOTPRINT_MIN_WIDTH = 6.0
+
+
+def title_lines(fig) -> int:
+    """Lines of the figure's suptitle (0 without one)."""
+    t = fig._suptitle
+    return 0 if t is None else t.get_text().count("\n") + 1
+
+
+def cp_error_figure(panels: list[dict], title: str, path: Path) -> Path:
+    """The CP error norm |xi - xi_ref| [mm] over time, one panel per entry of `panels`: a
+    panel holds "title", "pushes" ([(t0, t1)] [s], shaded magenta) and "runs", each
+    {"label", "t" (k,), "err_mm" (k,), "dashed" (a run that failed), "end" (None, or the
+    text of how it ended: "fell at 2.31 s", marked with an x at its last sample)}."""
+    n = len(panels)
+    cols = min(n, 2)
+    rows = (n + cols - 1) // cols
+    fig, axes = plt.subplots(rows, cols, figsize=(6.0 * cols, 3.0 * rows + 0.6), squeeze=False)
+    for ax in axes.flat[n:]:
+        ax.axis("off")
+    for ax, q in zip(axes.flat, panels):
+        for k, (t0, t1) in enumerate(q["pushes"]):
+            ax.axvspan(t0, max(t1, t0 + 0.01), color="m", alpha=0.25, lw=0,
+                       label="push" if k == 0 else None)
+        for c, run in enumerate(q["runs"]):
+            colour = run.get("colour", f"C{c % 10}")
+            ax.plot(run["t"], run["err_mm"], "--" if run.get("dashed") else "-", color=colour,
+                    lw=1.0, label=run["label"])
+            if run.get("end") and len(run["t"]):
+                ax.plot(run["t"][-1], run["err_mm"][-1], "x", color=colour, ms=7, mew=1.5)
+                ax.annotate(run["end"], (run["t"][-1], run["err_mm"][-1]), xytext=(-6, -3),
+                            textcoords="offset points", fontsize=6, ha="right", va="top",
+                            color=colour)
+        ax.set_title(q["title"], fontsize=8)
+        ax.set_xlabel("t [s]", fontsize=8)
+        ax.set_ylabel("CP error [mm]", fontsize=8)
+        ax.set_yscale("symlog", linthresh=10.0)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, loc="upper left", framealpha=0.85)
+    layout_titled(fig, title, fontsize=10)
+    fig.savefig(path, dpi=90, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)
     return path

@@ -17,7 +17,8 @@ support polygon (the convex hull of the soles in contact, green), the CP (red), 
 (yellow) and the measured ZMP (blue, 20 ms average); the push is an arrow at its application
 point from its start until `PUSH_SHOWN` after its end. Play/pause (space), a time slider,
 the time and a follow-camera switch (``#t=2.5`` in the address opens at 2.5 s); the mouse
-orbits (meshcat's OrbitControls).
+orbits (meshcat's OrbitControls). A run that fell says so in its title and, from the fall on
+(the run stops there), in red over the robot: "fell at 2.31 s (torso_tilt)".
 """
 
 from __future__ import annotations
@@ -85,8 +86,17 @@ def _at(trace: dict, key: str, ts: np.ndarray, window: int = 1) -> np.ndarray:
     return out
 
 
-def run_data(trace: dict, title: str) -> dict:
-    """What the page draws of one run (JSON-able; the series quantised)."""
+def fall_text(fall: tuple | None) -> str:
+    """"fell at 2.31 s (torso_tilt)" of a (time [s], reason) fall, "" without one."""
+    if fall is None:
+        return ""
+    t, reason = fall
+    return f"fell at {t:.2f} s" + (f" ({reason})" if reason else "")
+
+
+def run_data(trace: dict, title: str, fall: tuple | None = None) -> dict:
+    """What the page draws of one run (JSON-able; the series quantised); `fall` is the run's
+    (time [s], reason) when it fell (the page says "fell at t s" from then on)."""
     ts = np.asarray(trace["replay_t"], float)
     dt = float(trace["t"][1] - trace["t"][0]) if len(trace["t"]) > 1 else 1e-3
     pushes = []
@@ -109,6 +119,8 @@ def run_data(trace: dict, title: str) -> dict:
         "plan": [[round(float(x), 4) for x in f] for f in plan],
         "foot": [float(x) for x in trace.get("replay_foot", (0.0, 0.0))],
         "pushes": pushes, "push_shown": PUSH_SHOWN,
+        "fall": None if fall is None else {"t": float(fall[0]), "reason": str(fall[1]),
+                                           "text": fall_text(fall)},
     }
 
 
@@ -134,18 +146,23 @@ def write_assets(replay_dir: Path, model: str) -> str:
     return robot_file.name
 
 
-def write_replay(trace: dict, path: Path, title: str, model: str = "talos") -> Path:
+def write_replay(trace: dict, path: Path, title: str, model: str = "talos",
+                 fall: tuple | None = None) -> Path:
     """Write the replay page of one full-body trace at `path` (its directory gets the shared
-    viewer and robot files)."""
+    viewer and robot files); `fall` = (time [s], reason) of a run that fell: the title says
+    it, and a red "fell at t s (reason)" shows over the robot from that time on."""
     path = Path(path)
     robot_file = write_assets(path.parent, model)
-    data = json.dumps(run_data(trace, title), separators=(",", ":"))
+    data = json.dumps(run_data(trace, title, fall), separators=(",", ":"))
     e = html.escape
+    fell = fall_text(fall)
     page = (
         "<!DOCTYPE html>\n<html><head><meta charset='utf-8'>"
         f"<title>{e(title)}</title><style>{CSS}</style></head><body>\n"
         "<div id='pane'></div>\n"
-        f"<div id='hud'><div id='title'>{e(title)}</div>"
+        f"<div id='fell' hidden>{e(fell)}</div>\n"
+        f"<div id='hud'><div id='title'>{e(title)}"
+        + (f" <span id='fellnote'>&#8212; {e(fell)}</span>" if fell else "") + "</div>"
         "<button id='play' type='button'>play</button> "
         "<input id='slider' type='range' min='0' value='0' step='1'> "
         "<span id='time'>0.00 s</span> "
@@ -170,6 +187,10 @@ body { margin: 0; overflow: hidden; font-family: system-ui, sans-serif; }
 #slider { width: 55%; vertical-align: middle; }
 #title { font-weight: bold; margin-bottom: 3px; }
 #legend { margin-top: 3px; }
+#fell { position: absolute; top: 12px; left: 50%; transform: translateX(-50%); color: #fff;
+        background: rgba(200, 20, 20, 0.9); padding: 6px 14px; font-size: 20px;
+        font-weight: bold; border-radius: 4px; }
+#fellnote { color: #c11; }
 """
 
 JS = r"""
@@ -329,12 +350,15 @@ JS = r"""
   // ---- time ----
   var slider = document.getElementById("slider"), label = document.getElementById("time");
   var button = document.getElementById("play"), frame = 0, playing = false, t0 = 0, w0 = 0;
+  var fell = document.getElementById("fell");
   slider.max = String(n - 1);
   function show(k) {
     frame = Math.max(0, Math.min(n - 1, k | 0));
     pose(frame); floor(frame); camera(frame);
     slider.value = String(frame);
     label.textContent = T[frame].toFixed(2) + " / " + T[n - 1].toFixed(2) + " s";
+    // the fall: from its time on (or at the last sample, the run stops there)
+    fell.hidden = !(D.fall && (T[frame] >= D.fall.t - 1e-6 || frame === n - 1));
     viewer.set_dirty();
   }
   function setPlaying(on) {
@@ -360,6 +384,7 @@ JS = r"""
   show(k0);
   requestAnimationFrame(tick);
   window.replay = {frames: n, show: show, frame: function () { return frame; },
+    fell: function () { return fell.hidden ? "" : fell.textContent; },
     matrices: function () { return robot.map(function (g) {
       return Array.prototype.slice.call(g.mesh.matrix.elements); }); }};
 })();
