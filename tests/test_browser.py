@@ -105,3 +105,24 @@ def test_replay_draws_pinocchio_forward_kinematics(out, browser):
         M = np.array(M).reshape(4, 4).T                  # three.js: column-major
         assert np.abs(M[:3, 3] - g.translation).max() < 1e-3
         assert np.abs(M[:3, :3] - g.rotation).max() < 1e-3
+
+
+def test_replay_of_a_fall_says_fell_at_t(out, browser):
+    """A replay page of a run that fell (the real trace, the fall given by hand at 2.0 s):
+    nothing before the fall, "fell at 2.00 s (torso_tilt)" on screen from it on."""
+    from workbench.report.replay import write_replay
+
+    (trace_file,) = out.glob("runs/**/trace.npz")
+    tr = load_trace(trace_file)
+    page = write_replay(tr, out / "replay" / "fall_test.html", "D / dart / push", "talos",
+                        (2.0, "torso_tilt"))
+    browser.open(page.as_uri(), settle=2.0)
+    t = tr["replay_t"]
+    k_before = int(np.searchsorted(t, 1.5))
+    k_after = int(np.searchsorted(t, 2.0))
+    browser.eval(f"window.replay.show({k_before}); 0")
+    assert browser.eval("window.replay.fell()") == ""
+    browser.eval(f"window.replay.show({k_after}); 0")
+    assert browser.eval("window.replay.fell()") == "fell at 2.00 s (torso_tilt)"
+    assert browser.eval("getComputedStyle(document.getElementById('fell')).display") != "none"
+    assert browser.problems() == []

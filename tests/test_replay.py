@@ -176,3 +176,48 @@ def test_report_links_the_replay_and_embeds_the_filmstrip(study):
     sizes = {p.name: p.stat().st_size for p in (out / "replay").iterdir()}
     print("replay sizes [B]:", sizes)
     assert sizes["talos_robot.js"] < 400_000 and sizes["dart_D_push.html"] < 100_000
+
+
+def test_filmstrip_frames_include_the_push_and_the_fall(study):
+    from workbench.report.build import FILMSTRIP_FRAMES, film_frames
+    from workbench.study.result import OK
+    from workbench.study.store import Row
+
+    def row(**metrics):
+        return Row("d", "dart", "s", "D", "push", {}, {}, OK, metrics, None, {}, 1.0, 0.0, 1.0,
+                   "h", "v")
+
+    _, tr = study
+    t = tr["replay_t"]
+    frames, marks = film_frames(row(fell=False), tr)
+    # the push's first sample is a frame, and one 0.2 s after it; still FILMSTRIP_FRAMES frames
+    k_push = int(np.searchsorted(t, PUSH_T - 1e-9))
+    assert k_push in frames and marks[k_push] == "push"
+    assert "push + 0.2 s" in marks.values()
+    assert len(frames) == FILMSTRIP_FRAMES and frames[0] == 0 and frames[-1] == len(t) - 1
+    # a run that fell: its fall is a frame, named (here by hand at 2.0 s on the real trace)
+    frames, marks = film_frames(row(fell=True, fall_time_s=2.0, fall_reason="torso_tilt"), tr)
+    k_fall = int(np.searchsorted(t, 2.0 - 1e-9))
+    assert marks[k_fall] == "fell at 2.00 s" and k_fall in frames and k_push in frames
+    # the equally spaced frames the events did not take stay equally spaced
+    even = np.linspace(0, len(t) - 1, FILMSTRIP_FRAMES).round().astype(int)
+    assert len(set(frames) & set(even)) >= FILMSTRIP_FRAMES - 3
+
+
+def test_replay_page_says_fell_at_t(study, tmp_path):
+    from workbench.report.replay import JS, write_replay
+
+    out, tr = study
+    data = run_data(tr, "x", (2.31, "torso_tilt"))
+    assert data["fall"] == {"t": 2.31, "reason": "torso_tilt",
+                            "text": "fell at 2.31 s (torso_tilt)"}
+    assert run_data(tr, "x")["fall"] is None
+    page = write_replay(tr, tmp_path / "replay" / "fell.html", "D / dart / push", "talos",
+                        (2.31, "torso_tilt")).read_text()
+    assert "<div id='fell' hidden>fell at 2.31 s (torso_tilt)</div>" in page
+    assert "&#8212; fell at 2.31 s (torso_tilt)</span>" in page      # in the title line too
+    # the page shows it from the fall's time on, and at the last sample (the run stops there)
+    assert "fell.hidden = !(D.fall && (T[frame] >= D.fall.t - 1e-6 || frame === n - 1));" in JS
+    # the report's own replay of a run that did not fall says nothing of a fall
+    text = (out / "replay" / "dart_D_push.html").read_text()
+    assert "<div id='fell' hidden></div>" in text and "id='fellnote'" not in text

@@ -60,10 +60,11 @@ def test_report_from_a_stored_study(tmp_path):
     wall = max(r.finished_at for r in stored) - min(r.started_at for r in stored)
     assert f"Wall time {wall:.1f} s from the first job's start" in md
     for fig in ("pareto_nvars.png", "pareto_smoothness.png", "cpzmp_nominal_A_nominal.png",
-                "cpzmp_nominal_C_push.png"):
+                "cpzmp_nominal_C_push.png", "cp_error_nominal.png"):
         assert f"figures/{fig}" in md
         assert (out / "figures" / fig).read_bytes()[:4] == b"\x89PNG"
-    assert html.count("data:image/png;base64,") == 6          # 2 pareto + 2 designs x 2 scen.
+    # 2 pareto + 2 designs x 2 scenarios + the CP error over time (its pushed scenario)
+    assert html.count("data:image/png;base64,") == 7
     assert "<img" in html and "src='figures/" not in html      # self-contained
 
     with open(out / "results.csv") as f:

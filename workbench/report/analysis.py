@@ -321,6 +321,15 @@ class Boundary:
                            else None)
 
 
+def boundary_text(bound: tuple | None) -> str | None:
+    """`ladder_text` of a `push_boundaries` value (boundary, first failure or None); None for
+    None. Every push tried survived: ">= boundary"; the smallest failed (boundary 0): "< it"."""
+    if bound is None:
+        return None
+    b, fail = bound
+    return ladder_text(b, fail is None, fail[0] if fail is not None and b == 0.0 else None)
+
+
 def ladder_text(boundary: float, at_top: bool, bottom: float | None = None,
                 unit: str = "") -> str:
     """">= top", "< bottom" or the boundary, to 3 significant digits (`Boundary.text`)."""

@@ -356,7 +356,8 @@ def _search(rows: list[Row], spec: dict, doc: Document) -> None:
     for b in s.budgets:
         line = [b.n_vars, b.candidates, b.best.design, b.best.metrics[s.metric]]
         if s.bounds:
-            line += [b.top.design, s.bounds[b.top.design][0]] if b.top else ["", None]
+            line += [b.top.design, an.boundary_text(s.bounds[b.top.design])] if b.top \
+                else ["", None]
         lines.append(line)
     doc.p(f"Every candidate of the study is a point of the search; the winner of each budget "
           f"(decision variables per axis) minimises {s.metric} in scenario '{s.scenario}'"
@@ -378,7 +379,7 @@ def _search(rows: list[Row], spec: dict, doc: Document) -> None:
     for line, r in zip(table, shown):
         line.append(r.metrics.get(s.metric))
         if s.bounds:
-            line.append(s.bounds.get(r.design, (None,))[0])
+            line.append(an.boundary_text(s.bounds.get(r.design)))
     doc.table(headers + extra, table)
 
 

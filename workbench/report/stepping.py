@@ -47,7 +47,10 @@ def boundary_time(rows: list[Row], fig_dir: Path, doc: Document) -> list[Path]:
                 "that vary)") if any(v for v, _ in styles.values()) else "design"
     doc.p(f"The push boundary of each design at each push time, one panel per push direction, "
           f"by {coloured}; a triangle marked >= is a boundary at the top of the pushes tried "
-          "(every push of that group survived: the true boundary is at least this).")
+          "(every push of that group survived: the true boundary is at least this), a triangle "
+          "down marked < x one below the smallest push x tried (it already failed). A push "
+          "counts as survived when the run has no flag (not diverged, not fallen, the "
+          "commanded ZMP on the true support).")
     for stage, by_dir in data.items():
         png = boundary_time_figure(by_dir, styles, f"push boundary against push time ({stage})",
                                    fig_dir / f"boundary_time_{_slug(stage)}.png")
@@ -115,7 +118,8 @@ def footprint_views(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document
         times = sorted({e.t for e in entries})
         grid: list[list[dict | None]] = [[None] * len(times) for _ in designs]
         for e in entries:
-            cell = {"title": f"{e.design}, push at {e.t:g} s", "note": "no push survived"}
+            cell = {"title": f"{e.design}, push at {e.t:g} s", "note": "no push survived"
+                    + (f" ({e.text} m/s)" if e.at_bottom else "")}
             if e.largest is not None:
                 try:
                     trace = load_trace(out_dir / e.largest.artifacts[TRACE_ARTIFACT])

@@ -174,11 +174,11 @@ def _many_scenarios(question: str, metric: str, by_scen: dict[str, list[Row]],
     n = len(orders)
     numbers = (_pair(main, o, metric, unit) + f"; {a.design} wins {wins[a.design]} of the {n} "
                "scenarios compared")
-    if ties[a.design]:
-        numbers += f" and ties for first in {ties[a.design]}"
     if n < len(by_scen):
         numbers += (f" (of {len(by_scen)}: the others have fewer than two designs that kept "
                     "their walk)")
+    if ties[a.design]:
+        numbers += f" and ties for first in {ties[a.design]}"
     others = [s for s in orders if s != main]
     kind = "pushed" if all(by_scen[s][0].scenario_params.get("pushes") for s in others) \
         else "other"
@@ -411,8 +411,14 @@ def _groups(front: list[str], axes: dict[str, dict[str, float]], names: list[str
 
 def pareto_answer(rows: list[Row]) -> Answer | None:
     """The Pareto set over the axes that vary (None with fewer than two axes or designs)."""
-    axes = design_axes(rows)
-    axes = {d: v for d, v in axes.items() if v}
+    every = {d: v for d, v in design_axes(rows).items() if v}
+    # the axes two designs or more have; the designs that lack one of them (no clean run that
+    # measures it: e.g. every unpushed walk of theirs left the support) are left out, and said
+    present = [a for a in AXES if sum(a in v for v in every.values()) >= 2]
+    axes = {d: v for d, v in every.items() if all(a in v for a in present)}
+    if len(axes) < 2:
+        axes = every
+    left = {d: [a for a in present if a not in v] for d, v in every.items() if d not in axes}
     names = varying_axes(axes)
     if len(names) < 2:
         return None
@@ -429,6 +435,9 @@ def pareto_answer(rows: list[Row]) -> Answer | None:
            f"unpushed scenarios, when there are some; flagged runs left out), {len(front)} of "
            f"{len(axes)} designs are not beaten on every axis at once by another one (by more "
            "than the resolution)")
+    if left:
+        why += ("; left out for want of a clean run: " + "; ".join(
+            f"{d} (no {', '.join(a)})" for d, a in left.items()))
     best = {}
     if len(front) > 1:
         best = {a: min(front, key=lambda d, a=a: axes[d][a] * (1 if AXES[a][0] else -1))
@@ -439,8 +448,11 @@ def pareto_answer(rows: list[Row]) -> Answer | None:
                                               if len(front) > 1 else "")
                  + f" is not beaten on {', '.join(names)}")
     else:
-        short = (f"Pareto set: {len(groups)} trade-offs over {', '.join(names)}: "
-                 + ", ".join(f"{d} for {a}" for a, d in best.items()))
+        distinct = (f" ({len(groups)} distinct within the resolution)"
+                    if len(groups) < len(front) else "")
+        short = (f"Pareto set: {len(front)} of {len(axes)} designs{distinct} not beaten on "
+                 f"{', '.join(names)} at once; the best in each: "
+                 + ", ".join(f"{a} {d}" for a, d in best.items()))
     return Answer("Pareto set", ", ".join(front), numbers, why + ".", short)
 
 
