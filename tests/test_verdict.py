@@ -373,3 +373,25 @@ def test_wide_tables_scroll_in_their_own_box():
     html = to_html(doc)
     assert "<div class='scroll'><table>" in html and "</table></div>" in html
     assert re.search(r"div\.scroll \{ overflow-x: auto;", html)
+
+
+def test_a_flagged_run_wins_no_schedule_search(tmp_path):
+    from workbench.report.build import _search
+    from workbench.report.document import Document, to_markdown
+
+    def srow(design, schedule, **metrics):
+        r = row(design, "nominal", **metrics)
+        r.params.update({"mpc.schedule": schedule})
+        return r
+
+    rows = [srow("X", "table1", cp_err_rms_mm=1.0, n_vars_per_axis=9, zmp_violation_max_mm=30.0),
+            srow("A", "table1", cp_err_rms_mm=3.2, n_vars_per_axis=9, zmp_violation_max_mm=0.0),
+            srow("B", "uniform_40ms_x40", cp_err_rms_mm=4.0, n_vars_per_axis=40)]
+    doc = Document("t")
+    _search(rows, {"minimise": "cp_err_rms_mm", "scenario": "nominal", "push_boundary": False,
+                   "references": ["table1"]}, doc)
+    md = to_markdown(doc, tmp_path)
+    assert "| 9 | 1 | A | 3.20 |" in md  # one clean candidate at 9 variables: A, not X
+    assert "| 40 | 1 | B | 4.00 |" in md
+    # the reference table1 is X's schedule too (the first design with it): shown, flagged
+    assert "table1 = X" in md and "left support (30 mm) |" in md

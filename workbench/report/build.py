@@ -375,11 +375,12 @@ def _search(rows: list[Row], spec: dict, doc: Document) -> None:
         f"{ref} = {r.design}" for ref, r in s.references if r is not None)
           + "), with their metrics:")
     headers, table = schedule_rows(an.schedules(shown))
-    extra = [column(s.metric)] + (["push boundary [m/s]"] if s.bounds else [])
+    extra = [column(s.metric)] + (["push boundary [m/s]"] if s.bounds else []) + ["flags"]
     for line, r in zip(table, shown):
         line.append(r.metrics.get(s.metric))
         if s.bounds:
             line.append(an.boundary_text(s.bounds.get(r.design)))
+        line.append(an.flag_text(r))  # a reference may be flagged; a winner never is
     doc.table(headers + extra, table)
 
 
