@@ -262,6 +262,13 @@ def test_flags_in_every_table_and_no_win_for_a_flagged_run(tmp_path):
     assert [ln.split(" | ")[1] for ln in lines] == ["edge", "ok", "ok2", "lost", "off", "old"]
     assert "| lost | ok | diverged at 2.31 s |" in md and "| off | ok | left support (151 mm) |" \
         in md
+    # ranks: a CP error within the resolution of the one before shares its rank
+    from workbench.report.build import rank_numbers
+
+    tie = [row("p", "s", cp_err_rms_mm=3.0207), row("q", "s", cp_err_rms_mm=3.0224),
+           row("r", "s", cp_err_rms_mm=3.5), row("s", "s", cp_err_rms_mm=3.505),
+           row("t", "s", cp_err_rms_mm=3.0, diverged=True)]
+    assert rank_numbers(an.ranked(tie)) == [1, 1, 3, 3, 5]
     # results.csv
     import csv
 

@@ -384,12 +384,32 @@ def _search(rows: list[Row], spec: dict, doc: Document) -> None:
     doc.table(headers + extra, table)
 
 
+def rank_numbers(order: list[Row]) -> list:
+    """The rank of each row of a ranked list (`analysis.ranked`): clean runs whose CP error
+    ties (within its resolution, `analysis.same`) with the first of their group share its
+    rank (1, 1, 3); flagged runs follow, failed jobs get "-"."""
+    out, lead, lead_rank = [], None, 0
+    for i, r in enumerate(order, 1):
+        v = r.metrics.get(an.RANK_METRIC)
+        if not r.ok:
+            out.append("-")
+            continue
+        if (an.clean(r, an.RANK_METRIC) and lead is not None and an.clean(lead, an.RANK_METRIC)
+                and an.same(an.RANK_METRIC, v, lead.metrics[an.RANK_METRIC])):
+            out.append(lead_rank)
+            continue
+        lead, lead_rank = r, i
+        out.append(i)
+    return out
+
+
 def _rank_tables(rows: list[Row], doc: Document) -> None:
     for (stage, scenario), grows in an.groups(rows).items():
         cols = an.rank_columns(stage, grows)
         doc.h(3, f"stage {stage}, scenario {scenario}")
-        lines = [[i if r.ok else "-", r.design, r.status, an.flag_text(r),
-                  *[r.metrics.get(c) for c in cols]] for i, r in enumerate(an.ranked(grows), 1)]
+        order = an.ranked(grows)
+        lines = [[k, r.design, r.status, an.flag_text(r), *[r.metrics.get(c) for c in cols]]
+                 for k, r in zip(rank_numbers(order), order)]
         doc.table(["rank", "design", "status", "flags", *[column(c) for c in cols]], lines)
 
 
@@ -479,7 +499,9 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path,
     _verdict(rows, doc)
     doc.toc()
     doc.h(2, "Ranked metrics")
-    doc.p(f"Ranked by {an.RANK_METRIC} (RMS CP tracking error); units in the headers, the "
+    doc.p(f"Ranked by {an.RANK_METRIC} (RMS CP tracking error; runs within its resolution, "
+          f"{an.RESOLUTION['mm'][0]:g} mm or {an.RESOLUTION['mm'][1] * 100:g} %, share a rank; "
+          "flagged runs last, each with its flags); units in the headers, the "
           "metric names of docs/results.md under each table (in report.html: hover a header; "
           "click one to sort).")
     _rank_tables(rows, doc)

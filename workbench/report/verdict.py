@@ -153,7 +153,10 @@ def _short(question: str, metric: str, orders: dict[str, list[Row]], main: str,
             f"{b.design} {_num(b.metrics[metric], unit)}" + (f" in '{main}'" if n > 1 else "")
             + ")")
     if n > 1:
-        text += ("; first (or tied first) in every scenario" if a.design in common else
+        sole = all(len(_tied(x, metric)) == 1 and x[0].design == a.design
+                   for x in orders.values())
+        text += ("; best in every scenario" if sole else
+                 "; first or tied first in every scenario" if a.design in common else
                  "; the winner changes with the scenario")
     return text
 
@@ -281,7 +284,7 @@ def push_answers(rows: list[Row]) -> list[Answer]:
                               f"{_fails_at(e)}.", f"Push boundary ({key}): {e.design} "
                               f"{e.text} m/s ({_fails_at(e)})"))
             continue
-        order = sorted(entries, key=lambda e: (-e.boundary, e.at_bottom, e.design))
+        order = sorted(entries, key=lambda e: (-e.boundary, not e.at_top, e.at_bottom, e.design))
         top = order[0]
         best = [e for e in order if abs(e.boundary - top.boundary) <= TIE * max(1.0, top.boundary)
                 and e.at_top == top.at_top and e.at_bottom == top.at_bottom]
