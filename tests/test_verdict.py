@@ -268,7 +268,7 @@ def test_flags_in_every_table_and_no_win_for_a_flagged_run(tmp_path):
     tie = [row("p", "s", cp_err_rms_mm=3.0207), row("q", "s", cp_err_rms_mm=3.0224),
            row("r", "s", cp_err_rms_mm=3.5), row("s", "s", cp_err_rms_mm=3.505),
            row("t", "s", cp_err_rms_mm=3.0, diverged=True)]
-    assert rank_numbers(an.ranked(tie)) == [1, 1, 3, 3, 5]
+    assert rank_numbers(an.ranked(tie)) == [1, 1, 3, 3, "-"]
     # results.csv
     import csv
 

@@ -387,15 +387,14 @@ def _search(rows: list[Row], spec: dict, doc: Document) -> None:
 def rank_numbers(order: list[Row]) -> list:
     """The rank of each row of a ranked list (`analysis.ranked`): clean runs whose CP error
     ties (within its resolution, `analysis.same`) with the first of their group share its
-    rank (1, 1, 3); flagged runs follow, failed jobs get "-"."""
+    rank (1, 1, 3); flagged runs (which follow) and failed jobs get no rank ("-")."""
     out, lead, lead_rank = [], None, 0
     for i, r in enumerate(order, 1):
         v = r.metrics.get(an.RANK_METRIC)
-        if not r.ok:
+        if not an.clean(r, an.RANK_METRIC):
             out.append("-")
             continue
-        if (an.clean(r, an.RANK_METRIC) and lead is not None and an.clean(lead, an.RANK_METRIC)
-                and an.same(an.RANK_METRIC, v, lead.metrics[an.RANK_METRIC])):
+        if lead is not None and an.same(an.RANK_METRIC, v, lead.metrics[an.RANK_METRIC]):
             out.append(lead_rank)
             continue
         lead, lead_rank = r, i
@@ -501,7 +500,7 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path,
     doc.h(2, "Ranked metrics")
     doc.p(f"Ranked by {an.RANK_METRIC} (RMS CP tracking error; runs within its resolution, "
           f"{an.RESOLUTION['mm'][0]:g} mm or {an.RESOLUTION['mm'][1] * 100:g} %, share a rank; "
-          "flagged runs last, each with its flags); units in the headers, the "
+          "flagged runs last, unranked, each with its flags); units in the headers, the "
           "metric names of docs/results.md under each table (in report.html: hover a header; "
           "click one to sort).")
     _rank_tables(rows, doc)
