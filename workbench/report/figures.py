@@ -292,9 +292,8 @@ def filmstrip_figure(points: np.ndarray, segments: list, labels: list, trace: di
                              color="C3" if mark else "k")
             if c == 0:
                 ax.set_ylabel(f"{'side (x)' if h == 0 else 'front (y)'}: z [m]", fontsize=8)
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout(rect=(0, 0, 1, 1.0 - 0.6 / fig.get_figheight()))
-    fig.savefig(path, dpi=80)
+    layout_titled(fig, title, fontsize=9)
+    fig.savefig(path, dpi=80, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)
     return path
 
