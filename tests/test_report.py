@@ -44,7 +44,7 @@ def test_report_from_a_stored_study(tmp_path):
     md = (out / "report.md").read_text()
     html = (out / "report.html").read_text()
 
-    assert "| rank | design | status | CP error rms [mm]" in md  # units in the headers
+    assert "| rank | design | status | flags | CP error rms [mm]" in md  # units in the headers
     assert "CP error rms [mm] = `cp_err_rms_mm`" in md        # the metric's name below
     assert "stage nominal, scenario push" in md
     assert "| A | uniform_40ms_x40 | 40x40 |" in md          # schedule tables side by side
@@ -60,10 +60,11 @@ def test_report_from_a_stored_study(tmp_path):
     wall = max(r.finished_at for r in stored) - min(r.started_at for r in stored)
     assert f"Wall time {wall:.1f} s from the first job's start" in md
     for fig in ("pareto_nvars.png", "pareto_smoothness.png", "cpzmp_nominal_A_nominal.png",
-                "cpzmp_nominal_C_push.png"):
+                "cpzmp_nominal_C_push.png", "cp_error_nominal.png"):
         assert f"figures/{fig}" in md
         assert (out / "figures" / fig).read_bytes()[:4] == b"\x89PNG"
-    assert html.count("data:image/png;base64,") == 6          # 2 pareto + 2 designs x 2 scen.
+    # 2 pareto + 2 designs x 2 scenarios + the CP error over time (its pushed scenario)
+    assert html.count("data:image/png;base64,") == 7
     assert "<img" in html and "src='figures/" not in html      # self-contained
 
     with open(out / "results.csv") as f:
