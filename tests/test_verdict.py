@@ -402,3 +402,23 @@ def test_a_flagged_run_wins_no_schedule_search(tmp_path):
     assert "| 40 | 1 | B | 4.00 |" in md
     # the reference table1 is X's schedule too (the first design with it): shown, flagged
     assert "table1 = X" in md and "left support (30 mm) |" in md
+
+
+def test_survival_is_what_the_plant_allowed():
+    """On the CP model that projects the commanded ZMP onto the support (rows with
+    zmp_saturated_s) a run whose commanded ZMP left the feet and that did not diverge is a
+    recovery, flagged; on the older plant that applied it as it was (no zmp_saturated_s) it is
+    none; in DART only the fall counts."""
+    from workbench.report import analysis as an
+
+    push = [{"t": 2.3, "dv": [0.0, 0.3]}]
+    projected = row("p", "s", pushes=push, zmp_violation_max_mm=40.0, zmp_saturated_s=0.12)
+    old = row("o", "s", pushes=push, zmp_violation_max_mm=40.0)
+    diverged = row("d", "s", pushes=push, zmp_violation_max_mm=40.0, zmp_saturated_s=0.3,
+                   diverged=True)
+    dart_ok = row("r", "s", stage="dart", pushes=push, zmp_violation_max_mm=5.0, fell=False)
+    dart_fell = row("f", "s", stage="dart", pushes=push, fell=True, fall_time_s=2.9)
+    assert [an.survived(r) for r in (projected, old, diverged, dart_ok, dart_fell)] == \
+        [True, False, False, True, False]
+    # the recovery on the projecting plant keeps its flag: no ranking win, no Pareto point
+    assert an.flags(projected) == ["left support"] and not an.clean(projected)

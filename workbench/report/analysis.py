@@ -245,11 +245,24 @@ def schedules(rows: list[Row]) -> list[tuple[Row, Schedule | None, str | None]]:
 
 
 # --- push boundaries --------------------------------------------------------------------------
+def physical_plant(row: Row) -> bool:
+    """Whether the run's plant applied only a ZMP physics allows: DART (contact forces), or the
+    CP model that projects the commanded ZMP onto the true support (its rows carry
+    ``zmp_saturated_s``). Rows of the older CP-model plant applied the commanded ZMP as it was."""
+    return row.stage != "nominal" or "zmp_saturated_s" in row.metrics
+
+
 def survived(row: Row) -> bool:
-    """The job ran and the run carries no flag: it neither diverged nor fell, and its
-    commanded ZMP stayed on the true support (`flags`; on a CP-model plant that applied the
-    commanded ZMP as it was, a walk whose ZMP left the feet did not survive physically)."""
-    return row.ok and not flagged(row)
+    """Physics allowed the run: it neither diverged nor fell. On a physical plant
+    (`physical_plant`) a commanded ZMP off the support was applied on the support's edge, so the
+    run is a recovery with its "left support" flag (it still wins no ranking and is no Pareto
+    point); on the older CP-model plant that applied it as it was, it is no survival."""
+    if not row.ok:
+        return False
+    f = flags(row)
+    if "diverged" in f or "fell" in f:
+        return False
+    return physical_plant(row) or "left support" not in f
 
 
 def push_magnitude(scenario: dict, mass: float) -> float:
