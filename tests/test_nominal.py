@@ -21,7 +21,7 @@ def test_plant_matches_matrix_exponential_tick_by_tick():
     for i in range(0, len(tr["t"]) - 1, 7):
         t = tr["t"][i]
         a = np.array([20, -30]) / m if 1.3 - 1e-9 <= t < 1.35 - 1e-9 else np.zeros(2)
-        p_eff = tr["p"][i] - a / w**2  # an external force shifts the effective ZMP
+        p_eff = tr["p_applied"][i] - a / w**2  # an external force shifts the effective ZMP
         for ax in (0, 1):
             nxt = E @ np.array([tr["x"][i, ax], tr["xi"][i, ax], p_eff[ax]])
             assert nxt[0] == pytest.approx(tr["x"][i + 1, ax], abs=1e-12)

@@ -14,6 +14,11 @@ import numpy as np
 HULL_ROWS = 8
 #: Bound used for an inactive one-sided constraint side [m].
 INACTIVE = 1.0e6
+#: A point within this distance [m] of every edge line of a polygon is inside it: the
+#: feasibility tolerance the MPC's solutions are checked to (`workbench.mpc.status.FEAS_TOL`;
+#: IPOPT's active rows are 10 nm out), a micrometre no sole notices. `project_onto` leaves
+#: such a point unchanged.
+INSIDE_TOL = 1.0e-6
 
 
 @dataclass(frozen=True)
@@ -87,3 +92,22 @@ def distance_outside(points: np.ndarray, verts: np.ndarray, planes=None) -> np.n
     s = np.clip(np.einsum("nkj,kj->nk", rel, e) / np.einsum("kj,kj->k", e, e), 0.0, 1.0)
     out[k] = np.linalg.norm(rel - s[..., None] * e[None], axis=2).min(axis=1)
     return out
+
+
+def project_onto(points: np.ndarray, verts: np.ndarray, planes=None,
+                 tol: float = INSIDE_TOL) -> np.ndarray:
+    """The nearest points (n, 2) of a CCW convex polygon to points (n, 2) [m]: a point inside
+    (within ``tol`` of every edge line) is returned unchanged (the same floats), one outside goes
+    to the nearest point of the nearest edge. planes: the polygon's `halfplanes`, if known."""
+    points = np.array(np.atleast_2d(points), float)
+    n, b = halfplanes(verts) if planes is None else planes
+    k = np.flatnonzero(~(points @ n.T - b <= tol).all(axis=1))
+    if len(k) == 0:
+        return points
+    a, e = verts, np.roll(verts, -1, axis=0) - verts
+    rel = points[k, None, :] - a[None]
+    s = np.clip(np.einsum("nkj,kj->nk", rel, e) / np.einsum("kj,kj->k", e, e), 0.0, 1.0)
+    near = a[None] + s[..., None] * e[None]                      # (n, k, 2)
+    j = np.argmin(np.linalg.norm(points[k, None, :] - near, axis=2), axis=1)
+    points[k] = near[np.arange(len(k)), j]
+    return points

@@ -27,10 +27,12 @@ import numpy as np
 from .polygons import (
     HULL_ROWS,
     INACTIVE,
+    INSIDE_TOL,
     Constraints,
     convex_hull,
     distance_outside,
     halfplanes,
+    project_onto,
     rectangles_overlap,
 )
 
@@ -99,7 +101,7 @@ class Walk:
     check_overlap: bool = field(default=True, repr=False, compare=False)
     _starts: np.ndarray = field(init=False, repr=False, compare=False)
     #: (phase index, mode) -> support polygon (read-only), (index, "planes") -> the true
-    #: polygon's `halfplanes`: a walk is immutable
+    #: polygon's `halfplanes`, (index, "rows") -> the same as floats: a walk is immutable
     _polygons: dict = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -259,8 +261,13 @@ class Walk:
         double support, the rectangle in single support), padded with inactive rows.
         """
         ts = np.atleast_1d(np.asarray(ts, float))
-        idx = np.maximum(self.phase_index(ts), 0)
-        K = len(ts)
+        return self.constraints_of_phases(np.maximum(self.phase_index(ts), 0), mode)
+
+    def constraints_of_phases(self, idx, mode: str = "box") -> Constraints:
+        """The ZMP constraint rows of `constraints` for the phases idx (K,) (e.g. a phase in
+        force over a whole control sample, `phase_in_force`)."""
+        idx = np.asarray(idx, int)
+        K = len(idx)
         if mode == "box":
             a, lb, ub = np.zeros((K, 2, 2)), np.zeros((K, 2)), np.zeros((K, 2))
         elif mode == "hull":
@@ -325,6 +332,51 @@ class Walk:
             w.append(hit)
         return feet, w[0], w[1]
 
+    def phase_starts(self) -> np.ndarray:
+        """Start time of every phase (2n + 2,) [s] (a copy; phase 0 also holds before 0)."""
+        return self._starts.copy()
+
+    def phase_in_force(self, t0: float, t1: float, eps: float = 1e-9) -> int:
+        """The phase whose support holds over all of [t0, t1] [s]: the phase at t0 when no
+        phase starts strictly inside (more than eps [s] from either end), else the first single
+        support among the phases of the span (its foot stands in the double supports before and
+        after it: a liftoff inside the span gives the single support that follows, a touchdown
+        the one it ends); the phase at t0 when the span has no single support."""
+        i = max(int(self.phase_index(t0)), 0)
+        st = self._starts
+        js = np.flatnonzero((st > t0 + eps) & (st < t1 - eps)).tolist()
+        if not js:
+            return i
+        for j in [i] + js:
+            if len(self.phase_feet_index(j)) == 1 and (j + 1 >= len(st) or st[j + 1] > st[j]):
+                return j
+        return i
+
+    def true_planes(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        """The `halfplanes` of a phase's true support polygon (computed once)."""
+        planes = self._polygons.get((index, "planes"))
+        if planes is None:
+            planes = self._polygons[index, "planes"] = \
+                halfplanes(self.polygon_of_phase(index, "true"))
+        return planes
+
+    def apply_zmp(self, index: int, p) -> tuple[tuple, bool]:
+        """The centre of pressure the soles of a phase can apply for a commanded ZMP p (an
+        (x, y) pair) [m]: p itself inside the true support polygon (within `INSIDE_TOL` of
+        every edge line), else its nearest point on the polygon (`project_onto`); and whether
+        it was saturated (projected). Python floats, for the plant's loop."""
+        rows = self._polygons.get((index, "rows"))
+        if rows is None:
+            n, b = self.true_planes(index)
+            rows = self._polygons[index, "rows"] = tuple(zip(n[:, 0].tolist(),
+                                                             n[:, 1].tolist(), b.tolist()))
+        px, py = p
+        if all(nx * px + ny * py - b <= INSIDE_TOL for nx, ny, b in rows):
+            return (px, py), False
+        q = project_onto(np.array([[px, py]]), self.polygon_of_phase(index, "true"),
+                         self.true_planes(index))[0]
+        return (float(q[0]), float(q[1])), True
+
     def violation(self, ts, p) -> np.ndarray:
         """Distance [m] of ZMPs p (K, 2) outside the true support polygon at times ts (K,)."""
         ts = np.atleast_1d(np.asarray(ts, float))
@@ -332,10 +384,7 @@ class Walk:
         out = np.zeros(len(ts))
         for a, b, i in _runs(np.maximum(self.phase_index(ts), 0)):
             v = self.polygon_of_phase(i, "true")
-            planes = self._polygons.get((i, "planes"))
-            if planes is None:
-                planes = self._polygons[i, "planes"] = halfplanes(v)
-            out[a:b] = distance_outside(p[a:b], v, planes)
+            out[a:b] = distance_outside(p[a:b], v, self.true_planes(i))
         return out
 
     def bounds_of_true_polygon(self, ts) -> tuple[np.ndarray, np.ndarray]:

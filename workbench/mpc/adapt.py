@@ -9,7 +9,10 @@ same schedule machinery (`QPProblem`'s prediction, weights and terminal options)
 * **CP reference.** The backward recursion of Sec. 3.5 is linear in the footprint centres
   (`CPReference.jacobian`): xi_ref,j(d) = xi_ref,j(0) + sum_k G_jk d_k, the same G (Np, K) for
   x and y. The tracking term compares the predicted CP with this moving reference.
-* **ZMP rows.** A control sample's support polygon is the one of the walk at its start time;
+* **ZMP rows.** A control sample's support polygon is the one of the walk at its start time,
+  but the first sample's is the support in force over the whole solve period it is applied
+  for (`Walk.phase_in_force`: the single support when a touchdown or liftoff of the walk as
+  executed falls inside it, off the solve grid after a touchdown moved in time or came early);
   each bound of its rows moves with the footprint whose corners attain it (half each on a tie:
   a double-support hull edge from one foot to the other; `Walk.row_attribution`). Each two-sided
   row becomes a lower and an upper row: a.p - sum_k w_lo,k a.d_k >= lb, a.p - sum_k w_hi,k
@@ -64,7 +67,8 @@ PARAM_NAMES = ("xi", "p_prev", "xi_ref", "G", "con_a", "con_lb", "con_ub", "w_lo
 class AdaptSolution:
     """A step of an adapting MPC: P (M, 2) ZMPs, D (K, 2) footprint deviations [m], the
     touchdown time chosen (None for fixed timing) [s], status, QPs (or NLPs) solved, wall
-    time [s], solver iterations (NLP) and the plugin's status text."""
+    time [s], solver iterations (NLP), the plugin's status text and the control samples'
+    starts the plan stands for."""
 
     P: np.ndarray
     D: np.ndarray
@@ -74,6 +78,9 @@ class AdaptSolution:
     t_touchdown: float | None = None
     iterations: int = 0
     plugin_status: str = ""
+    #: (M,) the start of each control sample from now [s] when a moved touchdown warps the
+    #: schedule (`workbench.mpc.adapt_timing`); None: the schedule's own
+    t_control: np.ndarray | None = None
 
     @property
     def p(self) -> np.ndarray:
@@ -292,6 +299,7 @@ class AdaptInputs:
         self.omega, self.preview, self.K = design.omega, m.preview, m.adapt_steps
         self.region, self.dev_max = Region.of(m), float(m.adapt_deviation_max)
         self.freeze = float(m.t_touchdown_min)
+        self.solve_period = float(m.solve_period)
         self.t_control = self.schedule.control_starts()
         self.t_pred = self.schedule.prediction_times()
         self._attr: dict = {}
@@ -325,11 +333,16 @@ class AdaptInputs:
         idx = [first + k for k in range(K)]
         G = np.stack([J[:, f] if f < n2 else np.zeros(len(J)) for f in idx], axis=1)
         ts = t + self.t_control
-        c = lin.constraints(ts, self.mode)
+        phases = np.maximum(lin.phase_index(ts), 0)
+        # the first sample's ZMP is applied until the next solve: its rows are those of the
+        # support in force all that time (a liftoff off the solve grid, after a touchdown that
+        # moved or came early, ends a double support inside it)
+        phases[0] = lin.phase_in_force(t, t + self.solve_period)
+        c = lin.constraints_of_phases(phases, self.mode)
         con_a = c.a.reshape(-1, 2)
         R = c.a.shape[1]
         w_lo, w_hi = np.zeros((K, len(ts) * R)), np.zeros((K, len(ts) * R))
-        for i, ph in enumerate(np.maximum(lin.phase_index(ts), 0)):
+        for i, ph in enumerate(phases):
             feet, lo, hi = self._attribution(lin, int(ph))
             for j, f in enumerate(feet):
                 if first <= f < first + K:

@@ -63,8 +63,8 @@ class AdaptiveController:
         nlp = sol.t_touchdown is not None  # the NLP solved this tick
         self.log.append((float(t), first, sol.D.copy(), sol.t_touchdown, sol.iterations,
                          sol.solve_time if nlp else None))
-        return Plan(float(t), sol.p.copy(), sol.P, t + self.inputs.t_control, sol.status,
-                    sol.solve_time, sol.n_qp)
+        tc = self.inputs.t_control if sol.t_control is None else sol.t_control
+        return Plan(float(t), sol.p.copy(), sol.P, t + tc, sol.status, sol.solve_time, sol.n_qp)
 
     def _replan(self, first: int, D: np.ndarray, t_touchdown: float | None) -> None:
         n2 = self.walk.n_steps + 2

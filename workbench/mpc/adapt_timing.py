@@ -185,10 +185,19 @@ class TimingNLP:
         M, K = pb.M, pb.K
         P = np.stack([x[:M], x[M:2 * M]], axis=1)
         D = np.stack([x[2 * M:2 * M + K], x[2 * M + K:2 * M + 2 * K]], axis=1)
+        r = float(x[-1])
         return AdaptSolution(P, D, Status.OK, 1, time.perf_counter() - t0,
-                             t_touchdown=t + float(x[-1]),
+                             t_touchdown=t + r,
                              iterations=int(stats.get("iter_count", 0)),
-                             plugin_status=str(stats.get("return_status", "")))
+                             plugin_status=str(stats.get("return_status", "")),
+                             t_control=self.warp(self.inputs.t_control, r0, r))
+
+    def warp(self, tau, r0: float, r: float) -> np.ndarray:
+        """phi(tau) of the module docstring: the time from now [s] a schedule time tau stands
+        for when the touchdown r_0 ahead moves to r ahead."""
+        tau, d = np.asarray(tau, float), self.delta
+        mid = d + (tau - d) * (r - d) / (r0 - d)
+        return np.where(tau <= d, tau, np.where(tau <= r0, mid, tau + r - r0))
 
     def _failed(self):
         self.fallbacks += 1

@@ -1,7 +1,14 @@
 """Closed loop of the CP-MPC on the nominal model (Sec. 4.1).
 
 The plant is the LIPM in (x, xi) coordinates (eqs. 7-8), integrated exactly under the
-piecewise-constant ZMP and sampled every ``sim.dt``. The MPC re-solves every
+piecewise-constant ZMP and sampled every ``sim.dt``. The ZMP it applies is the one the MPC
+commands projected onto the true support polygon of the moment (the sole in contact in single
+support, the exact convex hull of both soles in double support; `Walk.apply_zmp`): a foot's
+centre of pressure cannot leave it, so a commanded ZMP outside the feet saturates on their edge
+(``zmp_saturated_s``) and a run survives only if physics allows it. Where the support changes
+between two solves (a touchdown or liftoff of an adapted walk off the solve grid) the held
+command is projected per stretch of constant support, and the flow stays exact on each.
+``zmp_violation_max_mm`` measures the commanded ZMP. The MPC re-solves every
 ``mpc.solve_period`` (by default the first control period of its schedule) from the measured CP
 and holds its first ZMP until the next solve. Pushes are an instantaneous COM velocity change
 (the CP jumps by dv / omega) or a force over a duration (an extra COM acceleration F / m,
@@ -15,6 +22,8 @@ those of the walk as it was executed.
 
 from __future__ import annotations
 
+import bisect
+import math
 import time
 
 import numpy as np
@@ -26,6 +35,9 @@ from ..mpc.controller import Controller, make_controller
 from .common import RunResult, SolveLog, cp_metrics, push_ticks
 
 __all__ = ["RunResult", "simulate_nominal"]
+
+#: a support change closer than this to a stretch's ends [s] is on its boundary (rounding)
+EPS_T = 1e-9
 
 
 def _events(n_ticks: int, per_solve: int, pushes, force: np.ndarray) -> np.ndarray:
@@ -47,34 +59,49 @@ class _Flow:
         ep, em = np.exp(self.omega * T), np.exp(-self.omega * T)
         return ep, em, 0.5 * (ep - em)
 
-    def end(self, x0, xi0, pe, L: int):
+    def end(self, x0, xi0, pe, L: int, T: float | None = None):
         """(x, xi) L ticks after (x0, xi0) under the equivalent ZMP pe (each an (x, y) pair of
-        floats: the same operations as `fill`'s on arrays, without a numpy call per solve)."""
-        c = self._end.get(L)
-        if c is None:
-            c = self._end[L] = tuple(float(v.item()) for v in self.coefficients(L))
-        ep, em, sh = c
+        floats: the same operations as `fill`'s on arrays, without a numpy call per solve);
+        T [s] instead of L ticks for a stretch off the tick grid."""
+        if T is None:
+            c = self._end.get(L)
+            if c is None:
+                c = self._end[L] = tuple(float(v.item()) for v in self.coefficients(L))
+            ep, em, sh = c
+        else:
+            ep, em = math.exp(self.omega * T), math.exp(-self.omega * T)
+            sh = 0.5 * (ep - em)
         (x0x, x0y), (xi0x, xi0y), (px, py) = x0, xi0, pe
         return ((px + em * (x0x - px) + sh * (xi0x - px), py + em * (x0y - py) + sh * (xi0y - py)),
                 (px + ep * (xi0x - px), py + ep * (xi0y - py)))
 
     def fill(self, segments: list, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The states (x, xi) and the applied ZMP p at every tick of the stretches
-        (i0, L, x0, xi0, pe, p), NaN after them; arrays of n + 1 rows."""
+        (i0, L, o, x0, xi0, pe, p), NaN after them; arrays of n + 1 rows. A stretch starts o
+        [s] before its first tick i0 (0 on the tick grid) in the state (x0, xi0) and covers
+        L ticks."""
         X, XI, Pz = (np.full((n + 1, 2), np.nan) for _ in range(3))
+        segments = [sg for sg in segments if sg[1] > 0]
         if not segments:
             return X, XI, Pz
         i0, L = (np.array([sg[j] for sg in segments], dtype=int) for j in (0, 1))
-        x0, xi0, pe, p = (np.array([sg[j] for sg in segments]) for j in (2, 3, 4, 5))
+        o = np.array([sg[2] for sg in segments], float)
+        x0, xi0, pe, p = (np.array([sg[j] for sg in segments]) for j in (3, 4, 5, 6))
         s = np.repeat(np.arange(len(segments)), L)
         k = np.arange(L.sum()) - np.repeat(np.cumsum(L) - L, L)  # ticks into each stretch
         ticks = k + i0[s]
-        ep, em, sh = self.coefficients(k)
+        if o.any():
+            T = (k * self.dt + o[s])[:, None]
+            ep, em = np.exp(self.omega * T), np.exp(-self.omega * T)
+            sh = 0.5 * (ep - em)
+        else:
+            ep, em, sh = self.coefficients(k)
         pes, xi0s = pe[s], xi0[s]
         X[ticks] = pes + em * (x0[s] - pes) + sh * (xi0s - pes)
         XI[ticks] = pes + ep * (xi0s - pes)
         Pz[ticks] = p[s]
-        X[i0], XI[i0] = x0, xi0  # the exact states at the starts
+        on = o == 0.0
+        X[i0[on]], XI[i0[on]] = x0[on], xi0[on]  # the exact states at the starts
         return X, XI, Pz
 
 
@@ -119,6 +146,12 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     starts = events[:-1]
     shifts = shift[starts].tolist()
     refs = None if adaptive else xi_ref_all[starts].tolist()
+    # the support the plant stands on: the walk as executed after each solve (it moves only the
+    # footprints and touchdowns still ahead), its phase starts as floats
+    w = walk
+    w_starts = w.phase_starts().tolist()
+    commands, saturated = [], []  # (first tick, ticks, commanded ZMP); saturated spans [s]
+    pa = p
     for k, (i0, i1) in enumerate(zip(starts.tolist(), events[1:].tolist())):
         dxi = dv_of.get(i0)
         if dxi is not None:
@@ -127,18 +160,47 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
             plan = ctrl.step(i0 * dt, np.array(xi), np.array(p_prev))
             p = p_prev = tuple(np.asarray(plan.p, float).tolist())
             log.add(plan)
+            if adaptive and ctrl.walk is not w:
+                w = ctrl.walk
+                w_starts = w.phase_starts().tolist()
         sx, sy = shifts[k]
-        pe = (p[0] - sx, p[1] - sy)
-        segments.append((i0, i1 - i0, x, xi, pe, p))
+        commands.append((i0, i1 - i0, p))
+        t0, t1 = i0 * dt, i1 * dt
+        # support changes strictly inside the stretch (a walk on the solve grid has none)
+        cuts = w_starts[bisect.bisect_right(w_starts, t0 + EPS_T):
+                        bisect.bisect_left(w_starts, t1 - EPS_T)]
+        bounds = [t0, *cuts, t1]
+        ticks = [i0, *(min(max(math.ceil(c / dt - 1e-9), i0), i1) for c in cuts), i1]
+        pieces = []
+        for j in range(len(bounds) - 1):
+            a, b = bounds[j], bounds[j + 1]
+            ph = max(bisect.bisect_right(w_starts, 0.5 * (a + b)) - 1, 0)
+            pa, sat = w.apply_zmp(ph, p)
+            if sat:
+                saturated.append((a, b))
+            pieces.append((a, b, ticks[j], ticks[j + 1], pa, (pa[0] - sx, pa[1] - sy)))
         rx, ry = ctrl.reference.xi(i0 * dt)[0].tolist() if adaptive else refs[k]
         ex, ey = xi[0] - rx, xi[1] - ry
         if not ex * ex + ey * ey <= lim:  # off its reference (or not finite): the run ends
+            pa, pe = pieces[0][4], pieces[0][5]
+            segments.append((i0, i1 - i0, 0.0, x, xi, pe, pa))
             last, broke = i0, True
             break
-        x, xi = flow.end(x, xi, pe, i1 - i0)
+        if len(pieces) == 1 or all(pc[4] == p for pc in pieces):  # one flow: the same ZMP
+            pa, pe = pieces[0][4], pieces[0][5]
+            segments.append((i0, i1 - i0, 0.0, x, xi, pe, pa))
+            x, xi = flow.end(x, xi, pe, i1 - i0)
+            continue
+        for a, b, ka, kb, pa, pe in pieces:  # the exact flow of each stretch of one support
+            segments.append((ka, kb - ka, max(ka * dt - a, 0.0), x, xi, pe, pa))
+            x, xi = flow.end(x, xi, pe, 0, T=b - a)
     else:
-        segments.append((n_ticks, 1, x, xi, x, p))  # the state at the end
+        segments.append((n_ticks, 1, 0.0, x, xi, x, pa))  # the state at the end
+        commands.append((n_ticks, 1, p))
     X, XI, Pz = flow.fill(segments, n_ticks)
+    Pc = np.full((n_ticks + 1, 2), np.nan)  # the commanded ZMP
+    for c0, L, pc in commands:
+        Pc[c0:c0 + L] = pc
     if adaptive:  # the walk as executed: its reference and its support polygons
         walk, xi_ref_all = ctrl.walk, ctrl.reference.xi(ts)
     # the first tick off its reference inside a stretch ends the run there (later solves go)
@@ -150,14 +212,18 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
         last = int(np.argmin(held))
         log.truncate(last * dt)
     n = last + 1
-    ts, X, XI, Pz, xi_ref = ts[:n], X[:n], XI[:n], Pz[:n], xi_ref_all[:n]
-    viol = walk.violation(ts, Pz)
+    ts, X, XI, Pz, Pc, xi_ref = ts[:n], X[:n], XI[:n], Pz[:n], Pc[:n], xi_ref_all[:n]
+    viol = walk.violation(ts, Pc)
+    t_end = float(ts[-1])
+    sat_s = sum(max(0.0, min(b, t_end) - a) for a, b in saturated)
     lo, hi = walk.bounds_of_true_polygon(ts)
     sched = design.schedule
     metrics = {
         **cp_metrics(XI, xi_ref),
         # rounded to 1 nm: below that it is the floating-point noise of the distance itself
         "zmp_violation_max_mm": round(float(viol.max() * 1e3), 6),
+        # rounded to 1 ns (the support changes of an adapted walk fall between ticks)
+        "zmp_saturated_s": round(sat_s, 9),
         **log.metrics(design.mpc.solve_period),
         "diverged": bool(diverged),
         "n_vars": sched.n_vars,
@@ -168,7 +234,7 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
         **(ctrl.metrics(float(ts[-1])) if adaptive else {}),
         "wall_s": time.perf_counter() - t_wall,
     }
-    trace = {"t": ts, "xi": XI, "xi_ref": xi_ref, "x": X, "p": Pz,
+    trace = {"t": ts, "xi": XI, "xi_ref": xi_ref, "x": X, "p": Pc, "p_applied": Pz,
              "p_ref": ctrl.reference.zmp(ts), "support_lo": lo, "support_hi": hi,
              **log.trace(), **(ctrl.trace() if adaptive else {})}
     return RunResult(metrics, trace)
