@@ -174,6 +174,9 @@ walk.t_final = 0.5
 mpc.terminal = "none"
 mpc.schedule = "table1"
 mpc.backend = "python"
+# the exact hull: with the paper's double-support box, location "survived" 0.2 m/s at 1.2 s only
+# by commanding the ZMP 78 mm off the feet, which the CP model's plant no longer applies
+mpc.ds_polygon = "hull"
 [[designs]]
 name = "fixed"
 mpc.adapt = "none"
