@@ -371,7 +371,11 @@ class Walk:
             rows = self._polygons[index, "rows"] = tuple(zip(n[:, 0].tolist(),
                                                              n[:, 1].tolist(), b.tolist()))
         px, py = p
-        if all(nx * px + ny * py - b <= INSIDE_TOL for nx, ny, b in rows):
+        tol = INSIDE_TOL
+        for nx, ny, b in rows:
+            if nx * px + ny * py - b > tol:
+                break
+        else:
             return (px, py), False
         q = project_onto(np.array([[px, py]]), self.polygon_of_phase(index, "true"),
                          self.true_planes(index))[0]

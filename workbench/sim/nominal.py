@@ -166,41 +166,47 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
         sx, sy = shifts[k]
         commands.append((i0, i1 - i0, p))
         t0, t1 = i0 * dt, i1 * dt
-        # support changes strictly inside the stretch (a walk on the solve grid has none)
-        cuts = w_starts[bisect.bisect_right(w_starts, t0 + EPS_T):
-                        bisect.bisect_left(w_starts, t1 - EPS_T)]
-        bounds = [t0, *cuts, t1]
-        ticks = [i0, *(min(max(math.ceil(c / dt - 1e-9), i0), i1) for c in cuts), i1]
-        pieces = []
-        for j in range(len(bounds) - 1):
-            a, b = bounds[j], bounds[j + 1]
-            ph = max(bisect.bisect_right(w_starts, 0.5 * (a + b)) - 1, 0)
-            pa, sat = w.apply_zmp(ph, p)
-            if sat:
-                saturated.append((a, b))
-            pieces.append((a, b, ticks[j], ticks[j + 1], pa, (pa[0] - sx, pa[1] - sy)))
+        # the support changes strictly inside the stretch (a walk on the solve grid has none)
+        lo = bisect.bisect_right(w_starts, t0 + EPS_T)
+        hi = bisect.bisect_left(w_starts, t1 - EPS_T)
+        pa, sat = w.apply_zmp(max(lo - 1, 0), p)
+        pieces = None
+        if lo < hi:
+            cuts = w_starts[lo:hi]
+            bounds = [t0, *cuts, t1]
+            ticks = [i0, *(min(max(math.ceil(c / dt - 1e-9), i0), i1) for c in cuts), i1]
+            pieces = [(t0, bounds[1], i0, ticks[1], pa, sat)]
+            for j in range(1, len(bounds) - 1):
+                pj, sj = w.apply_zmp(lo - 1 + j, p)
+                pieces.append((bounds[j], bounds[j + 1], ticks[j], ticks[j + 1], pj, sj))
+            if not any(pc[5] for pc in pieces):
+                pieces = None  # the same ZMP all along: one flow
+        elif sat:
+            saturated.append((t0, t1))
+        pe = (pa[0] - sx, pa[1] - sy)
         rx, ry = ctrl.reference.xi(i0 * dt)[0].tolist() if adaptive else refs[k]
         ex, ey = xi[0] - rx, xi[1] - ry
         if not ex * ex + ey * ey <= lim:  # off its reference (or not finite): the run ends
-            pa, pe = pieces[0][4], pieces[0][5]
             segments.append((i0, i1 - i0, 0.0, x, xi, pe, pa))
             last, broke = i0, True
             break
-        if len(pieces) == 1 or all(pc[4] == p for pc in pieces):  # one flow: the same ZMP
-            pa, pe = pieces[0][4], pieces[0][5]
+        if pieces is None:
             segments.append((i0, i1 - i0, 0.0, x, xi, pe, pa))
             x, xi = flow.end(x, xi, pe, i1 - i0)
             continue
-        for a, b, ka, kb, pa, pe in pieces:  # the exact flow of each stretch of one support
+        for a, b, ka, kb, pa, sat in pieces:  # the exact flow of each stretch of one support
+            if sat:
+                saturated.append((a, b))
+            pe = (pa[0] - sx, pa[1] - sy)
             segments.append((ka, kb - ka, max(ka * dt - a, 0.0), x, xi, pe, pa))
             x, xi = flow.end(x, xi, pe, 0, T=b - a)
     else:
         segments.append((n_ticks, 1, 0.0, x, xi, x, pa))  # the state at the end
         commands.append((n_ticks, 1, p))
     X, XI, Pz = flow.fill(segments, n_ticks)
-    Pc = np.full((n_ticks + 1, 2), np.nan)  # the commanded ZMP
-    for c0, L, pc in commands:
-        Pc[c0:c0 + L] = pc
+    Pc = np.full((n_ticks + 1, 2), np.nan)  # the commanded ZMP (the stretches run from 0 on)
+    held_for = [c[1] for c in commands]
+    Pc[:sum(held_for)] = np.repeat(np.array([c[2] for c in commands]), held_for, axis=0)
     if adaptive:  # the walk as executed: its reference and its support polygons
         walk, xi_ref_all = ctrl.walk, ctrl.reference.xi(ts)
     # the first tick off its reference inside a stretch ends the run there (later solves go)
