@@ -227,3 +227,26 @@ def test_location_timing_plans_on_the_feet_after_it_moved_a_touchdown():
     xi = ctrl.reference.xi(t)[0] + [0.0, -0.02]
     plan = ctrl.step(t, xi, ctrl.reference.zmp(t)[0])
     check_plan_on_the_feet(ctrl, plan, period)
+
+
+def test_the_support_in_force_over_a_span_is_the_single_support_inside_it():
+    """`Walk.phase_in_force` against the walk's timing written out: phases 3 (DS of step 2,
+    feet 1 and 2), 4 (SS on foot 2), 5 (DS, feet 2 and 3), 6 (SS on foot 3)."""
+    from workbench.model.walk import straight_walk
+
+    w = straight_walk(3, t_ss_steps=(0.8, 0.80616, 0.8, 0.8))
+    ss_end = 0.9 + 0.9 + 0.1 + 0.80616          # foot 3 lands 6.16 ms off the 10 ms grid
+    assert w.touchdown(3) == pytest.approx(ss_end, abs=1e-12)
+    lift = ss_end + 0.1
+    assert w.phase_in_force(lift - 0.006, lift + 0.004) == 6     # liftoff inside: the SS after
+    assert w.phase_in_force(ss_end - 0.004, ss_end + 0.006) == 4  # touchdown inside: SS before
+    assert w.phase_in_force(ss_end + 0.01, ss_end + 0.02) == 5    # inside one DS: it
+    assert w.phase_in_force(2.0, 2.01) == 4
+    # a span over SS, DS and SS has no common support: the first single support
+    assert w.phase_in_force(ss_end - 0.01, lift + 0.01) == 4
+    # the feet of the phase in force stand all along the span (their soles are in every hull)
+    for t0 in np.arange(ss_end - 0.02, lift + 0.02, 0.003):
+        f = set(w.phase_feet_index(w.phase_in_force(t0, t0 + 0.01)))
+        for s in np.linspace(t0, t0 + 0.01, 7):
+            assert f <= set(w.phase_feet_index(int(w.phase_index(s)))) or \
+                (t0 < ss_end < t0 + 0.01 and t0 < lift < t0 + 0.01), (t0, s)
