@@ -105,12 +105,57 @@ class _Flow:
         return X, XI, Pz
 
 
+class _Support:
+    """The support the plant stands on: the true polygons of the walk as executed after each
+    solve (it moves only the footprints and touchdowns still ahead), its phase starts as
+    floats, and the spans [s] where the applied ZMP was saturated."""
+
+    def __init__(self, walk, dt: float):
+        self.dt, self.walk, self.saturated = dt, None, []
+        self.follow(walk)
+
+    def follow(self, walk) -> None:
+        if walk is not self.walk:
+            self.walk, self.starts = walk, walk.phase_starts().tolist()
+
+    def stretch(self, i0: int, i1: int, p: tuple):
+        """The ZMP the soles apply from tick i0 to i1 under the command p: (applied, None)
+        when one ZMP holds all along, else (the first, [(start, end [s], first tick, end tick,
+        applied)] per stretch of one support: the support changes inside, off the solve grid,
+        and the command saturates on one of them)."""
+        dt, w, st = self.dt, self.walk, self.starts
+        t0, t1 = i0 * dt, i1 * dt
+        lo = bisect.bisect_right(st, t0 + EPS_T)  # the changes strictly inside: lo .. hi-1
+        hi = bisect.bisect_left(st, t1 - EPS_T)
+        pa, sat = w.apply_zmp(max(lo - 1, 0), p)
+        if lo >= hi:
+            if sat:
+                self.saturated.append((t0, t1))
+            return pa, None
+        bounds = [t0, *st[lo:hi], t1]
+        ticks = [i0, *(min(max(math.ceil(c / dt - 1e-9), i0), i1) for c in st[lo:hi]), i1]
+        pieces, any_sat = [], False
+        for j in range(len(bounds) - 1):
+            pj, sj = (pa, sat) if j == 0 else w.apply_zmp(lo - 1 + j, p)
+            if sj:
+                self.saturated.append((bounds[j], bounds[j + 1]))
+                any_sat = True
+            pieces.append((bounds[j], bounds[j + 1], ticks[j], ticks[j + 1], pj))
+        return pa, pieces if any_sat else None  # (unsaturated: the same ZMP, one flow)
+
+    def saturated_time(self, t_end: float) -> float:
+        """The time [s] the applied ZMP was saturated up to t_end."""
+        return sum(max(0.0, min(b, t_end) - a) for a, b in self.saturated)
+
+
 def simulate_nominal(design: Design, scenario: Scenario | None = None,
                      controller: Controller | None = None) -> RunResult:
     """Run the design's walk on the CP model.
 
     Between two events (a solve, a push, the end) the ZMP and the push force are constant, so
-    the plant moves by its exact flow over the whole stretch at once (eqs. 7-8); the states are
+    the plant moves by its exact flow over the whole stretch at once (eqs. 7-8), under the
+    commanded ZMP projected onto the soles on the ground (`_Support`; split where the support
+    changes inside the stretch and the command saturates); the states are
     those of the 1 ms ticks, and the run stops at the first tick whose CP error exceeds
     ``sim.diverge_m`` (or is not finite).
 
@@ -146,11 +191,8 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     starts = events[:-1]
     shifts = shift[starts].tolist()
     refs = None if adaptive else xi_ref_all[starts].tolist()
-    # the support the plant stands on: the walk as executed after each solve (it moves only the
-    # footprints and touchdowns still ahead), its phase starts as floats
-    w = walk
-    w_starts = w.phase_starts().tolist()
-    commands, saturated = [], []  # (first tick, ticks, commanded ZMP); saturated spans [s]
+    support = _Support(walk, dt)
+    commands = []  # (first tick, ticks, commanded ZMP)
     pa = p
     for k, (i0, i1) in enumerate(zip(starts.tolist(), events[1:].tolist())):
         dxi = dv_of.get(i0)
@@ -160,29 +202,11 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
             plan = ctrl.step(i0 * dt, np.array(xi), np.array(p_prev))
             p = p_prev = tuple(np.asarray(plan.p, float).tolist())
             log.add(plan)
-            if adaptive and ctrl.walk is not w:
-                w = ctrl.walk
-                w_starts = w.phase_starts().tolist()
+            if adaptive:
+                support.follow(ctrl.walk)
         sx, sy = shifts[k]
         commands.append((i0, i1 - i0, p))
-        t0, t1 = i0 * dt, i1 * dt
-        # the support changes strictly inside the stretch (a walk on the solve grid has none)
-        lo = bisect.bisect_right(w_starts, t0 + EPS_T)
-        hi = bisect.bisect_left(w_starts, t1 - EPS_T)
-        pa, sat = w.apply_zmp(max(lo - 1, 0), p)
-        pieces = None
-        if lo < hi:
-            cuts = w_starts[lo:hi]
-            bounds = [t0, *cuts, t1]
-            ticks = [i0, *(min(max(math.ceil(c / dt - 1e-9), i0), i1) for c in cuts), i1]
-            pieces = [(t0, bounds[1], i0, ticks[1], pa, sat)]
-            for j in range(1, len(bounds) - 1):
-                pj, sj = w.apply_zmp(lo - 1 + j, p)
-                pieces.append((bounds[j], bounds[j + 1], ticks[j], ticks[j + 1], pj, sj))
-            if not any(pc[5] for pc in pieces):
-                pieces = None  # the same ZMP all along: one flow
-        elif sat:
-            saturated.append((t0, t1))
+        pa, pieces = support.stretch(i0, i1, p)
         pe = (pa[0] - sx, pa[1] - sy)
         rx, ry = ctrl.reference.xi(i0 * dt)[0].tolist() if adaptive else refs[k]
         ex, ey = xi[0] - rx, xi[1] - ry
@@ -194,9 +218,7 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
             segments.append((i0, i1 - i0, 0.0, x, xi, pe, pa))
             x, xi = flow.end(x, xi, pe, i1 - i0)
             continue
-        for a, b, ka, kb, pa, sat in pieces:  # the exact flow of each stretch of one support
-            if sat:
-                saturated.append((a, b))
+        for a, b, ka, kb, pa in pieces:  # the exact flow of each stretch of one support
             pe = (pa[0] - sx, pa[1] - sy)
             segments.append((ka, kb - ka, max(ka * dt - a, 0.0), x, xi, pe, pa))
             x, xi = flow.end(x, xi, pe, 0, T=b - a)
@@ -219,9 +241,17 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
         log.truncate(last * dt)
     n = last + 1
     ts, X, XI, Pz, Pc, xi_ref = ts[:n], X[:n], XI[:n], Pz[:n], Pc[:n], xi_ref_all[:n]
+    return _result(design, ctrl, walk, log, (ts, X, XI, Pz, Pc, xi_ref), diverged,
+                   support.saturated_time(float(ts[-1])), t_wall)
+
+
+def _result(design: Design, ctrl, walk, log: SolveLog, arrays: tuple, diverged: bool,
+            sat_s: float, t_wall: float) -> RunResult:
+    """The metrics and the trace of a run on the CP model from its tick arrays (t, x, xi, the
+    applied ZMP, the commanded one, the CP reference) and the walk as executed."""
+    ts, X, XI, Pz, Pc, xi_ref = arrays
+    adaptive = getattr(ctrl, "adaptive", False)
     viol = walk.violation(ts, Pc)
-    t_end = float(ts[-1])
-    sat_s = sum(max(0.0, min(b, t_end) - a) for a, b in saturated)
     lo, hi = walk.bounds_of_true_polygon(ts)
     sched = design.schedule
     metrics = {
