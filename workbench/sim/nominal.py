@@ -1,7 +1,14 @@
 """Closed loop of the CP-MPC on the nominal model (Sec. 4.1).
 
 The plant is the LIPM in (x, xi) coordinates (eqs. 7-8), integrated exactly under the
-piecewise-constant ZMP and sampled every ``sim.dt``. The MPC re-solves every
+piecewise-constant ZMP and sampled every ``sim.dt``. The ZMP it applies is the one the MPC
+commands projected onto the true support polygon of the moment (the sole in contact in single
+support, the exact convex hull of both soles in double support; `Walk.apply_zmp`): a foot's
+centre of pressure cannot leave it, so a commanded ZMP outside the feet saturates on their edge
+(``zmp_saturated_s``) and a run survives only if physics allows it. Where the support changes
+between two solves (a touchdown or liftoff of an adapted walk off the solve grid) the held
+command is projected per stretch of constant support, and the flow stays exact on each.
+``zmp_violation_max_mm`` measures the commanded ZMP. The MPC re-solves every
 ``mpc.solve_period`` (by default the first control period of its schedule) from the measured CP
 and holds its first ZMP until the next solve. Pushes are an instantaneous COM velocity change
 (the CP jumps by dv / omega) or a force over a duration (an extra COM acceleration F / m,
@@ -15,6 +22,8 @@ those of the walk as it was executed.
 
 from __future__ import annotations
 
+import bisect
+import math
 import time
 
 import numpy as np
@@ -26,6 +35,9 @@ from ..mpc.controller import Controller, make_controller
 from .common import RunResult, SolveLog, cp_metrics, push_ticks
 
 __all__ = ["RunResult", "simulate_nominal"]
+
+#: a support change closer than this to a stretch's ends [s] is on its boundary (rounding)
+EPS_T = 1e-9
 
 
 def _events(n_ticks: int, per_solve: int, pushes, force: np.ndarray) -> np.ndarray:
@@ -47,35 +59,93 @@ class _Flow:
         ep, em = np.exp(self.omega * T), np.exp(-self.omega * T)
         return ep, em, 0.5 * (ep - em)
 
-    def end(self, x0, xi0, pe, L: int):
+    def end(self, x0, xi0, pe, L: int, T: float | None = None):
         """(x, xi) L ticks after (x0, xi0) under the equivalent ZMP pe (each an (x, y) pair of
-        floats: the same operations as `fill`'s on arrays, without a numpy call per solve)."""
-        c = self._end.get(L)
-        if c is None:
-            c = self._end[L] = tuple(float(v.item()) for v in self.coefficients(L))
-        ep, em, sh = c
+        floats: the same operations as `fill`'s on arrays, without a numpy call per solve);
+        T [s] instead of L ticks for a stretch off the tick grid."""
+        if T is None:
+            c = self._end.get(L)
+            if c is None:
+                c = self._end[L] = tuple(float(v.item()) for v in self.coefficients(L))
+            ep, em, sh = c
+        else:
+            ep, em = math.exp(self.omega * T), math.exp(-self.omega * T)
+            sh = 0.5 * (ep - em)
         (x0x, x0y), (xi0x, xi0y), (px, py) = x0, xi0, pe
         return ((px + em * (x0x - px) + sh * (xi0x - px), py + em * (x0y - py) + sh * (xi0y - py)),
                 (px + ep * (xi0x - px), py + ep * (xi0y - py)))
 
     def fill(self, segments: list, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The states (x, xi) and the applied ZMP p at every tick of the stretches
-        (i0, L, x0, xi0, pe, p), NaN after them; arrays of n + 1 rows."""
+        (i0, L, o, x0, xi0, pe, p), NaN after them; arrays of n + 1 rows. A stretch starts o
+        [s] before its first tick i0 (0 on the tick grid) in the state (x0, xi0) and covers
+        L ticks."""
         X, XI, Pz = (np.full((n + 1, 2), np.nan) for _ in range(3))
+        segments = [sg for sg in segments if sg[1] > 0]
         if not segments:
             return X, XI, Pz
         i0, L = (np.array([sg[j] for sg in segments], dtype=int) for j in (0, 1))
-        x0, xi0, pe, p = (np.array([sg[j] for sg in segments]) for j in (2, 3, 4, 5))
+        o = np.array([sg[2] for sg in segments], float)
+        x0, xi0, pe, p = (np.array([sg[j] for sg in segments]) for j in (3, 4, 5, 6))
         s = np.repeat(np.arange(len(segments)), L)
         k = np.arange(L.sum()) - np.repeat(np.cumsum(L) - L, L)  # ticks into each stretch
         ticks = k + i0[s]
-        ep, em, sh = self.coefficients(k)
+        if o.any():
+            T = (k * self.dt + o[s])[:, None]
+            ep, em = np.exp(self.omega * T), np.exp(-self.omega * T)
+            sh = 0.5 * (ep - em)
+        else:
+            ep, em, sh = self.coefficients(k)
         pes, xi0s = pe[s], xi0[s]
         X[ticks] = pes + em * (x0[s] - pes) + sh * (xi0s - pes)
         XI[ticks] = pes + ep * (xi0s - pes)
         Pz[ticks] = p[s]
-        X[i0], XI[i0] = x0, xi0  # the exact states at the starts
+        on = o == 0.0
+        X[i0[on]], XI[i0[on]] = x0[on], xi0[on]  # the exact states at the starts
         return X, XI, Pz
+
+
+class _Support:
+    """The support the plant stands on: the true polygons of the walk as executed after each
+    solve (it moves only the footprints and touchdowns still ahead), its phase starts as
+    floats, and the spans [s] where the applied ZMP was saturated."""
+
+    def __init__(self, walk, dt: float):
+        self.dt, self.walk, self.saturated = dt, None, []
+        self.follow(walk)
+
+    def follow(self, walk) -> None:
+        if walk is not self.walk:
+            self.walk, self.starts = walk, walk.phase_starts().tolist()
+
+    def stretch(self, i0: int, i1: int, p: tuple):
+        """The ZMP the soles apply from tick i0 to i1 under the command p: (applied, None)
+        when one ZMP holds all along, else (the first, [(start, end [s], first tick, end tick,
+        applied)] per stretch of one support: the support changes inside, off the solve grid,
+        and the command saturates on one of them)."""
+        dt, w, st = self.dt, self.walk, self.starts
+        t0, t1 = i0 * dt, i1 * dt
+        lo = bisect.bisect_right(st, t0 + EPS_T)  # the changes strictly inside: lo .. hi-1
+        hi = bisect.bisect_left(st, t1 - EPS_T)
+        pa, sat = w.apply_zmp(max(lo - 1, 0), p)
+        if lo >= hi:
+            if sat:
+                self.saturated.append((t0, t1))
+            return pa, None
+        bounds = [t0, *st[lo:hi], t1]
+        ticks = [i0, *(min(max(math.ceil(c / dt - 1e-9), i0), i1) for c in st[lo:hi]), i1]
+        pieces, any_sat = [], False
+        for j in range(len(bounds) - 1):
+            pj, sj = (pa, sat) if j == 0 else w.apply_zmp(lo - 1 + j, p)
+            if sj:
+                self.saturated.append((bounds[j], bounds[j + 1]))
+                any_sat = True
+            pieces.append((bounds[j], bounds[j + 1], ticks[j], ticks[j + 1], pj))
+        return pa, pieces if any_sat else None  # (unsaturated: the same ZMP, one flow)
+
+    def saturated_time(self, t_end: float) -> float:
+        """The time [s] the applied ZMP was saturated up to t_end."""
+        return sum(max(0.0, min(b, t_end) - a) for a, b in self.saturated)
 
 
 def simulate_nominal(design: Design, scenario: Scenario | None = None,
@@ -83,7 +153,9 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     """Run the design's walk on the CP model.
 
     Between two events (a solve, a push, the end) the ZMP and the push force are constant, so
-    the plant moves by its exact flow over the whole stretch at once (eqs. 7-8); the states are
+    the plant moves by its exact flow over the whole stretch at once (eqs. 7-8), under the
+    commanded ZMP projected onto the soles on the ground (`_Support`; split where the support
+    changes inside the stretch and the command saturates); the states are
     those of the 1 ms ticks, and the run stops at the first tick whose CP error exceeds
     ``sim.diverge_m`` (or is not finite).
 
@@ -119,6 +191,9 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     starts = events[:-1]
     shifts = shift[starts].tolist()
     refs = None if adaptive else xi_ref_all[starts].tolist()
+    support = _Support(walk, dt)
+    commands = []  # (first tick, ticks, commanded ZMP)
+    pa = p
     for k, (i0, i1) in enumerate(zip(starts.tolist(), events[1:].tolist())):
         dxi = dv_of.get(i0)
         if dxi is not None:
@@ -127,18 +202,33 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
             plan = ctrl.step(i0 * dt, np.array(xi), np.array(p_prev))
             p = p_prev = tuple(np.asarray(plan.p, float).tolist())
             log.add(plan)
+            if adaptive:
+                support.follow(ctrl.walk)
         sx, sy = shifts[k]
-        pe = (p[0] - sx, p[1] - sy)
-        segments.append((i0, i1 - i0, x, xi, pe, p))
+        commands.append((i0, i1 - i0, p))
+        pa, pieces = support.stretch(i0, i1, p)
+        pe = (pa[0] - sx, pa[1] - sy)
         rx, ry = ctrl.reference.xi(i0 * dt)[0].tolist() if adaptive else refs[k]
         ex, ey = xi[0] - rx, xi[1] - ry
         if not ex * ex + ey * ey <= lim:  # off its reference (or not finite): the run ends
+            segments.append((i0, i1 - i0, 0.0, x, xi, pe, pa))
             last, broke = i0, True
             break
-        x, xi = flow.end(x, xi, pe, i1 - i0)
+        if pieces is None:
+            segments.append((i0, i1 - i0, 0.0, x, xi, pe, pa))
+            x, xi = flow.end(x, xi, pe, i1 - i0)
+            continue
+        for a, b, ka, kb, pa in pieces:  # the exact flow of each stretch of one support
+            pe = (pa[0] - sx, pa[1] - sy)
+            segments.append((ka, kb - ka, max(ka * dt - a, 0.0), x, xi, pe, pa))
+            x, xi = flow.end(x, xi, pe, 0, T=b - a)
     else:
-        segments.append((n_ticks, 1, x, xi, x, p))  # the state at the end
+        segments.append((n_ticks, 1, 0.0, x, xi, x, pa))  # the state at the end
+        commands.append((n_ticks, 1, p))
     X, XI, Pz = flow.fill(segments, n_ticks)
+    Pc = np.full((n_ticks + 1, 2), np.nan)  # the commanded ZMP (the stretches run from 0 on)
+    held_for = [c[1] for c in commands]
+    Pc[:sum(held_for)] = np.repeat(np.array([c[2] for c in commands]), held_for, axis=0)
     if adaptive:  # the walk as executed: its reference and its support polygons
         walk, xi_ref_all = ctrl.walk, ctrl.reference.xi(ts)
     # the first tick off its reference inside a stretch ends the run there (later solves go)
@@ -150,14 +240,26 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
         last = int(np.argmin(held))
         log.truncate(last * dt)
     n = last + 1
-    ts, X, XI, Pz, xi_ref = ts[:n], X[:n], XI[:n], Pz[:n], xi_ref_all[:n]
-    viol = walk.violation(ts, Pz)
+    ts, X, XI, Pz, Pc, xi_ref = ts[:n], X[:n], XI[:n], Pz[:n], Pc[:n], xi_ref_all[:n]
+    return _result(design, ctrl, walk, log, (ts, X, XI, Pz, Pc, xi_ref), diverged,
+                   support.saturated_time(float(ts[-1])), t_wall)
+
+
+def _result(design: Design, ctrl, walk, log: SolveLog, arrays: tuple, diverged: bool,
+            sat_s: float, t_wall: float) -> RunResult:
+    """The metrics and the trace of a run on the CP model from its tick arrays (t, x, xi, the
+    applied ZMP, the commanded one, the CP reference) and the walk as executed."""
+    ts, X, XI, Pz, Pc, xi_ref = arrays
+    adaptive = getattr(ctrl, "adaptive", False)
+    viol = walk.violation(ts, Pc)
     lo, hi = walk.bounds_of_true_polygon(ts)
     sched = design.schedule
     metrics = {
         **cp_metrics(XI, xi_ref),
         # rounded to 1 nm: below that it is the floating-point noise of the distance itself
         "zmp_violation_max_mm": round(float(viol.max() * 1e3), 6),
+        # rounded to 1 ns (the support changes of an adapted walk fall between ticks)
+        "zmp_saturated_s": round(sat_s, 9),
         **log.metrics(design.mpc.solve_period),
         "diverged": bool(diverged),
         "n_vars": sched.n_vars,
@@ -168,7 +270,7 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
         **(ctrl.metrics(float(ts[-1])) if adaptive else {}),
         "wall_s": time.perf_counter() - t_wall,
     }
-    trace = {"t": ts, "xi": XI, "xi_ref": xi_ref, "x": X, "p": Pz,
+    trace = {"t": ts, "xi": XI, "xi_ref": xi_ref, "x": X, "p": Pc, "p_applied": Pz,
              "p_ref": ctrl.reference.zmp(ts), "support_lo": lo, "support_hi": hi,
              **log.trace(), **(ctrl.trace() if adaptive else {})}
     return RunResult(metrics, trace)
