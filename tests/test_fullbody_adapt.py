@@ -173,7 +173,8 @@ def test_talos_push_the_fixed_design_falls_under_is_survived_by_stepping_out(fix
 
 
 
-#: the TALOS part of studies/step_adaptation.toml: design D on its walk (4 steps), a 0.2 m/s
+#: the TALOS part of studies/step_adaptation.toml (with the paper's DS box, where the study now
+#: takes the exact hull): design D on its walk (4 steps), a 0.2 m/s
 #: push (+y, toward the swinging left leg, as a force over 0.1 s) at mid single support of
 #: step 2 (2.3 s)
 STUDY_D = {"name": "D", "mpc.schedule": "table2_3", "robot.model": "talos", "walk.n_steps": 4,
