@@ -24,6 +24,14 @@ def _build_cache(tmp_path_factory):
         os.environ[ENV] = old
 
 
+@pytest.fixture(scope="session")
+def built_wheel(tmp_path_factory):
+    """The project's wheel, built once per session from a copy of the tree (tests/wheels.py)."""
+    from wheels import build_wheel
+
+    return build_wheel(tmp_path_factory.mktemp("wheel"))
+
+
 @pytest.fixture
 def private_tmpfs(tmp_path):
     """tmp_path, once a tmpfs can be mounted on it in a private mount namespace (unshare -m, as

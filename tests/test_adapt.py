@@ -213,9 +213,8 @@ def test_the_documented_adapt_keys_load_with_their_documented_defaults():
     import re
     from pathlib import Path
 
-    import tomllib
-
     from workbench.config.design import KEYS
+    from workbench.tomlio import tomllib
 
     text = (Path(__file__).parents[1] / "studies" / "README.md").read_text()
     block = text.split("### Step adaptation", 1)[1]

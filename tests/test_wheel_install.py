@@ -1,19 +1,18 @@
-"""The wheel ships the robot model files: built from a copy of the tree, installed into a fresh
+"""The wheel ships the package's data files: built from a copy of the tree, its file list is the
+tracked data files of workbench/ (and of the robot models it links to); installed into a fresh
 venv (nothing downloaded), a short full-body walk run from outside the repository loads the
-installed models/talos.toml."""
+installed models/talos.toml, and the C package of an adapting (``location``) design is
+generated, built and tested from the installed templates."""
 
 import json
-import os
 import shutil
-import site
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[1]
+from wheels import REPO, dependency_paths, run
 
 RUN = """
 import json, sys
@@ -28,58 +27,74 @@ print(json.dumps({"package": workbench.__file__, "model": model, "fell": m["fell
                   "sim_time_s": m["sim_time_s"]}))
 """
 
-
-def _source_copy(dst: Path) -> Path:
-    """What a wheel is built from (a copy: the build writes build/ and *.egg-info)."""
-    dst.mkdir()
-    for f in ("pyproject.toml", "README.md"):
-        shutil.copy2(REPO / f, dst / f)
-    skip = shutil.ignore_patterns("__pycache__", "*.pyc")
-    for d in ("workbench", "models"):
-        shutil.copytree(REPO / d, dst / d, symlinks=True, ignore=skip)
-    return dst
-
-
-def _dependency_paths() -> list[str]:
-    """.pth lines that let the new venv import this environment's dependencies: its
-    site-packages and the lines of its .pth files (e.g. cmeel's for pinocchio), except those of
-    an editable install of this project (they would import the repository's workbench)."""
-    lines = []
-    for sp in site.getsitepackages():
-        lines.append(sp)
-        for pth in sorted(Path(sp).glob("*.pth")):
-            if "__editable__" not in pth.name and "cpmpc" not in pth.name:
-                lines += pth.read_text().splitlines()
-    return lines
+LOCATION = """
+import json
+import workbench
+from workbench import codegen
+from workbench.config import Design
+d = Design.from_dict({"name": "L", "mpc.schedule": "table2_3", "mpc.adapt": "location",
+                      "walk.n_steps": 2}, source="wheel-test")
+p = codegen.generate_package(d, "pkg", "daqp", n_vectors=20)
+print(json.dumps({"package": workbench.__file__, "passed": p.test_passed,
+                  "failed": p.test_failed}))
+"""
 
 
-def run(*cmd, **kw) -> subprocess.CompletedProcess:
-    """A command without this session's PYTHONPATH (which may point into the repository)."""
-    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME")}
-    return subprocess.run(cmd, check=True, capture_output=True, text=True, env=env, timeout=300,
-                          **kw)
+def _tracked_data_files() -> set[str]:
+    """The non-Python files git tracks under workbench/, those of the robot models it links
+    to (workbench/models -> models/) under workbench/models/."""
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed (the tracked files are the reference)")
+    r = subprocess.run(["git", "ls-files", "-s", "workbench", "models"], cwd=REPO,
+                       capture_output=True, text=True, check=False)
+    if r.returncode != 0 or not r.stdout.strip():
+        pytest.skip("not a git checkout: " + r.stderr.strip()[:200])
+    out = set()
+    for line in r.stdout.splitlines():
+        mode, _, _, path = line.split(maxsplit=3)
+        if mode == "120000" or path.endswith(".py"):  # a symlink (workbench/models), code
+            continue
+        out.add("workbench/" + path if path.startswith("models/") else path)
+    return out
 
 
-def test_installed_wheel_walks_with_its_own_robot_models(tmp_path):
-    src, dist, venv = _source_copy(tmp_path / "src"), tmp_path / "dist", tmp_path / "venv"
-    run(sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
-        "-q", "-w", str(dist), str(src))
-    (whl,) = dist.glob("cpmpc_workbench-*.whl")
-    # the package data of every layer: schedule tables, C templates, robot models
-    shipped = set(zipfile.ZipFile(whl).namelist())
-    assert {"workbench/config/tables/table2_3.toml", "workbench/codegen/templates/cpmpc.c",
-            "workbench/codegen/templates/Makefile.in", "workbench/codegen/daqp/api.c",
-            "workbench/codegen/daqp/LICENSE", "workbench/models/talos.toml"} <= shipped
-    run(sys.executable, "-m", "venv", "--without-pip", str(venv))
+def test_the_wheel_holds_every_data_file_of_the_package(built_wheel):
+    names = zipfile.ZipFile(built_wheel).namelist()
+    shipped = {n for n in names if n.startswith("workbench/") and not n.endswith(".py")}
+    expected = _tracked_data_files()
+    assert "workbench/codegen/templates/adapt/cpmpc_adapt.c" in expected
+    assert shipped == expected, (f"missing from the wheel: {sorted(expected - shipped)}; "
+                                 f"not tracked: {sorted(shipped - expected)}")
+
+
+@pytest.fixture(scope="module")
+def installed(built_wheel, tmp_path_factory):
+    """A fresh venv of this Python holding the wheel, importing this environment's
+    dependencies; and a directory outside the repository to run it in."""
+    venv = tmp_path_factory.mktemp("venv")
+    run(sys.executable, "-m", "venv", "--clear", "--without-pip", venv)
     py = venv / "bin" / "python"
-    run(sys.executable, "-m", "pip", "--python", str(py), "install", "--no-deps", "--no-index",
-        "-q", str(whl))
+    run(sys.executable, "-m", "pip", "--python", py, "install", "--no-deps", "--no-index",
+        "-q", built_wheel)
     (purelib,) = venv.glob("lib/python*/site-packages")
-    (purelib / "_deps.pth").write_text("\n".join(_dependency_paths()) + "\n")
-    elsewhere = tmp_path / "elsewhere"
-    elsewhere.mkdir()
-    out = json.loads(run(str(py), "-c", RUN, cwd=elsewhere).stdout.strip().splitlines()[-1])
+    (purelib / "_deps.pth").write_text("\n".join(dependency_paths()) + "\n")
+    return py, purelib, tmp_path_factory.mktemp("elsewhere")
+
+
+def test_installed_wheel_walks_with_its_own_robot_models(installed):
+    py, purelib, elsewhere = installed
+    out = json.loads(run(py, "-c", RUN, cwd=elsewhere).stdout.strip().splitlines()[-1])
     assert Path(out["package"]).is_relative_to(purelib)
     assert Path(out["model"]) == purelib / "workbench" / "models" / "talos.toml"
     assert not Path(out["model"]).is_symlink() and not Path(out["model"]).is_relative_to(REPO)
     assert not out["fell"] and out["sim_time_s"] == pytest.approx(1.0)
+
+
+@pytest.mark.slow
+def test_installed_wheel_generates_the_c_package_of_a_location_design(installed):
+    py, purelib, elsewhere = installed
+    out = json.loads(run(py, "-c", LOCATION, cwd=elsewhere, timeout=900)
+                     .stdout.strip().splitlines()[-1])
+    assert Path(out["package"]).is_relative_to(purelib)
+    assert (out["passed"], out["failed"]) == (20, 0)
+    assert (elsewhere / "pkg" / "cpmpc_adapt.c").is_file()

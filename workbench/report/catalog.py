@@ -15,7 +15,7 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import tomllib
+from workbench.tomlio import tomllib
 
 #: a unit in a description: ``[m]``, ``[1/s]``, ``[N m s/rad]`` (no commas: ``[x, y, yaw]`` is not)
 _UNIT = re.compile(r"\[([A-Za-z0-9/^%. ]+)\]")
