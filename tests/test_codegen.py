@@ -303,10 +303,12 @@ def test_existing_foreign_dir_refused_unless_force(tmp_path, pkg):
     with pytest.raises(SpecError, match="--force"):
         codegen.generate_package(design("daqp"), out, "daqp")
     assert (out / "notes.txt").read_text() == "precious"
-    # a previous package is replaced without --force (fast: the copy of a built one)
+    # a previous package is replaced only with --force (fast: the copy of a built one)
     prev = tmp_path / "prev"
     shutil.copytree(pkg[1].path, prev)
-    codegen.check_out_dir(prev, force=False)  # no error
+    with pytest.raises(SpecError, match="--force replaces the files the tool wrote"):
+        codegen.check_out_dir(prev, force=False)
+    codegen.check_out_dir(prev, force=True)  # no error
 
 
 def test_missing_or_failing_compiler_one_line_nothing_left(tmp_path, monkeypatch):
@@ -336,7 +338,10 @@ def test_regenerates_over_its_own_package(tmp_path):
     assert meta["design_name"] == "B" and meta["solver"] == "qrqp"
     assert meta["status_counts"] == pkg.status_counts
     (out / "cpmpc_gen.c").write_text("stale")
-    codegen.generate_package(d, out, "qrqp", n_vectors=50)
+    with pytest.raises(SpecError, match="--force"):
+        codegen.generate_package(d, out, "qrqp", n_vectors=50)
+    assert (out / "cpmpc_gen.c").read_text() == "stale"
+    codegen.generate_package(d, out, "qrqp", n_vectors=50, force=True)
     assert "stale" not in (out / "cpmpc_gen.c").read_text()
 
 

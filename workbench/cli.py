@@ -171,6 +171,9 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     print(f"wrote {pkg.path} (design {design.name}, {pkg.solver}): {pkg.n_vectors} vectors "
           f"({counts}; {pkg.n_active} with active ZMP rows); make test: {pkg.test_passed} passed, "
           f"{pkg.test_failed} failed")
+    if pkg.kept:
+        print(f"kept {len(pkg.kept)} of yours in {pkg.path}: {', '.join(pkg.kept)}",
+              file=sys.stderr)
     if pkg.dropped:
         print(f"note: {len(pkg.dropped)} inputs left out of the vectors, no reliable "
               f"{pkg.solver} reference (their tags: cpmpc_package.json)", file=sys.stderr)
@@ -216,7 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
                                       "codegen.solver, else its mpc.solver if it generates C, "
                                       "else daqp)")
     gen.add_argument("--force", action="store_true", help="replace a previous package at "
-                     "--out (only a package of this tool is ever replaced, with or without it)")
+                     "--out: only the files this tool wrote there (its manifest), keeping what "
+                     "you added; a directory this tool did not create is never written into")
     gen.set_defaults(func=_cmd_codegen)
     _add_list(sub)
     return parser

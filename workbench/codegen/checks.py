@@ -76,8 +76,9 @@ def is_package(path: Path) -> bool:
 
 
 def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None:
-    """Refuse a file, a path under a file, or a non-empty directory that is not a package of
-    this generator (its `MARKER`), with or without `force`: only a package is ever replaced."""
+    """Refuse a file, a path under a file, a non-empty directory that is not a package of this
+    generator (its `MARKER`) with or without `force`, and a previous package without `force`
+    (with it, only the files the package's manifest names are replaced)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise SpecError(source, "out", "a directory path (it is a file)", str(out_dir))
@@ -90,11 +91,17 @@ def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None
     except OSError as err:
         raise SpecError(source, "out", "a readable directory", f"{out_dir}: "
                         f"{err.strerror}") from None
-    if names and not is_package(out_dir):
+    if not names:
+        return
+    if not is_package(out_dir):
         shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
         raise SpecError(source, "out", "a new or empty directory, or a previous package of "
-                        f"this tool ({MARKER}); --force replaces only such a package, never "
-                        f"other files (this one holds {shown})", str(out_dir))
+                        f"this tool ({MARKER}) with --force; this tool did not create this "
+                        f"one and writes nothing into it (it holds {shown})", str(out_dir))
+    if not force:
+        raise SpecError(source, "out", "a new or empty directory: it holds a package of this "
+                        "tool; --force replaces the files the tool wrote there and keeps the "
+                        "files you added", str(out_dir))
 
 
 #: the plugins whose C code the adapting (location) step is generated for

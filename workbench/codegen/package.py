@@ -1,6 +1,11 @@
 """`generate_package`: write, build and test a package in a temporary directory, then rename it
 into place (atomically: a failure leaves what was there before, and no temporary directory).
 
+A previous package at the path is replaced only with ``force``, and then only the files this
+generator wrote (the manifest ``files`` of its `MARKER`): whatever the user added to it
+(``my_controller.c``, ``mynotes/``, ``build/``) is moved into the new package and named in
+`Package.kept`.
+
 A package that builds but fails its own test (`make test`: a vector where C and Python differ,
 a crash of the test program) is not deleted: it is kept beside the target as
 ``<out>.failed-<timestamp>/`` with the test's output in `TEST_LOG`, and the error names that
@@ -22,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from ..config import Design, Scenario
+from ..errors import SpecError
 from ..mpc import MPCController, Status
 from .adapt_emit import write_adapt_sources
 from .adapt_vectors import collect_adapt_vectors, write_adapt_vectors
@@ -57,6 +63,8 @@ class Package:
     test_output: str
     #: tags of the inputs left out for want of a reliable reference (qrqp, `is_reliable`)
     dropped: tuple = ()
+    #: what the user had added to the previous package at the path, kept (``mynotes/``)
+    kept: tuple = ()
 
 
 def _metadata(design: Design, solver: str, vec: dict, counts: dict, info: dict) -> dict:
@@ -107,15 +115,76 @@ def _test(d: Path) -> tuple[int, int, str]:
     raise TestFailed(f"make test: {counts}; {_first_failure(d, text)}")
 
 
-def _move_into_place(tmp: Path, out_dir: Path) -> None:
-    """Rename tmp to out_dir; a previous out_dir is moved aside first, removed after."""
-    old = None
-    if out_dir.exists():
-        old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}-{time.time_ns()}"
-        out_dir.rename(old)
-    tmp.rename(out_dir)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+def _generated(d: Path) -> set[str]:
+    """The files (and links) under d, as relative paths: what this generator wrote there."""
+    return {p.relative_to(d).as_posix() for p in d.rglob("*") if not p.is_dir()}
+
+
+def _written_by_us(out_dir: Path, new: set[str]) -> set[str]:
+    """The files of the previous package at out_dir that this generator wrote: its manifest
+    (`MARKER`'s ``files``); a package older than the manifest: the files the new one writes."""
+    try:
+        files = json.loads((out_dir / MARKER).read_text()).get("files")
+    except (OSError, ValueError, AttributeError):
+        files = None
+    return set(files) if isinstance(files, list) else set(new)
+
+
+def _users_entries(out_dir: Path, ours: set[str]) -> list[str]:
+    """What the user added to a package directory: files not in `ours`, and whole directories
+    holding none of ours (``mynotes/``, ``build/``), as relative paths."""
+    dirs_of_ours = {q for f in ours for q in map(str, Path(f).parents) if q != "."}
+    out = []
+
+    def walk(d: Path, prefix: str) -> None:
+        for p in sorted(d.iterdir()):
+            rel = prefix + p.name
+            if p.is_dir() and not p.is_symlink():
+                if rel in dirs_of_ours:
+                    walk(p, rel + "/")
+                else:
+                    out.append(rel + "/")
+            elif rel not in ours:
+                out.append(rel)
+
+    walk(out_dir, "")
+    return out
+
+
+def _move_into_place(tmp: Path, out_dir: Path) -> tuple[str, ...]:
+    """Rename tmp to out_dir. A previous package there (replaced with force only, see
+    `check_out_dir`) loses only the files this generator wrote (its manifest): everything the
+    user added is moved into the new package first; returns those entries (kept). A user's
+    file where the new package writes one is refused (SpecError), nothing changed."""
+    if not out_dir.exists():
+        tmp.rename(out_dir)
+        return ()
+    new = _generated(tmp)
+    ours = _written_by_us(out_dir, new) | new
+    kept = _users_entries(out_dir, ours)
+    clash = [k for k in kept if (tmp / k.rstrip("/")).exists()
+             or any(str(q) in new for q in Path(k.rstrip("/")).parents if str(q) != ".")]
+    if clash:
+        raise SpecError(str(out_dir), "out", "a package whose added files do not stand where "
+                        "the new package writes its own (move them away, or choose another "
+                        "--out)", ", ".join(clash[:3]))
+    old = out_dir.parent / f".{out_dir.name}.old-{os.getpid()}-{time.time_ns()}"
+    out_dir.rename(old)
+    moved = []
+    try:
+        for rel in kept:
+            dst = tmp / rel.rstrip("/")
+            dst.parent.mkdir(parents=True, exist_ok=True)
+            (old / rel.rstrip("/")).rename(dst)
+            moved.append(rel)
+        tmp.rename(out_dir)
+    except BaseException:
+        for rel in moved:  # the user's files back where they were, the old package in place
+            (tmp / rel.rstrip("/")).rename(old / rel.rstrip("/"))
+        old.rename(out_dir)
+        raise
+    shutil.rmtree(old, ignore_errors=True)
+    return tuple(kept)
 
 
 def _write(design: Design, solver: str, d: Path, n_vectors: int, verify: bool,
@@ -132,8 +201,10 @@ def _write(design: Design, solver: str, d: Path, n_vectors: int, verify: bool,
     counts = {k.label: int(np.sum(vec["status"] == k)) for k in Status}
     (d / TAGS).write_text(json.dumps(vec["tags"]))
     passed, failed, out = _test(d) if verify else (0, 0, "")
-    (d / MARKER).write_text(json.dumps(_metadata(design, solver, vec, counts, info), indent=1,
-                                       default=str))
+    meta = _metadata(design, solver, vec, counts, info)
+    # the manifest: what a later --force replaces (all else in the directory is the user's)
+    meta["files"] = sorted(_generated(d) | {MARKER})
+    (d / MARKER).write_text(json.dumps(meta, indent=1, default=str))
     return Package(d, solver, len(vec["xi"]), counts, vec["n_active"], passed, failed, out,
                    tuple(vec.get("dropped_tags", ())))
 
@@ -154,14 +225,14 @@ def generate_package(design: Design, out_dir, solver: str | None = FALLBACK_SOLV
     tmp.chmod(0o755)  # mkdtemp makes it 0700, which the package would keep
     try:
         pkg = _write(design, solver, tmp, n_vectors, verify, scenarios)
-        _move_into_place(tmp, out_dir)
+        kept = _move_into_place(tmp, out_dir)
     except TestFailed as err:
         kept = _keep_failed(tmp, out_dir)
         raise TestFailed(f"{err}; the package is kept in {kept} ({TEST_LOG})") from None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return replace(pkg, path=out_dir)
+    return replace(pkg, path=out_dir, kept=kept)
 
 
 def _keep_failed(tmp: Path, out_dir: Path) -> Path:

@@ -10,13 +10,13 @@ from __future__ import annotations
 import csv
 import json
 import re
-import shutil
 import time
 from pathlib import Path
 
 import numpy as np
 
 from workbench.report import analysis as an
+from workbench.report import outputs
 from workbench.report import stepping
 from workbench.report.document import Document, to_html, to_markdown
 from workbench.report.figures import (
@@ -381,16 +381,16 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path,
 def write_report(out_dir: str | Path) -> list[str]:
     """Write report.md, report.html, results.csv and figures/ in a study output directory."""
     out_dir = Path(out_dir)
+    dirs = ("figures", REPLAY_DIR)  # only the report's own files there are replaced
     with Store(out_dir, create=False) as store:
         fig_dir = out_dir / "figures"
-        for old in (fig_dir, out_dir / REPLAY_DIR):
-            if old.exists():
-                shutil.rmtree(old)
-        fig_dir.mkdir()
+        users = outputs.remove_previous(out_dir, dirs)
+        fig_dir.mkdir(exist_ok=True)
         doc, rows = build_document(store, out_dir, fig_dir)
     csv_path = write_csv(rows, out_dir / "results.csv")
     md = out_dir / "report.md"
     md.write_text(to_markdown(doc, out_dir))
     page = out_dir / "report.html"
     page.write_text(to_html(doc))
+    outputs.record(out_dir, dirs, users, ["report.md", "report.html", "results.csv"])
     return [str(md), str(page), str(csv_path)]
