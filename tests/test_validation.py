@@ -268,3 +268,84 @@ def test_random_sweep_of_the_readme_loads(tmp_path):
 def test_job_timeout_finite_and_bounded(value):
     msg = refused(parse_study, f'[study]\nname = "x"\ntimeout_s = {value}\n', SRC)
     assert "study.timeout_s" in msg and "a week" in msg
+
+
+# --- unit mistakes between keys, the full-body options (issue 19) ----------------------------
+def test_a_single_support_shorter_than_two_control_periods_is_refused():
+    # 0.8 ms meant as 0.8 s: ran with a 73 mm ZMP violation and status ok
+    msg = design_error({"walk.t_ss": 0.0008, "mpc.schedule": "table1"})
+    first = Design.from_dict({"mpc.schedule": "table1"}).schedule.first_period
+    assert "walk.t_ss" in msg and "two control periods" in msg and f"{2 * first:g} s" in msg
+    msg = design_error({"walk.t_ss": 0.15, "mpc.schedule": "uniform_80ms_x20"})
+    assert "walk.t_ss" in msg and "0.16 s" in msg
+    assert Design.from_dict({"walk.t_ss": 0.16, "mpc.schedule": "uniform_80ms_x20"})
+
+
+def test_a_simulation_step_above_the_control_period_is_refused():
+    # was a ZeroDivisionError in every job (exit 1)
+    msg = design_error({"sim.dt": 0.05, "mpc.schedule": "table1"})
+    assert "sim.dt" in msg and "at most the control period 0.01 s" in msg and "0.05" in msg
+    msg = design_error({"sim.dt": 0.004, "mpc.solve_period": 0.002})
+    assert "sim.dt" in msg and "0.002 s (mpc.solve_period" in msg
+
+
+@pytest.mark.parametrize("base,key,words", [
+    ("dart.push_duration = 100", "dart.push_duration", "(0, 2] [s]"),
+    ("dart.zmp_delay_ms = 5000", "dart.zmp_delay_ms", "[0, 1000] [ms]"),
+    ("dart.fall_tilt_deg = 0.5236", None, None),   # radians meant as degrees: plausible
+    ("dart.mismatch_z_com = 105", "dart.mismatch_z_com", "[0.5, 2]"),  # percent
+    ("dart.ik_iters = 2.5", "dart.ik_iters", "whole number"),
+    ("dart.zmp_gain = nan", "dart.zmp_gain", "finite"),
+])
+def test_full_body_options_refused_out_of_range_before_any_job(tmp_path, base, key, words):
+    if key is None:
+        path = tmp_path / "ok.toml"
+        path.write_text(STUDY.format(base=base, stages='stages = ["dart"]',
+                                     push="{ t = 2.0, dv = [0.0, 0.1] }"))
+        assert load_study(path).designs
+        return
+    msg = study_error(tmp_path, base=base, stages='stages = ["dart"]')
+    assert f": {key}: expected" in msg and words in msg and "design v" in msg
+
+
+def test_a_scenario_option_out_of_range_names_the_scenario(tmp_path):
+    msg = study_error(tmp_path, stages='stages = ["dart"]', extra="zmp_noise_mm = 2000.0\n")
+    assert "scenario p.zmp_noise_mm: expected" in msg and "[0, 100] [mm]" in msg
+
+
+def test_a_full_body_push_must_end_within_the_walk(tmp_path):
+    # a dv push is a force over dart.push_duration in DART: 10.5 + 0.1 s ends in the 11 s walk
+    duration = Design.from_dict({}).duration
+    path = tmp_path / "ok.toml"
+    path.write_text(STUDY.format(base="", stages='stages = ["dart"]',
+                                 push="{ t = 10.5, dv = [0.0, 0.1] }"))
+    assert load_study(path).designs
+    msg = study_error(tmp_path, base="dart.push_duration = 1.0", stages='stages = ["dart"]',
+                      push="{ t = 10.5, dv = [0.0, 0.1] }")
+    assert "scenario p.pushes[0]" in msg and f"{duration:g} s" in msg and "11.5" in msg
+    # the nominal stage applies a dv push at once: the same study without dart is fine
+    path.write_text(STUDY.format(base="dart.push_duration = 1.0", stages="",
+                                 push="{ t = 10.5, dv = [0.0, 0.1] }"))
+    assert load_study(path).designs
+
+
+def test_every_range_is_documented_as_the_code_has_it():
+    """studies/README.md's table row of each key is the range the code checks."""
+    from pathlib import Path
+
+    from workbench.config.design import range_text
+    from workbench.sim.fullbody import options
+
+    doc = (Path(__file__).parents[1] / "studies" / "README.md").read_text()
+    for key in RANGES:
+        text = range_text(key)
+        assert f"| `{key}` | {text[text.index(' in ') + 4:]} |" in doc, key
+    assert set(options.RANGES) <= set(options.OPTIONS)
+    numeric = {k for k, (d, _) in options.OPTIONS.items()
+               if k not in options.CHOICES and k not in options.FLAGS}
+    assert numeric == set(options.RANGES)  # every number option has a range
+    for k, (lo, hi, open_low) in options.RANGES.items():
+        assert f"| `dart.{k}` | {options.range_text(k)} |" in doc, k
+        default = options.OPTIONS[k][0]
+        if default is not None:
+            assert lo <= default <= hi and not (open_low and default == lo), k

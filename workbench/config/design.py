@@ -323,7 +323,18 @@ def _check_values(values: dict, source) -> None:
 
 
 def _check_solve_period(values: dict, sched: Schedule, source) -> None:
+    """The solve period against the schedule and the simulation step, and the single support
+    against the control period (a step phase the MPC cannot sample is a unit mistake)."""
     sp = values["mpc.solve_period"]
+    control = sched.first_period if sp is None else sp
+    if values["sim.dt"] > control + 1e-12:
+        raise SpecError(source, "sim.dt", f"at most the control period {control:g} s ("
+                        + ("the schedule's first" if sp is None else "mpc.solve_period")
+                        + "; the plant takes whole steps between two solves) [s]", values["sim.dt"])
+    if values["walk.t_ss"] < 2 * sched.first_period - 1e-12:
+        raise SpecError(source, "walk.t_ss", f"at least two control periods, "
+                        f"{2 * sched.first_period:g} s (the schedule's first control period "
+                        f"is {sched.first_period:g} s) [s]", values["walk.t_ss"])
     if sp is not None and sp > sched.first_period + 1e-12:
         raise SpecError(source, "mpc.solve_period", f"at most the first control period "
                         f"{sched.first_period} s of the schedule", sp)

@@ -401,6 +401,8 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
                                     by_name[sname].to_dict()["pushes"])
     names = [s.name for s in stages]
     if "dart" in names:
+        _check_dart_options(designs, by_name, next(s for s in stages if s.name == "dart"),
+                            source)
         from workbench.sim.robot import load_robot_spec
 
         for model in sorted({d.params.get("robot.model") or DEFAULT_ROBOT for d in designs}):
@@ -421,6 +423,25 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
         except BuildError as err:
             raise SpecError(source, "study.stages", "a C compiler for the codegen stage",
                             str(err)) from None
+
+
+def _check_dart_options(designs, scenarios: dict, stage: StageSpec, source: str) -> None:
+    """The full-body options of every dart job (``dart.*`` of the design, the scenario's keys):
+    known, typed, in their ranges, and every push ending within the run
+    (`workbench.sim.fullbody.options.resolve_options`), before any job starts."""
+    from types import SimpleNamespace
+
+    from workbench.sim.fullbody.options import resolve_options
+
+    for d in designs:
+        view = SimpleNamespace(source=source, duration=d.duration,
+                               dart=dict(d.params.get("dart") or {}))
+        for sname in stage.scenarios:
+            try:
+                resolve_options(view, scenarios[sname], source)
+            except SpecError as err:
+                raise SpecError(source, err.key, f"{err.expected} (design {d.name}, dart "
+                                "stage)", err.got) from None
 
 
 def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:

@@ -3,6 +3,9 @@
 
 from __future__ import annotations
 
+import math
+import re
+
 from workbench.config import Design, Scenario
 from workbench.errors import SpecError
 
@@ -51,9 +54,43 @@ CHOICES = {"com_ref": ("lipm", "feedforward"), "zmp_law": ("velocity", "position
            "touchdown": ("contact", "plan")}
 #: options that are true, false or unset (None: the robot model decides)
 FLAGS = ("collide_all_links", "self_collision")
-NON_NEGATIVE = ("zmp_gain", "zmp_leak", "zmp_filter_hz", "zmp_noise_mm", "zmp_delay_ms",
-                "payload_kg", "ankle_stiffness", "com_sync_tau", "com_vsync_tau")
-POSITIVE = ("zmp_period_ms", "mismatch_z_com", "push_duration", "ik_iters")
+#: option -> (low, high, open_low): the plausible range of a number option (``open_low``: the
+#: low bound itself is excluded), as `workbench.config.design.RANGES`; listed in
+#: studies/README.md. They catch unit mistakes (a push spread over 100 s, a delay in s meant as
+#: ms, a tilt in rad meant as degrees).
+RANGES = {
+    "zmp_gain": (0.0, 1.0, False),
+    "zmp_leak": (0.0, 100.0, False),
+    "com_sync_tau": (0.0, 10.0, False),
+    "com_vsync_tau": (0.0, 10.0, False),
+    "zmp_offset_max": (0.0, 0.5, False),
+    "zmp_filter_hz": (0.0, 1000.0, False),
+    "zmp_noise_mm": (0.0, 100.0, False),
+    "zmp_delay_ms": (0.0, 1000.0, False),
+    "zmp_period_ms": (0.0, 1000.0, True),
+    "mismatch_z_com": (0.5, 2.0, False),
+    "payload_kg": (0.0, 200.0, False),
+    "ankle_stiffness": (0.0, 1e6, False),
+    "ankle_damping": (0.0, 1e5, False),
+    "push_duration": (0.0, 2.0, True),
+    "ik_iters": (1, 100, False),
+    "seed": (0, 1e9, False),
+    "fall_com_drop": (0.0, 2.0, True),
+    "fall_tilt_deg": (0.0, 90.0, True),
+    "fall_contact_ms": (0.0, 10000.0, True),
+    "blowup_speed": (0.0, 1000.0, True),
+    "duration": (0.0, 1000.0, True),
+}
+#: options that take a whole number
+INTEGERS = ("ik_iters", "seed")
+
+
+def range_text(name: str) -> str:
+    """``"(0, 2] [s]"``: the documented range of an option, its unit from the description."""
+    lo, hi, open_low = RANGES[name]
+    unit = re.search(r"\[([^\]]+)\]", OPTIONS[name][1])
+    return (f"{'(' if open_low else '['}{lo:g}, {hi:g}]"
+            + (f" [{unit.group(1)}]" if unit and name != "zmp_gain" else ""))
 
 
 def default_options() -> dict:
@@ -68,28 +105,51 @@ def _check_type(src: str, key: str, name: str, v) -> None:
     elif name in FLAGS:
         if v is not None and not isinstance(v, bool):
             raise SpecError(src, key, "true or false", v)
-    elif v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
-        raise SpecError(src, key, "a number", v)
+    elif v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))
+                            or not math.isfinite(v)):
+        raise SpecError(src, key, "a finite number", v)
+    elif v is not None and name in INTEGERS and v != int(v):
+        raise SpecError(src, key, "a whole number", v)
 
 
-def resolve_options(design: Design, scenario: Scenario) -> dict:
+def resolve_options(design: Design, scenario: Scenario,
+                    scenario_source: str = "<scenario>") -> dict:
     """The options of a run: defaults, then the design's ``dart.*`` table, then the scenario's
     extra keys of the same names (a scenario may carry keys of other stages: they are skipped).
-    Raises `SpecError` for an unknown ``dart.*`` key or a value of the wrong type or range."""
+    Raises `SpecError` for an unknown ``dart.*`` key, a value of the wrong type or outside its
+    range (`RANGES`), or a push that does not end within the run (`push_end`)."""
     opts = default_options()
     for src, table, prefix in ((design.source, design.dart, "dart."),
-                               ("<scenario>", scenario.extra, "")):
+                               (scenario_source, scenario.extra, f"scenario {scenario.name}.")):
         for k, v in table.items():
             if k not in OPTIONS:
-                if prefix == "":
+                if prefix != "dart.":
                     continue
                 raise SpecError(src, prefix + k, "one of " + ", ".join(OPTIONS))
             _check_type(src, prefix + k, k, v)
             opts[k] = v
-    for k in NON_NEGATIVE:
-        if opts[k] < 0:
-            raise SpecError(design.source, "dart." + k, "a non-negative number", opts[k])
-    for k in POSITIVE:
-        if opts[k] <= 0:
-            raise SpecError(design.source, "dart." + k, "a positive number", opts[k])
+    for k, (lo, hi, open_low) in RANGES.items():
+        v = opts[k]
+        if v is not None and (v < lo or v > hi or (open_low and v == lo)):
+            where, key = ((scenario_source, f"scenario {scenario.name}.{k}")
+                          if k in scenario.extra else (design.source, "dart." + k))
+            raise SpecError(where, key, f"a number in {range_text(k)}", v)
+    end = push_end(design, scenario, opts)
+    if end is not None:
+        raise SpecError(design.source, end[0], end[1], end[2])
     return opts
+
+
+def push_end(design: Design, scenario: Scenario, opts: dict) -> tuple | None:
+    """(key, expected, got) of the first push that does not end within the simulated time of a
+    full-body run (a dv push is applied as a force over ``push_duration``), or None."""
+    duration = opts["duration"] if opts["duration"] is not None else design.duration
+    for i, p in enumerate(scenario.pushes):
+        length = p.duration if p.force is not None else opts["push_duration"]
+        if p.t + length > duration + 1e-9:
+            what = "its force's duration" if p.force is not None else \
+                f"dart.push_duration = {opts['push_duration']:g} s"
+            return (f"scenario {scenario.name}.pushes[{i}]", f"a push that ends within the "
+                    f"simulated time {duration:g} s of the full-body run (t + {what})",
+                    f"t = {p.t:g} s, ending at {p.t + length:g} s")
+    return None
