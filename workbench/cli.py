@@ -1,9 +1,11 @@
 """The `workbench` command: run | report | compare | codegen | list. Thin: the work is in study/,
 report/ and codegen/.
 
-Bad input (`SpecError`) prints one line naming the file, the key and what was expected, and exits
-with status 2; so does a C package that does not build (`workbench codegen: <reason>`). `run`
-exits 0 when every job gave a result, 1 when a job failed (README, "Exit status").
+Exit status (README, "Exit status"): 0 done; 1 a job of `run` failed (its result is stored as
+failed); 2 bad input (`SpecError`: one line naming the file, the key and what was expected) or a
+tool that fails (`BuildError`: ``workbench codegen: <reason>``), before any job starts; 3 an
+internal error: one line naming it and the file its traceback was written to; 130 interrupted;
+141 the reader of its output went away (``| head``), quietly.
 """
 
 from __future__ import annotations
@@ -11,21 +13,55 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import tempfile
+import time
+import traceback
 from pathlib import Path
 
-from workbench.errors import SpecError
+from workbench.errors import SpecError, WorkbenchError
+
+#: where `workbench run NAME` looks for a study called NAME (as `list studies` does)
+STUDIES_DIR = "studies"
+
+
+def _study_path(arg: str) -> str:
+    """A study TOML file, or the name of one in studies/ (its file name or its [study] name,
+    as `workbench list studies` prints them); SpecError listing the known ones otherwise."""
+    if Path(arg).is_file():
+        return arg
+    from workbench.config.keys import suggest
+    from workbench.report.catalog import study_rows
+
+    rows = study_rows(STUDIES_DIR) if Path(STUDIES_DIR).is_dir() else []
+    for r in rows:
+        if arg in (r["name"], Path(r["file"]).stem, Path(r["file"]).name):
+            return r["file"]
+    names = sorted({r["name"] or Path(r["file"]).stem for r in rows})
+    known = (f"the name of one in {STUDIES_DIR}/ ({', '.join(names)})" if names else
+             f"the name of one in {STUDIES_DIR}/ (there is no {STUDIES_DIR}/ directory here)")
+    stem = Path(arg).stem if arg.endswith(".toml") else arg
+    raise SpecError(arg, "study", f"an existing study TOML file or {known}"
+                    + suggest(stem, names), arg)
+
+
+def _selection(args: argparse.Namespace):
+    from workbench.study.select import Selection
+
+    return Selection(tuple(args.design or ()), tuple(args.scenario or ()),
+                     tuple(args.stage or ()))
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from workbench.study import load_study, make_executor, run_study
+    from workbench.study.select import select_study
     from workbench.study.store import check_out_dir
 
-    study = load_study(args.study)
+    study = select_study(load_study(_study_path(args.study)), _selection(args))
     if args.workers is not None and args.workers < 1:
         raise SpecError("--workers", "workers", "an integer >= 1", args.workers)
     out = Path(args.out) if args.out else Path("reports") / study.name
     if args.dry_run:
-        return _dry_run(study, out)
+        return _dry_run(study, out, args)
     check_out_dir(out)  # at once; run_study checks again under the directory's lock
     _use_cache_dir(args.cache_dir)
     for note in (*study.notes, *_backend_notes(study)):
@@ -44,14 +80,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return _failure_status(summary)
 
 
-def _write_report(out) -> None:
+def _write_report(out, select=None) -> None:
     """Write the report of a study directory and print its paths; a directory that takes no
     more writes (full, read-only, a file size limit) is one line (exit 2): its store is kept."""
     from workbench.report import write_report
     from workbench.study.runner import NO_WRITE_ERRNOS
 
     try:
-        paths = write_report(out)
+        paths = write_report(out, select or None)
     except OSError as err:
         if err.errno not in NO_WRITE_ERRNOS:
             raise
@@ -67,7 +103,7 @@ def _failure_status(summary) -> int:
     walk is one), else 1 after a last line counting the failed jobs with the first reasons."""
     if not summary.failures:
         return 0
-    first = "; ".join(f"{name}: {' '.join(str(why).split())[:200]}"
+    first = "; ".join(f"{name}: {' '.join(str(why).split())}"  # whole: the "(at file:line)"
                       for name, why in summary.failures[:3])
     more = f"; ... ({len(summary.failures) - 3} more)" if len(summary.failures) > 3 else ""
     print(f"{len(summary.failures)} of {summary.total} jobs failed: {first}{more}",
@@ -99,11 +135,14 @@ def _backend_notes(study) -> list[str]:
     return []
 
 
-def _dry_run(study, out: Path) -> int:
-    """``run --dry-run``: print how the study expands; nothing runs, nothing is written."""
-    from workbench.report.plan import dry_run_text
+def _dry_run(study, out: Path, args: argparse.Namespace) -> int:
+    """``run --dry-run``: print how the study expands and an estimate of its wall time;
+    nothing runs, nothing is written."""
+    from workbench.report.plan import dry_run_text, estimate_text
 
     print(dry_run_text(study, str(out)))
+    print()
+    print(estimate_text(study, out, args.workers or os.cpu_count() or 1, args.retry_failed))
     return 0
 
 
@@ -141,7 +180,7 @@ class _Version(argparse.Action):
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    _write_report(args.dir)
+    _write_report(args.dir, _selection(args))
     return 0
 
 
@@ -160,7 +199,7 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
 
     if args.solver:
         codegen.check_solver(args.solver, "<command line>", "--solver")
-    design = resolve_design(args.study, args.design)
+    design = resolve_design(_study_path(args.study), args.design)
     solver = args.solver or codegen.default_solver(design)
     try:
         pkg = codegen.generate_package(design, args.out, solver, force=args.force)
@@ -180,6 +219,14 @@ def _cmd_codegen(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_filters(p: argparse.ArgumentParser, verb: str) -> None:
+    """``--design``, ``--scenario``, ``--stage``: globs (repeatable) selecting the jobs."""
+    for what in ("design", "scenario", "stage"):
+        p.add_argument(f"--{what}", action="append", metavar="GLOB",
+                       help=f"{verb} only the jobs of the {what}s matching this name or "
+                       "shell glob (C*, push_?); repeat for more")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="workbench", description="Design workbench for Capture-Point MPC walking controllers")
@@ -187,7 +234,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run a study (resumes; only what is missing runs)")
-    run.add_argument("study", help="study TOML file")
+    run.add_argument("study", help="study TOML file, or the name of one in studies/ (as "
+                     "`workbench list studies` prints it)")
     run.add_argument("--out", help="output directory (default reports/<study name>/)")
     run.add_argument("--workers", type=int, help="local worker processes (default: all cores)")
     run.add_argument("--scheduler", help="Dask scheduler address tcp://HOST:PORT")
@@ -199,10 +247,12 @@ def build_parser() -> argparse.ArgumentParser:
                      "$CPMPC_CACHE_DIR, else ~/.cache/cpmpc-workbench)")
     run.add_argument("--dry-run", action="store_true", help="print the expanded designs x "
                      "stages x scenarios and the job count; run nothing")
+    _add_filters(run, "run")
     run.set_defaults(func=_cmd_run)
 
     rep = sub.add_parser("report", help="write report.md, report.html, results.csv of a study")
     rep.add_argument("dir", help="study output directory (holding results.sqlite)")
+    _add_filters(rep, "report")
     rep.set_defaults(func=_cmd_report)
 
     cmp_ = sub.add_parser("compare", help="schedule tables side by side")
@@ -212,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.set_defaults(func=_cmd_compare)
 
     gen = sub.add_parser("codegen", help="C package of a study design's MPC step (built, tested)")
-    gen.add_argument("study", help="study TOML file")
+    gen.add_argument("study", help="study TOML file, or the name of one in studies/")
     gen.add_argument("--design", required=True, help="name of one of the study's designs")
     gen.add_argument("--out", required=True, help="output directory of the C package")
     gen.add_argument("--solver", help="code-generating QP plugin (default: the design's "
@@ -226,18 +276,54 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _internal_error(err: BaseException) -> int:
+    """One line naming an unexpected error and the file its traceback was written to: 3."""
+    name = f"workbench-traceback-{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}.txt"
+    path = Path(tempfile.gettempdir()) / name
+    try:
+        path.write_text("".join(traceback.format_exception(type(err), err, err.__traceback__)))
+        where = f"traceback in {path}"
+    except OSError as werr:
+        where = f"its traceback could not be written ({werr.strerror})"
+    what = " ".join(str(err).split()) or "(no message)"
+    print(f"internal error: {type(err).__name__}: {what} ({where}; please report it)",
+          file=sys.stderr)
+    return 3
+
+
+def _closed_pipe() -> int:
+    """The reader of stdout went away (``| head -1``): no more output, no traceback."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush goes nowhere
+    except (OSError, ValueError):
+        pass
+    return 141
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `workbench` console script; returns the exit status."""
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         args = build_parser().parse_args(argv)
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()
+        return status
     except SpecError as err:
         print("error: " + " ".join(str(err).split()), file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        return _closed_pipe()
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except WorkbenchError as err:
+        if err.exit_status == 3:
+            return _internal_error(err)
+        print(f"workbench {args.command}: " + " ".join(str(err).split()), file=sys.stderr)
+        return err.exit_status
+    except Exception as err:  # noqa: BLE001 - the one place an unexpected error is reported
+        return _internal_error(err)
 
 
 if __name__ == "__main__":

@@ -14,7 +14,7 @@ from pathlib import Path
 import casadi as ca
 
 from ..config import Design
-from ..errors import SpecError
+from ..errors import SpecError, WorkbenchError
 from ..mpc import CODEGEN_PLUGINS, PLUGINS
 
 #: the metadata file of a package (what it is, for refusing foreign directories)
@@ -25,8 +25,11 @@ GENERATOR = "workbench.codegen"
 FALLBACK_SOLVER = "daqp"
 
 
-class BuildError(RuntimeError):
-    """The C compiler is missing or the package does not build / pass its test (one line)."""
+class BuildError(WorkbenchError, RuntimeError):
+    """The C compiler is missing or the package does not build / pass its test (one line);
+    the command line exits with status 2."""
+
+    exit_status = 2
 
 
 def _plugin_list() -> str:

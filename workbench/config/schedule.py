@@ -26,6 +26,7 @@ import numpy as np
 
 from .. import tomlio
 from ..errors import SpecError
+from .keys import suggest
 from ..model.polygons import HULL_ROWS
 
 TABLE_DIR = Path(__file__).parent / "tables"
@@ -312,5 +313,6 @@ def load_schedule(spec, source: str = "<schedule>", base_dir: Path | None = None
         if path.suffix == ".toml" and path.exists():
             return load_schedule_file(path)
         raise SpecError(source, "mpc.schedule", "a named table (" + ", ".join(named_tables())
-                        + ") or the path of a schedule .toml file", spec)
+                        + ") or the path of a schedule .toml file"
+                        + suggest(str(spec), named_tables()), spec)
     raise SpecError(source, "mpc.schedule", "a table name, a file path or an inline table", spec)

@@ -30,6 +30,7 @@ from workbench.report.figures import (
 from workbench.report.replay import REPLAY_DIR, has_replay, write_replay
 from workbench.report.units import column
 from workbench.report.verdict import verdict
+from workbench.study.select import SelectedStore, Selection
 from workbench.study.store import Row, Store
 from workbench.study.traces import TRACE_ARTIFACT, load_trace
 
@@ -378,15 +379,18 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path,
     return doc, rows
 
 
-def write_report(out_dir: str | Path) -> list[str]:
-    """Write report.md, report.html, results.csv and figures/ in a study output directory."""
+def write_report(out_dir: str | Path, select: Selection | None = None) -> list[str]:
+    """Write report.md, report.html, results.csv and figures/ in a study output directory (of
+    the selected jobs only, given a `Selection`); of the files there, only the previous
+    report's own are replaced (`outputs`)."""
     out_dir = Path(out_dir)
     dirs = ("figures", REPLAY_DIR)  # only the report's own files there are replaced
     with Store(out_dir, create=False) as store:
+        view = SelectedStore(store, select) if select else store
         fig_dir = out_dir / "figures"
         users = outputs.remove_previous(out_dir, dirs)
         fig_dir.mkdir(exist_ok=True)
-        doc, rows = build_document(store, out_dir, fig_dir)
+        doc, rows = build_document(view, out_dir, fig_dir)
     csv_path = write_csv(rows, out_dir / "results.csv")
     md = out_dir / "report.md"
     md.write_text(to_markdown(doc, out_dir))

@@ -62,3 +62,73 @@ def dry_run_text(study, out_dir: str) -> str:
         lines.append(f"  {s.name}: " + (json.dumps(settings, sort_keys=True) if settings
                                          else "defaults"))
     return "\n".join(lines)
+
+
+#: the rough wall time [s] of one job of a stage on this project's 2-core machine, used when the
+#: output directory holds no stored job time of that stage (from the shipped studies' stores:
+#: a nominal walk ~1-5 s, a code-generated, built and tested C package ~10-60 s, a full-body
+#: DART walk ~10-60 s)
+ROUGH_JOB_S = {"nominal": 3.0, "codegen": 30.0, "dart": 40.0}
+
+
+def stored_jobs(out_dir) -> tuple[dict, dict]:
+    """The stored (design_hash, stage, scenario_hash) -> status and stage -> job wall times [s]
+    of the results store in `out_dir`, read only (nothing written); empty without a store."""
+    import sqlite3
+    from pathlib import Path
+
+    from workbench.study.store import DB_NAME
+
+    path = Path(out_dir) / DB_NAME
+    if not path.is_file():
+        return {}, {}
+    try:
+        db = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5.0)
+        try:
+            rows = db.execute("SELECT design_hash, stage, scenario_hash, status, wall_s "
+                              "FROM results").fetchall()
+        finally:
+            db.close()
+    except sqlite3.Error:
+        return {}, {}
+    status, times = {}, {}
+    for dh, stage, sh, st, wall in rows:
+        status[(dh, stage, sh)] = st
+        if wall is not None and wall > 0:
+            times.setdefault(stage, []).append(float(wall))
+    return status, times
+
+
+def _duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.0f} min"
+    return f"{s / 3600:.1f} h"
+
+
+def estimate_text(study, out_dir, workers: int, retry_failed: bool = False) -> str:
+    """The wall time the jobs still to run would take on `workers` workers: per stage, the
+    mean of the job times stored in `out_dir` when there are some, else `ROUGH_JOB_S` (said
+    so); the sum over the jobs divided by the workers (jobs of unequal length make it more)."""
+    status, times = stored_jobs(out_dir)
+    jobs = study.jobs(out_dir)
+    todo = [j for j in jobs if j.key not in status or (retry_failed and status[j.key] != "ok")]
+    if not todo:
+        return f"estimate: nothing to run ({len(jobs)} results already stored in {out_dir})"
+    parts, total = [], 0.0
+    for stage in dict.fromkeys(j.stage for j in todo):
+        n = sum(j.stage == stage for j in todo)
+        if times.get(stage):
+            each = sum(times[stage]) / len(times[stage])
+            how = f"mean of {len(times[stage])} stored job times"
+        else:
+            each = ROUGH_JOB_S.get(stage, 30.0)
+            how = "rough, no stored job time"
+        total += n * each
+        parts.append(f"{stage} {n} x {each:.3g} s ({how})")
+    workers = max(1, min(workers, len(todo)))
+    stored = len(jobs) - len(todo)
+    return (f"estimate: {len(todo)} jobs to run" + (f" ({stored} stored)" if stored else "")
+            + f", about {_duration(total / workers)} of wall time on {workers} worker"
+            + ("s" if workers > 1 else "") + ": " + "; ".join(parts))

@@ -19,6 +19,7 @@ import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
+from workbench.config.keys import suggest
 from workbench.errors import SpecError
 from workbench.tomlio import tomllib
 
@@ -208,7 +209,9 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
     path = resolve_model_path(model)
     src = str(path)
     if not path.exists():
-        raise _err(src, "robot.model", "an existing model TOML file", str(model))
+        known = sorted(p.stem for p in MODELS_DIR.glob("*.toml"))
+        raise _err(src, "robot.model", "an existing model TOML file or the name of a shipped "
+                   f"model ({', '.join(known)})" + suggest(str(model), known), str(model))
     try:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
