@@ -71,6 +71,9 @@ def test_an_unknown_study_lists_the_known_ones_and_suggests_one():
     assert "push_recovery" in line and "studies/" in line
     line = one_line(wb("codegen", "codegn", "--design", "C", "--out", "/tmp/never-written"))
     assert "did you mean 'codegen'?" in line
+    # a path stays a path: a missing file is named as one
+    line = one_line(wb("run", "studies/paper_nomnal.toml"))
+    assert "studies/paper_nomnal.toml: file: expected an existing study file" in line
 
 
 def test_unknown_schedules_and_robot_models_list_the_known_ones_and_suggest_one(tmp_path):

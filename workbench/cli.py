@@ -20,28 +20,12 @@ from pathlib import Path
 
 from workbench.errors import SpecError, WorkbenchError
 
-#: where `workbench run NAME` looks for a study called NAME (as `list studies` does)
-STUDIES_DIR = "studies"
-
-
 def _study_path(arg: str) -> str:
-    """A study TOML file, or the name of one in studies/ (its file name or its [study] name,
-    as `workbench list studies` prints them); SpecError listing the known ones otherwise."""
-    if Path(arg).is_file():
-        return arg
-    from workbench.config.keys import suggest
-    from workbench.report.catalog import study_rows
+    """A study TOML file, or the name of one in studies/ (`workbench.report.catalog.study_file`:
+    a SpecError listing the known ones and the closest, for a name that is neither)."""
+    from workbench.report.catalog import study_file
 
-    rows = study_rows(STUDIES_DIR) if Path(STUDIES_DIR).is_dir() else []
-    for r in rows:
-        if arg in (r["name"], Path(r["file"]).stem, Path(r["file"]).name):
-            return r["file"]
-    names = sorted({r["name"] or Path(r["file"]).stem for r in rows})
-    known = (f"the name of one in {STUDIES_DIR}/ ({', '.join(names)})" if names else
-             f"the name of one in {STUDIES_DIR}/ (there is no {STUDIES_DIR}/ directory here)")
-    stem = Path(arg).stem if arg.endswith(".toml") else arg
-    raise SpecError(arg, "study", f"an existing study TOML file or {known}"
-                    + suggest(stem, names), arg)
+    return study_file(arg)
 
 
 def _selection(args: argparse.Namespace):

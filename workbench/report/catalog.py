@@ -15,6 +15,8 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from workbench.config.keys import suggest
+from workbench.errors import SpecError
 from workbench.tomlio import tomllib
 
 #: a unit in a description: ``[m]``, ``[1/s]``, ``[N m s/rad]`` (no commas: ``[x, y, yaw]`` is not)
@@ -87,6 +89,27 @@ def study_rows(directory: str | Path = "studies") -> list[dict]:
         out.append(dict(file=str(p), name=head.get("name", ""),
                         description=head.get("description", "")))
     return out
+
+
+#: where a study given by its name is looked for (`study_file`), as `list studies` does
+STUDIES_DIR = "studies"
+
+
+def study_file(arg: str, directory: str | Path = STUDIES_DIR) -> str:
+    """The study file `arg` names: a path as given (`load_study` reports a missing file),
+    else a bare name (no ``/``, no ``.toml``): the study of `directory` whose file name or
+    ``[study] name`` it is, as `list studies` prints them. An unknown name is a SpecError
+    listing the known ones, with the closest ("did you mean")."""
+    if Path(arg).exists() or "/" in arg or arg.endswith(".toml"):
+        return arg
+    rows = study_rows(directory) if Path(directory).is_dir() else []
+    for r in rows:
+        if arg in (r["name"], Path(r["file"]).stem):
+            return r["file"]
+    names = sorted({r["name"] or Path(r["file"]).stem for r in rows})
+    known = (f"({', '.join(names)})" if names else f"(there is no {directory}/ here)")
+    raise SpecError(arg, "study", f"a study TOML file or the name of one in {directory}/ "
+                    + known + suggest(arg, names), arg)
 
 
 def model_rows() -> list[dict]:
