@@ -20,6 +20,7 @@ from pathlib import Path
 
 from workbench.errors import SpecError, WorkbenchError
 
+
 def _study_path(arg: str) -> str:
     """A study TOML file, or the name of one in studies/ (`workbench.report.catalog.study_file`:
     a SpecError listing the known ones and the closest, for a name that is neither)."""
@@ -304,7 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     except WorkbenchError as err:
         if err.exit_status == 3:
             return _internal_error(err)
-        print(f"workbench {args.command}: " + " ".join(str(err).split()), file=sys.stderr)
+        command = next((a for a in argv if not a.startswith("-")), "")
+        print(f"workbench {command}: " + " ".join(str(err).split()), file=sys.stderr)
         return err.exit_status
     except Exception as err:  # noqa: BLE001 - the one place an unexpected error is reported
         return _internal_error(err)

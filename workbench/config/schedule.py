@@ -26,8 +26,8 @@ import numpy as np
 
 from .. import tomlio
 from ..errors import SpecError
-from .keys import suggest
 from ..model.polygons import HULL_ROWS
+from .keys import suggest
 
 TABLE_DIR = Path(__file__).parent / "tables"
 ROW_KEYS = ("control_period", "control_samples", "prediction_dt", "q", "r")

@@ -16,8 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.report import analysis as an
-from workbench.report import outputs
-from workbench.report import stepping
+from workbench.report import outputs, stepping
 from workbench.report.document import Document, to_html, to_markdown
 from workbench.report.figures import (
     FigurePool,

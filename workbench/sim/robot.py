@@ -210,8 +210,9 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
     src = str(path)
     if not path.exists():
         known = sorted(p.stem for p in MODELS_DIR.glob("*.toml"))
+        hint = suggest(str(model), known).removeprefix("; ")
         raise _err(src, "robot.model", "an existing model TOML file or the name of a shipped "
-                   f"model ({', '.join(known)})" + suggest(str(model), known), str(model))
+                   f"model ({', '.join(known)}{'; ' + hint if hint else ''})", str(model))
     try:
         raw = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as e:
