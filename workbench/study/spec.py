@@ -479,7 +479,7 @@ def load_study(path: str | os.PathLike) -> Study:
     source = str(path)
     try:
         text = p.read_text()
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):
         raise SpecError(source, "file", "an existing study file") from None
     except (IsADirectoryError, UnicodeDecodeError, PermissionError) as err:
         raise SpecError(source, "file", "a readable UTF-8 TOML file", type(err).__name__) from None
