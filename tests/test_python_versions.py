@@ -13,6 +13,7 @@ import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -59,27 +60,35 @@ def _version_of(py: str) -> str | None:
     return r.stdout.strip() if r.returncode == 0 else None
 
 
+def uv() -> str | None:
+    """uv (a test dependency: beside this Python, else on the PATH), or None."""
+    beside = Path(sys.executable).parent / "uv"
+    return str(beside) if beside.is_file() else shutil.which("uv")
+
+
 def find_python(version: str) -> str | None:
     """An interpreter of ``version`` (3.X): uv's, pyenv's (newest patch), python3.X on PATH."""
     candidates = []
-    if shutil.which("uv"):
-        r = subprocess.run(["uv", "python", "find", version], capture_output=True, text=True,
+    if uv():
+        r = subprocess.run([uv(), "python", "find", version], capture_output=True, text=True,
                            check=False)
         candidates += r.stdout.split()[:1] if r.returncode == 0 else []
     root = os.environ.get("PYENV_ROOT", str(Path.home() / ".pyenv"))
-    patches = glob.glob(f"{root}/versions/{version}.*/bin/python")
-    candidates += sorted(patches, key=lambda p: int(Path(p).parents[1].name.split(".")[2]
-                                                    if Path(p).parents[1].name.split(".")[2]
-                                                    .isdigit() else -1), reverse=True)
+    def patch(p: str) -> int:  # .../versions/3.13.0/bin/python -> 0
+        tail = Path(p).parents[1].name.split(".")[-1]
+        return int(tail) if tail.isdigit() else -1
+
+    candidates += sorted(glob.glob(f"{root}/versions/{version}.*/bin/python"), key=patch,
+                         reverse=True)
     candidates += [p for p in (shutil.which(f"python{version}"),) if p]
     return next((c for c in candidates if _version_of(c) == version), None)
 
 
 def _venv(py: str, venv: Path, wheel: Path) -> Path:
     """A fresh venv of interpreter py holding the wheel and its dependencies."""
-    if shutil.which("uv"):
-        run("uv", "venv", "-q", "--python", py, venv)
-        run("uv", "pip", "install", "-q", "--python", venv / "bin" / "python", wheel,
+    if uv():
+        run(uv(), "venv", "-q", "--python", py, venv)
+        run(uv(), "pip", "install", "-q", "--python", venv / "bin" / "python", wheel,
             timeout=1800)
     else:
         run(py, "-m", "venv", venv)
@@ -103,9 +112,9 @@ def test_a_declared_python_installs_and_runs_the_workbench(which, built_wheel, t
     def cli(*args, timeout=600):
         return run(wb, *args, cwd=here, timeout=timeout)
 
-    assert run(bin_ / "python", "-c", "import sys, workbench; print(sys.version_info[:2], "
-               "workbench.__file__)", cwd=here).stdout.split(")")[1].strip().startswith(
-        str(tmp_path / "venv"))
+    where = run(bin_ / "python", "-c", "import sys, workbench; print('%d.%d' % "
+                "sys.version_info[:2], workbench.__file__)", cwd=here).stdout.split()
+    assert where[0] == version and Path(where[1]).is_relative_to(tmp_path / "venv")
     project = read(REPO / "pyproject.toml")["project"]
     assert cli("--version").stdout.startswith(f"workbench {project['version']}")
     assert "paper_nominal" in cli("list", "studies", "--dir", REPO / "studies").stdout
