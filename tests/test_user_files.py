@@ -65,6 +65,14 @@ def test_codegen_keeps_what_the_user_added_and_replaces_only_its_own_files(tmp_p
     again = json.loads((out / codegen.MARKER).read_text())["files"]
     assert not {"my_controller.c", "mynotes/todo.md", "build/CMakeCache.txt"} & set(again)
     assert not list(tmp_path.glob(".pkg*"))  # no temporary or old directory left
+    # a package written before the manifest: the files the new package writes are its own
+    meta = json.loads((out / codegen.MARKER).read_text())
+    del meta["files"]
+    (out / codegen.MARKER).write_text(json.dumps(meta))
+    pkg = codegen.generate_package(_design(), out, "qrqp", n_vectors=5, verify=False,
+                                   force=True)
+    assert set(pkg.kept) == {"my_controller.c", "mynotes/", "build/"}
+    assert (out / "mynotes" / "todo.md").read_text() == "tune q\n"
 
 
 def test_cli_codegen_refuses_a_package_without_force_and_names_what_it_kept(tmp_path,
