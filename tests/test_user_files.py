@@ -4,6 +4,7 @@ inside stays, and is named); a directory this tool did not create is never writt
 report rewrite replaces only the report's own files in figures/."""
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -124,3 +125,24 @@ def test_a_report_rewrite_touches_only_its_own_files(tmp_path, capsys):
     assert stale.exists()  # written again
     again = json.loads((out / ".report_files.json").read_text())
     assert "figures/my_plot.png" not in again and sorted(again) == sorted(own)
+
+
+def test_a_report_without_its_store_is_still_a_directory_of_this_tool(tmp_path):
+    """What reports/* commit (no results.sqlite): with the report's manifest, a run may still
+    write there."""
+    from workbench.study.store import check_out_dir
+
+    out = tmp_path / "out"
+    study = tmp_path / "s.toml"
+    study.write_text(STUDY)
+    assert main(["run", str(study), "--out", str(out), "--workers", "1", "--quiet"]) == 0
+    for name in ("results.sqlite", "runs", ".workbench-run.lock"):
+        p = out / name
+        if p.is_dir():
+            shutil.rmtree(p)
+        else:
+            p.unlink(missing_ok=True)
+    for p in out.glob("results.sqlite-*"):
+        p.unlink()
+    assert (out / ".report_files.json").is_file()
+    check_out_dir(out)  # no error

@@ -34,7 +34,9 @@ DB_NAME = "results.sqlite"
 LOCK_NAME = ".workbench-run.lock"
 #: what a report of this tool writes (a directory of only these, with a report.md of this tool,
 #: is a study directory whose database was not kept)
-REPORT_FILES = {"report.md", "report.html", "results.csv", "figures", "runs"}
+#: what a report of this tool holds (`workbench.report.outputs.MANIFEST`: the files it wrote)
+REPORT_FILES = {"report.md", "report.html", "results.csv", "figures", "replay", "runs",
+                ".report_files.json"}
 _OUR_REPORT = re.compile(r"# Study [A-Za-z0-9_.-]+\n\n\d+ results .*generated .* from "
                          + re.escape(DB_NAME))
 
