@@ -65,10 +65,10 @@ def dry_run_text(study, out_dir: str) -> str:
 
 
 #: the rough wall time [s] of one job of a stage on this project's 2-core machine, used when the
-#: output directory holds no stored job time of that stage (from the shipped studies' stores:
-#: a nominal walk ~1-5 s, a code-generated, built and tested C package ~10-60 s, a full-body
-#: DART walk ~10-60 s)
-ROUGH_JOB_S = {"nominal": 3.0, "codegen": 30.0, "dart": 40.0}
+#: output directory holds no stored job time of that stage (from the shipped reports' job
+#: times: paper_experiment 8 DART walks in 207 s, codegen 4 packages and 8 walks in 45 s,
+#: push_recovery 60 DART and 60 nominal walks in 736 s; a loaded machine takes longer)
+ROUGH_JOB_S = {"nominal": 2.0, "codegen": 10.0, "dart": 25.0}
 
 
 def stored_jobs(out_dir) -> tuple[dict, dict]:
