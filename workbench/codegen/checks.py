@@ -99,8 +99,9 @@ def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None
     if not is_package(out_dir):
         shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
         raise SpecError(source, "out", "a new or empty directory, or a previous package of "
-                        f"this tool ({MARKER}) with --force; this tool did not create this "
-                        f"one and writes nothing into it (it holds {shown})", str(out_dir))
+                        f"this tool ({MARKER}): --force replaces only the files of such a "
+                        "package; this tool did not create this one and writes nothing into "
+                        f"it (it holds {shown})", str(out_dir))
     if not force:
         raise SpecError(source, "out", "a new or empty directory: it holds a package of this "
                         "tool; --force replaces the files the tool wrote there and keeps the "
