@@ -14,7 +14,7 @@ from pathlib import Path
 import casadi as ca
 
 from ..config import Design
-from ..errors import SpecError
+from ..errors import SpecError, WorkbenchError
 from ..mpc import CODEGEN_PLUGINS, PLUGINS
 
 #: the metadata file of a package (what it is, for refusing foreign directories)
@@ -25,8 +25,11 @@ GENERATOR = "workbench.codegen"
 FALLBACK_SOLVER = "daqp"
 
 
-class BuildError(RuntimeError):
-    """The C compiler is missing or the package does not build / pass its test (one line)."""
+class BuildError(WorkbenchError, RuntimeError):
+    """The C compiler is missing or the package does not build / pass its test (one line);
+    the command line exits with status 2."""
+
+    exit_status = 2
 
 
 def _plugin_list() -> str:
@@ -76,8 +79,9 @@ def is_package(path: Path) -> bool:
 
 
 def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None:
-    """Refuse a file, a path under a file, or a non-empty directory that is not a package of
-    this generator (its `MARKER`), with or without `force`: only a package is ever replaced."""
+    """Refuse a file, a path under a file, a non-empty directory that is not a package of this
+    generator (its `MARKER`) with or without `force`, and a previous package without `force`
+    (with it, only the files the package's manifest names are replaced)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise SpecError(source, "out", "a directory path (it is a file)", str(out_dir))
@@ -90,11 +94,18 @@ def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None
     except OSError as err:
         raise SpecError(source, "out", "a readable directory", f"{out_dir}: "
                         f"{err.strerror}") from None
-    if names and not is_package(out_dir):
+    if not names:
+        return
+    if not is_package(out_dir):
         shown = ", ".join(names[:3]) + (", ..." if len(names) > 3 else "")
         raise SpecError(source, "out", "a new or empty directory, or a previous package of "
-                        f"this tool ({MARKER}); --force replaces only such a package, never "
-                        f"other files (this one holds {shown})", str(out_dir))
+                        f"this tool ({MARKER}): --force replaces only the files of such a "
+                        "package; this tool did not create this one and writes nothing into "
+                        f"it (it holds {shown})", str(out_dir))
+    if not force:
+        raise SpecError(source, "out", "a new or empty directory: it holds a package of this "
+                        "tool; --force replaces the files the tool wrote there and keeps the "
+                        "files you added", str(out_dir))
 
 
 #: the plugins whose C code the adapting (location) step is generated for

@@ -548,6 +548,8 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
                                     by_name[sname].to_dict()["pushes"])
     names = [s.name for s in stages]
     if "dart" in names:
+        _check_dart_options(designs, by_name, next(s for s in stages if s.name == "dart"),
+                            source)
         from workbench.sim.robot_design import robot_of
 
         first: dict = {}
@@ -588,6 +590,25 @@ def _study_keys(raw: dict) -> set[str]:
     return keys
 
 
+def _check_dart_options(designs, scenarios: dict, stage: StageSpec, source: str) -> None:
+    """The full-body options of every dart job (``dart.*`` of the design, the scenario's keys):
+    known, typed, in their ranges, and every push ending within the run
+    (`workbench.sim.fullbody.options.resolve_options`), before any job starts."""
+    from types import SimpleNamespace
+
+    from workbench.sim.fullbody.options import resolve_options
+
+    for d in designs:
+        view = SimpleNamespace(source=source, duration=d.duration,
+                               dart=dict(d.params.get("dart") or {}))
+        for sname in stage.scenarios:
+            try:
+                resolve_options(view, scenarios[sname], source)
+            except SpecError as err:
+                raise SpecError(source, err.key, f"{err.expected} (design {d.name}, dart "
+                                "stage)", err.got) from None
+
+
 def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
     """Parse and expand a study given as TOML text; `source` names it in errors."""
     study_dir = study_dir or Path(".")
@@ -624,7 +645,7 @@ def load_study(path: str | os.PathLike) -> Study:
     source = str(path)
     try:
         text = p.read_text()
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):
         raise SpecError(source, "file", "an existing study file") from None
     except (IsADirectoryError, UnicodeDecodeError, PermissionError) as err:
         raise SpecError(source, "file", "a readable UTF-8 TOML file", type(err).__name__) from None
