@@ -33,6 +33,12 @@ GROUND_THICKNESS = 0.1
 DEFAULT_DT, DEFAULT_G = KEYS["sim.dt"][0], KEYS["model.g"][0]
 #: ankle damping [N m s/rad] per N m/rad of stiffness when a compliant ankle sets none
 ANKLE_DAMPING_RATIO = 0.05
+#: thickness [m] of the box DART gets for a sole rectangle declared in the model file
+SOLE_BOX_THICKNESS = 0.01
+#: how far [m] a declared sole rectangle may lie outside its foot link's geometry
+SOLE_GEOMETRY_TOL = 0.01
+#: mass [kg] of a link without <inertial> (pinocchio counts it as 0; DART would give it 1 kg)
+NO_INERTIAL_MASS = 1e-6
 #: DART's warning on a body of zero mass (TALOS's camera frames: massless links on fixed joints)
 ZERO_MASS = re.compile(r"zero mass .*? set to BodyNode \[([^\]]+)\]")
 
@@ -67,6 +73,53 @@ def _welded_massless(skel, line: str) -> bool:
         return False
     bn = skel.getBodyNode(m.group(1))
     return bn is not None and bn.getParentJoint().getType() == "WeldJoint"
+
+
+def _massless_without_inertial(skel, urdf) -> None:
+    """Links of the URDF without <inertial> get `NO_INERTIAL_MASS` (DART's default is 1 kg;
+    pinocchio, which the controller's model is, counts them as massless)."""
+    import xml.etree.ElementTree as ET
+    for link in ET.parse(urdf).getroot().iter("link"):
+        if link.find("inertial") is None:
+            bn = skel.getBodyNode(link.get("name"))
+            if bn is not None:
+                bn.setMass(NO_INERTIAL_MASS)
+
+
+def _geometry_bounds(bn):
+    """Axis-aligned bounds (lo, hi) (3,) in the link frame of a body's collision shapes (else
+    its visual shapes), from each shape's bounding box; (None, None) without shapes."""
+    for want in ("collision", "visual"):
+        pts = []
+        for sn in bn.getShapeNodes():
+            if not (sn.hasCollisionAspect() if want == "collision" else sn.hasVisualAspect()):
+                continue
+            shape = sn.getShape()
+            bb = shape.getBoundingBox()
+            lo, hi = np.asarray(bb.getMin()), np.asarray(bb.getMax())
+            c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                          for z in (lo[2], hi[2])])
+            if isinstance(shape, dart.dynamics.MeshShape) and _collada_y_up(shape.getMeshPath()):
+                c = np.c_[c[:, 0], -c[:, 2], c[:, 1]]     # the file's Y up is the link's z
+            T = sn.getRelativeTransform()
+            pts.append(c @ T.rotation().T + T.translation())
+        if pts:
+            p = np.vstack(pts)
+            return p.min(axis=0), p.max(axis=0)
+    return None, None
+
+
+def _collada_y_up(path: str) -> bool:
+    """Whether a mesh file is COLLADA with <up_axis>Y_UP (DART reads its vertices as they are,
+    so its bounds need the rotation Y up -> Z up)."""
+    if not str(path).lower().endswith(".dae"):
+        return False
+    try:
+        with open(path, errors="replace") as f:
+            head = f.read(4096)
+    except OSError:
+        return False
+    return "<up_axis>Y_UP" in head
 
 
 def _box_shapes(bn):
@@ -104,6 +157,7 @@ class DartWorld:
         if skel is None:
             raise SpecError(spec.source, "robot.urdf", "a URDF dartpy can load", str(spec.urdf))
         self.skel = skel
+        _massless_without_inertial(skel, spec.urdf)
         self.ndof = skel.getNumDofs()
         dart_names = self._map_joints()
         self._find_bodies(collide_all_links)
@@ -154,6 +208,8 @@ class DartWorld:
             bn = skel.getBodyNode(name)
             if bn is None:
                 raise SpecError(src, key, "a link of the URDF", name)
+            if spec.sole_shape == "rectangle":
+                self._add_sole_box(side, bn)
             if not list(_box_shapes(bn)):
                 raise SpecError(src, key, "a link with a box collision shape (the sole)", name)
             self.foot_bodies[side] = bn
@@ -176,6 +232,37 @@ class DartWorld:
         if self.torso is None:
             raise SpecError(src, "ik.torso_frame", "a link of the URDF (push point)",
                             spec.torso_frame)
+
+    def _add_sole_box(self, side: str, bn) -> None:
+        """The sole rectangle of the model file as a thin box collision shape of the foot link
+        (its bottom face the rectangle), in place of the link's own collision shapes; the
+        rectangle must lie on the link's collision (else visual) geometry."""
+        spec, m = self.spec, self.km.model
+        fb = m.frames[m.getFrameId(bn.getName())]
+        fs = m.frames[m.getFrameId(self.km.sole_frames[side])]
+        rel = fb.placement.inverse() * fs.placement           # sole centre in the link frame
+        L, W = spec.foot_length, spec.foot_width
+        corners = np.array([[a * L / 2, b * W / 2, 0.0] for a in (-1, 1) for b in (-1, 1)])
+        pts = corners @ rel.rotation.T + rel.translation
+        lo, hi = _geometry_bounds(bn)
+        if lo is not None:
+            out = np.maximum(lo - SOLE_GEOMETRY_TOL - pts, pts - hi - SOLE_GEOMETRY_TOL).max()
+            if out > 0:
+                raise SpecError(spec.source, "feet.sole_offset",
+                                f"a sole rectangle ({L} x {W} m) on the geometry of {bn.getName()}"
+                                f" (within {SOLE_GEOMETRY_TOL * 1e3:g} mm)",
+                                f"{out * 1e3:.0f} mm outside it")
+        for sn in bn.getShapeNodes():
+            if sn.hasCollisionAspect():
+                sn.removeCollisionAspect()
+        sn = bn.createShapeNode(dart.dynamics.BoxShape([L, W, SOLE_BOX_THICKNESS]))
+        sn.setName(f"{bn.getName()}_sole")
+        T = dart.math.Isometry3()
+        T.set_rotation(rel.rotation)
+        T.set_translation(rel.translation - rel.rotation[:, 2] * SOLE_BOX_THICKNESS / 2)
+        sn.setRelativeTransform(T)
+        sn.createCollisionAspect()
+        sn.createDynamicsAspect()
 
     def _setup_actuation(self, dart_names: dict, ankle_stiffness, ankle_damping) -> None:
         """SERVO joints; compliant ankles as passive springs; joints outside ik.joints held by
@@ -419,7 +506,8 @@ class DartWorld:
         if not hasattr(self, "_sole_off"):
             m = self.km.model
             self._sole_off = {}
-            for s, fr in (("left", self.spec.left_sole), ("right", self.spec.right_sole)):
+            for s, fr in (("left", self.km.sole_frames["left"]),
+                          ("right", self.km.sole_frames["right"])):
                 f = m.frames[m.getFrameId(fr)]
                 body_frame_name = self.foot_bodies[s].getName()
                 # sole frame placement relative to its parent joint; express vs the foot body

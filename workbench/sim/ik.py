@@ -37,7 +37,6 @@ class KinematicModel:
             raise SpecError(src, "robot.urdf", "a URDF pinocchio can parse",
                             f"{spec.urdf}: {e}") from None
         m = self.model
-        self.data = m.createData()
         self.joint_names = [m.names[i] for i in range(2, m.njoints)]  # skip universe, root
         for key, frame in (("feet.left_sole_frame", spec.left_sole),
                            ("feet.right_sole_frame", spec.right_sole),
@@ -58,20 +57,54 @@ class KinematicModel:
                 key = "posture.joints" if j in spec.raw.get("posture", {}).get("joints", {}) \
                     else "posture.group_state"
                 raise SpecError(src, key, f"joint names of {spec.urdf.name}", j)
-        self.fid_left = m.getFrameId(spec.left_sole)
-        self.fid_right = m.getFrameId(spec.right_sole)
-        self.fid_torso = m.getFrameId(spec.torso_frame)
         q = pin.neutral(m)
         for j, v in spec.posture.items():
             jt = m.joints[m.getJointId(j)]
             if jt.nq != 1:
                 raise SpecError(src, "posture", "1-dof joints only", j)
+            lo, hi = m.lowerPositionLimit[jt.idx_q], m.upperPositionLimit[jt.idx_q]
+            if not lo - 1e-6 <= v <= hi + 1e-6:
+                key = f"posture.joints.{j}" if j in spec.raw.get("posture", {}).get(
+                    "joints", {}) else "posture.group_state"
+                raise SpecError(src, key, f"{j} within its limits [{lo:.4g}, {hi:.4g}] rad", v)
             q[jt.idx_q] = v
+        if any(spec.base_rpy):
+            quat = pin.Quaternion(pin.rpy.rpyToMatrix(*spec.base_rpy))
+            q[3:7] = [quat.x, quat.y, quat.z, quat.w]
         self.q_posture = q
+        # the frames the IK puts on the footprints and keeps upright: the model file's, or
+        # frames added at the sole centre (feet.sole_offset) and with the torso's posture
+        # orientation (ik.torso_upright = "posture")
+        self.sole_frames = {}
+        for side, fr in (("left", spec.left_sole), ("right", spec.right_sole)):
+            off = spec.sole_offset_of(side)
+            if any(off):
+                fr = self._add_frame(fr, f"{fr}__sole_centre", pin.SE3(np.eye(3), np.array(off)))
+            self.sole_frames[side] = fr
+        self.torso_ik_frame = spec.torso_frame
+        if spec.torso_upright == "posture":
+            d = m.createData()
+            pin.framesForwardKinematics(m, d, q)
+            R = d.oMf[m.getFrameId(spec.torso_frame)].rotation
+            self.torso_ik_frame = self._add_frame(spec.torso_frame,
+                                                  f"{spec.torso_frame}__upright",
+                                                  pin.SE3(R.T.copy(), np.zeros(3)))
+        self.data = m.createData()
+        self.fid_left = m.getFrameId(self.sole_frames["left"])
+        self.fid_right = m.getFrameId(self.sole_frames["right"])
+        self.fid_torso = m.getFrameId(self.torso_ik_frame)
         # velocity indices the IK may move: free flyer + ik joints
         iv = list(range(6)) + [m.joints[m.getJointId(j)].idx_v for j in spec.ik_joints]
         self.ik_v = np.array(iv)
         self.mass = float(sum(inert.mass for inert in m.inertias))
+
+    def _add_frame(self, of: str, name: str, rel: pin.SE3) -> str:
+        """Add an operational frame `name` at frame `of` * rel; returns its name."""
+        m = self.model
+        fid = m.getFrameId(of)
+        f = m.frames[fid]
+        m.addFrame(pin.Frame(name, f.parentJoint, fid, f.placement * rel, pin.FrameType.OP_FRAME))
+        return name
 
     def idx_q(self, joint: str) -> int:
         return self.model.joints[self.model.getJointId(joint)].idx_q
@@ -104,9 +137,9 @@ class _Reduced:
         locked[self.q_idx] = False
         self.locked_q = np.flatnonzero(locked)
         self.q_lock = q_lock[self.locked_q].copy()
-        self.fid_left = mr.getFrameId(km.spec.left_sole)
-        self.fid_right = mr.getFrameId(km.spec.right_sole)
-        self.fid_torso = mr.getFrameId(km.spec.torso_frame)
+        self.fid_left = mr.getFrameId(km.sole_frames["left"])
+        self.fid_right = mr.getFrameId(km.sole_frames["right"])
+        self.fid_torso = mr.getFrameId(km.torso_ik_frame)
         # the index sets as slices where they are ranges (TALOS: q[:19] moves, q[19:] locked)
         self.q_sel, self.lock_sel = index_slice(self.q_idx), index_slice(self.locked_q)
         self.q_lock_bytes = self.q_lock.tobytes()

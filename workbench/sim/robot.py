@@ -62,7 +62,19 @@ class RobotSpec:
     ankle_joints: tuple
     hold_stiffness: float            # N m/rad: joints outside ik.joints are springs (0 = servo)
     hold_damping: float              # N m s/rad
+    #: "urdf": the sole is the foot link's box collision shape; "rectangle": a box of
+    #: length x width is added in DART at the sole frame (+ sole_offset), the foot link's own
+    #: collision shapes are removed
+    sole_shape: str = "urdf"
+    sole_offset: tuple = (0.0, 0.0, 0.0)   # m: sole centre in the left sole frame (right: y < 0)
+    base_rpy: tuple = (0.0, 0.0, 0.0)      # rad: the free flyer's orientation in the posture
+    torso_upright: str = "level"           # "level": torso frame level; "posture": as in posture
     raw: dict = field(repr=False, default_factory=dict)
+
+    def sole_offset_of(self, side: str) -> tuple:
+        """The sole centre in the side's sole frame [m] (the right foot's mirrored in y)."""
+        x, y, z = self.sole_offset
+        return (x, y, z) if side == "left" else (x, -y, z)
 
 
 def _err(src, key, expected, got=None):
@@ -157,6 +169,25 @@ def srdf_disabled_pairs(srdf: pathlib.Path) -> list[tuple[str, str]]:
     return [(d.get("link1"), d.get("link2")) for d in root.iter("disable_collisions")]
 
 
+def urdf_joint_names(urdf: pathlib.Path) -> set:
+    """The names of the moving (not fixed) joints of a URDF."""
+    return {j.get("name") for j in ET.parse(urdf).getroot().iter("joint")
+            if j.get("type") != "fixed"}
+
+
+def _vec3(raw: dict, dotted: str, src: str, default=(0.0, 0.0, 0.0)) -> tuple:
+    """An optional list of three numbers."""
+    cur = raw
+    for p in dotted.split("."):
+        if not isinstance(cur, dict) or p not in cur:
+            return tuple(default)
+        cur = cur[p]
+    if (not isinstance(cur, list) or len(cur) != 3
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in cur)):
+        raise _err(src, dotted, "a list of three numbers", cur)
+    return tuple(float(x) for x in cur)
+
+
 def _get(d: dict, dotted: str, src: str, kind, default=..., check=None, expected=None):
     cur = d
     parts = dotted.split(".")
@@ -185,14 +216,19 @@ def _get(d: dict, dotted: str, src: str, kind, default=..., check=None, expected
     return v
 
 
-def _posture(raw: dict, posture_name: str, srdf: pathlib.Path | None, src: str) -> dict:
-    """Joint name -> position [rad]: the SRDF group_state ``posture.group_state`` (if any),
-    overridden by the table ``posture.joints``."""
+def _posture(raw: dict, posture_name: str, srdf: pathlib.Path | None, src: str,
+             urdf: pathlib.Path | None = None) -> dict:
+    """Joint name -> position [rad]: the SRDF group_state ``posture.group_state`` (if any;
+    with ``posture.skip_absent`` its joints that the URDF lacks are dropped), overridden by the
+    table ``posture.joints``."""
     posture = {}
     if posture_name:
         if srdf is None:
             raise _err(src, "posture.group_state", "robot.srdf to be set to read a group_state")
         posture.update(srdf_group_state(srdf, posture_name, src, "posture.group_state"))
+        if _get(raw, "posture.skip_absent", src, bool, default=False) and urdf is not None:
+            have = urdf_joint_names(urdf)
+            posture = {j: v for j, v in posture.items() if j in have}
     over = raw.get("posture", {}).get("joints", {})
     if not isinstance(over, dict):
         raise _err(src, "posture.joints", "a table joint name -> position [rad]", over)
@@ -225,7 +261,7 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
     srdf = _resolve_uri(srdf_uri, packages, base, src, "robot.srdf") if srdf_uri else None
     _check_meshes(urdf, packages, src)
     posture_name = _get(raw, "posture.group_state", src, str, default="")
-    posture = _posture(raw, posture_name, srdf, src)
+    posture = _posture(raw, posture_name, srdf, src, urdf)
     spec = RobotSpec(
         source=src,
         name=name,
@@ -263,6 +299,14 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
                             check=lambda v: v >= 0, expected="a stiffness >= 0 [N m/rad]"),
         hold_damping=_get(raw, "actuation.hold_damping", src, float, default=50.0,
                           check=lambda v: v >= 0, expected="a damping >= 0 [N m s/rad]"),
+        sole_shape=_get(raw, "feet.sole", src, str, default="urdf",
+                        check=lambda v: v in ("urdf", "rectangle"),
+                        expected="'urdf' (the foot link's box) or 'rectangle' (declared here)"),
+        sole_offset=_vec3(raw, "feet.sole_offset", src),
+        base_rpy=_vec3(raw, "posture.base_rpy", src),
+        torso_upright=_get(raw, "ik.torso_upright", src, str, default="level",
+                           check=lambda v: v in ("level", "posture"),
+                           expected="'level' or 'posture'"),
         raw=raw,
     )
     if 2 * spec.zmp_margin >= min(spec.foot_length, spec.foot_width):

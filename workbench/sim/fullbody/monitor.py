@@ -37,7 +37,8 @@ class FallMonitor:
         z_com: standing COM height [m]; weight: the robot's weight [N]; dt: tick [s].
     """
 
-    def __init__(self, opts: dict, z_com: float, weight: float, dt: float):
+    def __init__(self, opts: dict, z_com: float, weight: float, dt: float,
+                 up_from_start: bool = False):
         self.z_min = z_com - opts["fall_com_drop"]
         self.tilt_max = math.radians(opts["fall_tilt_deg"])
         self.contact_ticks = round(opts["fall_contact_ms"] * 1e-3 / dt)
@@ -45,6 +46,10 @@ class FallMonitor:
         self.f_min = LOW_CONTACT_FRACTION * weight
         self._low = 0
         self._bodies = None
+        #: tilt measured from the bodies' attitude at the first check (a robot whose torso or
+        #: base frame is not level standing: ``ik.torso_upright = "posture"``, ``posture.base_rpy``)
+        self.up_from_start = up_from_start
+        self._up = None
 
     def check(self, world: DartWorld, com, com_v, per_foot: dict, ph: Phase) -> str:
         """The fall reason of this tick ("" while standing): "nan", "blowup", "com_height",
@@ -74,7 +79,14 @@ class FallMonitor:
             return "com_height"
         if self._bodies is None:
             self._bodies = (world.torso, skel.getRootBodyNode())
-        for bn in self._bodies:                     # the torso, then the base
+            if self.up_from_start:      # each body's up (world z) in its own frame, now
+                self._up = [bn.getTransform().rotation()[2].copy() for bn in self._bodies]
+        if self._up is not None:
+            for bn, u in zip(self._bodies, self._up):
+                c = float(bn.getTransform().rotation()[2] @ u)
+                if math.acos(max(-1.0, min(1.0, c))) > self.tilt_max:
+                    return "torso_tilt"
+        for bn in (() if self._up is not None else self._bodies):   # the torso, then the base
             # getTransform() is the world transform (a cheaper binding than getWorldTransform);
             # the z axis' vertical component from the 4 x 4 matrix
             if _tilt(bn.getTransform().matrix()) > self.tilt_max:

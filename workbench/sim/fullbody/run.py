@@ -74,7 +74,9 @@ class _Loop:
         self.adaptive = bool(getattr(ctrl, "adaptive", False))
         self.swing = (AdaptiveSwingPlanner if self.adaptive else SwingPlanner)(
             S.walk, S.spec.swing_clearance, S.sole_z)
-        self.falls = FallMonitor(opts, S.spec.com_height, mass * float(S.design.model.g), dt)
+        self.falls = FallMonitor(opts, S.spec.com_height, mass * float(S.design.model.g), dt,
+                                 up_from_start=S.spec.torso_upright == "posture"
+                                 or any(S.spec.base_rpy))
         self.touchdowns = TouchdownDetector(mass * float(S.design.model.g)) \
             if self.adaptive and opts["touchdown"] == "contact" else None
         self.support = SupportMetrics(dt)
