@@ -99,3 +99,18 @@ def test_skip_absent_drops_only_joints_the_urdf_lacks(tmp_path):
     spec = load_robot_spec("romeo")
     assert "LToePitch" not in spec.posture and "LKneePitch" in spec.posture
     assert pathlib.Path(spec.urdf).name == "romeo.urdf"
+
+
+def test_controller_table_gives_the_robots_option_defaults(tmp_path):
+    from workbench.config import Scenario
+    from workbench.sim.fullbody import resolve_options
+    p = tmp_path / "g1c.toml"
+    p.write_text((MODELS_DIR / "g1.toml").read_text() + "\n[controller]\nzmp_gain = 0.0135\n")
+    spec = load_robot_spec(p)
+    assert resolve_options(design(p, 0.2), Scenario(), spec)["zmp_gain"] == 0.0135
+    d = design(p, 0.2).with_updates(**{"dart.zmp_gain": 0.001})
+    assert resolve_options(d, Scenario(), spec)["zmp_gain"] == 0.001        # the design wins
+    p.write_text((MODELS_DIR / "g1.toml").read_text() + "\n[controller]\nzmp_gian = 0.01\n")
+    with pytest.raises(SpecError) as e:
+        resolve_options(design(p, 0.2), Scenario(), load_robot_spec(p))
+    _one_line(e, p, "controller.zmp_gian")

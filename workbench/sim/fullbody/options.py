@@ -72,12 +72,18 @@ def _check_type(src: str, key: str, name: str, v) -> None:
         raise SpecError(src, key, "a number", v)
 
 
-def resolve_options(design: Design, scenario: Scenario) -> dict:
-    """The options of a run: defaults, then the design's ``dart.*`` table, then the scenario's
-    extra keys of the same names (a scenario may carry keys of other stages: they are skipped).
-    Raises `SpecError` for an unknown ``dart.*`` key or a value of the wrong type or range."""
+def resolve_options(design: Design, scenario: Scenario, robot=None) -> dict:
+    """The options of a run: defaults, then the robot model's ``[controller]`` table (its
+    defaults for this robot; `robot` a `RobotSpec`), then the design's ``dart.*`` table, then the
+    scenario's extra keys of the same names (a scenario may carry keys of other stages: they are
+    skipped). Raises `SpecError` for an unknown key or a value of the wrong type or range."""
     opts = default_options()
-    for src, table, prefix in ((design.source, design.dart, "dart."),
+    robot_table = (robot.raw.get("controller", {}) if robot is not None else {}) or {}
+    if not isinstance(robot_table, dict):
+        raise SpecError(robot.source, "controller", "a table of option defaults", robot_table)
+    for src, table, prefix in ((robot.source if robot is not None else "", robot_table,
+                                "controller."),
+                               (design.source, design.dart, "dart."),
                                ("<scenario>", scenario.extra, "")):
         for k, v in table.items():
             if k not in OPTIONS:

@@ -17,12 +17,13 @@ from workbench.mpc import Status
 from workbench.mpc.controller import Controller, make_controller
 from workbench.sim.common import RunResult, SolveLog, push_ticks
 from workbench.sim.dart_world import DartWorld
+from workbench.sim.robot import load_robot_spec
 
 from .com_reference import make_com_reference
 from .metrics import Recorder, fullbody_metrics
 from .monitor import FallMonitor, SupportMetrics
 from .options import resolve_options
-from .preparation import Setup, load_robot, prepare
+from .preparation import Setup, load_robot, prepare, robot_model_path
 from .replay_rec import ReplayRecorder
 from .sensor import ZMPSensor
 from .swing import AdaptiveSwingPlanner, SwingPlanner, TouchdownDetector
@@ -275,7 +276,7 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     """
     t_wall0 = time.perf_counter()
     scenario = scenario or Scenario()
-    opts = resolve_options(design, scenario)
+    opts = resolve_options(design, scenario, load_robot_spec(robot_model_path(design)))
     world = make_world(design, opts)
     S = prepare(design, opts, probe=world)
     ctrl = (controller or make_controller)(S.design_mpc, S.walk)
