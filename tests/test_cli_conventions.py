@@ -89,7 +89,7 @@ def test_list_schedules_plugins_studies_models(capsys):
     files = sorted(p.name for p in (ROOT / "studies").glob("*.toml"))
     assert [Path(ln.split()[0]).name for ln in out.splitlines()[1:]] == files
     _, out, _ = run_cli(capsys, "list", "models")
-    assert out.splitlines()[1].split()[0] == "talos"
+    assert [ln.split()[0] for ln in out.splitlines()[1:]] == ["g1", "icub", "romeo", "talos"]
     rc, _, err = run_cli(capsys, "list", "nonsense")
     assert rc == 2 and "invalid choice" in err
 

@@ -219,6 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
                      "--out (only a package of this tool is ever replaced, with or without it)")
     gen.set_defaults(func=_cmd_codegen)
     _add_list(sub)
+    from workbench.report.model_cli import add_model_parser
+
+    add_model_parser(sub)
     return parser
 
 
