@@ -1,0 +1,347 @@
+"""`workbench model new URDF`: a robot model file to start from, every guess commented.
+
+The guesses, in order (each from the URDF's own kinematics and geometry):
+
+* packages: a URDF inside example-robot-data's share directory is named by ``package://`` and
+  the distribution; otherwise by its path, and each ``package://NAME`` of its meshes by the
+  nearest ancestor directory called NAME;
+* feet: per side (a name with ``left``/``l_``/``L`` + capital, or ``right``/...), the body with
+  the lowest geometry at q = 0; the sole frame: a frame of that body named ``*sole*`` if there
+  is one, else the body itself; the sole rectangle: 90 % of the foot geometry's extent in the
+  sole frame, centred on it (``feet.sole = "rectangle"``, the offset to its centre);
+* leg chains (``ik.joints``): the 1-dof joints from the root to each foot; ankles: the last two;
+* posture: an SRDF ``half_sitting`` beside the URDF (``../srdf/*.srdf``) with ``skip_absent``,
+  else q = 0; ``posture.base_rpy`` turns a base whose sole frames are not level and forward;
+  the torso: a link named ``torso``/``chest``/``trunk`` (else the root), kept at its posture
+  attitude if that is not level;
+* COM height: the reachable standing range by IK (`workbench.report.model_check.com_range`),
+  then the height of that range at which the legs reach the largest stride
+  (`largest_stride`), which becomes ``walk.max_stride``.
+
+It never overwrites a file unless asked (``--force``).
+"""
+
+from __future__ import annotations
+
+import math
+import pathlib
+import re
+import sys
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from workbench.errors import SpecError
+
+def _side(name: str) -> str | None:
+    if re.match(r"^L[A-Z]", name) or re.search(r"(^|_)(left|l)(_|$)|left", name, re.I):
+        return "left"
+    if re.match(r"^R[A-Z]", name) or re.search(r"(^|_)(right|r)(_|$)|right", name, re.I):
+        return "right"
+    return None
+
+
+def _packages(urdf: pathlib.Path) -> tuple[str, dict]:
+    """(robot.urdf value, [packages] table) for a URDF."""
+    from workbench.sim.robot import example_robot_data_share
+
+    try:
+        share = example_robot_data_share().resolve()
+        rel = urdf.resolve().relative_to(share)
+        return f"package://example-robot-data/{rel.as_posix()}", \
+            {"example-robot-data": "dist:example-robot-data"}
+    except (FileNotFoundError, ValueError):
+        pass
+    pk = {}
+    for name in sorted(set(re.findall(r"package://([^/]+)/", urdf.read_text()))):
+        if name == "example-robot-data":
+            pk[name] = "dist:example-robot-data"
+            continue
+        for anc in urdf.resolve().parents:
+            if anc.name == name:
+                pk[name] = str(anc)
+                break
+    return str(urdf.resolve()), pk
+
+
+def _srdf_half_sitting(urdf: pathlib.Path) -> pathlib.Path | None:
+    for p in sorted((urdf.resolve().parent.parent / "srdf").glob("*.srdf")):
+        root = ET.parse(p).getroot()
+        if any(g.get("name") == "half_sitting" for g in root.iter("group_state")):
+            return p
+    return None
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return f"{float(v):.6g}" if isinstance(v, float) else str(v)
+
+
+def render(sections: list[tuple[str, list[tuple[str, object, str]]]], header: str) -> str:
+    """The model file: sections of (key, value, comment) lines."""
+    out = [header, ""]
+    for name, rows in sections:
+        out.append(f"[{name}]")
+        for k, v, c in rows:
+            line = f"{k} = {_toml_value(v)}"
+            if c and len(line) >= 40:
+                out.append(f"# {c}")
+                out.append(line)
+            else:
+                out.append(f"{line:<40}# {c}" if c else line)
+        out.append("")
+    return "\n".join(out)
+
+
+def _feet(skel, km0) -> dict:
+    """side -> (foot body, its lowest world z at q = 0)."""
+    from workbench.sim.dart_world import _geometry_bounds
+
+    low = {}
+    for i in range(skel.getNumBodyNodes()):
+        bn = skel.getBodyNode(i)
+        side = _side(bn.getName())
+        if side is None:
+            continue
+        lo, hi = _geometry_bounds(bn)
+        if lo is None:
+            continue
+        T = bn.getWorldTransform()
+        c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                      for z in (lo[2], hi[2])]) @ T.rotation().T + T.translation()
+        z = float(c[:, 2].min())
+        if side not in low or z < low[side][1] - 1e-4:
+            low[side] = (bn.getName(), z)
+    return low
+
+
+def guess(urdf_path: str) -> tuple[dict, str]:
+    """The guessed model (a dict of sections) and the robot's name."""
+    import dartpy as dart
+    import pinocchio as pin
+
+    from workbench.sim.dart_world import _geometry_bounds
+    from workbench.sim.robot import _resolve_packages
+
+    urdf = pathlib.Path(urdf_path)
+    if not urdf.exists():
+        raise SpecError("<command line>", "URDF", "an existing URDF file", urdf_path)
+    uri, pk = _packages(urdf)
+    packages = _resolve_packages(pk, pathlib.Path.cwd(), str(urdf))
+    loader = dart.utils.DartLoader()
+    for n, d in packages.items():
+        loader.addPackageDirectory(n, str(d))
+    skel = loader.parseSkeleton(str(urdf))
+    if skel is None:
+        raise SpecError(str(urdf), "URDF", "a URDF dartpy can load", str(urdf))
+    m = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    name = ET.parse(urdf).getroot().get("name") or urdf.stem
+    srdf = _srdf_half_sitting(urdf)
+    feet = _feet(skel, m)
+    if set(feet) != {"left", "right"}:
+        raise SpecError(str(urdf), "feet", "two feet (links named left/right with geometry)",
+                        sorted(feet))
+    d = m.createData()
+    q = pin.neutral(m)
+    posture = {}
+    if srdf is not None:
+        from workbench.sim.robot import srdf_group_state, urdf_joint_names
+        have = urdf_joint_names(urdf)
+        posture = {j: v for j, v in srdf_group_state(srdf, "half_sitting", str(srdf), "").items()
+                   if j in have and m.existJointName(j)}
+        for j, v in posture.items():
+            q[m.joints[m.getJointId(j)].idx_q] = v
+    pin.framesForwardKinematics(m, d, q)
+    sole, chains, offs, ext = {}, {}, {}, {}
+    for side, (body, _) in feet.items():
+        bid = m.getFrameId(body)
+        pj = m.frames[bid].parentJoint
+        cands = [f.name for f in m.frames if f.parentJoint == pj and "sole" in f.name.lower()]
+        sole[side] = cands[0] if cands else body
+        j, chain = pj, []
+        while j > 1:
+            if m.joints[j].nq == 1:
+                chain.append(m.names[j])
+            j = m.parents[j]
+        chains[side] = chain[::-1]
+        # the foot geometry in the sole frame
+        bn = skel.getBodyNode(body)
+        lo, hi = _geometry_bounds(bn)
+        c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                      for z in (lo[2], hi[2])])
+        rel = m.frames[bid].placement.inverse() * m.frames[m.getFrameId(sole[side])].placement
+        cs = (c - rel.translation) @ rel.rotation
+        offs[side] = np.r_[0.5 * (cs.min(0)[:2] + cs.max(0)[:2]), cs.min(0)[2]]
+        ext[side] = cs.max(0)[:2] - cs.min(0)[:2]
+    # the base turned so that the left sole frame is level and faces +x
+    Rl = d.oMf[m.getFrameId(sole["left"])].rotation
+    Rr = d.oMf[m.getFrameId(sole["right"])].rotation
+    base = pin.rpy.matrixToRpy(Rl.T)
+    base_rpy = [0.0, 0.0, 0.0] if np.allclose(Rl, np.eye(3), atol=2e-3) else \
+        [round(float(x), 4) for x in base]
+    Rb = pin.rpy.rpyToMatrix(*base_rpy)
+    pl = Rb @ d.oMf[m.getFrameId(sole["left"])].translation
+    pr = Rb @ d.oMf[m.getFrameId(sole["right"])].translation
+    length = round(0.9 * float(min(ext["left"][0], ext["right"][0])), 3)
+    width = round(0.9 * float(min(ext["left"][1], ext["right"][1])), 3)
+    off = offs["left"]
+    lateral = round(float(abs((pl + Rb @ Rl @ off)[1] - (pr + Rb @ Rr @ offs["right"])[1])), 3)
+    torso = next((f.name for f in m.frames if f.type == pin.FrameType.BODY
+                  and re.fullmatch(r"(torso|chest|trunk)(_link)?", f.name, re.I)),
+                 m.frames[m.getFrameId(m.names[1])].name if m.nframes > 1 else "base_link")
+    if not m.existFrame(torso) or skel.getBodyNode(torso) is None:
+        torso = skel.getRootBodyNode().getName()
+    Rt = Rb @ d.oMf[m.getFrameId(torso)].rotation
+    tilt = math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(Rt) - 1) / 2))))
+    mass = float(sum(i.mass for i in m.inertias))
+    model = {
+        "robot": [("name", name, "the URDF's robot name"),
+                  ("urdf", uri, "")]
+        + ([("srdf", _packages(srdf)[0] if uri.startswith("package://") else str(srdf),
+             "found beside the URDF, it has half_sitting")] if srdf else []),
+        "packages": [(k, v, "") for k, v in pk.items()],
+        "posture": ([("group_state", "half_sitting", "from the SRDF"),
+                     ("skip_absent", True, "its joints the URDF lacks are dropped")]
+                    if srdf else [])
+        + [("base_rpy", base_rpy, "guess: turns the base so that the soles are level, x "
+            "forward")],
+        "feet": [("left_sole_frame", sole["left"], "guess: " + ("a sole frame of the foot"
+                                                              if sole["left"] != feet["left"][0]
+                                                              else "the foot link itself")),
+                 ("right_sole_frame", sole["right"], ""),
+                 ("left_body", feet["left"][0], "guess: the left body with the lowest geometry"),
+                 ("right_body", feet["right"][0], ""),
+                 ("sole", "rectangle", "declared here: a box added in DART"),
+                 ("sole_offset", [round(float(x), 4) for x in off],
+                  "guess: centre of the foot geometry's bottom"),
+                 ("length", length, "guess: 90 % of the foot geometry's extent along x [m]"),
+                 ("width", width, "guess: 90 % of its extent along y [m]"),
+                 ("zmp_margin", round(min(0.015, 0.15 * min(length, width)), 3), "[m]")],
+        "walk": [("com_height", 1.0, "provisional"),
+                 ("lateral", lateral, "guess: the feet's distance in the posture [m]"),
+                 ("swing_clearance", 0.04, "[m]"),
+                 ("touchdown_freeze", 0.2, "[s]")],
+        "ik": [("torso_frame", torso, "guess: a link named torso/chest/trunk"),
+               ("torso_upright", "posture" if tilt > 1.0 else "level",
+                f"the torso frame is {tilt:.0f} deg from level in the posture"),
+               ("joints", chains["left"] + chains["right"], "guess: the leg chains")],
+        "actuation": [("type", "servo", ""),
+                      ("servo_gain", 200.0, "[1/s]"),
+                      ("ankle_joints", chains["left"][-2:] + chains["right"][-2:],
+                       "guess: the last two joints of each leg"),
+                      ("hold_stiffness", round(20.0 * mass), "guess: 20 N m/rad per kg"),
+                      ("hold_damping", round(0.5 * mass, 1), "guess: 0.5 N m s/rad per kg")],
+        "contact": [("friction", 1.0, ""), ("self_collision", False, "")],
+    }
+    return model, name
+
+
+def _set(model: dict, section: str, key: str, value, comment: str) -> None:
+    rows = model[section]
+    for i, (k, _, _) in enumerate(rows):
+        if k == key:
+            rows[i] = (key, value, comment)
+            return
+    rows.append((key, value, comment))
+
+
+def _bent_knees(km, leg: float) -> dict:
+    """A standing posture with the knees bent (a straight knee is a singularity the IK does
+    not leave): the knees at 0.3 rad towards their larger limit, then the IK puts the soles
+    flat where they were and lowers the COM by 5 % of the leg; joint name -> value [rad]."""
+    import pinocchio as pin
+
+    from workbench.sim.ik import WholeBodyIK, yaw_rotation
+
+    m, q = km.model, km.q_posture.copy()
+    for j in km.spec.ik_joints:
+        if "knee" in j.lower():
+            i = km.idx_q(j)
+            lo, hi = m.lowerPositionLimit[i], m.upperPositionLimit[i]
+            q[i] = 0.3 if abs(hi) >= abs(lo) else -0.3
+    L, R, Rt, com = km.fk(km.q_posture)
+    ik = WholeBodyIK(km)
+    q, _ = ik.solve(q, np.r_[com[:2], com[2] - 0.05 * leg], pin.SE3(L.rotation, L.translation),
+                    pin.SE3(R.rotation, R.translation), Rt, iters=100)
+    return {j: round(float(q[km.idx_q(j)]), 5) for j in km.spec.ik_joints}
+
+
+def new_model(urdf_path: str, out: pathlib.Path) -> str:
+    """Guess, write `out`, then fill in the COM height and the largest stride by IK."""
+    from workbench.report.model_check import _design, com_range, largest_stride, leg_length
+    from workbench.sim.dart_world import DartWorld
+    from workbench.sim.ik import KinematicModel
+    from workbench.sim.robot import load_robot_spec
+
+    model, name = guess(urdf_path)
+    header = (f"# {name}: written by `workbench model new {urdf_path}`. Every value marked "
+              "'guess' is one: check it,\n# then run `workbench model check` on this file. "
+              "Format: models/README.md.")
+    out.write_text(render(list(model.items()), header))
+    km = KinematicModel(load_robot_spec(out))
+    leg = leg_length(km)
+    if not any(k == "group_state" for k, _, _ in model["posture"]):
+        _set(model, "posture", "joints", _bent_knees(km, leg),
+             "guess: knees bent, soles flat (IK from q = 0) [rad]")
+        out.write_text(render(list(model.items()), header))
+    _set(model, "walk", "com_height", round(0.85 * leg, 3), "provisional")
+    out.write_text(render(list(model.items()), header))
+    spec = load_robot_spec(out)
+    world = DartWorld(spec, KinematicModel(spec))
+    lat0 = next(v for k, v, _ in model["walk"] if k == "lateral")
+    width = next(v for k, v, _ in model["feet"] if k == "width")
+    best, rng_best = (-1.0, None, lat0), None
+    # the feet's distance in the posture, or closer (a wide stance can put a hip roll at its
+    # limit over the stance foot): the stance and COM height that reach the largest stride
+    for lat in sorted({round(max(f * lat0, width + 0.03), 3) for f in (1.0, 0.85, 0.7)},
+                      reverse=True):
+        _set(model, "walk", "lateral", lat, "")
+        out.write_text(render(list(model.items()), header))
+        spec = load_robot_spec(out)
+        world = DartWorld(spec, KinematicModel(spec))
+        rng = com_range(world, _design(str(out), 0.05))
+        if rng is None:
+            continue
+        rng_best = rng_best or rng
+        for z in np.linspace(rng[0], rng[1], 5)[1:]:
+            z = round(float(z) - 0.005, 3)
+            _set(model, "walk", "com_height", z, "")
+            out.write_text(render(list(model.items()), header))
+            spec = load_robot_spec(out)
+            world = DartWorld(spec, KinematicModel(spec))
+            s = largest_stride(world, str(out))
+            if s > best[0] + 1e-9:
+                best, rng_best = (s, z, lat), rng
+    if rng_best is None:
+        return str(out)
+    s, z, lat = best
+    _set(model, "walk", "lateral", lat, f"by IK: the stance (posture: {lat0} m or closer) that "
+         "reaches the largest stride [m]")
+    _set(model, "walk", "com_height", z if z is not None else rng_best[1],
+         f"by IK: reachable standing {rng_best[0]:.2f} - {rng_best[1]:.2f} m; this height "
+         "reaches the largest stride [m]")
+    if s > 0:
+        _set(model, "walk", "max_stride", s, "by IK: the largest stride of a 4-step walk at "
+             "com_height [m]")
+    out.write_text(render(list(model.items()), header))
+    return str(out)
+
+
+def new_command(urdf: str, out: str | None, force: bool = False) -> int:
+    """``workbench model new``."""
+    path = pathlib.Path(out) if out else None
+    if path is None:
+        name = ET.parse(urdf).getroot().get("name") if pathlib.Path(urdf).exists() else "robot"
+        path = pathlib.Path(f"{name}.toml")
+    if path.exists() and not force:
+        raise SpecError("<command line>", "--out", "a file that does not exist yet (or --force)",
+                        str(path))
+    print(f"wrote {new_model(urdf, path)}", file=sys.stdout)
+    return 0
