@@ -11,7 +11,7 @@ What it measures, each by the code the full-body stage runs (no copy of its rule
   (the preparation's `_check_reachable`), on a 2.5 cm grid up to ``walk.max_stride``;
 * in DART: stands 2 s holding the initial configuration (servos at q0; the COM may drop at
   most `STAND_DROP` and both soles must carry the weight), then design D walks four steps
-  without falling.
+  (at `check_stride`) without falling.
 
 Every problem is one line ``<model file>: <key>: ...``; `check_model` returns (facts, problems).
 """
@@ -19,6 +19,7 @@ Every problem is one line ``<model file>: <key>: ...``; `check_model` returns (f
 from __future__ import annotations
 
 import dataclasses
+import math
 import pathlib
 
 import numpy as np
@@ -28,7 +29,7 @@ from workbench.errors import SpecError
 #: COM drop [m] allowed standing 2 s
 STAND_DROP, STAND_S = 0.02, 2.0
 #: the grids of the COM height [m] and stride [m] searches
-Z_STEP, STRIDE_STEP, STRIDE_MAX = 0.01, 0.025, 0.4
+Z_STEP, STRIDE_STEP, STRIDE_MAX = 0.01, 0.025, 0.3
 #: the walk of the check: design D (Tables 2 and 3), four steps
 CHECK_DESIGN = {"name": "D", "mpc.schedule": "table2_3", "mpc.terminal": "none",
                 "mpc.solve_period": 0.002, "walk.n_steps": 4}
@@ -66,9 +67,11 @@ def com_range(world, design) -> tuple[float, float] | None:
     from workbench.sim.fullbody.preparation import _initial_configuration
     from workbench.sim.ik import WholeBodyIK
 
+    from workbench.sim.robot_design import design_for_robot
+
     spec, km = world.spec, world.km
     ik = WholeBodyIK(km)
-    walk = design.make_walk()
+    walk = design_for_robot(design, spec, km.mass).make_walk()      # the robot's stance
     leg = leg_length(km)
     ok = []
     for z in np.arange(0.3 * leg, 1.3 * leg, Z_STEP):
@@ -102,6 +105,13 @@ def largest_stride(world, model: str) -> float:
             break
         best = float(s)
     return best
+
+
+def check_stride(largest: float, foot_length: float) -> float:
+    """The stride [m] of the check's DART walk: a modest one, min(0.2, 80 % of the largest the
+    legs reach, 75 % of the sole's length), down to the `STRIDE_STEP` grid."""
+    s = min(0.2, 0.8 * largest, 0.75 * foot_length)
+    return max(STRIDE_STEP, math.floor(s / STRIDE_STEP + 1e-9) * STRIDE_STEP)
 
 
 def stands(model: str, stride: float) -> tuple[float, float]:
@@ -162,7 +172,7 @@ def check_model(path: str, dart: bool = True) -> tuple[list[str], list[str]]:
         return facts, problems
     if not dart:
         return facts, problems
-    stride = min(0.2, big)
+    stride = check_stride(big, spec.foot_length)
     try:
         prepare(_design(src, stride), probe=world)
     except SpecError as e:

@@ -23,6 +23,7 @@ It never overwrites a file unless asked (``--force``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pathlib
 import re
@@ -275,7 +276,8 @@ def _bent_knees(km, leg: float) -> dict:
 
 def new_model(urdf_path: str, out: pathlib.Path) -> str:
     """Guess, write `out`, then fill in the COM height and the largest stride by IK."""
-    from workbench.report.model_check import _design, com_range, largest_stride, leg_length
+    from workbench.report.model_check import (STRIDE_MAX, _design, com_range, largest_stride,
+                                              leg_length)
     from workbench.sim.dart_world import DartWorld
     from workbench.sim.ik import KinematicModel
     from workbench.sim.robot import load_robot_spec
@@ -293,8 +295,9 @@ def new_model(urdf_path: str, out: pathlib.Path) -> str:
         out.write_text(render(list(model.items()), header))
     _set(model, "walk", "com_height", round(0.85 * leg, 3), "provisional")
     out.write_text(render(list(model.items()), header))
-    spec = load_robot_spec(out)
-    world = DartWorld(spec, KinematicModel(spec))
+    # one world for the search: the candidates differ only in the spec's lateral and height
+    spec0 = load_robot_spec(out)
+    world = DartWorld(spec0, KinematicModel(spec0))
     lat0 = next(v for k, v, _ in model["walk"] if k == "lateral")
     width = next(v for k, v, _ in model["feet"] if k == "width")
     best, rng_best = (-1.0, None, lat0), None
@@ -302,23 +305,21 @@ def new_model(urdf_path: str, out: pathlib.Path) -> str:
     # limit over the stance foot): the stance and COM height that reach the largest stride
     for lat in sorted({round(max(f * lat0, width + 0.03), 3) for f in (1.0, 0.85, 0.7)},
                       reverse=True):
-        _set(model, "walk", "lateral", lat, "")
-        out.write_text(render(list(model.items()), header))
-        spec = load_robot_spec(out)
-        world = DartWorld(spec, KinematicModel(spec))
+        world.spec = dataclasses.replace(spec0, lateral=lat)
         rng = com_range(world, _design(str(out), 0.05))
         if rng is None:
             continue
         rng_best = rng_best or rng
         for z in np.linspace(rng[0], rng[1], 5)[1:]:
             z = round(float(z) - 0.005, 3)
-            _set(model, "walk", "com_height", z, "")
-            out.write_text(render(list(model.items()), header))
-            spec = load_robot_spec(out)
-            world = DartWorld(spec, KinematicModel(spec))
+            world.spec = dataclasses.replace(spec0, lateral=lat, com_height=z)
             s = largest_stride(world, str(out))
             if s > best[0] + 1e-9:
                 best, rng_best = (s, z, lat), rng
+            if s >= STRIDE_MAX - 1e-9:
+                break
+        if best[0] >= STRIDE_MAX - 1e-9:
+            break
     if rng_best is None:
         return str(out)
     s, z, lat = best

@@ -1,0 +1,75 @@
+"""`workbench model new URDF` and `workbench model check FILE` on example-robot-data's humanoids:
+the file written from each URDF, with no hand edit, passes the check; bad files exit 2 with one
+line naming the file and the key."""
+
+import pytest
+
+from workbench.cli import main
+from workbench.report.model_check import check_model
+from workbench.sim.robot import MODELS_DIR, example_robot_data_share, load_robot_spec
+from workbench.tomlio import tomllib
+
+#: example-robot-data's humanoids with two feet (robots/...)
+HUMANOIDS = {
+    "talos": "talos_data/robots/talos_reduced_box.urdf",
+    "g1": "g1_description/urdf/g1_29dof_rev_1_0.urdf",
+    "romeo": "romeo_description/urdf/romeo.urdf",
+    "icub": "icub_description/robots/icub_reduced.urdf",
+}
+
+
+def run_cli(capsys, *argv):
+    rc = main(list(argv))
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+@pytest.mark.parametrize("robot", sorted(HUMANOIDS))
+def test_model_new_gives_a_file_model_check_accepts(tmp_path, capsys, robot):
+    urdf = example_robot_data_share() / "robots" / HUMANOIDS[robot]
+    out = tmp_path / f"{robot}.toml"
+    rc, _, err = run_cli(capsys, "model", "new", str(urdf), "--out", str(out))
+    assert rc == 0, err
+    raw = tomllib.loads(out.read_text())
+    # the guesses are the robot's own: the feet are the hand-written model's feet (TALOS: the
+    # links carrying its sole boxes), the legs its IK joints
+    ref = load_robot_spec(robot)
+    assert (raw["feet"]["left_body"], raw["feet"]["right_body"]) == \
+        (ref.left_foot_body, ref.right_foot_body)
+    assert set(raw["ik"]["joints"]) == set(ref.ik_joints)
+    assert "# guess" in out.read_text()
+    facts, problems = check_model(str(out), dart=False)
+    assert problems == []
+    assert any(f.startswith("COM height reachable") for f in facts)
+    # the COM height chosen lies in the range the check measures independently (its own grid)
+    lo, hi = (float(x) for x in facts[1].split(": ")[1].split(" m")[0].split(" - "))
+    assert lo - 0.01 <= raw["walk"]["com_height"] <= hi + 0.01
+    # never overwritten without --force
+    rc, _, err = run_cli(capsys, "model", "new", str(urdf), "--out", str(out))
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert rc == 2 and len(lines) == 1 and "--force" in lines[0] and str(out) in lines[0]
+
+
+def test_model_check_stands_and_walks_in_dart(capsys):
+    rc, out, err = run_cli(capsys, "model", "check", "g1")
+    assert rc == 0, err
+    assert "stands 2 s in DART" in out and "walks 4 steps of design D in DART" in out
+    assert "fell" not in out and out.strip().endswith("g1: ok")
+
+
+@pytest.mark.parametrize("old,new,key", [
+    ('left_body = "left_ankle_roll_link"', 'left_body = "left_ankle_link"', "feet.left_body"),
+    ("left_knee_joint = 0.6", "left_knee_joint = 4.0", "posture.joints.left_knee_joint"),
+    ("sole_offset = [0.035, 0.0, -0.035]", "sole_offset = [0.035, 0.2, -0.035]",
+     "feet.sole_offset"),
+    ("com_height = 0.64", "com_height = 0.9", "walk.com_height"),
+])
+def test_model_check_bad_file_is_one_line_exit_2(tmp_path, capsys, old, new, key):
+    text = (MODELS_DIR / "g1.toml").read_text()
+    assert old in text
+    p = tmp_path / "bad.toml"
+    p.write_text(text.replace(old, new))
+    rc, _, err = run_cli(capsys, "model", "check", str(p), "--no-dart")
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert rc == 2 and len(lines) == 1, err
+    assert str(p) in lines[0] and key in lines[0], lines[0]
