@@ -73,3 +73,23 @@ def test_model_check_bad_file_is_one_line_exit_2(tmp_path, capsys, old, new, key
     lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
     assert rc == 2 and len(lines) == 1, err
     assert str(p) in lines[0] and key in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("old,new,key", [
+    ("sole_offset = [0.035, 0.0, -0.035]", "sole_offset = [0.035, 0.2, -0.035]",
+     "feet.sole_offset"),
+    ("left_knee_joint = 0.6", "left_knee_joint = 4.0", "posture.joints.left_knee_joint"),
+])
+def test_a_studys_bad_robot_model_stops_it_before_any_job(tmp_path, capsys, old, new, key):
+    model = tmp_path / "bad_g1.toml"
+    model.write_text((MODELS_DIR / "g1.toml").read_text().replace(old, new))
+    study = tmp_path / "s.toml"
+    study.write_text(f'[study]\nname = "s"\nstages = ["dart"]\n\n[base]\n'
+                     f'robot.model = "{model.name}"\nwalk.n_steps = 2\n\n'
+                     f'[[designs]]\nname = "D"\nmpc.schedule = "table2_3"\n')
+    out = tmp_path / "out"
+    rc, _, err = run_cli(capsys, "run", str(study), "--out", str(out), "--workers", "1")
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert rc == 2 and len(lines) == 1, err
+    assert str(model) in lines[0] and key in lines[0], lines[0]
+    assert not (out / "results.sqlite").exists()        # no job ran
