@@ -129,7 +129,7 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     import pinocchio as pin
 
     from workbench.sim.dart_world import _geometry_bounds
-    from workbench.sim.robot import _resolve_packages
+    from workbench.sim.robot import (_resolve_packages, srdf_group_state, urdf_joint_names)
 
     urdf = pathlib.Path(urdf_path)
     if not urdf.exists():
@@ -149,11 +149,8 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     if set(feet) != {"left", "right"}:
         raise SpecError(str(urdf), "feet", "two feet (links named left/right with geometry)",
                         sorted(feet))
-    d = m.createData()
-    q = pin.neutral(m)
-    posture = {}
+    d, q, posture = m.createData(), pin.neutral(m), {}
     if srdf is not None:
-        from workbench.sim.robot import srdf_group_state, urdf_joint_names
         have = urdf_joint_names(urdf)
         posture = {j: v for j, v in srdf_group_state(srdf, "half_sitting", str(srdf), "").items()
                    if j in have and m.existJointName(j)}
@@ -202,7 +199,16 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     Rt = Rb @ d.oMf[m.getFrameId(torso)].rotation
     tilt = math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(Rt) - 1) / 2))))
     mass = float(sum(i.mass for i in m.inertias))
-    model = {
+    model = _sections(name=name, uri=uri, srdf=srdf, pk=pk, base_rpy=base_rpy, sole=sole,
+                      feet=feet, off=off, length=length, width=width, lateral=lateral, torso=torso,
+                      tilt=tilt, chains=chains, mass=mass)
+    return model, name
+
+
+def _sections(*, name, uri, srdf, pk, base_rpy, sole, feet,
+              off, length, width, lateral, torso, tilt, chains, mass) -> dict:
+    """The guessed model file: section -> rows (key, value, comment)."""
+    return {
         "robot": [("name", name, "the URDF's robot name"),
                   ("urdf", uri, "")]
         + ([("srdf", _packages(srdf)[0] if uri.startswith("package://") else str(srdf),
@@ -241,7 +247,6 @@ def guess(urdf_path: str) -> tuple[dict, str]:
                       ("hold_damping", round(0.5 * mass, 1), "guess: 0.5 N m s/rad per kg")],
         "contact": [("friction", 1.0, ""), ("self_collision", False, "")],
     }
-    return model, name
 
 
 def _set(model: dict, section: str, key: str, value, comment: str) -> None:
