@@ -83,9 +83,9 @@ def main() -> None:
         spec = load_robot_spec(robot)
         world = DartWorld(spec, KinematicModel(spec))
         rng = com_range(world, _design(robot, 0.1))
+        big = largest_stride(world, robot)
         facts.append(f"{robot}: COM height reachable standing {rng[0]:.2f} - {rng[1]:.2f} m "
-                     f"(model {spec.com_height} m), largest stride {largest_stride(world, robot):.3f}"
-                     " m (IK, 4 steps)")
+                     f"(model {spec.com_height} m), largest stride {big:.3f} m (IK, 4 steps)")
         for push in ((False,) if a.no_push else (False, True)):
             m = run_one(robot, push, a.n_steps)
             name = "push" if push else "nominal"

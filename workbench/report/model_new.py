@@ -129,7 +129,7 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     import pinocchio as pin
 
     from workbench.sim.dart_world import _geometry_bounds
-    from workbench.sim.robot import (_resolve_packages, srdf_group_state, urdf_joint_names)
+    from workbench.sim.robot import _resolve_packages, srdf_group_state, urdf_joint_names
 
     urdf = pathlib.Path(urdf_path)
     if not urdf.exists():
@@ -264,7 +264,7 @@ def _bent_knees(km, leg: float) -> dict:
     flat where they were and lowers the COM by 5 % of the leg; joint name -> value [rad]."""
     import pinocchio as pin
 
-    from workbench.sim.ik import WholeBodyIK, yaw_rotation
+    from workbench.sim.ik import WholeBodyIK
 
     m, q = km.model, km.q_posture.copy()
     for j in km.spec.ik_joints:
