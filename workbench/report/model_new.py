@@ -276,7 +276,9 @@ def _bent_knees(km, leg: float) -> dict:
     ik = WholeBodyIK(km)
     q, _ = ik.solve(q, np.r_[com[:2], com[2] - 0.05 * leg], pin.SE3(L.rotation, L.translation),
                     pin.SE3(R.rotation, R.translation), Rt, iters=100)
-    return {j: round(float(q[km.idx_q(j)]), 5) for j in km.spec.ik_joints}
+    lo, hi = m.lowerPositionLimit, m.upperPositionLimit       # (an IK that diverged: clipped)
+    return {j: round(float(np.clip(q[km.idx_q(j)], lo[km.idx_q(j)], hi[km.idx_q(j)])), 5)
+            for j in km.spec.ik_joints}
 
 
 def new_model(urdf_path: str, out: pathlib.Path) -> str:
