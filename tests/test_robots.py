@@ -114,3 +114,45 @@ def test_controller_table_gives_the_robots_option_defaults(tmp_path):
     with pytest.raises(SpecError) as e:
         resolve_options(design(p, 0.2), Scenario(), load_robot_spec(p))
     _one_line(e, p, "controller.zmp_gian")
+
+
+@pytest.mark.parametrize("robot", sorted(STRIDES))
+def test_declared_sole_carries_the_robot_where_the_model_says(robot):
+    """Standing still with the COM shifted: the ZMP of DART's contact forces on the declared
+    sole boxes equals the COM-based ZMP x - z x'' / (g + z'') within 1 mm and the COM's ground
+    point; each sole box's footprint is the declared rectangle around its sole frame."""
+    import numpy as np
+
+    from workbench.sim.ik import WholeBodyIK, foot_pose
+
+    spec = load_robot_spec(robot)
+    km = KinematicModel(spec)
+    S = prepare(design(robot, STRIDES[robot]))
+    target = np.array([0.01, 0.005])
+    q, err = WholeBodyIK(km).solve(S.q0, np.r_[target, spec.com_height],
+                                   foot_pose(0, spec.lateral / 2, 0, S.sole_z),
+                                   foot_pose(0, -spec.lateral / 2, 0, S.sole_z), np.eye(3),
+                                   iters=30)
+    assert err < 1e-8
+    w = DartWorld(spec, km)
+    w.set_configuration(q)
+    w.place_on_ground()
+    for side, y in (("left", spec.lateral / 2), ("right", -spec.lateral / 2)):
+        fp = w.sole_footprints()[side]
+        assert np.allclose(np.sort(fp[:, 0]), [-spec.foot_length / 2] * 2
+                           + [spec.foot_length / 2] * 2, atol=1e-6)
+        assert np.allclose(np.sort(fp[:, 1]), [y - spec.foot_width / 2] * 2
+                           + [y + spec.foot_width / 2] * 2, atol=1e-6)
+    zero = np.zeros(len(w.dart_idx))
+    errs = []
+    for k in range(1500):           # the springs of the joints outside the IK settle first
+        w.command(q, zero)
+        w.step()
+        if k > 1300:
+            zmp, fz, _ = w.contact_state()
+            c = w.skel.getCOM()
+            a = w.skel.getCOMLinearAcceleration()
+            errs.append(np.linalg.norm(zmp - (c[:2] - c[2] * a[:2] / (9.81 + a[2]))))
+            assert fz == pytest.approx(w.skel.getMass() * 9.81, rel=1e-3)
+    assert max(errs) < 1e-3
+    assert np.allclose(zmp, target, atol=2e-3)
