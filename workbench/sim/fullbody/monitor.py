@@ -81,16 +81,17 @@ class FallMonitor:
             self._bodies = (world.torso, skel.getRootBodyNode())
             if self.up_from_start:      # each body's up (world z) in its own frame, now
                 self._up = [bn.getTransform().rotation()[2].copy() for bn in self._bodies]
-        if self._up is not None:
+        if self._up is not None:         # the angle between each body's up now and at start
             for bn, u in zip(self._bodies, self._up):
                 c = float(bn.getTransform().rotation()[2] @ u)
                 if math.acos(max(-1.0, min(1.0, c))) > self.tilt_max:
                     return "torso_tilt"
-        for bn in (() if self._up is not None else self._bodies):   # the torso, then the base
-            # getTransform() is the world transform (a cheaper binding than getWorldTransform);
-            # the z axis' vertical component from the 4 x 4 matrix
-            if _tilt(bn.getTransform().matrix()) > self.tilt_max:
-                return "torso_tilt"
+        else:
+            for bn in self._bodies:                     # the torso, then the base
+                # getTransform() is the world transform (a cheaper binding than
+                # getWorldTransform); the z axis' vertical component from the 4 x 4 matrix
+                if _tilt(bn.getTransform().matrix()) > self.tilt_max:
+                    return "torso_tilt"
         f_sup = 0.0
         if left_support:
             f_sup += f_left
