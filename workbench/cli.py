@@ -258,6 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
                      "you added; a directory this tool did not create is never written into")
     gen.set_defaults(func=_cmd_codegen)
     _add_list(sub)
+    from workbench.report.model_cli import add_model_parser
+
+    add_model_parser(sub)
     return parser
 
 

@@ -603,7 +603,7 @@ def _check_dart_options(designs, scenarios: dict, stage: StageSpec, source: str)
                                dart=dict(d.params.get("dart") or {}))
         for sname in stage.scenarios:
             try:
-                resolve_options(view, scenarios[sname], source)
+                resolve_options(view, scenarios[sname], scenario_source=source)
             except SpecError as err:
                 raise SpecError(source, err.key, f"{err.expected} (design {d.name}, dart "
                                 "stage)", err.got) from None

@@ -112,18 +112,26 @@ def _check_type(src: str, key: str, name: str, v) -> None:
         raise SpecError(src, key, "a whole number", v)
 
 
-def resolve_options(design: Design, scenario: Scenario,
+def resolve_options(design: Design, scenario: Scenario, robot=None,
                     scenario_source: str = "<scenario>") -> dict:
-    """The options of a run: defaults, then the design's ``dart.*`` table, then the scenario's
-    extra keys of the same names (a scenario may carry keys of other stages: they are skipped).
-    Raises `SpecError` for an unknown ``dart.*`` key, a value of the wrong type or outside its
-    range (`RANGES`), or a push that does not end within the run (`push_end`)."""
+    """The options of a run: defaults, then the robot model's ``[controller]`` table (its
+    defaults for this robot; `robot` a `RobotSpec`), then the design's ``dart.*`` table, then the
+    scenario's extra keys of the same names (a scenario may carry keys of other stages: they are
+    skipped). Raises `SpecError` for an unknown ``dart.*`` or ``controller.*`` key, a value of
+    the wrong type or outside its range (`RANGES`), or a push that does not end within the run
+    (`push_end`)."""
     opts = default_options()
-    for src, table, prefix in ((design.source, design.dart, "dart."),
-                               (scenario_source, scenario.extra, f"scenario {scenario.name}.")):
+    robot_table = (robot.raw.get("controller", {}) if robot is not None else {}) or {}
+    if not isinstance(robot_table, dict):
+        raise SpecError(robot.source, "controller", "a table of option defaults", robot_table)
+    scenario_prefix = f"scenario {scenario.name}."
+    for src, table, prefix in ((robot.source if robot is not None else "", robot_table,
+                                "controller."),
+                               (design.source, design.dart, "dart."),
+                               (scenario_source, scenario.extra, scenario_prefix)):
         for k, v in table.items():
             if k not in OPTIONS:
-                if prefix != "dart.":
+                if prefix == scenario_prefix:
                     continue
                 raise SpecError(src, prefix + k, "one of " + ", ".join(OPTIONS))
             _check_type(src, prefix + k, k, v)
@@ -131,8 +139,12 @@ def resolve_options(design: Design, scenario: Scenario,
     for k, (lo, hi, open_low) in RANGES.items():
         v = opts[k]
         if v is not None and (v < lo or v > hi or (open_low and v == lo)):
-            where, key = ((scenario_source, f"scenario {scenario.name}.{k}")
-                          if k in scenario.extra else (design.source, "dart." + k))
+            if k in scenario.extra:
+                where, key = scenario_source, f"scenario {scenario.name}.{k}"
+            elif k in design.dart or robot is None or k not in robot_table:
+                where, key = design.source, "dart." + k
+            else:
+                where, key = robot.source, "controller." + k
             raise SpecError(where, key, f"a number in {range_text(k)}", v)
     end = push_end(design, scenario, opts)
     if end is not None:
