@@ -83,7 +83,7 @@ def test_unknown_schedules_and_robot_models_list_the_known_ones_and_suggest_one(
     study = tmp_path / "s.toml"
     study.write_text('[study]\nname = "m"\nstages = ["dart"]\n[base]\nrobot.model = "tallos"\n')
     line = one_line(wb("run", study, "--dry-run"))
-    assert "robot.model" in line and "(talos; did you mean 'talos'?)" in line
+    assert "robot.model" in line and "(g1, icub, romeo, talos; did you mean 'talos'?)" in line
 
 
 # --- selections ---------------------------------------------------------------------------------
