@@ -338,9 +338,11 @@ def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document) -> None:
             lines.append([e.design, e.text, fail, reason])
         doc.h(2, f"Push boundary ({key})")
         doc.p("Largest push (velocity change [m/s]) survived together with every smaller push "
-              "tried (ok and no flag: not diverged, not fallen, commanded ZMP on the true "
-              "support); >= x: every push tried survived, the boundary is at least the "
-              "largest; < x: the smallest push tried already failed.")
+              "tried (survived: what physics allowed, no divergence on the CP model, whose "
+              "plant applies only a ZMP on the soles in contact, no fall in DART; rows of an "
+              "older CP-model plant, which applied the commanded ZMP as it was, also need it "
+              "on the true support); >= x: every push tried survived, the boundary is at least "
+              "the largest; < x: the smallest push tried already failed.")
         doc.table(["design", "boundary [m/s]", "first failure [m/s]", "reason"], lines)
     if by_key:
         png = push_boundary_figure(by_key, fig_dir / "push_boundary.png")

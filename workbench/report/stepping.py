@@ -49,8 +49,9 @@ def boundary_time(rows: list[Row], fig_dir: Path, doc: Document) -> list[Path]:
           f"by {coloured}; a triangle marked >= is a boundary at the top of the pushes tried "
           "(every push of that group survived: the true boundary is at least this), a triangle "
           "down marked < x one below the smallest push x tried (it already failed). A push "
-          "counts as survived when the run has no flag (not diverged, not fallen, the "
-          "commanded ZMP on the true support).")
+          "counts as survived when physics allowed it: no divergence on the CP model (its "
+          "plant applies only a ZMP on the soles in contact), no fall in DART; a run whose "
+          "commanded ZMP left the support keeps its flag in the tables.")
     for stage, by_dir in data.items():
         png = boundary_time_figure(by_dir, styles, f"push boundary against push time ({stage})",
                                    fig_dir / f"boundary_time_{_slug(stage)}.png")
