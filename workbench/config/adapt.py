@@ -68,6 +68,29 @@ def check_crossing(walk: Walk, source, key: str = "walk.footprints") -> None:
                             [fp[i].x, fp[i].y, fp[i].yaw])
 
 
+#: the options of ``mpc.nlp_solver = "gauss_newton"`` (``mpc.nlp_options`` may set them):
+#: name -> (default, low, high, integer). max_iter: Gauss-Newton QPs a tick (1: a real-time
+#: iteration; more iterate towards the NLP's optimum); step_max: the largest touchdown change
+#: of one QP [s]; tol: the iteration stops when no variable moved by more than this.
+GN_OPTIONS = {"max_iter": (1, 1, 1000, True), "step_max": (0.1, 1e-6, 5.0, False),
+              "tol": (1e-10, 0.0, 1.0, False)}
+
+def gn_options(options: dict | None) -> dict:
+    """The Gauss-Newton options, ``options`` (``mpc.nlp_options``) over the defaults; a
+    ValueError naming the key for an unknown or out-of-range one."""
+    out = {k: v[0] for k, v in GN_OPTIONS.items()}
+    for key, v in (options or {}).items():
+        if key not in GN_OPTIONS:
+            raise ValueError(key, f"one of {', '.join(GN_OPTIONS)} (gauss_newton)")
+        _, lo, hi, integer = GN_OPTIONS[key]
+        num = isinstance(v, int) if integer else isinstance(v, (int, float))
+        if isinstance(v, bool) or not num or not lo <= v <= hi:
+            kind = "an integer" if integer else "a number"
+            raise ValueError(key, f"{kind} in [{lo}, {hi}] (gauss_newton)")
+        out[key] = v
+    return out
+
+
 def check_adapt(values: dict, walk: Walk, source) -> None:
     """The ``mpc.adapt*`` keys of a design against its walk (SpecError naming the key)."""
     mode = values["mpc.adapt"]
@@ -104,6 +127,13 @@ def check_adapt(values: dict, walk: Walk, source) -> None:
                             f"[{region.length_min}, {region.length_max}] x "
                             f"[{region.width_min}, {region.width_max}]")
     if mode == "location_timing":
+        if values["mpc.nlp_solver"] == "gauss_newton":
+            try:
+                gn_options(values["mpc.nlp_options"])
+            except ValueError as e:
+                key, expected = e.args
+                raise SpecError(source, f"mpc.nlp_options.{key}", expected,
+                                values["mpc.nlp_options"][key]) from None
         lo, hi = values["mpc.t_ss_min"], values["mpc.t_ss_max"]
         if not lo <= values["walk.t_ss"] <= hi:
             raise SpecError(source, "mpc.t_ss_min", f"single-support bounds [t_ss_min, "

@@ -103,7 +103,7 @@ ENUMS = {
     "mpc.solver": QP_PLUGINS,
     "mpc.backend": ("auto", "c", "python"),
     "mpc.adapt": ("none", "location", "location_timing"),
-    "mpc.nlp_solver": ("ipopt", "sqpmethod"),
+    "mpc.nlp_solver": ("gauss_newton", "ipopt", "sqpmethod"),
 }
 #: dotted key -> (low, high, open_low): the plausible range of a number, checked by
 #: `Design.from_dict` (``open_low``: the low bound itself is excluded). The ranges catch unit

@@ -175,6 +175,25 @@ class LocationQP:
         uba = ca.vertcat(big, con_ub, kin_ub)
         return J, rows, lba, uba, err[:, -1]
 
+    def residuals(self, z, params, dts=None, ref=None):
+        """The weighted residuals r(z) of the cost of `cost_and_rows`: J = 1/2 |r|^2 (the
+        Gauss-Newton form of `workbench.mpc.adapt_timing`); ``dts`` and ``ref`` as there."""
+        M, K, sched = self.M, self.K, self.schedule
+        xi, p_prev, xi_ref, G = params[:4]
+        d_prev = params[12]
+        Pm = ca.horzcat(z[:M], z[M:2 * M]).T
+        Dm = ca.horzcat(z[2 * M:2 * M + K], z[2 * M + K:]).T
+        Xi = _prediction(self.omega, sched, xi, Pm, dts)
+        err = Xi - ((xi_ref if ref is None else ref) + ca.mtimes(Dm, G.T))
+        dP = Pm - ca.horzcat(p_prev, Pm[:, :-1])
+        sq = np.sqrt
+        out = [ca.vec(err * ca.repmat(ca.DM(sq(sched.q)).T, 2, 1)),
+               ca.vec(dP * ca.repmat(ca.DM(sq(sched.r)).T, 2, 1)),
+               ca.vec(Dm * ca.repmat(ca.DM(sq(self.adapt_weights)).T, 2, 1))]
+        if self.change_weight:
+            out.append(ca.vec(Dm - d_prev) * sq(self.change_weight))
+        return ca.vertcat(*out)
+
     def _build(self) -> None:
         params = self.symbols()
         self.param_syms, self.param_names = params, list(PARAM_NAMES)

@@ -38,7 +38,9 @@ import time
 import casadi as ca
 import numpy as np
 
+from ..config.adapt import gn_options
 from .adapt import AdaptInputs, AdaptSolution, LocationQP
+from .solvers.casadi_conic import plugin_options
 from .status import FEAS_TOL, Status
 
 #: the NLP solvers a design may name, with the options this project sets (merged under the
@@ -60,9 +62,14 @@ NLP_OPTIONS = {
                   "qpsol_options": {"print_iter": False, "print_header": False,
                                     "print_info": False, "error_on_fail": False}},
 }
+#: the NLP solvers a design may name
+NLP_SOLVERS = ("gauss_newton", "ipopt", "sqpmethod")
+#: the proximal weight on the touchdown change of a Gauss-Newton QP [1/s^2] (keeps its Hessian
+#: positive definite with mpc.adapt_time_weight = 0; zero at a fixed point, so the optimum is
+#: the NLP's)
+GN_PROX = 1e-8
 #: the shortest time to touchdown beyond the solve period [s]
 MIN_AHEAD = 0.01
-
 
 
 class TimingNLP:
@@ -76,11 +83,17 @@ class TimingNLP:
         self.weight = float(m.adapt_time_weight)
         self.ahead = max(float(m.t_touchdown_min), self.delta + MIN_AHEAD)
         self.tau = np.concatenate([[0.0], design.schedule.prediction_times()])
-        self._build(m.nlp_solver, m.nlp_options)
+        self.solver_name = m.nlp_solver
+        if m.nlp_solver == "gauss_newton":
+            self.gn = gn_options(m.nlp_options)
+            self._build_gn(m.solver, m.solver_options)
+        else:
+            self._build(m.nlp_solver, m.nlp_options)
         self._x0 = None
         self.fallbacks = 0
 
-    def _build(self, solver: str, options: dict) -> None:
+    def _symbols(self):
+        """(x = (z, r), p, J, residuals, rows, lba, uba, terminal error) of the NLP."""
         pb = self.problem
         Np, K = pb.Np, pb.K
         qp = pb.symbols()
@@ -101,18 +114,54 @@ class TimingNLP:
         params[2], params[3] = ca.DM.zeros(2, Np), Gw
         J, rows, lba, uba, term = pb.cost_and_rows(z, params, dts=dts, ref=ref)
         J = J + 0.5 * self.weight * (r - r_plan) ** 2
+        res = ca.vertcat(pb.residuals(z, params, dts=dts, ref=ref),
+                         np.sqrt(self.weight) * (r - r_plan))
+        p = ca.vertcat(*[ca.vec(s) for s in qp], alpha, beta, pre, p_k, xi_td, G_td, r_plan)
+        x = ca.vertcat(z, r)
+        self.n_p = p.numel()
+        #: the NLP's cost J(x, p) (the tests' finite differences)
+        self.cost = ca.Function("cpmpc_timing_cost", [x, p], [J])
+        return x, p, J, res, rows, lba, uba, term
+
+    def _build_gn(self, plugin: str, options: dict) -> None:
+        """The Gauss-Newton QP of a tick in x = (z, r), linearised at x_lin: the residuals
+        r(x_lin) + dr/dx (x - x_lin), the ZMP and kinematic rows (linear in z, independent of
+        r), the terminal rows linearised; the touchdown bounds are set per solve."""
+        pb = self.problem
+        x, p, _, res, rows, lba, uba, term = self._symbols()
+        xl = ca.SX.sym("x_lin", x.numel())
+        Jr = ca.substitute(ca.jacobian(res, x), x, xl)
+        r0 = ca.substitute(res, x, xl)
+        H = ca.mtimes(Jr.T, Jr)
+        n = x.numel()
+        H[n - 1, n - 1] = H[n - 1, n - 1] + GN_PROX
+        g = ca.mtimes(Jr.T, r0 - ca.mtimes(Jr, xl))
+        g[n - 1] = g[n - 1] - GN_PROX * xl[n - 1]
+        A = ca.jacobian(rows, x)
+        if pb.n_term:
+            Jt = ca.substitute(ca.jacobian(term, x), x, xl)
+            c = ca.substitute(term, x, xl) - ca.mtimes(Jt, xl)
+            A = ca.vertcat(A, Jt)
+            lba, uba = ca.vertcat(lba, -c), ca.vertcat(uba, -c)
+        H, A = ca.densify(H), ca.densify(A)
+        self.gn_data = ca.Function("cpmpc_timing_gn_data", [p, xl], [H, g, A, lba, uba],
+                                   ["p", "x_lin"], ["h", "g", "a", "lba", "uba"])
+        self.conic = ca.conic("cpmpc_timing_gn", plugin, {"h": H.sparsity(),
+                                                          "a": A.sparsity()},
+                              plugin_options(plugin, options))
+        self.constraints = None
+
+    def _build(self, solver: str, options: dict) -> None:
+        pb = self.problem
+        x, p, J, _, rows, lba, uba, term = self._symbols()
         g = rows
         if pb.n_term:
             g = ca.vertcat(rows, term)
             lba, uba = ca.vertcat(lba, ca.DM.zeros(2)), ca.vertcat(uba, ca.DM.zeros(2))
-        p = ca.vertcat(*[ca.vec(s) for s in qp], alpha, beta, pre, p_k, xi_td, G_td, r_plan)
-        self.n_p = p.numel()
         opts = {**NLP_OPTIONS[solver], **(options or {})}
-        self.solver_name = solver
-        self.nlp = ca.nlpsol("cpmpc_timing", solver, {"x": ca.vertcat(z, r), "p": p, "f": J,
-                                                       "g": g}, opts)
+        self.nlp = ca.nlpsol("cpmpc_timing", solver, {"x": x, "p": p, "f": J, "g": g}, opts)
         self.bounds = ca.Function("cpmpc_timing_bounds", [p], [lba, uba])
-        self.constraints = ca.Function("cpmpc_timing_g", [ca.vertcat(z, r), p], [g])
+        self.constraints = ca.Function("cpmpc_timing_g", [x, p], [g])
 
     def window(self, walk, t: float, first: int):
         """(r_0, r_min, r_max, stance k) when the touchdown of footprint `first` can move at
@@ -155,10 +204,19 @@ class TimingNLP:
         p = np.concatenate([np.ravel(np.asarray(v, float), order="F") for v in params]
                            + [alpha, beta, pre, lin.footprints[k].center, xi_td, G_td,
                               [r_plan]])
-        lbg, ubg = (np.array(b).ravel() for b in self.bounds(p))
         free = np.full(2 * pb.M, np.inf)
         lbx = np.concatenate([-free, d_lb, [lo]])
         ubx = np.concatenate([free, d_ub, [hi]])
+        if self.solver_name == "gauss_newton":
+            if start is None:
+                return self._failed()
+            x0 = np.concatenate([start.P[:, 0], start.P[:, 1], start.D[:, 0], start.D[:, 1],
+                                 [r0]])
+            x, its = self._gauss_newton(p, x0, lbx, ubx)
+            if x is None:
+                return self._failed()
+            return self._solution(x, t, r0, t0, its, "gauss_newton")
+        lbg, ubg = (np.array(b).ravel() for b in self.bounds(p))
         if start is not None:
             x0 = np.concatenate([start.P[:, 0], start.P[:, 1], start.D[:, 0], start.D[:, 1],
                                  [r0]])
@@ -182,15 +240,51 @@ class TimingNLP:
             return self._failed()
         self._x0 = x.copy()
         self._x0[-1] = x[-1] - d  # the next tick is one solve period later
-        M, K = pb.M, pb.K
+        return self._solution(x, t, r0, t0, int(stats.get("iter_count", 0)),
+                              str(stats.get("return_status", "")))
+
+    def _solution(self, x, t: float, r0: float, t0: float, its: int, st: str):
+        M, K = self.problem.M, self.problem.K
         P = np.stack([x[:M], x[M:2 * M]], axis=1)
         D = np.stack([x[2 * M:2 * M + K], x[2 * M + K:2 * M + 2 * K]], axis=1)
         r = float(x[-1])
         return AdaptSolution(P, D, Status.OK, 1, time.perf_counter() - t0,
-                             t_touchdown=t + r,
-                             iterations=int(stats.get("iter_count", 0)),
-                             plugin_status=str(stats.get("return_status", "")),
+                             t_touchdown=t + r, iterations=its, plugin_status=st,
                              t_control=self.warp(self.inputs.t_control, r0, r))
+
+    def gn_qp(self, p, x_lin, lbx, ubx):
+        """The Gauss-Newton QP at x_lin as arrays (H, g, A, lba, uba, lbx, ubx): the touchdown
+        bounded within [lbx, ubx] and within step_max of x_lin's."""
+        H, g, A, lba, uba = (np.array(v) for v in self.gn_data(p, x_lin))
+        lo, hi = np.array(lbx, float), np.array(ubx, float)
+        step = self.gn["step_max"]
+        lo[-1] = max(lo[-1], x_lin[-1] - step)
+        hi[-1] = min(hi[-1], x_lin[-1] + step)
+        return H, g.ravel(), A, lba.ravel(), uba.ravel(), lo, hi
+
+    def _gauss_newton(self, p, x_lin, lbx, ubx):
+        """(x, QPs solved): Gauss-Newton QPs from x_lin (module docstring), at most max_iter,
+        until no variable moves by more than tol; (None, n) when the first QP failed (a later
+        failure keeps the last accepted iterate)."""
+        x, its = None, 0
+        for its in range(1, int(self.gn["max_iter"]) + 1):
+            H, g, A, lba, uba, lo, hi = self.gn_qp(p, x_lin, lbx, ubx)
+            try:
+                sol = self.conic(h=H, g=g, a=A, lba=lba, uba=uba, lbx=lo, ubx=hi, x0=x_lin)
+            except RuntimeError:
+                return x, its
+            xn = np.array(sol["x"]).ravel()
+            Ax = A @ xn if np.all(np.isfinite(xn)) else xn
+            if not self.conic.stats().get("success", False) or \
+                    not np.all(np.isfinite(xn)) or np.any(Ax < lba - FEAS_TOL) or \
+                    np.any(Ax > uba + FEAS_TOL) or np.any(xn < lo - FEAS_TOL) or \
+                    np.any(xn > hi + FEAS_TOL):
+                return x, its
+            moved = float(np.max(np.abs(xn - x_lin)))
+            x = x_lin = xn
+            if moved <= self.gn["tol"]:
+                break
+        return x, its
 
     def warp(self, tau, r0: float, r: float) -> np.ndarray:
         """phi(tau) of the module docstring: the time from now [s] a schedule time tau stands
