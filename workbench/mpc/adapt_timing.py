@@ -178,15 +178,12 @@ class TimingNLP:
             return None
         return r0, lo, hi, k
 
-    def solve(self, walk, t: float, params: tuple, d_lb, d_ub, first: int, start=None):
-        """One tick's NLP, or None when the timing cannot move now or the NLP failed (the
-        caller then uses the QP at the executed timing). ``start``: the QP's solution of the
-        tick (`AdaptSolution`), the NLP's initial point (feasible at r = r_0)."""
+    def tick(self, walk, t: float, params: tuple, d_lb, d_ub, first: int):
+        """(p, lbx, ubx, r_0) of the tick's NLP (parameters, bounds of x = (z, r), the
+        executed touchdown from now), or None when the timing cannot move now."""
         win = self.window(walk, t, first)
         if win is None:
-            self._x0 = None
             return None
-        t0 = time.perf_counter()
         r0, lo, hi, k = win
         pb, d = self.problem, self.delta
         tau = self.tau
@@ -207,6 +204,19 @@ class TimingNLP:
         free = np.full(2 * pb.M, np.inf)
         lbx = np.concatenate([-free, d_lb, [lo]])
         ubx = np.concatenate([free, d_ub, [hi]])
+        return p, lbx, ubx, r0
+
+    def solve(self, walk, t: float, params: tuple, d_lb, d_ub, first: int, start=None):
+        """One tick's NLP, or None when the timing cannot move now or the NLP failed (the
+        caller then uses the QP at the executed timing). ``start``: the QP's solution of the
+        tick (`AdaptSolution`), the NLP's initial point (feasible at r = r_0)."""
+        t0 = time.perf_counter()
+        data = self.tick(walk, t, params, d_lb, d_ub, first)
+        if data is None:
+            self._x0 = None
+            return None
+        p, lbx, ubx, r0 = data
+        pb, d = self.problem, self.delta
         if self.solver_name == "gauss_newton":
             if start is None:
                 return self._failed()
