@@ -7,14 +7,19 @@ to change), a COM velocity push at mid single support of step 2 (t = 2.3 s, the 
 stands, the left swings; ``--t-push``), outward (+y, toward the swing leg) and inward (-y)
 (``--directions``, also fwd: +x), on a ladder of 0.05 m/s rungs from 0.05 m/s
 up to the first rung that diverges (or ``--top``), for the fixed design ("none"), ``location``
-and ``location_timing`` (IPOPT). Per rung: survived or not, the commanded ZMP's largest
-distance outside the true support (``zmp_violation_max_mm``) and the time the plant saturated
-the applied ZMP on the support's edge (``zmp_saturated_s``). The last line per mode and
-direction: the largest commanded violation of the survived rungs (the MPC must stay within
-1 mm of the support).
+and ``location_timing`` solved by Gauss-Newton QPs (``location_timing@gauss_newton``, the
+default ``mpc.nlp_solver``) and by IPOPT (``location_timing@ipopt``, the reference). Per rung:
+survived or not, the commanded ZMP's largest distance outside the true support
+(``zmp_violation_max_mm``) and the time the plant saturated the applied ZMP on the support's
+edge (``zmp_saturated_s``). The last line per mode and direction: the boundary (the largest
+rung survived with every smaller one, and the largest survived at all when survival is not
+monotonic) and the largest commanded violation of the survived rungs (the MPC must stay
+within 1 mm of the support). Then the per-tick cost of each mode: the wall time of the whole
+Python controller step (for location_timing the location QP and the timing solve) on the
+walk pushed outward at 0.3 m/s, median and max [us].
 
-    .venv/bin/python benchmarks/bench_adapt_ladder.py [--modes none,location] [--design D]
-        [--t-push 2.75] [--directions out,in,fwd] [--json out.json]
+    .venv/bin/python benchmarks/bench_adapt_ladder.py [--modes none,location_timing@ipopt]
+        [--design D] [--t-push 2.75] [--directions out,in,fwd] [--json out.json]
 """
 
 from __future__ import annotations
@@ -23,12 +28,15 @@ import argparse
 import json
 import time
 
+import numpy as np
+
 from workbench.config import Design, Scenario
+from workbench.mpc.controller import make_controller
 from workbench.sim.nominal import simulate_nominal
 
 BASE = {"walk.n_steps": 4, "walk.t_final": 1.0, "mpc.terminal": "none", "mpc.backend": "python"}
 SCHEDULES = {"C": "table1", "D": "table2_3"}
-MODES = ("none", "location", "location_timing")
+MODES = ("none", "location", "location_timing@ipopt", "location_timing@gauss_newton")
 DIRECTIONS = {"out": (0.0, 1.0), "in": (0.0, -1.0), "fwd": (1.0, 0.0)}
 T_PUSH = 2.3
 RUNG = 0.05
@@ -51,6 +59,42 @@ def ladder(design: Design, u, top: float, t_push: float = T_PUSH) -> list[dict]:
     return rows
 
 
+def mode_keys(mode: str) -> dict:
+    """The design keys of a mode ``adapt[@nlp_solver]``."""
+    adapt, _, nlp = mode.partition("@")
+    return {"mpc.adapt": adapt, **({"mpc.nlp_solver": nlp} if nlp else {})}
+
+
+def tick_cost(design: Design, v: float = 0.3) -> dict:
+    """Median and max wall time [us] of the controller's step, per tick, on the walk pushed
+    outward at v [m/s] (from Python: the whole step, inputs, solves and write-back)."""
+    ctrl = make_controller(design)
+    step, times = ctrl.step, []
+
+    def timed(*args):
+        t0 = time.perf_counter()
+        out = step(*args)
+        times.append(time.perf_counter() - t0)
+        return out
+
+    ctrl.step = timed
+    sc = Scenario.from_dict({"name": "p", "pushes": [{"t": T_PUSH, "dv": [0.0, v]}]})
+    m = simulate_nominal(design, sc, controller=ctrl).metrics
+    us = np.array(times) * 1e6
+    return {"median_us": float(np.median(us)), "max_us": float(us.max()), "ticks": len(us),
+            "diverged": bool(m["diverged"])}
+
+
+def boundary(rows: list[dict]) -> tuple[float, float]:
+    """(largest rung survived with every smaller one, largest survived at all) [m/s]."""
+    mono = 0.0
+    for r in rows:
+        if not r["survived"]:
+            break
+        mono = r["v"]
+    return mono, max((r["v"] for r in rows if r["survived"]), default=0.0)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--modes", default=",".join(MODES))
@@ -69,7 +113,7 @@ def main() -> None:
     print(f"design {a.design}, ds_polygon {a.ds_polygon}, push at {a.t_push} s, rungs of "
           f"{RUNG} m/s: v [m/s]  survived  zmp_violation_max_mm  zmp_saturated_s")
     for mode in a.modes.split(","):
-        d = base.with_updates(**{"mpc.adapt": mode})
+        d = base.with_updates(**mode_keys(mode))
         for name in a.directions.split(","):
             t1 = time.perf_counter()
             rows = ladder(d, DIRECTIONS[name], a.top, a.t_push)
@@ -79,9 +123,25 @@ def main() -> None:
                 print(f"  {r['v']:5.2f}  {'yes' if r['survived'] else 'NO ':3s}  "
                       f"{r['zmp_violation_max_mm']:10.3f}  {r['zmp_saturated_s']:8.3f}")
             ok = [r["zmp_violation_max_mm"] for r in rows if r["survived"]]
-            best = max((r["v"] for r in rows if r["survived"]), default=0.0)
-            print(f"  survived up to {best:.2f} m/s; commanded violation of survived rungs "
-                  f"max {max(ok, default=0.0):.6f} mm ({time.perf_counter() - t1:.0f} s)")
+            mono, best = boundary(rows)
+            out["boundaries"] = {**out.get("boundaries", {}), f"{mode} {name}": mono}
+            print(f"  boundary {mono:.2f} m/s (survived up to {best:.2f}); commanded violation "
+                  f"of survived rungs max {max(ok, default=0.0):.6f} mm "
+                  f"({time.perf_counter() - t1:.0f} s)")
+    print("per tick, pushed walk (0.3 m/s out), whole controller step from Python [us]:")
+    out["ticks"] = {}
+    for mode in a.modes.split(","):
+        c = tick_cost(base.with_updates(**mode_keys(mode)))
+        out["ticks"][mode] = c
+        print(f"  {mode:30s} median {c['median_us']:8.0f}  max {c['max_us']:8.0f}  "
+              f"({c['ticks']} ticks{', diverged' if c['diverged'] else ''})")
+    print("side by side, boundary [m/s] (" + ", ".join(a.directions.split(",")) +
+          ") and tick median / max [us]:")
+    for mode in a.modes.split(","):
+        b = "  ".join(f"{out['boundaries'][f'{mode} {n}']:.2f}"
+                      for n in a.directions.split(","))
+        c = out["ticks"][mode]
+        print(f"  {mode:30s} {b}   {c['median_us']:.0f} / {c['max_us']:.0f}")
     out["wall_s"] = time.perf_counter() - t0
     print(f"wall {out['wall_s']:.0f} s")
     if a.json:

@@ -86,7 +86,8 @@ KEYS: dict[str, tuple] = {
                             "frozen, time and footprint (how fast a swing can still re-target)"),
     "mpc.adapt_time_weight": (100.0, _NUM, "location_timing: penalty of a touchdown time change "
                               "from the plan [1/s^2]"),
-    "mpc.nlp_solver": ("ipopt", _STR, "location_timing: ipopt | sqpmethod (CasADi nlpsol)"),
+    "mpc.nlp_solver": ("gauss_newton", _STR, "location_timing: gauss_newton (a convex QP a "
+                       "tick, real time) | ipopt | sqpmethod (CasADi nlpsol, the reference)"),
     "mpc.nlp_options": ({}, _ANY, "location_timing: options merged into the NLP solver's"),
     "sim.dt": (0.001, _NUM, "plant integration and metrics sampling [s]"),
     "sim.duration": (None, _NUM, "simulated time [s] (default: the whole walk)"),
@@ -216,7 +217,7 @@ class MPCSection:
     t_ss_max: float = 1.2
     t_touchdown_min: float = 0.1
     adapt_time_weight: float = 100.0
-    nlp_solver: str = "ipopt"
+    nlp_solver: str = "gauss_newton"
     nlp_options: dict = field(default_factory=dict)
 
     def adapt_weights(self) -> tuple:

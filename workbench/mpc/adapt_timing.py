@@ -5,9 +5,29 @@ During a single support, the remaining time r until the swing foot touches down 
 decision variable next to the ZMPs and the footprint deviations of `workbench.mpc.adapt`, within
 ``mpc.t_ss_min <= (single support) <= mpc.t_ss_max`` and r >= ``mpc.t_touchdown_min`` (and
 the solve period + 10 ms): a touchdown closer than that is frozen. The
-prediction becomes nonlinear in r, so the tick is an NLP built by CasADi and solved by IPOPT
-(``nlpsol("ipopt")``) or CasADi's ``sqpmethod`` (``mpc.nlp_solver``), warm-started from the
-previous tick.
+prediction becomes nonlinear in r, so the tick is an NLP built by CasADi, solved by
+Gauss-Newton QPs (``mpc.nlp_solver = "gauss_newton"``, the default; below) or, as reference
+solvers, by IPOPT (``nlpsol("ipopt")``) or CasADi's ``sqpmethod``, started at the tick's
+location QP.
+
+**Gauss-Newton (a real-time iteration).** The NLP's cost is a sum of squares, 1/2 |e(z, r)|^2
+(`LocationQP.residuals` and the timing term), and for a fixed r its residuals are linear in z
+and its rows independent of r. Each tick linearises e in x = (z, r) at the tick's location
+plan: r_0 the executed touchdown (the previous tick's choice) and z_0 the location QP's
+solution there, e ~ e(x_0) + de/dx (x - x_0). That is the location QP with one more
+variable, the touchdown: Hessian (de/dx)^T de/dx, the same ZMP and kinematic rows (a zero
+column for r; "hard" terminal rows linearised), r within the timing window and within
+``step_max`` of r_0 (``mpc.nlp_options``, default 0.1 s), solved by the design's QP plugin
+(``mpc.solver``, daqp) and accepted. With r held at r_0 it is the location QP exactly; its
+gradient is the NLP's (the tests' finite differences), so ``max_iter`` > 1 (QPs from the new
+point, until no variable moves by more than ``tol``) converges to the NLP's optimum (a fixed
+point of Gauss-Newton is a KKT point of the least squares). A proximal 1/2 GN_PROX (r - r_0)^2
+keeps the Hessian definite with ``mpc.adapt_time_weight = 0`` (zero at a fixed point). A QP
+that fails (status, non-finite, a row or bound off by more than FEAS_TOL) falls back, like a
+failed NLP, to the location QP at the executed timing (its own fallback chain included).
+(Khadiv et al. 2020 make location and timing jointly linear with tau = exp(omega T); here
+the touchdown's effect is linearised instead, which keeps the location QP's rows and the
+warped schedule as they are.)
 
 **How a moving touchdown maps onto the schedule.** The schedule's samples stay what they are on
 the controller's own clock; the touchdown moves the time they stand for. With tau the time from
