@@ -1,12 +1,14 @@
 """Step adaptation on the CP model, side by side in one run: push boundaries, the cost without
-pushes, and the per-tick solve times of the QP, IPOPT and sqpmethod (issue 9's targets).
+pushes, and the per-tick solve times of the QP, Gauss-Newton, IPOPT and sqpmethod (issue 9's
+targets; location_timing's boundaries with the default mpc.nlp_solver, gauss_newton).
 
 For design C (``--design``) and each ``mpc.adapt`` mode, a bisection finds the largest COM
 velocity push [m/s] survived at mid single support of step 2 (t = 2.3 s, the right foot stands,
 the left swings) in three directions: toward the swing leg (+y, where it can step), forward (+x)
 and toward the stance leg (-y). The ratios are to the fixed design ("none") of the same run.
 Then the nominal walk's CP error of each mode against "none", and the per-tick wall time of the
-location QP, of IPOPT and of sqpmethod (location_timing) on the same pushed walk, from Python.
+location QP, of Gauss-Newton, IPOPT and sqpmethod (location_timing) on the same pushed walk,
+from Python.
 
     .venv/bin/python benchmarks/bench_adapt.py [--design C] [--iters 8] [--json out.json]
 """
@@ -74,9 +76,9 @@ def main() -> None:
     out["cp_err_rms_mm"] = e
     print("nominal CP error rms [mm]: " + ", ".join(
         f"{m} {e[m]:.3f} ({e[m] / e['none'] - 1:+.1%})" for m in MODES))
-    runs = {"location QP": designs["location"], "location_timing IPOPT": designs[
-        "location_timing"], "location_timing sqpmethod": designs["location_timing"].with_updates(
-        **{"mpc.nlp_solver": "sqpmethod"})}
+    runs = {"location QP": designs["location"]} | {
+        f"location_timing {s}": designs["location_timing"].with_updates(
+            **{"mpc.nlp_solver": s}) for s in ("gauss_newton", "ipopt", "sqpmethod")}
     print("per tick, pushed walk (0.3 m/s +y), from Python [us]:")
     for name, d in runs.items():
         t = tick_times(d)

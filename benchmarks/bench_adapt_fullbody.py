@@ -8,9 +8,9 @@ mode the boundary is the largest impulse [N s] of the ladder lo, lo + step, ... 
 every smaller one (the study's definition; the ladder stops at the first fall or at hi), and
 the table gives the ratio of each mode's boundary to that of the first mode. ``--bisect``
 bisects [lo, hi] instead (``--iters`` runs after the two brackets). A mode ``location:0.08`` runs
-``location`` with ``mpc.adapt_deviation_max = 0.08``; ``location_timing@sqpmethod`` sets
-``mpc.nlp_solver``; ``--set KEY=VALUE`` sets a design key for every mode; ``--direction in``
-pushes toward the stance leg (-y). Every run is listed (+ survived, x fell): on TALOS survival
+``location`` with ``mpc.adapt_deviation_max = 0.08``; ``location_timing@ipopt`` sets
+``mpc.nlp_solver`` (``location_timing`` alone: the default, gauss_newton); ``--set KEY=VALUE``
+sets a design key for every mode; ``--direction in`` pushes toward the stance leg (-y). Every run is listed (+ survived, x fell): on TALOS survival
 is not monotonic in the impulse, so a bisection's bracket is that of its path, not a proof
 that every smaller push is survived (the ladder is).
 
