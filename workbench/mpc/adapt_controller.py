@@ -76,7 +76,9 @@ class AdaptiveController:
                 abs(t_touchdown - self.walk.touchdown(first)) > 1e-9:  # (not rounding noise)
             k = first - 1  # footprint `first` lands at the end of step first - 1
             ss = list(self.walk.single_supports)
-            ss[k - 1] = float(t_touchdown) - (self.walk.step_start(k) + self.walk.t_ds)
+            # (on the 1 ns grid: a touchdown at a bound, t + 0.1 = 2.4200000000000004, would
+            # put its liftoff a rounding error after a tick, the support of the tick unclear)
+            ss[k - 1] = round(float(t_touchdown) - (self.walk.step_start(k) + self.walk.t_ds), 9)
         self.walk = self.walk.with_plan(moved, ss)
         self.reference = self.inputs.reference(self.walk)
 
