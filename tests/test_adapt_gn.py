@@ -119,3 +119,9 @@ def test_bad_gauss_newton_options_are_refused_naming_the_key(opts, key):
     with pytest.raises(SpecError) as e:
         Design.from_dict({**GN, "mpc.nlp_options": opts}, "d.toml")
     assert key in str(e.value) and "d.toml" in str(e.value)
+
+
+def test_timing_bounds_that_exclude_the_planned_single_support_are_refused():
+    with pytest.raises(SpecError) as e:
+        Design.from_dict({**GN, "mpc.t_ss_min": 0.9, "mpc.t_ss_max": 1.2}, "d.toml")
+    assert "mpc.t_ss_min" in str(e.value) and "walk.t_ss" in str(e.value)
