@@ -6,11 +6,17 @@ velocity push of v [m/s] along the unit vector u at t = 0 the CP is xi_0 + v u /
 CP before it). The ZMP is constant on samples of ``dt`` and lies in the sole in force (an
 axis-aligned rectangle of half sizes ``half`` about the foot's centre; the stance foot until the
 first touchdown T, footprint k from T + (k - 1) ``t_step`` on; no double support: the next foot
-takes over at once, which only widens what is possible). Footprint k lies in the box
+takes over at once, which narrows what is possible a little, the double support's hull being
+wider than either sole). Footprint k lies in the box
 ``lo_k <= c_k - c_{k-1} <= hi_k`` (world axes: the caller turns the kinematic region into it).
 Captured: at the end of the horizon (``t_hold`` after the last touchdown) the CP lies in the last
-sole, where a ZMP under it holds it for ever. For each T of ``t_touchdown`` the program
-maximises v (scipy's HiGHS); the limit is the largest over T.
+sole, where a ZMP under it holds it for ever. For each number of steps and each T of
+``t_touchdown`` the program maximises v (scipy's HiGHS); the limit is the largest of them.
+On design C's walk (4 steps, the push at 2.3 s, the default region, T from 0.1 s after the push
+to 0.4 s after the planned touchdown, the first step taken, three at most, the soles of
+model.foot_length x model.foot_width) it gives 1.12 m/s outward and 0.296 inward (issue 20
+quotes 1.09 / 0.305 from a formulation with the double support's hull and its own
+assumptions; not reconciled yet).
 
 Closed form (the test): one sole, no step, the CP at the sole's centre: v_max = omega half·|u|
 along an axis (the CP may start at most at the sole's edge; with the ZMP on that edge it stays).
@@ -93,12 +99,17 @@ def _solve(omega, xi0, u, stance, half, boxes, T, t_step, t_hold, dt):
 
 def capture_limit(omega: float, xi0, u, stance, half, boxes=(), t_touchdown=(0.0,),
                   t_step: float = 0.9, t_hold: float = 1.0, dt: float = 0.01) -> CaptureLimit:
-    """The capture limit (module docstring). ``boxes``: per step (lo (2,), hi (2,)) of
-    c_k - c_{k-1} [m]; ``t_touchdown``: the candidate touchdown times of the first step after
-    the push [s] (ignored without steps); ``t_step``: the time between later touchdowns [s]."""
+    """The capture limit (module docstring), captured within at most len(``boxes``) steps
+    (the best of 1, 2, ... steps: the first is taken; none without ``boxes``). ``boxes``: per step (lo (2,), hi (2,)) of c_k - c_{k-1}
+    [m]; ``t_touchdown``: the candidate touchdown times of the first step after the push [s];
+    ``t_step``: the time between later touchdowns [s]."""
     best = CaptureLimit(0.0, None, np.zeros((0, 2)))
-    for T in (t_touchdown if boxes else (None,)):
-        out = _solve(omega, xi0, u, stance, half, list(boxes), T or 0.0, t_step, t_hold, dt)
-        if out is not None and out[0] > best.v:
-            best = CaptureLimit(out[0], None if T is None else float(T), out[1])
+    # the first step is taken (the swing foot lands within the timing window), later ones
+    # may be: captured after N steps, 1 <= N <= len(boxes)
+    for N in range(1 if len(boxes) else 0, len(boxes) + 1):
+        for T in (t_touchdown if N else (None,)):
+            out = _solve(omega, xi0, u, stance, half, list(boxes[:N]), T or 0.0, t_step,
+                         t_hold, dt)
+            if out is not None and out[0] > best.v + 1e-12:
+                best = CaptureLimit(out[0], None if T is None else float(T), out[1])
     return best
