@@ -16,7 +16,8 @@ On design C's walk (4 steps, the push at 2.3 s, the default region, T from 0.1 s
 to 0.4 s after the planned touchdown, the first step taken, three at most, the soles of
 model.foot_length x model.foot_width) it gives 1.12 m/s outward and 0.296 inward (issue 20
 quotes 1.09 / 0.305 from a formulation with the double support's hull and its own
-assumptions; not reconciled yet).
+assumptions; not reconciled yet). Without the double support's hull it is not an upper bound:
+location_timing survives 0.30 m/s inward on that walk (benchmarks/bench_adapt_ladder.py).
 
 Closed form (the test): one sole, no step, the CP at the sole's centre: v_max = omega half·|u|
 along an axis (the CP may start at most at the sole's edge; with the ZMP on that edge it stays).
