@@ -227,9 +227,10 @@ class TimingNLP:
         return p, lbx, ubx, r0
 
     def solve(self, walk, t: float, params: tuple, d_lb, d_ub, first: int, start=None):
-        """One tick's NLP, or None when the timing cannot move now or the NLP failed (the
-        caller then uses the QP at the executed timing). ``start``: the QP's solution of the
-        tick (`AdaptSolution`), the NLP's initial point (feasible at r = r_0)."""
+        """One tick's NLP (Gauss-Newton QPs or the nlpsol solver), or None when the timing
+        cannot move now or the solve failed (the caller then uses the QP at the executed
+        timing). ``start``: the QP's solution of the tick (`AdaptSolution`), the NLP's initial
+        point (feasible at r = r_0), Gauss-Newton's linearisation point (required)."""
         t0 = time.perf_counter()
         data = self.tick(walk, t, params, d_lb, d_ub, first)
         if data is None:
