@@ -155,12 +155,15 @@
   // ---- time ----
   var slider = document.getElementById("slider"), label = document.getElementById("time");
   var button = document.getElementById("play"), frame = 0, playing = false, t0 = 0, w0 = 0;
+  var fell = document.getElementById("fell");
   slider.max = String(n - 1);
   function show(k) {
     frame = Math.max(0, Math.min(n - 1, k | 0));
     pose(frame); floor(frame); camera(frame);
     slider.value = String(frame);
     label.textContent = T[frame].toFixed(2) + " / " + T[n - 1].toFixed(2) + " s";
+    // the fall: from its time on (or at the last sample, the run stops there)
+    fell.hidden = !(D.fall && (T[frame] >= D.fall.t - 1e-6 || frame === n - 1));
     viewer.set_dirty();
   }
   function setPlaying(on) {
@@ -186,6 +189,7 @@
   show(k0);
   requestAnimationFrame(tick);
   window.replay = {frames: n, show: show, frame: function () { return frame; },
+    fell: function () { return fell.hidden ? "" : fell.textContent; },
     matrices: function () { return robot.map(function (g) {
       return Array.prototype.slice.call(g.mesh.matrix.elements); }); }};
 })();
