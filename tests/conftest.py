@@ -1,5 +1,10 @@
+import sys
+
 import numpy as np
 import pytest
+
+#: the `workbench` command of the tests' subprocesses: this interpreter, the package under test
+WORKBENCH = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
 
 
 @pytest.fixture

@@ -4,14 +4,12 @@ import json
 import re
 import socket
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import WORKBENCH
 
 from workbench.study import Store
-
-WORKBENCH = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
 
 GOOD = """
 [study]

@@ -7,11 +7,11 @@ import csv
 import os
 import re
 import subprocess
-import sys
 from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
+from conftest import WORKBENCH
 
 from workbench import cli
 from workbench.cli import main
@@ -19,7 +19,6 @@ from workbench.config import Design
 from workbench.errors import SpecError, WorkbenchError
 
 REPO = Path(__file__).resolve().parents[1]
-WORKBENCH = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
 
 TWO_BY_TWO = """
 [study]

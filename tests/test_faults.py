@@ -12,12 +12,11 @@ import time
 from pathlib import Path
 
 import pytest
+from conftest import WORKBENCH
 
 from workbench.errors import SpecError
 from workbench.study import Store, load_study
 from workbench.study.store import LOCK_NAME, OutDirLock, check_out_dir
-
-WORKBENCH = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
 
 STUDY = """
 [study]

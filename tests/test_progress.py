@@ -11,17 +11,15 @@ import pty
 import re
 import select
 import subprocess
-import sys
 import time
 
 import pytest
+from conftest import WORKBENCH
 
 from workbench.report.analysis import RANK_METRIC
 from workbench.study import Store, parse_study
 from workbench.study import progress as prog
 from workbench.study.progress import Best, Progress, main_metric
-
-WORKBENCH = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
 
 TINY = """
 [study]

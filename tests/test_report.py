@@ -2,11 +2,10 @@
 
 import csv
 import subprocess
-import sys
+
+from conftest import WORKBENCH
 
 from workbench.study import LocalExecutor, parse_study, run_study
-
-WORKBENCH = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
 
 STUDY = """
 [study]

@@ -4,13 +4,12 @@ import os
 import signal
 import sqlite3
 import subprocess
-import sys
 import time
 from pathlib import Path
 
-from workbench.study import LocalExecutor, Store, load_study, run_study
+from conftest import WORKBENCH
 
-WORKBENCH = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
+from workbench.study import LocalExecutor, Store, load_study, run_study
 
 SHORT = """
 [study]

@@ -6,16 +6,14 @@ report rewrite replaces only the report's own files in figures/."""
 import json
 import shutil
 import subprocess
-import sys
 
 import pytest
+from conftest import WORKBENCH
 
 from workbench import codegen
 from workbench.cli import main
 from workbench.config import Design
 from workbench.errors import SpecError
-
-WORKBENCH = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
 
 STUDY = """
 [study]
