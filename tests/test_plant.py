@@ -250,3 +250,49 @@ def test_the_support_in_force_over_a_span_is_the_single_support_inside_it():
         for s in np.linspace(t0, t0 + 0.01, 7):
             assert f <= set(w.phase_feet_index(int(w.phase_index(s)))) or \
                 (t0 < ss_end < t0 + 0.01 and t0 < lift < t0 + 0.01), (t0, s)
+
+
+# --- one convention at a support change a rounding error after a tick ------------------------
+def test_a_support_change_one_ulp_after_a_tick_is_in_force_at_the_tick_everywhere():
+    """A liftoff a rounding error after a tick (an adapted touchdown on the 1 ns grid, summed
+    with the double support): the command of that tick is applied over the single support that
+    follows. The MPC's applied sample (`phase_in_force_at`, `phase_in_force`), the plant's
+    projection (`_Support`) and the violation metric all take that support, checked here against
+    the phase at the middle of the tick (no rounding convention at all) and the soles written
+    out; a footprint landing one ulp after t stands at t (`first_variable`)."""
+    from workbench.mpc.adapt import AdaptInputs
+    from workbench.model.walk import straight_walk
+    from workbench.sim.nominal import _Support
+
+    dt, i = 0.001, 2808
+    walk = None
+    ss1 = 0.808
+    for _ in range(200):  # a single support whose liftoff lands 1..a few ulps after tick i
+        ss1 = float(np.nextafter(ss1, np.inf))
+        w = straight_walk(3, t_ss_steps=(0.8, ss1, 0.8, 0.8))
+        lift = w.touchdown(3) + w.t_ds
+        if 0.0 < lift - i * dt < 1e-12 and abs(float(w.phase_starts()[6]) - lift) < 1e-15:
+            walk = w
+            break
+    assert walk is not None
+    t = i * dt
+    starts = walk.phase_starts()
+    mid = int(np.searchsorted(starts, t + 0.5 * dt, side="right") - 1)  # SS on foot 3
+    assert len(walk.phase_feet_index(mid)) == 1 and walk.phase_feet_index(mid) == (3,)
+    assert int(walk.phase_in_force_at(t)) == mid
+    assert walk.phase_in_force(t, t + 0.01) == mid
+    # a command inside the double support's hull (between the feet), off foot 3
+    p = 0.5 * (walk.footprints[2].center + walk.footprints[3].center)
+    foot3 = sole_hull(walk, t + 0.5 * dt)
+    assert distance_outside(p, sole_hull(walk, t - 0.5 * dt)) == 0.0 and \
+        distance_outside(p, foot3) > 0.04
+    assert walk.violation([t], [p])[0] == pytest.approx(distance_outside(p, foot3), abs=1e-12)
+    applied, pieces = _Support(walk, dt).stretch(i, i + 10, tuple(p.tolist()))
+    assert pieces is None
+    np.testing.assert_allclose(applied, nearest_on_edges(p, foot3), atol=1e-12)
+    # the footprint that lands one ulp after t is no longer a variable of the location QP
+    d = Design.from_dict({**C, "mpc.adapt": "location"})
+    inputs = AdaptInputs(d, walk)
+    td = walk.touchdown(3)
+    assert inputs.first_variable(walk, np.nextafter(td, -np.inf)) == 4
+    assert inputs.first_variable(walk, td - 1e-6) == 3

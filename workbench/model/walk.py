@@ -36,6 +36,12 @@ from .polygons import (
     rectangles_overlap,
 )
 
+#: A phase that starts less than this after a time t [s] is in force at t (a start a rounding
+#: error off the tick grid): the support at t is the one the ZMP applied from t stands on. The
+#: one convention of the MPC's applied sample (`phase_in_force`), the plant's projection
+#: (`sim/nominal.py`) and the ZMP violation metric (`violation`): `phase_in_force_at`.
+EPS_T = 1e-9
+
 #: The walk "paper-forward" of SCENARIOS.md: 8 steps of 0.2 m, feet 0.19 m apart [m, s].
 DEFAULTS = {
     "n_steps": 8, "stride": 0.2, "lateral": 0.19,
@@ -196,9 +202,18 @@ class Walk:
         return np.array([f.center for f in self.footprints])
 
     def phase_index(self, t) -> np.ndarray:
-        """Phase index of each time (vectorised); phases with zero length are skipped."""
+        """Phase index of each time (vectorised); phases with zero length are skipped. (The
+        MPC's prediction samples and the references: a phase that starts a rounding error after
+        t is not in force at t here, see `phase_in_force_at`.)"""
         t = np.asarray(t, float)
         return np.searchsorted(self._starts, t, side="right") - 1
+
+    def phase_in_force_at(self, t) -> np.ndarray:
+        """The phase in force just after each time t (vectorised; a phase that starts within
+        `EPS_T` after t included), at least 0: the support on which a ZMP applied from t
+        stands. The plant, the violation metric and the MPC's applied sample use it."""
+        t = np.asarray(t, float)
+        return np.maximum(np.searchsorted(self._starts, t + EPS_T, side="right") - 1, 0)
 
     def phase_feet_index(self, index: int) -> tuple:
         """Indices of the footprints on the ground in a phase."""
@@ -336,13 +351,14 @@ class Walk:
         """Start time of every phase (2n + 2,) [s] (a copy; phase 0 also holds before 0)."""
         return self._starts.copy()
 
-    def phase_in_force(self, t0: float, t1: float, eps: float = 1e-9) -> int:
-        """The phase whose support holds over all of [t0, t1] [s]: the phase at t0 when no
-        phase starts strictly inside (more than eps [s] from either end), else the first single
-        support among the phases of the span (its foot stands in the double supports before and
-        after it: a liftoff inside the span gives the single support that follows, a touchdown
-        the one it ends); the phase at t0 when the span has no single support."""
-        i = max(int(self.phase_index(t0)), 0)
+    def phase_in_force(self, t0: float, t1: float, eps: float = EPS_T) -> int:
+        """The phase whose support holds over all of [t0, t1] [s]: the phase at t0
+        (`phase_in_force_at`) when no phase starts strictly inside (more than eps [s] from
+        either end), else the first single support among the phases of the span (its foot
+        stands in the double supports before and after it: a liftoff inside the span gives the
+        single support that follows, a touchdown the one it ends); the phase at t0 when the
+        span has no single support."""
+        i = int(self.phase_in_force_at(t0))
         st = self._starts
         js = np.flatnonzero((st > t0 + eps) & (st < t1 - eps)).tolist()
         if not js:
@@ -386,14 +402,14 @@ class Walk:
         ts = np.atleast_1d(np.asarray(ts, float))
         p = np.atleast_2d(p)
         out = np.zeros(len(ts))
-        for a, b, i in _runs(np.maximum(self.phase_index(ts), 0)):
+        for a, b, i in _runs(self.phase_in_force_at(ts)):
             v = self.polygon_of_phase(i, "true")
             out[a:b] = distance_outside(p[a:b], v, self.true_planes(i))
         return out
 
     def bounds_of_true_polygon(self, ts) -> tuple[np.ndarray, np.ndarray]:
         """Axis-aligned bounds (lo, hi), each (K, 2), of the true support polygon at ts."""
-        idx = np.maximum(self.phase_index(np.atleast_1d(ts)), 0)
+        idx = self.phase_in_force_at(np.atleast_1d(ts))
         lo, hi = np.zeros((len(idx), 2)), np.zeros((len(idx), 2))
         for a, b, i in _runs(idx):
             v = self.polygon_of_phase(i, "true")

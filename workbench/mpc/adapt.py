@@ -53,7 +53,7 @@ from ..config.schedule import Schedule
 from ..model.dynamics import cp_discrete
 from ..model.polygons import INACTIVE
 from ..model.reference import CPReference
-from ..model.walk import Walk
+from ..model.walk import EPS_T, Walk
 from .fallback import project_halfspaces
 from .solvers.casadi_conic import plugin_options
 from .status import FEAS_TOL, Status
@@ -325,9 +325,10 @@ class AdaptInputs:
         self._ref: tuple | None = None
 
     def first_variable(self, walk: Walk, t: float) -> int:
-        """The first footprint still in the air at time t (n + 2 when none is)."""
+        """The first footprint still in the air at time t (n + 2 when none is): one that lands
+        within `EPS_T` after t stands at t (the convention of `Walk.phase_in_force_at`)."""
         seg = int(np.searchsorted([walk.touchdown(f) for f in range(2, walk.n_steps + 2)],
-                                  t, side="right"))
+                                  t + EPS_T, side="right"))
         return seg + 2
 
     def linearisation_walk(self, walk: Walk, first: int) -> Walk:

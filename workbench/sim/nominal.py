@@ -31,13 +31,12 @@ import numpy as np
 from ..config.design import Design
 from ..config.scenario import Scenario
 from ..model.dynamics import zmp_equivalent_of_force
+from ..model.walk import EPS_T
 from ..mpc.controller import Controller, make_controller
 from .common import RunResult, SolveLog, cp_metrics, push_ticks
 
 __all__ = ["RunResult", "simulate_nominal"]
 
-#: a support change closer than this to a stretch's ends [s] is on its boundary (rounding)
-EPS_T = 1e-9
 
 
 def _events(n_ticks: int, per_solve: int, pushes, force: np.ndarray) -> np.ndarray:
