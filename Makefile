@@ -16,8 +16,10 @@ venv: $(BIN)/workbench
 demo: venv
 	$(BIN)/workbench run studies/paper_nominal.toml
 
+# the suite on every core (pytest-xdist); TEST_JOBS=0 runs it in one process
+TEST_JOBS ?= auto
 test: venv
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS)
 
 bench: venv
 	$(BIN)/python benchmarks/bench_plugins.py
