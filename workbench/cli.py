@@ -6,11 +6,16 @@ failed); 2 bad input (`SpecError`: one line naming the file, the key and what wa
 tool that fails (`BuildError`: ``workbench codegen: <reason>``), before any job starts; 3 an
 internal error: one line naming it and the file its traceback was written to; 130 interrupted;
 141 the reader of its output went away (``| head``), quietly.
+
+Logging: the package's modules log through `logging` (``log = logging.getLogger(__name__)``)
+what they skip and why; `main` sends the ``workbench`` loggers' warnings to stderr, one line
+each (``warning: ...``), and with ``-v`` / ``--verbose`` their debug messages too.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import os
 import sys
 import tempfile
@@ -19,6 +24,32 @@ import traceback
 from pathlib import Path
 
 from workbench.errors import SpecError, WorkbenchError
+
+log = logging.getLogger(__name__)
+
+
+class _OneLine(logging.Handler):
+    """A log record as one line on the current ``sys.stderr``: ``warning: message`` (debug and
+    info lines also name their module)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            text = " ".join(self.format(record).split())
+            who = f"{record.name}: " if record.levelno < logging.WARNING else ""
+            print(f"{record.levelname.lower()}: {who}{text}", file=sys.stderr)
+        except Exception:  # noqa: BLE001 - logging's own contract: a broken handler never raises
+            self.handleError(record)
+
+
+def configure_logging(verbose: bool = False) -> None:
+    """The ``workbench`` loggers to stderr, one line a record: warnings and errors, and the
+    debug messages too when `verbose`. Called once a command; calling it again replaces the
+    handler it installed (tests call `main` many times in one process)."""
+    root = logging.getLogger("workbench")
+    for h in [h for h in root.handlers if isinstance(h, _OneLine)]:
+        root.removeHandler(h)
+    root.addHandler(_OneLine())
+    root.setLevel(logging.DEBUG if verbose else logging.WARNING)
 
 
 def _study_path(arg: str) -> str:
@@ -216,6 +247,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="workbench", description="Design workbench for Capture-Point MPC walking controllers")
     parser.add_argument("--version", action=_Version)
+    parser.add_argument("-v", "--verbose", action="store_true",
+                        help="also print the debug messages (what was skipped and why)")
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="run a study (resumes; only what is missing runs)")
@@ -261,6 +294,9 @@ def build_parser() -> argparse.ArgumentParser:
     from workbench.report.model_cli import add_model_parser
 
     add_model_parser(sub)
+    for p in sub.choices.values():  # `workbench run -v ...` as well as `workbench -v run ...`
+        p.add_argument("-v", "--verbose", action="store_true", default=argparse.SUPPRESS,
+                       help="also print the debug messages (what was skipped and why)")
     return parser
 
 
@@ -284,8 +320,8 @@ def _closed_pipe() -> int:
     try:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # the interpreter's last flush goes nowhere
-    except (OSError, ValueError):
-        pass
+    except (OSError, ValueError) as err:  # stdout is not a file descriptor (captured)
+        log.debug("stdout not redirected to %s after the closed pipe: %s", os.devnull, err)
     return 141
 
 
@@ -294,6 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     try:
         args = build_parser().parse_args(argv)
+        configure_logging(args.verbose)
         status = args.func(args)
         sys.stdout.flush()
         return status

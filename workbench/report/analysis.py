@@ -8,11 +8,15 @@ assembles the document from these, `figures` draws them.
 from __future__ import annotations
 
 import json
+import logging
 import math
 from dataclasses import dataclass, replace
 
 from workbench.config import KEYS, Design, Schedule, load_schedule
+from workbench.errors import WorkbenchError
 from workbench.study.store import Row
+
+log = logging.getLogger(__name__)
 
 #: the metric the ranked tables and the figure selection order designs by (lower is better)
 RANK_METRIC = "cp_err_rms_mm"
@@ -237,7 +241,7 @@ def schedules(rows: list[Row]) -> list[tuple[Row, Schedule | None, str | None]]:
         seen.add(r.design_hash)
         try:
             sched = Design.from_dict(r.params, "report").schedule
-        except Exception as err:  # noqa: BLE001 - a design the core no longer accepts: say so
+        except WorkbenchError as err:  # a design the core no longer accepts: the table says so
             out.append((r, None, f"{type(err).__name__}: {err}"))
             continue
         out.append((r, sched, None))
@@ -762,8 +766,11 @@ def timings(rows: list[Row]) -> dict:
 
 
 def horizon_of(row: Row) -> float | None:
-    """The horizon [s] of a row's design schedule, or None if the design no longer loads."""
+    """The horizon [s] of a row's design schedule, or None if the design no longer loads (the
+    caller estimates it otherwise; the schedule table of the report gives the reason)."""
     try:
         return Design.from_dict(row.params).schedule.horizon
-    except Exception:  # noqa: BLE001 - the caller estimates it otherwise
+    except WorkbenchError as err:
+        log.debug("design %s no longer loads (%s): its horizon is estimated from its trace",
+                  row.design, " ".join(str(err).split()))
         return None

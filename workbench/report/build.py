@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import json
+import logging
 import re
 import time
 from pathlib import Path
@@ -29,9 +30,12 @@ from workbench.report.figures import (
 from workbench.report.replay import REPLAY_DIR, has_replay, write_replay
 from workbench.report.units import column
 from workbench.report.verdict import recommendations, verdict
+from workbench.sim.robot_design import DEFAULT_ROBOT
 from workbench.study.select import SelectedStore, Selection
 from workbench.study.store import Row, Store
 from workbench.study.traces import TRACE_ARTIFACT, load_trace
+
+log = logging.getLogger(__name__)
 
 #: the metric columns results.csv always has, first (docs/results.md)
 REQUIRED = ["cp_err_rms_mm", "cp_err_max_mm", "zmp_violation_max_mm", "n_vars",
@@ -122,13 +126,16 @@ FILMSTRIP_FRAMES = 8
 def _robot_model(r: Row, out_dir: Path) -> str:
     """The robot model file of a full-body row: the one its run resolved (settings artifact),
     else the design's ``robot.model``."""
+    model = str(r.params.get("robot.model") or DEFAULT_ROBOT)
     rel = r.artifacts.get("settings")
     if rel:
         try:
             return str(json.loads((out_dir / rel).read_text())["robot"]["source"])
-        except (OSError, ValueError, KeyError):
-            pass
-    return str(r.params.get("robot.model") or "talos")
+        except (OSError, ValueError, KeyError, TypeError) as err:
+            log.warning("%s / %s / %s: its settings artifact %s does not name the robot it ran "
+                        "(%s: %s); its figures use the design's robot %s", r.design, r.stage,
+                        r.scenario, rel, type(err).__name__, err, model)
+    return model
 
 
 def film_frames(r: Row, trace: dict, n: int = FILMSTRIP_FRAMES) -> tuple[np.ndarray, dict]:
@@ -206,9 +213,13 @@ def _error_runs(panel: an.ErrorPanel, out_dir: Path, colours: dict[str, str]) ->
     for r, failed in panel.runs:
         try:
             tr = load_trace(out_dir / r.artifacts[TRACE_ARTIFACT])
-        except (OSError, ValueError):
+        except (OSError, ValueError) as err:
+            log.warning("%s / %s / %s: trace unreadable (%s), left out of the CP error panel %s",
+                        r.design, r.stage, r.scenario, err, panel.title)
             continue
         if not all(k in tr for k in ("t", "xi", "xi_ref")):
+            log.debug("%s / %s / %s: trace without t, xi, xi_ref, left out of the CP error "
+                      "panel %s", r.design, r.stage, r.scenario, panel.title)
             continue
         err = np.linalg.norm(np.asarray(tr["xi"], float) - np.asarray(tr["xi_ref"], float),
                              axis=1) * 1e3
@@ -288,9 +299,13 @@ def _replays(rows: list[Row], out_dir: Path, doc: Document) -> None:
             continue
         try:
             trace = load_trace(out_dir / r.artifacts[TRACE_ARTIFACT])
-        except (OSError, ValueError):
+        except (OSError, ValueError) as err:
+            log.warning("%s / %s / %s: no 3D replay, its trace is unreadable (%s)", r.design,
+                        r.stage, r.scenario, err)
             continue
         if not has_replay(trace):
+            log.debug("%s / %s / %s: no 3D replay, its trace holds no replay data (recorded "
+                      "by an older version)", r.design, r.stage, r.scenario)
             continue
         name = f"{_slug(r.stage)}_{_slug(r.design)}_{_slug(r.scenario)}.html"
         title = f"{r.design} / {r.stage} / {r.scenario}"

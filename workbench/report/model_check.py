@@ -19,11 +19,14 @@ Every problem is one line ``<model file>: <key>: ...``; `check_model` returns (f
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 
 import numpy as np
 
 from workbench.errors import SpecError
+
+log = logging.getLogger(__name__)
 
 #: COM drop [m] allowed standing 2 s
 STAND_DROP, STAND_S = 0.02, 2.0
@@ -78,8 +81,9 @@ def com_range(world, design) -> tuple[float, float] | None:
         try:
             _initial_configuration(world.spec, km, ik, world, walk)
             ok.append(float(z))
-        except SpecError:
-            pass
+        except SpecError as err:  # this height is out of the IK's reach: not in the range
+            log.debug("COM height %.3f m: no standing configuration (%s)", z,
+                      " ".join(str(err).split()))
     world.spec = spec
     return (min(ok), max(ok)) if ok else None
 

@@ -24,6 +24,7 @@ It never overwrites a file unless asked (``--force``).
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import pathlib
 import re
@@ -33,6 +34,9 @@ import xml.etree.ElementTree as ET
 import numpy as np
 
 from workbench.errors import SpecError
+
+log = logging.getLogger(__name__)
+
 
 def _side(name: str) -> str | None:
     if re.match(r"^L[A-Z]", name) or re.search(r"(^|_)(left|l)(_|$)|left", name, re.I):
@@ -51,8 +55,9 @@ def _packages(urdf: pathlib.Path) -> tuple[str, dict]:
         rel = urdf.resolve().relative_to(share)
         return f"package://example-robot-data/{rel.as_posix()}", \
             {"example-robot-data": "dist:example-robot-data"}
-    except (FileNotFoundError, ValueError):
-        pass
+    except (FileNotFoundError, ValueError) as err:  # not installed, or the URDF is not in it
+        log.debug("%s is not a URDF of example-robot-data (%s): its packages are guessed from "
+                  "its package:// URIs", urdf, err)
     pk = {}
     for name in sorted(set(re.findall(r"package://([^/]+)/", urdf.read_text()))):
         if name == "example-robot-data":

@@ -4,9 +4,12 @@ without running anything or writing a file."""
 from __future__ import annotations
 
 import json
+import logging
 
 from workbench.config.keys import FREE_SECTIONS
 from workbench.study.progress import expansion
+
+log = logging.getLogger(__name__)
 
 
 def _value(v) -> str:
@@ -89,7 +92,9 @@ def stored_jobs(out_dir) -> tuple[dict, dict]:
                               "FROM results").fetchall()
         finally:
             db.close()
-    except sqlite3.Error:
+    except sqlite3.Error as err:
+        log.warning("the results store %s is unreadable (%s): the dry run counts every job as "
+                    "to run and estimates their times", path, err)
         return {}, {}
     status, times = {}, {}
     for dh, stage, sh, st, wall in rows:

@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.report.replay_robot import b64, robot_asset
+from workbench.sim.robot_design import DEFAULT_ROBOT
 
 #: the trace keys a replay needs (recorded by `workbench.sim.fullbody.replay_rec`)
 REPLAY_KEYS = ("replay_t", "replay_base", "replay_q", "replay_joint_names", "replay_soles",
@@ -146,7 +147,7 @@ def write_assets(replay_dir: Path, model: str) -> str:
     return robot_file.name
 
 
-def write_replay(trace: dict, path: Path, title: str, model: str = "talos",
+def write_replay(trace: dict, path: Path, title: str, model: str = DEFAULT_ROBOT,
                  fall: tuple | None = None) -> Path:
     """Write the replay page of one full-body trace at `path` (its directory gets the shared
     viewer and robot files); `fall` = (time [s], reason) of a run that fell: the title says

@@ -14,6 +14,8 @@ job that failed for want of space is not stored as a result of its design, so th
 from __future__ import annotations
 
 import errno
+import importlib
+import logging
 import os
 import platform
 import re
@@ -32,6 +34,10 @@ from workbench.study.result import OK, JobResult
 from workbench.study.spec import Job, Study
 from workbench.study.store import OutDirLock, Store, check_out_dir, stale_reason
 
+log = logging.getLogger(__name__)
+#: the libraries whose versions `machine_info` records
+VERSIONED = ("numpy", "casadi", "dartpy")
+
 
 def project_version() -> str:
     """The package version, with the git commit of the source tree when there is one."""
@@ -47,15 +53,16 @@ def project_version() -> str:
 
 
 def machine_info() -> dict:
-    """Where the study ran: host, CPU model, cores, OS, Python and key library versions."""
+    """Where the study ran: host, CPU model, cores, OS, Python and key library versions (each
+    `library_version`)."""
     cpu = platform.processor() or platform.machine()
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
             if line.startswith("model name"):
                 cpu = line.split(":", 1)[1].strip()
                 break
-    except OSError:
-        pass
+    except OSError as err:
+        log.debug("no /proc/cpuinfo (%s): the CPU is named by platform, %r", err, cpu)
     info = {
         "host": socket.gethostname(),
         "cpu": cpu,
@@ -63,12 +70,30 @@ def machine_info() -> dict:
         "os": platform.platform(),
         "python": platform.python_version(),
     }
-    for mod in ("numpy", "casadi", "dartpy"):
-        try:
-            info[mod] = __import__(mod).__version__
-        except Exception:
-            info[mod] = "not installed"
+    for mod in VERSIONED:
+        info[mod] = library_version(mod)
     return info
+
+
+def library_version(mod: str) -> str:
+    """The version of an installed library; "not installed" when there is no such module;
+    "broken (Type: message)" when it is installed but fails to import (logged as a warning:
+    the run goes on, the jobs that need it fail with the reason)."""
+    try:
+        module = importlib.import_module(mod)
+    except ModuleNotFoundError as err:
+        if err.name != mod:  # the library is there, one of its own imports is missing
+            return _broken(mod, err)
+        return "not installed"
+    except Exception as err:  # noqa: BLE001 - any failure of a broken install is reported
+        return _broken(mod, err)
+    return str(getattr(module, "__version__", "unknown"))
+
+
+def _broken(mod: str, err: BaseException) -> str:
+    why = f"{type(err).__name__}: {' '.join(str(err).split())}"
+    log.warning("%s is installed but fails to import (%s): machine info says broken", mod, why)
+    return f"broken ({why})"
 
 
 @dataclass
