@@ -6,6 +6,8 @@ layer order. Every import in the package (also inside functions) is parsed here:
 * an import between two layers must be an arrow of the diagram, and every arrow of the diagram
   must be an import that exists (the diagram cannot rot in either direction);
 * every arrow points down the layer order (no upward import, no cycle);
+* no two modules import each other, directly or around a longer circle, also through imports
+  inside functions (which hide a circle from the import machinery without removing it);
 * layers do not import the third-party packages of higher layers (no CasADi in the model or the
   config, no DART or pinocchio in the MPC, no plotting or cluster below the study).
 
@@ -43,8 +45,8 @@ def layer_of(module: str) -> str:
     return parts[1]
 
 
-def module_of(path: Path) -> str:
-    rel = path.relative_to(ROOT).with_suffix("")
+def module_of(path: Path, root: Path | None = None) -> str:
+    rel = path.relative_to(root or ROOT).with_suffix("")
     parts = list(rel.parts)
     if parts[-1] == "__init__":
         parts.pop()
@@ -71,6 +73,97 @@ def imports_of(path: Path) -> list[tuple[str, int]]:
                 out += [(f"{target}.{a.name}", node.lineno) for a in node.names]
             else:
                 out.append((target, node.lineno))
+    return out
+
+
+def _import_nodes(path: Path, root: Path | None = None):
+    """(node, absolute module named by the statement) for every import statement of a file, at
+    any depth of its AST (module level, functions, methods, conditionals)."""
+    mod = module_of(path, root)
+    package = mod if path.name == "__init__.py" else mod.rsplit(".", 1)[0]
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[: len(base) - node.level + 1]
+                yield node, ".".join(base + ([node.module] if node.module else []))
+            else:
+                yield node, node.module
+        elif isinstance(node, ast.Import):
+            yield node, None
+
+
+def module_imports(path: Path, modules: set[str], root: Path | None = None
+                   ) -> list[tuple[str, int]]:
+    """The modules of `modules` a file imports, each with a line: ``import a.b`` is a.b,
+    ``from a import b`` is a.b when that is a module, else a (a name defined in a). The parent
+    packages that Python executes on the way are not counted (every ``__init__`` re-exporting
+    its modules would be a circle)."""
+    def known(name: str) -> str | None:
+        while name and name not in modules:
+            name = name.rpartition(".")[0]
+        return name or None
+
+    out = []
+    for node, target in _import_nodes(path, root):
+        names = [a.name for a in node.names]
+        if isinstance(node, ast.Import):
+            found = [known(n) for n in names]
+        else:
+            found = [f"{target}.{n}" if f"{target}.{n}" in modules else known(target)
+                     for n in names]
+        out += [(m, node.lineno) for m in found if m]
+    return out
+
+
+def module_graph() -> dict[str, dict[str, int]]:
+    """module -> {module it imports: a line where it does} over the whole package."""
+    files = {module_of(p): p for p in package_files()}
+    graph = {}
+    for mod, path in files.items():
+        graph[mod] = {}
+        for dst, line in module_imports(path, set(files)):
+            if dst != mod:
+                graph[mod].setdefault(dst, line)
+    return graph
+
+
+def cycles(graph: dict[str, dict]) -> list[list[str]]:
+    """The import circles of a graph: its strongly connected components of more than one module
+    (Tarjan, iterative), each sorted."""
+    index, low, stack, on, out = {}, {}, [], set(), []
+    for root in graph:
+        if root in index:
+            continue
+        work = [(root, iter(graph[root]))]
+        index[root] = low[root] = len(index)
+        stack.append(root)
+        on.add(root)
+        while work:
+            v, edges = work[-1]
+            w = next(edges, None)
+            if w is not None:
+                if w not in index:
+                    index[w] = low[w] = len(index)
+                    stack.append(w)
+                    on.add(w)
+                    work.append((w, iter(graph.get(w, ()))))
+                elif w in on:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                low[work[-1][0]] = min(low[work[-1][0]], low[v])
+            if low[v] == index[v]:
+                comp = []
+                while True:
+                    w = stack.pop()
+                    on.discard(w)
+                    comp.append(w)
+                    if w == v:
+                        break
+                if len(comp) > 1:
+                    out.append(sorted(comp))
     return out
 
 
@@ -145,6 +238,38 @@ def test_the_import_parser_sees_lazy_and_relative_imports(tmp_path):
     assert "workbench.mpc.controller" in names and "workbench.model.dynamics" in names
     stages = {n for n, _ in imports_of(PKG / "study" / "stages.py")}
     assert any(n.startswith("workbench.sim") for n in stages)  # imported inside a function
+
+
+def test_no_import_cycle_between_modules():
+    graph = module_graph()
+    found = []
+    for comp in cycles(graph):
+        members = set(comp)
+        where = [f"{a} imports {b} (line {graph[a][b]})" for a in comp for b in graph[a]
+                 if b in members]
+        found.append(f"{' <-> '.join(comp)}: {'; '.join(where)}")
+    assert not found, "import circles (move the shared names into a module below both, e.g. " \
+        f"workbench/mpc/types.py): {found}"
+
+
+def test_the_cycle_check_sees_a_circle_hidden_in_a_function(tmp_path):
+    # a check of the checker: two modules written here, one importing the other at the top, the
+    # other importing the first inside a function (the circle issue 22 found in workbench.mpc)
+    pkg = tmp_path / "workbench" / "demo"
+    pkg.mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "a.py").write_text("from .b import helper\n")
+    (pkg / "b.py").write_text("def helper():\n    from workbench.demo.a import X\n    return X\n")
+    (pkg / "c.py").write_text("from . import a\nfrom workbench.demo import b\n")
+    files = {module_of(p, tmp_path): p for p in pkg.glob("*.py")}
+    graph = {m: {d: n for d, n in module_imports(p, set(files), tmp_path) if d != m}
+             for m, p in files.items()}
+    assert graph["workbench.demo.a"] == {"workbench.demo.b": 1}
+    assert graph["workbench.demo.b"] == {"workbench.demo.a": 2}  # inside the function
+    assert graph["workbench.demo.c"] == {"workbench.demo.a": 1, "workbench.demo.b": 2}
+    assert cycles(graph) == [["workbench.demo.a", "workbench.demo.b"]]
+    assert cycles({"x": {"y": 1}, "y": {"z": 1}, "z": {"x": 1}, "w": {"x": 1}}) == \
+        [["x", "y", "z"]]
 
 
 def test_no_function_is_longer_than_80_lines_unless_it_says_why():

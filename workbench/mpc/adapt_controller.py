@@ -15,8 +15,8 @@ import numpy as np
 
 from ..model.walk import Walk
 from .adapt import AdaptInputs, LocationQP, LocationSolver
-from .controller import Plan
 from .status import Status
+from .types import Plan
 
 
 class AdaptiveController:

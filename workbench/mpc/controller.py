@@ -7,35 +7,14 @@ CasADi), hands them to a step solver (`workbench.mpc.solvers`) and returns a `Pl
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
-
 import numpy as np
 
 from ..model.reference import CPReference
-from .solvers import StepSolver, make_step_solver
-from .status import Status
+from .fallback import make_step_solver
+from .types import Controller, Plan, StepSolver
 
-
-@dataclass(frozen=True)
-class Plan:
-    """One controller tick: the ZMP to apply and the whole plan."""
-
-    t: float               # solve time [s]
-    p: np.ndarray          # (2,) desired ZMP [m]
-    P: np.ndarray          # (M, 2) planned ZMPs [m]
-    t_control: np.ndarray  # (M,) start time of each control sample [s]
-    status: Status
-    solve_time: float      # [s]
-    n_qp: int
-
-
-class Controller(Protocol):
-    """What the simulations drive: a CP reference and a step from the measured CP."""
-
-    reference: CPReference
-
-    def step(self, t: float, xi, p_prev) -> Plan: ...
+__all__ = ["Controller", "HorizonInputs", "MPCController", "Plan", "RecordingController",
+           "make_controller"]
 
 
 class HorizonInputs:
@@ -79,8 +58,7 @@ class MPCController:
         self.inputs = HorizonInputs(design, walk)
         self.walk, self.schedule = self.inputs.walk, self.inputs.schedule
         self.reference = self.inputs.reference
-        self.solver = solver if solver is not None else make_step_solver(design, "python",
-                                                                         plugin)
+        self.solver = solver if solver is not None else make_step_solver(design, plugin)
 
     def qp_inputs(self, t: float, xi, p_prev) -> tuple:
         """The step solver's parameters at time t [s] (see `HorizonInputs`)."""

@@ -19,9 +19,9 @@ import time
 import numpy as np
 
 from .problem import QPProblem
-from .solvers import Solution
 from .solvers.casadi_conic import ConicQP
 from .status import PROJECTION_ITERS, Status
+from .types import Solution
 
 
 def project_halfspaces(p, a, lb, ub, iters: int = PROJECTION_ITERS) -> np.ndarray:
@@ -106,3 +106,14 @@ class FallbackSolver:
 
     def __repr__(self) -> str:
         return f"FallbackSolver({self.problem!r}, plugin={self.qp.plugin!r})"
+
+
+def make_step_solver(design, plugin: str | None = None) -> FallbackSolver:
+    """The Python step of a design: its `QPProblem` and a CasADi conic plugin in the fallback
+    chain. ``plugin`` None means the design's ``mpc.solver``; the design's
+    ``mpc.solver_options`` apply only to its own plugin, never to another one."""
+    m = design.mpc
+    plugin = plugin or m.solver
+    options = m.solver_options if plugin == m.solver else {}
+    problem = QPProblem.for_design(design)
+    return FallbackSolver(problem, ConicQP(problem, plugin, options))
