@@ -30,8 +30,7 @@ def main(argv=None):
     ap.add_argument("--vectors", type=int, default=300)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
-    plugins = [p for p in ("daqp", "qpoases", "qrqp", "osqp", "proxqp") if p in
-               available_plugins()]
+    plugins = available_plugins()  # the plugins of workbench.config.plugins this CasADi loads
     print(f"# conic plugins on closed-loop QPs, {args.vectors} QPs x {args.repeat}, "
           f"machine: {machine()}")
     print(f"{'design':6} {'plugin':8} {'conic us':>9} {'ratio':>7} {'solve us':>9} {'ratio':>7} "

@@ -3,7 +3,8 @@
 Imports only `workbench.model` (and the base modules `errors`, `tomlio`); never a solver.
 """
 
-from .design import KEYS, QP_PLUGINS, Design
+from .design import KEYS, Design
+from .plugins import QP_PLUGINS
 from .scenario import Push, Scenario
 from .schedule import Schedule, load_schedule, named_tables
 

@@ -8,7 +8,8 @@ resolved flat dict (stable, JSON-able: the study store hashes it).
 The keys, their defaults, types and meaning are in `KEYS`; a design exposes them as typed, frozen
 sections (`ModelSection`, `WalkSection`, `MPCSection`, `SimSection`). The ``dart.*`` and
 ``codegen.*`` keys are kept as free tables for the stages that validate them. Nothing here loads
-a solver: the QP plugin names are the vocabulary `QP_PLUGINS`, implemented by `workbench.mpc`.
+a solver: the QP plugin names are the vocabulary `QP_PLUGINS` (`workbench.config.plugins`, the
+one table of the plugins), implemented by `workbench.mpc`.
 """
 
 from __future__ import annotations
@@ -25,12 +26,10 @@ from ..model.walk import DEFAULTS as WALK
 from ..model.walk import Footprint, Walk, turning_walk
 from .adapt import check_adapt, check_crossing
 from .keys import FREE_SECTIONS, flatten, suggest
+from .plugins import QP_PLUGINS
 from .schedule import Schedule, load_schedule
 
 _NUM, _INT, _STR, _ANY = "number", "integer", "string", "any"
-
-#: CasADi conic plugins a design may name (`workbench.mpc.solvers` has one adapter for each).
-QP_PLUGINS = ("daqp", "qpoases", "qrqp", "osqp", "proxqp")
 
 #: dotted key -> (default, type, description)
 KEYS: dict[str, tuple] = {

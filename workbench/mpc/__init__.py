@@ -12,11 +12,11 @@
 Imports `workbench.model`, `workbench.config` and CasADi, nothing above.
 """
 
+from ..config.plugins import CODEGEN_PLUGINS
 from .controller import Controller, HorizonInputs, MPCController, Plan, RecordingController
 from .fallback import FallbackSolver, make_step_solver, project_halfspaces
 from .problem import QPData, QPProblem
 from .solvers import Solution, StepSolver
-from .solvers.casadi_conic import CODEGEN_PLUGINS
 from .solvers.casadi_conic import OPTIONS as PLUGINS
 from .solvers.casadi_conic import available as available_plugins
 from .status import FEAS_TOL, Status

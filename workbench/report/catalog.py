@@ -70,12 +70,11 @@ def schedule_rows() -> list[dict]:
 
 def plugin_rows() -> list[dict]:
     """The QP plugins: name, whether this CasADi build loads it, whether it generates C."""
-    from workbench.codegen.checks import CODEGEN_PLUGINS
-    from workbench.config.design import QP_PLUGINS
+    from workbench.config.plugins import PLUGINS
     from workbench.mpc.solvers.casadi_conic import available
 
     loads = set(available())
-    return [dict(name=p, loads=p in loads, generates_c=p in CODEGEN_PLUGINS) for p in QP_PLUGINS]
+    return [dict(name=n, loads=n in loads, generates_c=p.generates_c) for n, p in PLUGINS.items()]
 
 
 def study_rows(directory: str | Path = "studies") -> list[dict]:

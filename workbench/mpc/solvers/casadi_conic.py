@@ -14,25 +14,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ...config.design import QP_PLUGINS
+from ...config.plugins import PLUGINS
 from ..problem import QPProblem
 from ..status import FEAS_TOL
 
-#: plugin -> the options this project sets (merged under the user's).
-OPTIONS: dict[str, dict] = {
-    "daqp": {},
-    "qpoases": {"printLevel": "none"},
-    "qrqp": {"print_iter": False, "print_header": False, "print_info": False,
-             "max_iter": 2000},
-    # OSQP (ADMM) needs unscaled, very tight termination to agree with the active-set plugins
-    "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-12, "eps_rel": 1e-12, "scaling": 0,
-                      "check_termination": 5, "max_iter": 400000, "polishing": False,
-                      "eps_prim_inf": 1e-9, "eps_dual_inf": 1e-9}},
-    "proxqp": {"proxqp": {"eps_abs": 1e-11, "verbose": False}},
-}
-assert tuple(OPTIONS) == QP_PLUGINS, "every plugin a design may name needs its options here"
-#: Plugins whose CasADi C code generation works (see DESIGN.md).
-CODEGEN_PLUGINS = ("daqp", "qrqp")
+#: plugin -> the options this project sets (merged under the user's), from the one table
+#: `workbench.config.plugins.PLUGINS`
+OPTIONS: dict[str, dict] = {name: p.options for name, p in PLUGINS.items()}
 
 
 def available() -> list[str]:
