@@ -14,10 +14,10 @@ import pytest
 
 import workbench
 from workbench.cli import main
+from workbench.cli.catalog import key_rows, unit_of
 from workbench.codegen.stage import KEYS as CODEGEN_KEYS
 from workbench.config.design import KEYS, QP_PLUGINS
 from workbench.config.schedule import named_tables
-from workbench.report.catalog import key_rows, unit_of
 from workbench.sim.fullbody.options import OPTIONS
 from workbench.study import load_study, parse_study
 from workbench.study.progress import expansion

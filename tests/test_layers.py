@@ -9,7 +9,8 @@ layer order. Every import in the package (also inside functions) is parsed here:
 * no two modules import each other, directly or around a longer circle, also through imports
   inside functions (which hide a circle from the import machinery without removing it);
 * layers do not import the third-party packages of higher layers (no CasADi in the model or the
-  config, no DART or pinocchio in the MPC, no plotting or cluster below the study).
+  config, no DART or pinocchio in the MPC, no plotting or cluster below the study);
+* `workbench.tomlio` is the one module that imports ``tomllib`` (every TOML read goes through it).
 
 Also: no function is longer than `MAX_LINES` lines of code unless its docstring says why.
 """
@@ -270,6 +271,21 @@ def test_the_cycle_check_sees_a_circle_hidden_in_a_function(tmp_path):
     assert cycles(graph) == [["workbench.demo.a", "workbench.demo.b"]]
     assert cycles({"x": {"y": 1}, "y": {"z": 1}, "z": {"x": 1}, "w": {"x": 1}}) == \
         [["x", "y", "z"]]
+
+
+def test_tomlio_is_the_one_toml_reader():
+    # docs/architecture.md: every TOML file is parsed through workbench.tomlio (its SpecError
+    # names the file); no other module imports tomllib / tomli
+    bad = []
+    for path in package_files():
+        if path == PKG / "tomlio.py":
+            continue
+        for node, target in _import_nodes(path):
+            names = [a.name if isinstance(node, ast.Import) else f"{target}.{a.name}"
+                     for a in node.names]
+            bad += [f"{path.relative_to(ROOT)}:{node.lineno} imports {n}" for n in names
+                    if n.split(".")[0] in ("tomllib", "tomli") or n.endswith(".tomllib")]
+    assert not bad, f"TOML read around workbench.tomlio (use tomlio.loads / tomlio.read): {bad}"
 
 
 def test_no_function_is_longer_than_80_lines_unless_it_says_why():

@@ -34,8 +34,8 @@ def test_the_table_holds_the_plugins_as_before():
 
 
 def test_every_list_of_plugins_is_read_from_the_table():
+    from workbench.cli.catalog import plugin_rows
     from workbench.codegen import checks
-    from workbench.report.catalog import plugin_rows
 
     assert tuple(mpc.PLUGINS) == QP_PLUGINS == tuple(table.PLUGINS)
     assert all(mpc.PLUGINS[n] is p.options for n, p in table.PLUGINS.items())

@@ -19,9 +19,9 @@ import sys
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 
+from workbench import tomlio
 from workbench.config.keys import suggest
 from workbench.errors import SpecError
-from workbench.tomlio import tomllib
 
 #: the robot model files shipped with the package (package data ``workbench.models``: in the
 #: repository ``workbench/models`` links to the top-level ``models/``, a wheel holds the files);
@@ -249,10 +249,7 @@ def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
         hint = suggest(str(model), known).removeprefix("; ")
         raise _err(src, "robot.model", "an existing model TOML file or the name of a shipped "
                    f"model ({', '.join(known)}{'; ' + hint if hint else ''})", str(model))
-    try:
-        raw = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise _err(src, "<file>", "valid TOML", str(e)) from None
+    raw = tomlio.read(path, src, "robot.model", "an existing model TOML file")
     base = path.parent
 
     def pos(v):

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from workbench import tomlio
 from workbench.config import KEYS, Design, Scenario
 from workbench.config.keys import flatten, is_free, suggest
 from workbench.config.schedule import load_schedule, named_tables
@@ -33,7 +34,6 @@ from workbench.sim.robot_design import DEFAULT_ROBOT, changed_by_robot, file_dig
 from workbench.study.families import expand_family
 from workbench.study.stages import STAGES
 from workbench.study.sweep import AxisValue, expand_sweep
-from workbench.tomlio import tomllib
 
 #: the longest job timeout a study may set [s]
 MAX_TIMEOUT_S = 7 * 86400.0
@@ -612,10 +612,7 @@ def _check_dart_options(designs, scenarios: dict, stage: StageSpec, source: str)
 def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
     """Parse and expand a study given as TOML text; `source` names it in errors."""
     study_dir = study_dir or Path(".")
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise SpecError(source, "toml", "valid TOML", str(err)) from None
+    raw = tomlio.loads(text, source)
     for k in raw:
         if k not in TOP_LEVEL:
             raise SpecError(source, k, "one of the tables " + ", ".join(TOP_LEVEL))

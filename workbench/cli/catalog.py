@@ -15,9 +15,9 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
+from workbench import tomlio
 from workbench.config.keys import suggest
 from workbench.errors import SpecError
-from workbench.tomlio import tomllib
 
 #: a unit in a description: ``[m]``, ``[1/s]``, ``[N m s/rad]`` (no commas: ``[x, y, yaw]`` is not)
 _UNIT = re.compile(r"\[([A-Za-z0-9/^%. ]+)\]")
@@ -82,8 +82,8 @@ def study_rows(directory: str | Path = "studies") -> list[dict]:
     out = []
     for p in sorted(Path(directory).glob("*.toml")):
         try:
-            head = tomllib.loads(p.read_text()).get("study", {})
-        except (OSError, tomllib.TOMLDecodeError) as err:
+            head = tomlio.read(p).get("study", {})
+        except (OSError, SpecError) as err:  # listed as unreadable, the others still listed
             head = {"description": f"(unreadable: {type(err).__name__})"}
         out.append(dict(file=str(p), name=head.get("name", ""),
                         description=head.get("description", "")))
@@ -117,7 +117,7 @@ def model_rows() -> list[dict]:
 
     out = []
     for p in sorted(MODELS_DIR.glob("*.toml")):
-        robot = tomllib.loads(p.read_text()).get("robot", {})
+        robot = tomlio.read(p).get("robot", {})
         out.append(dict(name=p.stem, file=str(p), urdf=robot.get("urdf", "")))
     return out
 

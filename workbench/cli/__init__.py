@@ -1,5 +1,5 @@
-"""The `workbench` command: run | report | compare | codegen | list. Thin: the work is in study/,
-report/ and codegen/.
+"""The `workbench` command: run | report | compare | codegen | list | model. Thin: the work is in
+study/, report/ and codegen/; `catalog` (``workbench list``) is the command line's own module.
 
 Exit status (README, "Exit status"): 0 done; 1 a job of `run` failed (its result is stored as
 failed); 2 bad input (`SpecError`: one line naming the file, the key and what was expected) or a
@@ -53,9 +53,9 @@ def configure_logging(verbose: bool = False) -> None:
 
 
 def _study_path(arg: str) -> str:
-    """A study TOML file, or the name of one in studies/ (`workbench.report.catalog.study_file`:
+    """A study TOML file, or the name of one in studies/ (`workbench.cli.catalog.study_file`:
     a SpecError listing the known ones and the closest, for a name that is neither)."""
-    from workbench.report.catalog import study_file
+    from workbench.cli.catalog import study_file
 
     return study_file(arg)
 
@@ -164,14 +164,14 @@ def _dry_run(study, out: Path, args: argparse.Namespace) -> int:
 
 def _cmd_list(args: argparse.Namespace) -> int:
     """``list TOPIC``: the keys, schedules, plugins, studies or robot models."""
-    from workbench.report.catalog import listing
+    from workbench.cli.catalog import listing
 
     print(listing(args.topic, args.dir))
     return 0
 
 
 def _add_list(sub) -> None:
-    from workbench.report.catalog import TOPICS
+    from workbench.cli.catalog import TOPICS
 
     lst = sub.add_parser("list", help="what the tool knows: " + ", ".join(TOPICS))
     lst.add_argument("topic", choices=TOPICS, help="keys (design, dart.*, codegen.*: type, "
@@ -350,7 +350,3 @@ def main(argv: list[str] | None = None) -> int:
         return err.exit_status
     except Exception as err:  # noqa: BLE001 - the one place an unexpected error is reported
         return _internal_error(err)
-
-
-if __name__ == "__main__":
-    sys.exit(main())
