@@ -12,7 +12,10 @@ ones of the same names are written over them, and are the report's from then on)
 from __future__ import annotations
 
 import json
+import logging
 from pathlib import Path
+
+log = logging.getLogger(__name__)
 
 #: the list of files the last report wrote, in the study directory
 MANIFEST = ".report_files.json"
@@ -35,7 +38,8 @@ def remove_previous(out_dir: Path, dirs: tuple[str, ...]) -> dict[str, tuple]:
     `_files_under` does."""
     try:
         previous = json.loads((out_dir / MANIFEST).read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError) as err:  # no report here yet, or one older than the manifest
+        log.debug("no manifest of a previous report in %s (%s): no file removed", out_dir, err)
         previous = []
     for rel in previous if isinstance(previous, list) else []:
         p = out_dir / rel
