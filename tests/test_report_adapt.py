@@ -394,3 +394,47 @@ def test_cp_error_figure_marks_pushes_and_ends(tmp_path, monkeypatch):
                           tmp_path / "e.png")
     assert png.read_bytes()[:4] == b"\x89PNG"
     assert spans == [(1.2, 1.3)] and notes == ["diverged at 1.99 s"]
+
+
+def test_push_boundary_tables_show_the_capture_limit_and_the_fraction_of_it(tmp_path, monkeypatch):
+    """Each CP-model push group's table: the capture limit of the design's freedom (its
+    mpc.adapt) and the boundary as a fraction of it; designs that differ only in the schedule
+    share one computation."""
+    from workbench.report import limits
+    from workbench.report.build import _push_boundary
+    from workbench.sim.capture import capture_limit_of
+
+    calls = []
+
+    def counted(design, t, u, *a, **k):
+        calls.append((design.mpc.adapt, t, tuple(u)))
+        return capture_limit_of(design, t, u, *a, **k)
+
+    monkeypatch.setattr(limits, "capture_limit_of", counted)
+    from dataclasses import replace
+
+    tables_of = {"C": "table1", "D": "table2_3"}
+    rows = [replace(r, params={**r.params, "mpc.schedule": tables_of[r.design[0]]})
+            for r in ladder_rows(times=(2.3,))]
+    doc = Document("t")
+    _push_boundary(rows, tmp_path, doc)
+    tables = [b for b in doc.blocks if b[0] == "table"]
+    assert len(tables) == 2                                  # +x and +y at 2.3 s
+    heads = [c.label for c in tables[0][1]]
+    assert heads[2:4] == ["capture limit [m/s]", "of the limit"]
+    # C-loc and D-loc: the same walk and freedom, one program per group; C-fixed its own
+    assert sorted(calls) == sorted({c for c in calls}) and len(calls) == 4
+    for (_, _, cells), direction in zip(tables, ("+x", "+y")):
+        for line in cells:
+            d, text, lim, frac = line[:4]
+            adapt, bounds = SURVIVES[d]
+            u = (1.0, 0.0) if direction == "+x" else (0.0, 1.0)
+            design = Design.from_dict({"model.mass": 60.0, "mpc.adapt": adapt,
+                                       "mpc.schedule": tables_of[d[0]]})
+            want = capture_limit_of(design, 2.3, u).v
+            assert lim == pytest.approx(want, abs=1e-3)
+            b = bounds[(direction, 2.3)]
+            if b == 0.0:
+                assert frac == f"< {SIZES[0] / want:.0%}"
+            else:
+                assert frac == (">= " if b == max(SIZES) else "") + f"{b / want:.0%}"

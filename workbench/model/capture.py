@@ -88,9 +88,9 @@ def _timeline(c: _Case) -> list[tuple[float, float, tuple]]:
         t = min(c.t_liftoff, first_td)
     if N == 0:
         out.append((t, np.inf, (0,)))
-        return out
-    out.append((t, c.T, (0,)))
-    for k in range(1, N + 1):
+    else:
+        out.append((t, c.T, (0,)))
+    for k in range(1, N + 1):  # (none without steps)
         land = c.T + (k - 1) * c.t_step
         nxt = c.T + k * c.t_step if k < N else np.inf
         out.append((land, min(land + c.t_ds, nxt), (k - 1, k)))

@@ -17,6 +17,7 @@ import numpy as np
 
 from workbench.report import analysis as an
 from workbench.report import outputs, stepping
+from workbench.report.limits import Limits, fraction_text
 from workbench.report.document import Document, to_html, to_markdown
 from workbench.report.figures import (
     FigurePool,
@@ -325,8 +326,11 @@ def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document) -> None:
     by_key: dict[str, list[an.Boundary]] = {}
     for e in an.boundary_entries(rows):
         by_key.setdefault(e.key, []).append(e)
+    limits = Limits()
     for key, entries in by_key.items():
-        lines = []
+        lines, lims = [], [limits.of(e) for e in entries]
+        with_limit = any(v is not None for v in lims)
+        lim_of = dict(zip((e.design for e in entries), lims))
         for e in sorted(entries, key=lambda e: (-e.boundary, e.at_bottom, e.design)):
             if e.first_fail:
                 mag, r = e.first_fail
@@ -335,15 +339,29 @@ def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document) -> None:
                                                else _first_line(r.error))
             else:
                 fail, reason = "none (every push tried survived)", ""
-            lines.append([e.design, e.text, fail, reason])
+            line = [e.design, e.text, fail, reason]
+            if with_limit:
+                lim = lim_of[e.design]
+                line[2:2] = [None if lim is None else round(lim, 3), fraction_text(e, lim)]
+            lines.append(line)
         doc.h(2, f"Push boundary ({key})")
         doc.p("Largest push (velocity change [m/s]) survived together with every smaller push "
               "tried (survived: what physics allowed, no divergence on the CP model, whose "
               "plant applies only a ZMP on the soles in contact, no fall in DART; rows of an "
               "older CP-model plant, which applied the commanded ZMP as it was, also need it "
               "on the true support); >= x: every push tried survived, the boundary is at least "
-              "the largest; < x: the smallest push tried already failed.")
-        doc.table(["design", "boundary [m/s]", "first failure [m/s]", "reason"], lines)
+              "the largest; < x: the smallest push tried already failed."
+              + (" Capture limit: the largest push any controller with the design's freedom "
+                 "(mpc.adapt: none keeps the footprints and the timing, location frees the "
+                 "footprints in the kinematic region, location_timing also the touchdown) could "
+                 "recover from on the CP model, a linear program over the ZMP, the footprints and "
+                 "the touchdown (workbench.sim.capture; the double support as the box of both "
+                 "soles, so an upper bound); the boundary as a fraction of it." if with_limit
+                 else ""))
+        head = ["design", "boundary [m/s]", "first failure [m/s]", "reason"]
+        if with_limit:
+            head[2:2] = ["capture limit [m/s]", "of the limit"]
+        doc.table(head, lines)
     if by_key:
         png = push_boundary_figure(by_key, fig_dir / "push_boundary.png")
         doc.img(png, "Push boundary of each design, per stage and push direction (>= : the top "
