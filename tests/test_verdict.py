@@ -183,9 +183,15 @@ def test_ladder_ends_are_at_least_the_top_and_below_the_bottom(tmp_path):
     doc = Document("t")
     _push_boundary(rows, tmp_path, doc)
     md = to_markdown(doc, tmp_path)
-    assert "| A | >= 0.3 | none (every push tried survived) |" in md
-    assert "| B | < 0.05 | 0.05 | diverged at 2.00 s: the CP left its reference" in md
-    assert "| C | 0.1 | 0.2 |" in md
+    # (design, boundary, capture limit, fraction of it, first failure, reason)
+    cells = {c[0]: c for c in ([x.strip() for x in line.strip().strip("|").split("|")]
+                               for line in md.splitlines() if line.startswith("| "))}
+    assert cells["A"][1] == ">= 0.3" and cells["A"][3].startswith(">= ")
+    assert cells["A"][4] == "none (every push tried survived)"
+    assert cells["B"][1] == "< 0.05" and cells["B"][3].startswith("< ")
+    assert cells["B"][4] == "0.05" and cells["B"][5].startswith(
+        "diverged at 2.00 s: the CP left its reference")
+    assert cells["C"][1] == "0.1" and cells["C"][4] == "0.2"
     # two designs at the top tie: the ladder does not separate them
     rows = ladder("A", 0.3) + ladder("E", 0.3) + ladder("C", 0.1)
     pb = by_question(rows)["Largest push boundary (nominal)"]

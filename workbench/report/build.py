@@ -356,7 +356,9 @@ def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document) -> None:
                  "footprints in the kinematic region, location_timing also the touchdown) could "
                  "recover from on the CP model, a linear program over the ZMP, the footprints and "
                  "the touchdown (workbench.sim.capture; the double support as the box of both "
-                 "soles, so an upper bound); the boundary as a fraction of it." if with_limit
+                 "soles, so an upper bound); the boundary as a fraction of it (above 100 %: an "
+                 "assumption of the program failed, such as the CP on its reference at the "
+                 "push)." if with_limit
                  else ""))
         head = ["design", "boundary [m/s]", "first failure [m/s]", "reason"]
         if with_limit:
