@@ -17,8 +17,8 @@ monotonic) and the largest commanded violation of the survived rungs (the MPC mu
 within 1 mm of the support). Then the per-tick cost of each mode: the wall time of the whole
 Python controller step (for location_timing the location QP and the timing solve) on the
 walk pushed outward at 0.3 m/s, median and max [us]. Last, each boundary as a fraction of the
-capture limit of the walk (`physical_limit`: the LP of `workbench.model.capture`; it models no
-double-support hull, so a boundary may exceed it: inward, 0.30 m/s survived against 0.296).
+capture limit of the mode's freedom (`workbench.sim.capture.capture_limit_of`: the LP of
+`workbench.model.capture`, the double supports as boxes, an upper bound).
 
     .venv/bin/python benchmarks/bench_adapt_ladder.py [--modes none,location_timing@ipopt]
         [--design D] [--t-push 2.75] [--directions out,in,fwd] [--json out.json]
@@ -33,9 +33,8 @@ import time
 import numpy as np
 
 from workbench.config import Design, Scenario
-from workbench.model.capture import capture_limit
-from workbench.model.reference import CPReference
 from workbench.mpc.controller import make_controller
+from workbench.sim.capture import capture_limit_of
 from workbench.sim.nominal import simulate_nominal
 
 BASE = {"walk.n_steps": 4, "walk.t_final": 1.0, "mpc.terminal": "none", "mpc.backend": "python"}
@@ -89,26 +88,6 @@ def tick_cost(design: Design, v: float = 0.3) -> dict:
             "diverged": bool(m["diverged"])}
 
 
-def physical_limit(design: Design, u, t_push: float, steps: int = 3) -> float:
-    """The capture limit [m/s] (`workbench.model.capture`) of the push at t_push along u in
-    single support: the CP of the planned walk, its stance sole, the kinematic region as boxes
-    (no yaw), the first touchdown from 0.1 s after the push to mpc.t_ss_max, up to `steps`."""
-    w, m = design.make_walk(), design.mpc
-    first = next(f for f in range(2, w.n_steps + 2) if w.touchdown(f) > t_push)
-    fp = w.footprints
-    lo_l, hi_l = m.step_length_min, m.step_length_max
-    lo_w, hi_w = m.step_width_min, m.step_width_max
-    boxes = [((lo_l, lo_w), (hi_l, hi_w)) if fp[f].side == "left" else
-             ((lo_l, -hi_w), (hi_l, -lo_w)) for f in range(first, min(first + steps,
-                                                                     w.n_steps + 2))]
-    ss_start = w.step_start(first - 1) + w.t_ds
-    Ts = np.arange(0.1, ss_start + m.t_ss_max - t_push + 1e-9, 0.01)
-    xi = CPReference(w, design.omega, m.preview).xi(t_push)[0]
-    half = (design.model.foot_length / 2, design.model.foot_width / 2)
-    return capture_limit(design.omega, xi, u, fp[first - 1].center, half, boxes, Ts,
-                         t_step=w.t_ds + w.t_ss).v
-
-
 def boundary(rows: list[dict]) -> tuple[float, float]:
     """(largest rung survived with every smaller one, largest survived at all) [m/s]."""
     mono = 0.0
@@ -160,16 +139,16 @@ def main() -> None:
         print(f"  {mode:30s} median {c['median_us']:8.0f}  max {c['max_us']:8.0f}  "
               f"({c['ticks']} ticks{', diverged' if c['diverged'] else ''})")
     dirs = a.directions.split(",")
-    lim = {n: physical_limit(base, DIRECTIONS[n], a.t_push) for n in dirs}
+    # each mode's capture limit: the freedom of its mpc.adapt (workbench.sim.capture)
+    lim = {mode: {n: capture_limit_of(base.with_updates(**mode_keys(mode)), a.t_push,
+                                      DIRECTIONS[n]).v for n in dirs}
+           for mode in a.modes.split(",")}
     out["capture_limit_m_s"] = lim
-    print("capture limit (workbench.model.capture, soles only: without the double support's "
-          "hull it can be below a survived push) [m/s]: " + ", ".join(
-              f"{n} {lim[n]:.3f}" for n in dirs))
-    print("side by side, boundary [m/s] (" + ", ".join(dirs) + ", fraction of the capture "
-          "limit) and tick median / max [us]:")
+    print("side by side, boundary [m/s] (" + ", ".join(dirs) + ": boundary / capture limit "
+          "of the mode's freedom, workbench.sim.capture) and tick median / max [us]:")
     for mode in a.modes.split(","):
-        b = "  ".join(f"{out['boundaries'][f'{mode} {n}']:.2f} "
-                      f"({out['boundaries'][f'{mode} {n}'] / lim[n]:.0%})" for n in dirs)
+        b = "  ".join(f"{out['boundaries'][f'{mode} {n}']:.2f} / {lim[mode][n]:.3f} "
+                      f"({out['boundaries'][f'{mode} {n}'] / lim[mode][n]:.0%})" for n in dirs)
         c = out["ticks"][mode]
         print(f"  {mode:30s} {b}   {c['median_us']:.0f} / {c['max_us']:.0f}")
     out["wall_s"] = time.perf_counter() - t0

@@ -19,7 +19,8 @@ phase boundaries by the exact flow:
 The support timeline: an optional double support on the stance foot and the foot that is
 about to lift (a push in double support, until ``t_liftoff``), the stance foot (footprint 0,
 at ``stance``) until the first touchdown T, then for footprint k = 1..N: a double support on
-k - 1 and k of ``t_ds`` from its touchdown T + (k - 1) ``t_step``, then k alone. Footprint k
+k - 1 and k of ``t_ds`` from its touchdown T + (k - 1) ``t_step``, then k alone (the walk's
+last footprint: both for ever, ``final_ds``). Footprint k
 lies in the box ``lo_k <= c_k - c_{k-1} <= hi_k`` (world axes: the caller turns the kinematic
 region into it; lo = hi pins a footprint). Captured: when the last support starts, the CP
 lies in it, where a ZMP under it holds it for ever (a CP outside it then never comes back: the
@@ -73,6 +74,7 @@ class _Case:
     T: float
     t_step: float
     t_ds: float
+    final_ds: bool
     signs: tuple
 
 
@@ -92,10 +94,79 @@ def _timeline(c: _Case) -> list[tuple[float, float, tuple]]:
         out.append((t, c.T, (0,)))
     for k in range(1, N + 1):  # (none without steps)
         land = c.T + (k - 1) * c.t_step
+        if k == N and c.final_ds:  # the walk ends standing on both feet
+            out.append((land, np.inf, (k - 1, k)))
+            break
         nxt = c.T + k * c.t_step if k < N else np.inf
         out.append((land, min(land + c.t_ds, nxt), (k - 1, k)))
         out.append((min(land + c.t_ds, nxt), nxt, (k,)))
     return [s for s in out if s[1] > s[0]]
+
+
+class _Program:
+    """The rows A x <= b of one program in x = (v, p_i (x, y) per held phase, c_k (x, y))."""
+
+    def __init__(self, c: _Case, n_held: int):
+        self.c, self.n_held = c, n_held
+        self.nv = 1 + 2 * n_held + 2 * len(c.boxes)
+        self.A, self.b = [], []
+
+    def row(self, expr_c, expr_A, ax, hi=None, lo=None) -> None:
+        """lo <= expr_c[ax] + expr_A[ax] x <= hi."""
+        if hi is not None:
+            self.A.append(expr_A[ax]), self.b.append(hi - expr_c[ax])
+        if lo is not None:
+            self.A.append(-expr_A[ax]), self.b.append(expr_c[ax] - lo)
+
+    def foot(self, k: int):
+        """(const, coef) of the centre of footprint k."""
+        C = np.zeros((2, self.nv))
+        if k == -1:
+            return np.asarray(self.c.lifting, float), C
+        if k == 0:
+            return np.asarray(self.c.stance, float), C
+        j = 1 + 2 * self.n_held + 2 * (k - 1)
+        C[0, j] = C[1, j + 1] = 1.0
+        return np.zeros(2), C
+
+    def sign(self, j: int, k: int, ax: int) -> float:
+        """The sign of c_k - c_j along ax (fixed feet: their offset; else the case's, 0 when
+        left open)."""
+        if j < 1 and k < 1:
+            return 1.0 if self.foot(k)[0][ax] - self.foot(j)[0][ax] >= 0 else -1.0
+        return self.c.signs[k - 1][ax]
+
+    def inside(self, expr_c, expr_A, feet: tuple) -> None:
+        """expr (an affine point) in the support of `feet`: a sole, or both soles' box."""
+        h = self.c.half
+        for ax in range(2):
+            if len(feet) == 1:
+                fc, fC = self.foot(feet[0])
+                self.row(expr_c - fc, expr_A - fC, ax, hi=h[ax], lo=-h[ax])
+                continue
+            sg = self.sign(*feet, ax)
+            if sg == 0.0:  # open: the box of every place footprint k may take (a superset)
+                fc, fC = self.foot(feet[0])
+                lo, hi = self.c.boxes[feet[1] - 1][0][ax], self.c.boxes[feet[1] - 1][1][ax]
+                self.row(expr_c - fc, expr_A - fC, ax, lo=-h[ax] + min(lo, 0.0),
+                         hi=h[ax] + max(hi, 0.0))
+                continue
+            lo_k, hi_k = (feet[0], feet[1]) if sg > 0 else (feet[1], feet[0])
+            lc, lC = self.foot(lo_k)
+            hc, hC = self.foot(hi_k)
+            self.row(expr_c - lc, expr_A - lC, ax, lo=-h[ax])  # >= the lower sole's edge
+            self.row(expr_c - hc, expr_A - hC, ax, hi=h[ax])   # <= the upper sole's edge
+
+    def footprint_boxes(self) -> None:
+        """Each footprint in its box, narrowed to the case's sign of its offset (0: none)."""
+        for k in range(1, len(self.c.boxes) + 1):
+            c1, C1 = self.foot(k)
+            c0, C0 = self.foot(k - 1)
+            lo, hi = (np.array(v, float) for v in self.c.boxes[k - 1])
+            for ax in range(2):
+                s = self.c.signs[k - 1][ax]
+                self.row(c1 - c0, C1 - C0, ax, hi=min(hi[ax], 0.0) if s < 0 else hi[ax],
+                         lo=max(lo[ax], 0.0) if s > 0 else lo[ax])
 
 
 def _solve(c: _Case):
@@ -103,83 +174,42 @@ def _solve(c: _Case):
     from scipy.optimize import linprog
     from scipy.sparse import csr_matrix
 
-    N = len(c.boxes)
-    timeline = _timeline(c)
-    *held, last = timeline                     # the last support holds for ever
-    nv = 1 + 2 * len(held) + 2 * N             # v, p_i (x, y) per phase, c_k (x, y)
-    A, b = [], []
-
-    def row(expr_c, expr_A, ax, hi=None, lo=None):
-        """lo <= expr_c[ax] + expr_A[ax] x <= hi."""
-        if hi is not None:
-            A.append(expr_A[ax]), b.append(hi - expr_c[ax])
-        if lo is not None:
-            A.append(-expr_A[ax]), b.append(expr_c[ax] - lo)
-
-    def foot(k):
-        """(const, coef) of the centre of footprint k."""
-        C = np.zeros((2, nv))
-        if k == -1:
-            return np.asarray(c.lifting, float), C
-        if k == 0:
-            return np.asarray(c.stance, float), C
-        C[0, 1 + 2 * len(held) + 2 * (k - 1)] = C[1, 2 + 2 * len(held) + 2 * (k - 1)] = 1.0
-        return np.zeros(2), C
-
-    def sign(j, k, ax):
-        """The sign of c_k - c_j along ax (fixed feet: their offset; else the case's)."""
-        if j < 1 and k < 1:
-            return 1.0 if foot(k)[0][ax] - foot(j)[0][ax] >= 0 else -1.0
-        return c.signs[k - 1][ax]
-
-    def inside(expr_c, expr_A, feet):
-        """expr (an affine point) in the support of `feet`: a sole, or both soles' box."""
-        for ax in range(2):
-            if len(feet) == 1:
-                fc, fC = foot(feet[0])
-                row(expr_c - fc, expr_A - fC, ax, hi=c.half[ax], lo=-c.half[ax])
-                continue
-            lo_k, hi_k = (feet[0], feet[1]) if sign(*feet, ax) > 0 else (feet[1], feet[0])
-            lc, lC = foot(lo_k)
-            hc, hC = foot(hi_k)
-            row(expr_c - lc, expr_A - lC, ax, lo=-c.half[ax])  # >= the lower sole's edge
-            row(expr_c - hc, expr_A - hC, ax, hi=c.half[ax])   # <= the upper sole's edge
-
+    *held, last = _timeline(c)                 # the last support holds for ever
+    pr = _Program(c, len(held))
     const = np.asarray(c.xi0, float).copy()
-    coef = np.zeros((2, nv))
+    coef = np.zeros((2, pr.nv))
     coef[:, 0] = np.asarray(c.u, float) / c.omega
     for i, (t0, t1, feet) in enumerate(held):
         # one ZMP per support phase loses nothing: over a phase the CP moves by a positive
         # weighting of the ZMP, and the weighted mean of points of a convex set is one of them
-        P = np.zeros((2, nv))
+        P = np.zeros((2, pr.nv))
         P[0, 1 + 2 * i] = P[1, 2 + 2 * i] = 1.0
-        inside(np.zeros(2), P, feet)
+        pr.inside(np.zeros(2), P, feet)
         a = np.exp(c.omega * (t1 - t0))
         const, coef = a * const, a * coef + (1 - a) * P   # the CP at the phase's end
-    inside(const, coef, last[2])                        # captured by the support that stays
-    for k in range(1, N + 1):
-        c1, C1 = foot(k)
-        c0, C0 = foot(k - 1)
-        lo, hi = (np.array(v, float) for v in c.boxes[k - 1])
-        for ax in range(2):  # the box, narrowed to the case's sign of the offset (0: none)
-            s = c.signs[k - 1][ax]
-            row(c1 - c0, C1 - C0, ax, hi=min(hi[ax], 0.0) if s < 0 else hi[ax],
-                lo=max(lo[ax], 0.0) if s > 0 else lo[ax])
-    cost = np.zeros(nv)
+    pr.inside(const, coef, last[2])                     # captured by the support that stays
+    pr.footprint_boxes()
+    cost = np.zeros(pr.nv)
     cost[0] = -1.0
-    bounds = [(0.0, V_CAP)] + [(None, None)] * (nv - 1)
-    res = linprog(cost, A_ub=csr_matrix(np.array(A)), b_ub=np.array(b), bounds=bounds,
+    bounds = [(0.0, V_CAP)] + [(None, None)] * (pr.nv - 1)
+    res = linprog(cost, A_ub=csr_matrix(np.array(pr.A)), b_ub=np.array(pr.b), bounds=bounds,
                   method="highs")
     if res.status != 0:
         return None
-    return float(res.x[0]), res.x[1 + 2 * len(held):].reshape(N, 2)
+    return float(res.x[0]), res.x[1 + 2 * len(held):].reshape(len(c.boxes), 2)
+
+
+#: steps whose open signs are enumerated; later ones take the superset of sign 0
+SIGN_STEPS = 3
 
 
 def _sign_cases(boxes: list) -> list[tuple]:
     """Every sign assignment per step and axis that the boxes leave open (a box within
-    [0, inf) or (-inf, 0] on an axis fixes that sign)."""
+    [0, inf) or (-inf, 0] on an axis fixes that sign), for the first `SIGN_STEPS` steps; an
+    open sign of a later step stays 0 (its double support: the box of every place the
+    footprint may take, a superset)."""
     options = []
-    for lo, hi in boxes:
+    for k, (lo, hi) in enumerate(boxes):
         per_axis = []
         for ax in range(2):
             if lo[ax] >= 0.0:
@@ -187,14 +217,14 @@ def _sign_cases(boxes: list) -> list[tuple]:
             elif hi[ax] <= 0.0:
                 per_axis.append((-1.0,))
             else:
-                per_axis.append((1.0, -1.0))
+                per_axis.append((1.0, -1.0) if k < SIGN_STEPS else (0.0,))
         options.append(list(itertools.product(*per_axis)))
     return list(itertools.product(*options)) if options else [()]
 
 
 def capture_limit(omega: float, xi0, u, stance, half, boxes=(), t_touchdown=(0.0,),
                   t_step: float = 0.9, t_ds: float = 0.0, lifting=None,
-                  t_liftoff: float = 0.0) -> CaptureLimit:
+                  t_liftoff: float = 0.0, final_ds: bool = False) -> CaptureLimit:
     """The capture limit (module docstring), captured within at most len(``boxes``) steps
     (the best of 1, 2, ... steps: the first is taken; none without ``boxes``).
 
@@ -208,6 +238,8 @@ def capture_limit(omega: float, xi0, u, stance, half, boxes=(), t_touchdown=(0.0
             [s] (0: the new foot takes over at once).
         lifting, t_liftoff: a push in double support: the centre (2,) [m] of the foot that
             lifts at t_liftoff [s] after the push (None: the push is in single support).
+        final_ds: the last footprint ends the walk: it and the one before stand for ever
+            (captured in their double support), for the program with all the steps.
 
     Returns:
         the largest v [m/s] over the candidates, with its touchdown and footprints.
@@ -219,14 +251,17 @@ def capture_limit(omega: float, xi0, u, stance, half, boxes=(), t_touchdown=(0.0
                 lifting=None if lifting is None else np.asarray(lifting, float),
                 t_liftoff=float(t_liftoff), half=np.asarray(half, float), t_step=t_step,
                 t_ds=t_ds)
+    n_all = len(boxes)
     # the first step is taken (the swing foot lands within the timing window), later ones
     # may be: captured after N steps, 1 <= N <= len(boxes)
     for N in range(1 if boxes else 0, len(boxes) + 1):
         for T in (t_touchdown if N else (None,)):
+            fin = final_ds and N == n_all
             # (without a double support of the footprints no sign matters: 0, no case)
-            cases = _sign_cases(boxes[:N]) if t_ds > 0.0 else [((0.0, 0.0),) * N]
+            cases = _sign_cases(boxes[:N]) if t_ds > 0.0 or fin else [((0.0, 0.0),) * N]
             for signs in cases:
-                out = _solve(_Case(boxes=boxes[:N], T=T or 0.0, signs=signs, **base))
+                out = _solve(_Case(boxes=boxes[:N], T=T or 0.0, signs=signs, final_ds=fin,
+                                   **base))
                 if out is not None and out[0] > best.v + 1e-12:
                     best = CaptureLimit(out[0], None if T is None else float(T), out[1])
     return best

@@ -18,7 +18,6 @@ import numpy as np
 
 from workbench.report import analysis as an
 from workbench.report import outputs, stepping
-from workbench.report.limits import Limits, fraction_text
 from workbench.report.document import Document, to_html, to_markdown
 from workbench.report.figures import (
     FigurePool,
@@ -28,6 +27,7 @@ from workbench.report.figures import (
     push_boundary_figure,
     qp_solution_figure,
 )
+from workbench.report.limits import Limits, fraction_text
 from workbench.report.replay import REPLAY_DIR, has_replay, write_replay
 from workbench.report.units import column
 from workbench.report.verdict import recommendations, verdict
@@ -337,11 +337,12 @@ def _pareto(rows: list[Row], fig_dir: Path, doc: Document, figs: FigurePool) -> 
         doc.img(png, p.caption)
 
 
-def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document) -> None:
+def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document,
+                   out_dir: Path | None = None) -> None:
     by_key: dict[str, list[an.Boundary]] = {}
     for e in an.boundary_entries(rows):
         by_key.setdefault(e.key, []).append(e)
-    limits = Limits()
+    limits = Limits(rows, out_dir)
     for key, entries in by_key.items():
         lines, lims = [], [limits.of(e) for e in entries]
         with_limit = any(v is not None for v in lims)
@@ -371,9 +372,11 @@ def _push_boundary(rows: list[Row], fig_dir: Path, doc: Document) -> None:
                  "footprints in the kinematic region, location_timing also the touchdown) could "
                  "recover from on the CP model, a linear program over the ZMP, the footprints and "
                  "the touchdown (workbench.sim.capture; the double support as the box of both "
-                 "soles, so an upper bound); the boundary as a fraction of it (above 100 %: an "
-                 "assumption of the program failed, such as the CP on its reference at the "
-                 "push)." if with_limit
+                 "soles, so an upper bound) from the CP the design's unpushed run had at the "
+                 "push time (its stored trace; the walk's reference when there is none); the "
+                 "boundary as a fraction of it (above 100 %: an assumption of the program "
+                 "failed; in it only the first touchdown after the push moves, later steps keep "
+                 "their planned duration, which location_timing may change too)." if with_limit
                  else ""))
         head = ["design", "boundary [m/s]", "first failure [m/s]", "reason"]
         if with_limit:
@@ -544,7 +547,7 @@ def build_document(store: Store, out_dir: Path, fig_dir: Path,
     _failures(rows, doc)
     doc.h(2, "Schedule tables")
     doc.table(*schedule_rows(an.schedules(rows)))
-    _push_boundary(rows, fig_dir, doc)
+    _push_boundary(rows, fig_dir, doc, out_dir)
     stepping.boundary_time(rows, fig_dir, doc)
     stepping.footprint_views(rows, out_dir, fig_dir, doc)
     if meta["search"]:

@@ -7,10 +7,11 @@ The freedom follows ``mpc.adapt``: "none" keeps the planned footprints and touch
 walk must not turn), "location_timing" also the first touchdown after the push, within the
 single-support bounds (``mpc.t_ss_min``, ``mpc.t_ss_max``) and no sooner than
 ``mpc.t_touchdown_min`` after the push, on a grid of ``COARSE`` (and the planned one),
-then of ``dt`` about the best of them. Up to ``steps`` footprints, later
+then of ``dt`` about the best of them. Every footprint still ahead (or ``steps``), later
 touchdowns a planned step (t_ds + t_ss) apart, each with the walk's double support (its box: an
-upper bound). The CP before the push is the walk's reference (the controller's tracking error
-left out); the soles are the design's (``model.foot_length`` x ``model.foot_width``).
+upper bound), and the final double support of the walk. The CP before the push: ``xi0`` (the
+report passes the design's own, from its unpushed run), else the walk's reference. The soles
+are the design's (``model.foot_length`` x ``model.foot_width``).
 """
 
 from __future__ import annotations
@@ -26,17 +27,20 @@ from ..model.reference import CPReference
 COARSE, DT = 0.02, 0.005
 
 
-def capture_limit_of(design: Design, t_push: float, u, steps: int = 3,
-                     dt: float = DT) -> CaptureLimit | None:
+def capture_limit_of(design: Design, t_push: float, u, steps: int | None = None,
+                     dt: float = DT, xi0=None) -> CaptureLimit | None:
     """The capture limit of the design's walk for a push at t_push [s] along the unit vector u
     (module docstring); None for a turning walk (the boxes are axis-aligned) or a push
-    outside the walk."""
+    outside the walk. steps: the footprints after the push the program may use (None: all
+    the walk's, which then ends on both feet); xi0: the CP just before the push [m] (None:
+    the walk's reference)."""
     walk, m = design.make_walk(), design.mpc
     fp = walk.footprints
     if any(abs(f.yaw) > 1e-12 for f in fp) or not 0.0 <= t_push < walk.duration:
         return None
     u = np.asarray(u, float) / np.linalg.norm(u)
-    xi0 = CPReference(walk, design.omega, m.preview).xi(t_push)[0]
+    if xi0 is None:
+        xi0 = CPReference(walk, design.omega, m.preview).xi(t_push)[0]
     half = (0.5 * walk.foot_length, 0.5 * walk.foot_width)
     n2 = walk.n_steps + 2
     first = next((f for f in range(2, n2) if walk.touchdown(f) > t_push + 1e-9), None)
@@ -46,7 +50,8 @@ def capture_limit_of(design: Design, t_push: float, u, steps: int = 3,
     ss_start = walk.step_start(first - 1) + walk.t_ds
     lifting = fp[first - 2].center if t_push < ss_start - 1e-9 else None
     boxes = []
-    for f in range(first, min(first + steps, n2)):
+    last = n2 if steps is None else min(first + steps, n2)
+    for f in range(first, last):
         if m.adapt == "none":
             d = fp[f].center - fp[f - 1].center
             boxes.append((d, d))
@@ -58,7 +63,7 @@ def capture_limit_of(design: Design, t_push: float, u, steps: int = 3,
                           (m.step_length_max, -m.step_width_min)))
     planned = walk.touchdown(first) - t_push
     args = dict(t_step=walk.t_ds + walk.t_ss, t_ds=walk.t_ds, lifting=lifting,
-                t_liftoff=max(ss_start - t_push, 0.0))
+                t_liftoff=max(ss_start - t_push, 0.0), final_ds=last == n2)
     center = fp[first - 1].center
     if m.adapt != "location_timing":
         return capture_limit(design.omega, xi0, u, center, half, boxes, [planned], **args)
