@@ -24,14 +24,18 @@ DAQP_DIR = Path(__file__).parent / "daqp"
 STEP_SOURCES = ("cpmpc.c", "cpmpc_ref.c", "cpmpc_gen.c", "cpmpc_data.c")
 #: the same for a package of a design that adapts its footprints (``mpc.adapt = "location"``)
 ADAPT_STEP_SOURCES = ("cpmpc_adapt.c", "cpmpc_gen.c", "cpmpc_data.c")
+#: the same for ``mpc.adapt = "location_timing"``: the location step and the timing step
+TIMING_STEP_SOURCES = ("cpmpc_adapt.c", "cpmpc_timing.c", "cpmpc_gen.c", "cpmpc_data.c")
 #: the translation unit that compiles DAQP's sources (daqp packages only)
 DAQP_UNIT = "cpmpc_daqp.c"
 
 
 def step_sources(solver: str, adapt: str = "none") -> tuple[str, ...]:
     """The C sources of the step of a package of this plugin (daqp: DAQP's unit too) and
-    adapt mode (``"location"``: the adapting step)."""
-    base = ADAPT_STEP_SOURCES if adapt == "location" else STEP_SOURCES
+    adapt mode (``"location"``: the adapting step; ``"location_timing"``: and the timing
+    step)."""
+    base = {"location": ADAPT_STEP_SOURCES, "location_timing": TIMING_STEP_SOURCES}.get(
+        adapt, STEP_SOURCES)
     return base + ((DAQP_UNIT,) if solver == "daqp" else ())
 
 
@@ -149,7 +153,7 @@ def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = ()) 
         daqp_object = compile_daqp(pkg, out.with_name(out.stem + "_daqp.o"))
         scratch.append(daqp_object)
         objs.append(str(daqp_object))
-    base = ADAPT_STEP_SOURCES if meta.get("adapt") == "location" else STEP_SOURCES
+    base = step_sources("none", meta.get("adapt", "none"))
     cmd = cc.split() + [*SHARED_FLAGS, *LINK_FLAGS, "-I", str(pkg),
                         *(str(pkg / s) for s in (*base, *extra_sources)), *objs,
                         "-o", str(out)]

@@ -108,25 +108,30 @@ def check_out_dir(out_dir: Path, force: bool, source: str = "<codegen>") -> None
                         "files you added", str(out_dir))
 
 
-#: the plugins whose C code the adapting (location) step is generated for
+#: the plugins whose C code the adapting (location, location_timing) step is generated for
 ADAPT_SOLVERS = ("daqp",)
+#: the adapting modes whose step is generated (with "none")
+ADAPT_MODES = ("location", "location_timing")
+#: the NLP solver of location_timing whose iterations the C step runs
+TIMING_NLP_SOLVER = "gauss_newton"
 
 
-def check_adapt(adapt: str, source: str = "<codegen>") -> None:
-    """Refuse up front a design whose step cannot be generated: ``location_timing`` (its
-    step is an NLP solved by IPOPT or sqpmethod, which this generator does not write; the
-    ``location`` QP and ``none`` are generated)."""
-    if adapt == "location_timing":
-        raise SpecError(source, "mpc.adapt", "none or location for C code generation "
-                        "(location_timing is an NLP solved by IPOPT/sqpmethod in Python; its C "
-                        "step is not generated)", adapt)
+def check_adapt(adapt: str, source: str = "<codegen>", nlp_solver: str = TIMING_NLP_SOLVER
+                ) -> None:
+    """Refuse up front a design whose step cannot be generated: ``location_timing`` with an
+    ``mpc.nlp_solver`` other than gauss_newton (IPOPT and sqpmethod stay Python reference
+    solvers; the Gauss-Newton QPs are generated, and so are ``location`` and ``none``)."""
+    if adapt == "location_timing" and nlp_solver != TIMING_NLP_SOLVER:
+        raise SpecError(source, "mpc.nlp_solver", "gauss_newton for C code generation of "
+                        "mpc.adapt = location_timing (ipopt and sqpmethod are Python reference "
+                        "solvers; their C step is not generated)", nlp_solver)
 
 
 def check_adapt_solver(adapt: str, solver: str, source: str = "<codegen>",
                        key: str = "solver") -> None:
-    """Refuse a plugin the adapting step is not generated for (location: daqp only)."""
-    if adapt == "location" and solver not in ADAPT_SOLVERS:
-        raise SpecError(source, key, "daqp for a design with mpc.adapt = location (its C step "
+    """Refuse a plugin the adapting step is not generated for (daqp only)."""
+    if adapt in ADAPT_MODES and solver not in ADAPT_SOLVERS:
+        raise SpecError(source, key, f"daqp for a design with mpc.adapt = {adapt} (its C step "
                         f"is generated for {', '.join(ADAPT_SOLVERS)} only)", solver)
 
 
@@ -137,7 +142,7 @@ def check_inputs(design: Design, out_dir, solver: str | None, force: bool,
 
     Returns (solver, out_dir resolved).
     """
-    check_adapt(design.mpc.adapt, design.source)
+    check_adapt(design.mpc.adapt, design.source, design.mpc.nlp_solver)
     solver = check_solver(solver or FALLBACK_SOLVER, design.source, "solver")
     check_adapt_solver(design.mpc.adapt, solver, design.source)
     out_dir = Path(out_dir).resolve()

@@ -195,7 +195,7 @@ def _move_into_place(tmp: Path, out_dir: Path) -> tuple[str, ...]:
 def _write(design: Design, solver: str, d: Path, n_vectors: int, verify: bool,
            scenarios: list[Scenario] | None) -> Package:
     """Every file of the package into d, tested if verify; the package as it will be named."""
-    if design.mpc.adapt == "location":
+    if design.mpc.adapt in ("location", "location_timing"):
         info = write_adapt_sources(design, solver, d)
         vec = collect_adapt_vectors(design, n_vectors, solver, scenarios)
         write_adapt_vectors(d / VECTORS, vec)

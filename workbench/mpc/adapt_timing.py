@@ -241,9 +241,7 @@ class TimingNLP:
         if self.solver_name == "gauss_newton":
             if start is None:
                 return self._failed()
-            x0 = np.concatenate([start.P[:, 0], start.P[:, 1], start.D[:, 0], start.D[:, 1],
-                                 [r0]])
-            x, its = self._gauss_newton(p, x0, lbx, ubx)
+            x, its = self.gauss_newton(p, lbx, ubx, r0, start)
             if x is None:
                 return self._failed()
             return self._solution(x, t, r0, t0, its, "gauss_newton")
@@ -292,6 +290,15 @@ class TimingNLP:
         lo[-1] = max(lo[-1], x_lin[-1] - step)
         hi[-1] = min(hi[-1], x_lin[-1] + step)
         return H, g.ravel(), A, lba.ravel(), uba.ravel(), lo, hi
+
+    def gauss_newton(self, p, lbx, ubx, r0: float, start):
+        """(x, QPs solved) of the Gauss-Newton iterations of a tick's data (`tick`) from the
+        tick's location QP solution ``start`` (`AdaptSolution`) at the executed touchdown r0;
+        x None when the first QP failed (the caller falls back to ``start``). What the C step
+        of a location_timing package computes (``templates/adapt/cpmpc_timing.c``)."""
+        x0 = np.concatenate([start.P[:, 0], start.P[:, 1], start.D[:, 0], start.D[:, 1],
+                             [r0]])
+        return self._gauss_newton(p, x0, lbx, ubx)
 
     def _gauss_newton(self, p, x_lin, lbx, ubx):
         """(x, QPs solved): Gauss-Newton QPs from x_lin (module docstring), at most max_iter,

@@ -569,7 +569,8 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
         from workbench.codegen.checks import BuildError, check_adapt, compiler
 
         for d in designs:
-            check_adapt(d.params.get("mpc.adapt", "none"), f"{source} (design {d.name})")
+            check_adapt(d.params.get("mpc.adapt", "none"), f"{source} (design {d.name})",
+                        d.params.get("mpc.nlp_solver", "gauss_newton"))
 
         try:
             compiler()

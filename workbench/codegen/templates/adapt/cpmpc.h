@@ -35,6 +35,8 @@
  *                                        far [bytes]
  *   int cpmpc_solver_arena_overflow(void)  daqp: 1 if the arena was ever too small
  * Not reentrant: the step uses static buffers (one controller per process / thread).
+ * A package of a design with mpc.adapt = "location_timing" also has cpmpc_timing_step (below),
+ * its whole tick: this location step, then the touchdown time.
  */
 #ifndef CPMPC_H
 #define CPMPC_H
@@ -86,7 +88,8 @@ void cpmpc_reset(void);
 unsigned long cpmpc_static_bytes(void);
 unsigned long cpmpc_solver_heap_high_water(void);
 int cpmpc_solver_arena_overflow(void);
-
+void cpmpc_adapt_arena_rewind(void);  /* internal: the DAQP arena rewound before a QP */
+@TIMING_API@
 #ifdef __cplusplus
 }
 #endif

@@ -244,6 +244,9 @@ int cpmpc_adapt_step(const cpmpc_adapt_input* in, double p[2], double P[2 * CPMP
 
 int cpmpc_last_n_qp(void) { return g_n_qp; }
 
+/* the DAQP arena rewound before a QP of another unit (cpmpc_timing.c) */
+void cpmpc_adapt_arena_rewind(void) { ARENA_REWIND(); }
+
 void cpmpc_reset(void) { g_warm = 0; }
 
 unsigned long cpmpc_solver_heap_high_water(void) { return (unsigned long)arena_high; }

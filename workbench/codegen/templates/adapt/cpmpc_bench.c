@@ -1,8 +1,16 @@
-/* cpmpc_bench.c - times cpmpc_adapt_step over the test vectors (cycled).
+/* cpmpc_bench.c - times cpmpc_adapt_step (location_timing: cpmpc_timing_step) over the test
+ * vectors (cycled).
  * usage: cpmpc_bench [vectors.bin] [calls]   (calls >= 100000 by default) */
 #define _POSIX_C_SOURCE 200112L
 #include <time.h>
 #include "vectors.h"
+
+#ifdef CPMPC_TIMING
+static double r_out;
+#define STEP(x) cpmpc_timing_step(&(x)->in, &(x)->tin, p, P, D, &r_out)
+#else
+#define STEP(x) cpmpc_adapt_step(&(x)->in, p, P, D)
+#endif
 
 static double now_us(void) {
   struct timespec t;
@@ -30,11 +38,11 @@ int main(int argc, char** argv) {
   t = (double*)malloc(sizeof(double) * (size_t)calls);
   tok = (double*)malloc(sizeof(double) * (size_t)calls);
   cpmpc_init();
-  for (k = 0; k < 2000; ++k) cpmpc_adapt_step(&v[k % n].in, p, P, D);  /* warm-up */
+  for (k = 0; k < 2000; ++k) STEP(&v[k % n]);  /* warm-up */
   for (k = 0; k < calls; ++k) {
     cpmpc_vector* x = &v[k % n];
     double t0 = now_us();
-    cpmpc_adapt_step(&x->in, p, P, D);
+    STEP(x);
     t[k] = now_us() - t0;
     if (x->status == 0) tok[nok++] = t[k];
     sink += p[0] + D[0];
@@ -50,7 +58,7 @@ int main(int argc, char** argv) {
           double t0;
           if ((int)v[k].status != st) continue;
           t0 = now_us();
-          cpmpc_adapt_step(&v[k].in, p, P, D);
+          STEP(&v[k]);
           tok[m++] = now_us() - t0;
         }
       if (m > 0) {
@@ -60,7 +68,24 @@ int main(int argc, char** argv) {
       }
     }
   }
+#ifdef CPMPC_TIMING
+  {  /* the vectors whose Gauss-Newton QPs ran (solved or fallback), repeated */
+    long m = 0, r;
+    for (r = 0; r < 20; ++r)
+      for (k = 0; k < n && m < calls; ++k) {
+        double t0;
+        if ((int)v[k].timing == 0) continue;
+        t0 = now_us();
+        STEP(&v[k]);
+        tok[m++] = now_us() - t0;
+      }
+    if (m > 0) report("step (timing vectors only)", tok, m);
+  }
+  printf("static memory of the step: %lu bytes\n",
+         cpmpc_static_bytes() + cpmpc_timing_static_bytes());
+#else
   printf("static memory of the step: %lu bytes\n", cpmpc_static_bytes());
+#endif
   printf("solver arena high-water mark: %lu bytes\n", cpmpc_solver_heap_high_water());
   if (sink == 12345.678) printf(" \n");
   free(t); free(tok); free(v);

@@ -1,5 +1,7 @@
-/* cpmpc_test.c - runs every test vector through cpmpc_adapt_step and compares with the Python
- * solve (the ZMP plan P and the footprint deviations D, and the status).
+/* cpmpc_test.c - runs every test vector through cpmpc_adapt_step (location_timing:
+ * cpmpc_timing_step) and compares with the Python solve (the ZMP plan P and the footprint
+ * deviations D, and the status; location_timing also the touchdown r, the timing result and
+ * the Gauss-Newton QPs).
  * usage: cpmpc_test [vectors.bin] [tolerance_m]   prints "N passed, M failed"; exit 1 if M > 0.
  * Each vector is a cold solve in Python: cpmpc_reset() before each step. Built with
  * -DCPMPC_HEAPCHECK and run under LD_PRELOAD=./heapcheck.so it also counts the heap
@@ -27,6 +29,10 @@ int main(int argc, char** argv) {
   int n = 0, i, passed = 0, failed = 0, shown = 0, by_status[4] = {0, 0, 0, 0};
   cpmpc_vector* v = cpmpc_read_vectors(path, &n);
   double p[2], P[2 * CPMPC_M], D[2 * CPMPC_K];
+#ifdef CPMPC_TIMING
+  double r, worst_r = 0;
+  int by_timing[3] = {0, 0, 0};
+#endif
 #ifdef CPMPC_HEAPCHECK
   void (*arm)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "cpmpc_heapcheck_arm");
   long (*count)(void) = (long (*)(void))dlsym(RTLD_DEFAULT, "cpmpc_heapcheck_count");
@@ -45,10 +51,29 @@ int main(int argc, char** argv) {
     int st, ok;
     double d, dd;
     cpmpc_reset();
+#ifdef CPMPC_TIMING
+    st = cpmpc_timing_step(&v[i].in, &v[i].tin, p, P, D, &r);
+#else
     st = cpmpc_adapt_step(&v[i].in, p, P, D);
+#endif
     ok = st == (int)v[i].status;
     d = max_diff(P, v[i].P, 2 * CPMPC_M, &ok);
     dd = max_diff(D, v[i].D, 2 * CPMPC_K, &ok);
+#ifdef CPMPC_TIMING
+    {
+      double dr = max_diff(&r, &v[i].r, 1, &ok);
+      int tr = cpmpc_timing_last_result();
+      if (dr > tol) ok = 0;
+      if (dr > worst_r) worst_r = dr;
+      if (tr != (int)v[i].timing || cpmpc_timing_last_iterations() != (int)v[i].iterations)
+        ok = 0;
+      if (tr >= 0 && tr < 3) by_timing[tr]++;
+      if (!ok && shown < 5)
+        fprintf(stderr, "vector %d: timing %d (expected %d), QPs %d (expected %d), |r - r_python|"
+                " = %.3g s\n", i, tr, (int)v[i].timing, cpmpc_timing_last_iterations(),
+                (int)v[i].iterations, dr);
+    }
+#endif
     if (p[0] != P[0] || p[1] != P[1]) { if (!(isnan(p[0]) || isnan(p[1]))) ok = 0; }
     if (d > tol || dd > tol) ok = 0;
     if (d > worst) worst = d;
@@ -70,6 +95,10 @@ int main(int argc, char** argv) {
          by_status[1], by_status[2], by_status[3]);
   printf("max |P - P_python| = %.3g m, max |D - D_python| = %.3g m (tolerance %.3g m)\n", worst,
          worst_d, tol);
+#ifdef CPMPC_TIMING
+  printf("timing: not attempted %d, solved %d, fallback %d; max |r - r_python| = %.3g s\n",
+         by_timing[0], by_timing[1], by_timing[2], worst_r);
+#endif
   if (cpmpc_solver_arena_overflow()) {
     fprintf(stderr, "the solver's static arena overflowed: every vector counts as failed\n");
     failed += passed; passed = 0;
