@@ -173,4 +173,6 @@ def write_adapt_sources(design: Design, solver: str, d: Path) -> dict:
         "gn_rows": int(tn.gn_data.sparsity_out(2).size1())}
     return {"sz_arg": int(sz[0]), "sz_res": int(sz[1]), "sz_iw": int(sz[2]),
             "sz_w": int(sz[3]), "n_vars": nz, "n_rows": na, "adapt": adapt,
-            "adapt_steps": pb.K, **timing, "sources": list(step_sources(solver, adapt))}
+            "adapt_steps": pb.K, **timing, "sources": list(step_sources(solver, adapt)),
+            "sizes": {"M": pb.M, "Np": pb.Np, "NR": pb.n_rows, "K": pb.K,
+                      **({} if tn is None else {"NTX": tn.n_p - n_location_params(pb)})}}

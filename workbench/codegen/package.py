@@ -80,7 +80,8 @@ def _metadata(design: Design, solver: str, vec: dict, counts: dict, info: dict) 
             "status_counts": counts, "n_active": vec["n_active"],
             "dropped_unreliable_reference": vec["dropped_unreliable"],
             "dropped_unreliable_tags": vec.get("dropped_tags", []),
-            **({"n_moved": vec["n_moved"]} if "n_moved" in vec else {}), **info,
+            **{k: vec[k] for k in ("n_moved", "n_moved_touchdown", "n_timing_fallbacks")
+               if k in vec}, **info,
             "generated": time.strftime("%Y-%m-%dT%H:%M:%S")}
 
 

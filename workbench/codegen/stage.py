@@ -10,7 +10,12 @@ import numpy as np
 from ..config import Design, Scenario
 from ..mpc.adapt_controller import AdaptiveController
 from ..sim.nominal import simulate_nominal
-from .adapt_library import CompiledAdaptLibrary, CompiledLocationSolver, verify_adapt_package
+from .adapt_library import (
+    CompiledAdaptLibrary,
+    CompiledLocationSolver,
+    CompiledTimingStep,
+    verify_adapt_package,
+)
 from .build import build_shared, make, parse_bench_output, parse_heapcheck_output
 from .checks import default_solver
 from .library import SHARED_LIBRARY, CompiledController, CompiledLibrary, verify_package
@@ -59,11 +64,15 @@ def _measure_c(pkg_path: Path) -> tuple[dict, int | None]:
 def _compiled_loop(design: Design, solver: str, pkg_path: Path, lib_path: Path):
     """(verification of the vectors through ctypes, the closed-loop controller on the C step)
     of a package: the fixed step (`CompiledController`) or, for a location design, an
-    `AdaptiveController` whose QP chain is the C step (`CompiledLocationSolver`)."""
-    if design.mpc.adapt == "location":
+    `AdaptiveController` whose QP chain is the C step (`CompiledLocationSolver`; for a
+    location_timing design its whole tick, `CompiledTimingStep`)."""
+    if design.mpc.adapt in ("location", "location_timing"):
         alib = CompiledAdaptLibrary(pkg_path, lib_path)
         ctrl = AdaptiveController(design, plugin=solver)
-        ctrl.qp = CompiledLocationSolver(alib)
+        if alib.timed:
+            ctrl.compiled = CompiledTimingStep(alib)
+        else:
+            ctrl.qp = CompiledLocationSolver(alib)
         ver = verify_adapt_package(pkg_path, alib)
         alib.reset()
         return ver, ctrl
@@ -78,7 +87,7 @@ def _dart_check(design: Design, pkg_path: Path, lib_path: Path) -> dict:
 
     tags = json.loads((pkg_path / TAGS).read_text())
     idx = [i for i, t in enumerate(tags) if t.startswith(DART_TAG + "@")]
-    if not idx or design.mpc.adapt == "location":
+    if not idx or design.mpc.adapt != "none":
         return {}
     ver = verify_package(pkg_path, CompiledLibrary(pkg_path, lib_path), indices=idx)
     return {"n_dart_vectors": len(idx), "dart_max_zmp_diff_m": ver["max_zmp_diff_m"],
@@ -99,8 +108,7 @@ def run_stage(design: Design, scenario: Scenario, workdir: Path) -> tuple[dict, 
     py = simulate_nominal(design, scenario).metrics
     cm = simulate_nominal(design, scenario, controller=ctrl)
     diff = compare_metrics(py, cm.metrics)
-    adapt = ({"max_footprint_diff_m": ver["max_footprint_diff_m"]}
-             if "max_footprint_diff_m" in ver else {})
+    adapt = {k: ver[k] for k in ("max_footprint_diff_m", "max_touchdown_diff_s") if k in ver}
     metrics = {"solver": solver, "n_vectors": pkg.n_vectors, "test_passed": pkg.test_passed,
                "test_failed": pkg.test_failed, "max_zmp_diff_m": ver["max_zmp_diff_m"],
                "status_mismatches": ver["status_mismatches"], **adapt, **dart,

@@ -46,6 +46,9 @@ class AdaptiveController:
             from .adapt_timing import TimingNLP
 
             self.timing = TimingNLP(design, self.problem, self.inputs)
+        #: the compiled tick (`workbench.codegen.adapt_library.CompiledTimingStep`), or None:
+        #: the location QP then the timing NLP in Python
+        self.compiled = None
         self.reference = self.inputs.reference(self.walk)
         # per tick: (t, first footprint in the air, D (K, 2), touchdown chosen or None, NLP
         # iterations, NLP wall time [s] or None when the NLP did not solve the tick)
@@ -55,11 +58,19 @@ class AdaptiveController:
 
     def step(self, t: float, xi, p_prev) -> Plan:
         params, d_lb, d_ub, first = self.inputs(self.walk, t, xi, p_prev)
+        if self.compiled is not None:  # the same tick in C
+            sol = self.compiled.solve(self, t, params, d_lb, d_ub, first)
+            self._replan(first, sol.D, sol.t_touchdown)
+            return self._plan(t, first, sol)
         sol = self.qp.solve(params, d_lb, d_ub)  # fixed timing: the plan, or the NLP's start
         if self.timing is not None and sol.status == Status.OK:
             # (the NLP's fallback, when it fails, is this QP's plan at the executed timing)
             sol = self.timing.solve(self.walk, t, params, d_lb, d_ub, first, sol) or sol
         self._replan(first, sol.D, sol.t_touchdown)
+        return self._plan(t, first, sol)
+
+    def _plan(self, t: float, first: int, sol) -> Plan:
+        """The tick's log entry and its `Plan`."""
         nlp = sol.t_touchdown is not None  # the NLP solved this tick
         self.log.append((float(t), first, sol.D.copy(), sol.t_touchdown, sol.iterations,
                          sol.solve_time if nlp else None))
