@@ -11,6 +11,12 @@ over the horizon, the support rows of each control sample, the step with its fal
 is one call into a shared build (`loop_build`: a sized build for daqp, a build of its QP
 shape for the other plugins), with the design's numbers (with daqp its sizes too), the walk
 and its phase table passed as data.
+
+A design that adapts its steps (``mpc.adapt = "location"`` or ``"location_timing"`` with
+``mpc.nlp_solver = "gauss_newton"``, daqp) runs compiled as an `AdaptiveController` whose step
+is the C step of its package (`compiled_adaptive`: the build `loop_build.build_adapt`; the
+location QP and its fallback chain, with timing the Gauss-Newton QPs too); its parameters stay
+the Python `AdaptInputs` (and `TimingNLP.tick`). `compiled_controller` is either, by design.
 """
 
 from __future__ import annotations
@@ -28,11 +34,30 @@ from ..errors import SpecError
 from ..model.walk import Walk
 from ..mpc import HorizonInputs, Plan, Status
 from .cache import BuildCache
-from .checks import BuildError, check_solver, check_solver_options, compiler
-from .loop_build import LIBRARY, build_loop, library_cached, sized_maxima
+from .checks import (
+    BuildError,
+    check_adapt,
+    check_adapt_solver,
+    check_solver,
+    check_solver_options,
+    compiler,
+)
+from .loop_build import (
+    ADAPT_LIBRARY,
+    LIBRARY,
+    adapt_cached,
+    build_adapt,
+    build_loop,
+    library_cached,
+    sized_maxima,
+)
 
 #: estimates of the auto choice [us per MPC tick, s per build] (this machine class; `choose`)
 PY_TICK_US, PY_TICK_US_PER_VAR, C_TICK_US, BUILD_S = 150.0, 12.0, 25.0, 0.9
+#: the same for the adapting designs: the Python solve time a tick saves on the C step [us]
+#: (the inputs stay Python) and the build of the package's sources [s]
+ADAPT_SAVED_US = {"location": 400.0, "location_timing": 1100.0}
+ADAPT_BUILD_S = {"location": 6.0, "location_timing": 15.0}
 
 
 @dataclass(frozen=True)
@@ -46,9 +71,13 @@ class Choice:
 def _c_blocker(design: Design) -> tuple[str, bool] | None:
     """Why this design's MPC cannot run compiled here (and whether it is only the missing
     compiler), or None: the package's own checks of plugin, options and compiler."""
+    m = design.mpc
     try:
-        check_solver(design.mpc.solver, design.source, "mpc.solver")
-        check_solver_options(design, design.mpc.solver)
+        check_solver(m.solver, design.source, "mpc.solver")
+        check_solver_options(design, m.solver)
+        if m.adapt != "none":
+            check_adapt(m.adapt, design.source, m.nlp_solver)
+            check_adapt_solver(m.adapt, m.solver, design.source, "mpc.solver")
     except SpecError as e:
         return str(e), False
     try:
@@ -83,9 +112,6 @@ def choose(design: Design, n_walks: int = 1, cache: BuildCache | None = None,
     m = design.mpc
     if m.backend == "python":
         return Choice("python", "mpc.backend = python")
-    if m.adapt != "none":
-        return Choice("python", f"mpc.adapt = {m.adapt}: the compiled loop does not adapt "
-                      "steps, the Python MPC runs")
     blocker = _c_blocker(design)
     if blocker is not None:
         why, no_compiler = blocker
@@ -95,13 +121,16 @@ def choose(design: Design, n_walks: int = 1, cache: BuildCache | None = None,
         return Choice("python", f"{why}: the Python MPC runs instead")
     if m.backend == "c":
         return Choice("c", "mpc.backend = c")
-    if library_cached(design, cache=cache):
+    adapt = m.adapt != "none"
+    if adapt_cached(design, cache) if adapt else library_cached(design, cache=cache):
         return Choice("c", "auto: the build is cached")
     ticks = (duration or design.duration) / m.solve_period
-    saved = n_walks * ticks * (python_tick_us(design) - C_TICK_US) * 1e-6
-    if saved > BUILD_S:
-        return Choice("c", f"auto: ~{saved:.1f} s of Python MPC saved for a ~{BUILD_S:g} s build")
-    return Choice("python", f"auto: a ~{BUILD_S:g} s build would save only ~{saved:.1f} s")
+    per_tick = ADAPT_SAVED_US[m.adapt] if adapt else python_tick_us(design) - C_TICK_US
+    saved = n_walks * ticks * per_tick * 1e-6
+    build_s = ADAPT_BUILD_S[m.adapt] if adapt else BUILD_S
+    if saved > build_s:
+        return Choice("c", f"auto: ~{saved:.1f} s of Python MPC saved for a ~{build_s:g} s build")
+    return Choice("python", f"auto: a ~{build_s:g} s build would save only ~{saved:.1f} s")
 
 
 # --- the library and the controller ---------------------------------------------------------
@@ -257,8 +286,43 @@ class CompiledLoopController:
         return np.asarray(xi, float), np.asarray(p_prev, float), xi_ref, con_a, lb, ub
 
 
+_ADAPT_LIBRARIES: dict = {}
+
+
+def compiled_adaptive(design: Design, walk: Walk | None = None,
+                      cache: BuildCache | None = None):
+    """An `AdaptiveController` of an adapting design whose step is compiled (module docstring):
+    ``ctrl.compiled`` (location_timing: `CompiledTimingStep`, the whole tick) or ``ctrl.qp``
+    (location: `CompiledLocationSolver`); ``build_s`` the time this call spent building [s]."""
+    from ..mpc.adapt_controller import AdaptiveController
+    from .adapt_library import CompiledAdaptLibrary, CompiledLocationSolver, CompiledTimingStep
+
+    path, build_s = build_adapt(design, cache)
+    if path not in _ADAPT_LIBRARIES:  # (one ctypes view a build: its C state is one anyway)
+        _ADAPT_LIBRARIES[path] = CompiledAdaptLibrary(path, path / ADAPT_LIBRARY)
+    lib = _ADAPT_LIBRARIES[path]
+    ctrl = AdaptiveController(design, walk)
+    if lib.timed:
+        ctrl.compiled = CompiledTimingStep(lib)
+    else:
+        ctrl.qp = CompiledLocationSolver(lib)
+    lib.reset()
+    ctrl.build_s = build_s
+    return ctrl
+
+
+def compiled_controller(design: Design, walk: Walk | None = None,
+                        cache: BuildCache | None = None):
+    """The compiled controller of a design: `compiled_adaptive` for an adapting one, else
+    `CompiledLoopController` (both have ``build_s``)."""
+    if design.mpc.adapt != "none":
+        return compiled_adaptive(design, walk, cache)
+    return CompiledLoopController(design, walk, cache=cache)
+
+
 def controller_factory(cache: BuildCache | None = None):
-    """``(design, walk) -> CompiledLoopController``: the form the full-body run takes."""
-    def make(design: Design, walk: Walk) -> CompiledLoopController:
-        return CompiledLoopController(design, walk, cache=cache)
+    """``(design, walk) -> compiled controller`` (`compiled_controller`): the form the
+    full-body run takes."""
+    def make(design: Design, walk: Walk):
+        return compiled_controller(design, walk, cache=cache)
     return make

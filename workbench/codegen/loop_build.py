@@ -339,3 +339,48 @@ def build_loop(design: Design, walk: Walk | None = None, cache: BuildCache | Non
     with np.load(num.path / NUMBERS) as z:
         numbers = {k: z[k] for k in z.files}
     return LoopBuild(numbers, lib.path, num.build_s + lib.build_s)
+
+
+# --- the adapting designs' builds (mpc.adapt = "location" / "location_timing") ---------------
+#: the shared library of an adapting design's loop build
+ADAPT_LIBRARY = "libcpmpc_adapt.so"
+
+
+def adapt_key(design: Design) -> dict:
+    """What an adapting design's compiled step depends on: its ``mpc.*`` keys (but the
+    backend), the schedule's rows, omega, the compiler, CasADi and the generator's code."""
+    d = design.to_dict()
+    mpc = {k: v for k, v in d.items() if k.startswith("mpc.") and k != "mpc.backend"}
+    return {"generator": GENERATOR, "format": FORMAT, "what": "adapt build", "mpc": mpc,
+            "rows": design.schedule.to_dict()["rows"], "omega": repr(design.omega),
+            "casadi": ca.__version__, "compiler": _compiler_version(compiler()),
+            "code": code_fingerprint()}
+
+
+def adapt_cached(design: Design, cache: BuildCache | None = None) -> bool:
+    """Whether the adapting design's loop build is cached."""
+    return (cache or BuildCache()).lookup(stable_key(adapt_key(design))) is not None
+
+
+def build_adapt(design: Design, cache: BuildCache | None = None) -> tuple[Path, float]:
+    """(directory, build time [s], 0 when cached) of an adapting design's loop build: the
+    sources of its package (`adapt_emit.write_adapt_sources`, daqp) compiled into
+    `ADAPT_LIBRARY` beside the package's `MARKER` (no test vectors: the package path verifies
+    C against Python, the tests hold the loop to the Python loop)."""
+    from .adapt_emit import write_adapt_sources
+
+    cache = cache or BuildCache()
+    key = adapt_key(design)
+
+    def build(tmp: Path) -> dict:
+        src = tmp / "src"
+        src.mkdir()
+        info = write_adapt_sources(design, "daqp", src)
+        meta = json.dumps({"generator": GENERATOR, "solver": "daqp", **info}, default=str)
+        (src / MARKER).write_text(meta)
+        build_shared(src, tmp / ADAPT_LIBRARY)
+        (tmp / MARKER).write_text(meta)
+        shutil.rmtree(src)
+        return {"design": design.name}
+    entry = cache.get(stable_key(key), build, meta={"key_data": key})
+    return entry.path, entry.build_s

@@ -96,9 +96,11 @@ def check_adapt(values: dict, walk: Walk, source) -> None:
     mode = values["mpc.adapt"]
     if mode == "none":
         return
-    if values["mpc.backend"] == "c":
+    if values["mpc.backend"] == "c" and mode == "location_timing" and \
+            values["mpc.nlp_solver"] != "gauss_newton":
         raise SpecError(source, "mpc.backend", "auto or python with mpc.adapt = "
-                        f"{mode!r} (the compiled loop does not adapt steps)", "c")
+                        f"location_timing and mpc.nlp_solver = {values['mpc.nlp_solver']!r} "
+                        "(the compiled step runs the Gauss-Newton QPs only)", "c")
     n, K = walk.n_steps, values["mpc.adapt_steps"]
     if not 1 <= K <= n:
         raise SpecError(source, "mpc.adapt_steps", f"an integer in [1, {n}] (the walk has "

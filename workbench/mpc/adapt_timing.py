@@ -149,22 +149,29 @@ class TimingNLP:
         r), the terminal rows linearised; the touchdown bounds are set per solve."""
         pb = self.problem
         x, p, _, res, rows, lba, uba, term = self._symbols()
-        xl = ca.SX.sym("x_lin", x.numel())
+        n = x.numel()
+        xl = ca.SX.sym("x_lin", n)
         Jr = ca.substitute(ca.jacobian(res, x), x, xl)
         r0 = ca.substitute(res, x, xl)
-        H = ca.mtimes(Jr.T, Jr)
-        n = x.numel()
-        H[n - 1, n - 1] = H[n - 1, n - 1] + GN_PROX
-        g = ca.mtimes(Jr.T, r0 - ca.mtimes(Jr, xl))
-        g[n - 1] = g[n - 1] - GN_PROX * xl[n - 1]
         A = ca.jacobian(rows, x)
         if pb.n_term:
             Jt = ca.substitute(ca.jacobian(term, x), x, xl)
             c = ca.substitute(term, x, xl) - ca.mtimes(Jt, xl)
             A = ca.vertcat(A, Jt)
             lba, uba = ca.vertcat(lba, -c), ca.vertcat(uba, -c)
-        H, A = ca.densify(H), ca.densify(A)
-        self.gn_data = ca.Function("cpmpc_timing_gn_data", [p, xl], [H, g, A, lba, uba],
+        # the residuals' Jacobian elementwise (SX), the products H = Jr' Jr and g = Jr' (r0 -
+        # Jr x_lin) as dense matrix products (MX: casadi_mtimes loops, in Python as in the
+        # generated C; written out elementwise they were 57k instructions, 1.7 MB of C)
+        self.gn_jac = ca.Function("cpmpc_timing_gn_jac", [p, xl],
+                                  [Jr, r0, ca.densify(A), lba, uba])
+        pm, xm = ca.MX.sym("p", p.numel()), ca.MX.sym("x_lin", n)
+        Jm, rm, Am, lm, um = self.gn_jac(pm, xm)
+        e = ca.DM.zeros(n, 1)
+        e[n - 1] = GN_PROX
+        H = ca.mtimes(Jm.T, Jm) + ca.diag(e)
+        g = ca.mtimes(Jm.T, rm - ca.mtimes(Jm, xm)) - e * xm
+        H, A = ca.densify(H), Am
+        self.gn_data = ca.Function("cpmpc_timing_gn_data", [pm, xm], [H, g, A, lm, um],
                                    ["p", "x_lin"], ["h", "g", "a", "lba", "uba"])
         self.conic = ca.conic("cpmpc_timing_gn", plugin, {"h": H.sparsity(),
                                                           "a": A.sparsity()},

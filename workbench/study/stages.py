@@ -51,7 +51,7 @@ class _Backend:
                 if self.choice.backend != "c":
                     from workbench.mpc.controller import make_controller
                     return make_controller(design, walk)
-            ctrl = self.loop.CompiledLoopController(design, walk)
+            ctrl = self.loop.compiled_controller(design, walk)
             self.build_s += ctrl.build_s
             return ctrl
         return make
