@@ -20,6 +20,7 @@ linearisation point) and its QP solver call (``cpmpc_timing_gn``), and the templ
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -28,7 +29,7 @@ from ..mpc.adapt import AdaptInputs, LocationQP, LocationSolver
 from ..mpc.status import FEAS_TOL, Status, c_status_defines, c_tolerance_defines
 from .build import daqp_arena_bytes, step_sources
 from .checks import GENERATOR
-from .emit import TEMPLATES, c_array, copy_daqp, generate_c, render
+from .emit import TEMPLATES, c_array, copy_daqp, generate_c, solver_section
 
 ADAPT_TEMPLATES = TEMPLATES / "adapt"
 #: templates of ``templates/adapt`` copied as they are
@@ -142,6 +143,17 @@ def placeholders(design: Design, pb: LocationQP, solver: str, tn=None) -> dict[s
             "@OBJECTS@": " ".join(s.replace(".c", ".o") for s in sources)}
 
 
+def render_adapt(template: str, sub: dict[str, str], solver: str, timed: bool) -> str:
+    """A template with its placeholders replaced, its ``@IF_TIMING@ ... @END@`` blocks kept
+    for a location_timing package only, and the other solvers' blocks dropped."""
+    text = (TEMPLATES / template).read_text()
+    for k, v in sub.items():
+        text = text.replace(k, v)
+    text = re.sub(r"@IF_TIMING@\n?(.*?)@END@\n?", (lambda m: m.group(1)) if timed else "",
+                  text, flags=re.DOTALL)
+    return solver_section(text, solver)
+
+
 def write_adapt_sources(design: Design, solver: str, d: Path) -> dict:
     """Write every source of the package of a location (or location_timing) design into d.
 
@@ -163,7 +175,7 @@ def write_adapt_sources(design: Design, solver: str, d: Path) -> dict:
         shutil.copy(TEMPLATES / name, d / name)
     sub = placeholders(design, pb, solver, tn)
     for name, template in ADAPT_RENDERED.items():
-        (d / name).write_text(render(template, sub, solver))
+        (d / name).write_text(render_adapt(template, sub, solver, tn is not None))
     if solver == "daqp":
         copy_daqp(d)
     nz, na = sizes(pb)
