@@ -20,15 +20,27 @@ walk pushed outward at 0.3 m/s, median and max [us]. Last, each boundary as a fr
 capture limit of the walk (`physical_limit`: the LP of `workbench.model.capture`; it models no
 double-support hull, so a boundary may exceed it: inward, 0.30 m/s survived against 0.296).
 
+``location_timing@c`` is Gauss-Newton on the compiled step (``mpc.backend = "c"``: the
+location QP and the Gauss-Newton QPs in C, `workbench.codegen.loop.compiled_controller`; its
+inputs stay Python): its ladders are those of ``location_timing@gauss_newton`` (the same walk
+within 1e-9 m). Then the C step alone (``--c-step``, default on): the packages of the fixed
+design, ``location`` and ``location_timing`` generated (``--vectors`` closed-loop test vectors
+each, fallbacks included) and timed by their own ``make bench`` (100000 steps cycled over the
+vectors): median and p99 [us] and both as a ratio of the fixed design's C step median. The
+last table puts side by side, per mode, the boundaries, the Python controller tick and the C
+step.
+
     .venv/bin/python benchmarks/bench_adapt_ladder.py [--modes none,location_timing@ipopt]
-        [--design D] [--t-push 2.75] [--directions out,in,fwd] [--json out.json]
+        [--design D] [--t-push 2.75] [--directions out,in,fwd] [--no-c-step] [--json out.json]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -40,7 +52,10 @@ from workbench.sim.nominal import simulate_nominal
 
 BASE = {"walk.n_steps": 4, "walk.t_final": 1.0, "mpc.terminal": "none", "mpc.backend": "python"}
 SCHEDULES = {"C": "table1", "D": "table2_3"}
-MODES = ("none", "location", "location_timing@ipopt", "location_timing@gauss_newton")
+MODES = ("none", "location", "location_timing@ipopt", "location_timing@gauss_newton",
+         "location_timing@c")
+#: the packages whose C step `c_steps` times: the fixed design and the two adapting modes
+C_MODES = ("none", "location", "location_timing")
 DIRECTIONS = {"out": (0.0, 1.0), "in": (0.0, -1.0), "fwd": (1.0, 0.0)}
 T_PUSH = 2.3
 RUNG = 0.05
@@ -53,7 +68,7 @@ def ladder(design: Design, u, top: float, t_push: float = T_PUSH) -> list[dict]:
         v = round(k * RUNG, 3)
         sc = Scenario.from_dict({"name": "p", "pushes": [{"t": t_push,
                                                           "dv": [u[0] * v, u[1] * v]}]})
-        m = simulate_nominal(design, sc).metrics
+        m = simulate_nominal(design, sc, controller=controller(design)).metrics
         rows.append({"v": v, "survived": not m["diverged"],
                      "zmp_violation_max_mm": m["zmp_violation_max_mm"],
                      "zmp_saturated_s": m["zmp_saturated_s"]})
@@ -64,15 +79,40 @@ def ladder(design: Design, u, top: float, t_push: float = T_PUSH) -> list[dict]:
 
 
 def mode_keys(mode: str) -> dict:
-    """The design keys of a mode ``adapt[@nlp_solver]``."""
+    """The design keys of a mode ``adapt[@nlp_solver]`` (``@c``: Gauss-Newton, compiled)."""
     adapt, _, nlp = mode.partition("@")
+    if nlp == "c":
+        return {"mpc.adapt": adapt, "mpc.nlp_solver": "gauss_newton", "mpc.backend": "c"}
     return {"mpc.adapt": adapt, **({"mpc.nlp_solver": nlp} if nlp else {})}
+
+
+def controller(design: Design):
+    """The design's controller: the Python one, or the compiled step with mpc.backend = c."""
+    if design.mpc.backend == "c":
+        from workbench.codegen.loop import compiled_controller
+        return compiled_controller(design)
+    return make_controller(design)
+
+
+def c_steps(base: Design, n_vectors: int) -> dict:
+    """`C_MODES` -> the C step's ``make bench`` over its package's vectors (median, p99, max
+    [us], static bytes; `workbench.codegen.parse_bench_output`)."""
+    from workbench import codegen
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for mode in C_MODES:
+            d = base.with_updates(**{"mpc.adapt": mode})
+            pkg = codegen.generate_package(d, Path(tmp) / mode, "daqp", n_vectors=n_vectors)
+            b = codegen.parse_bench_output(codegen.make(pkg.path, "bench"))
+            out[mode] = {**b, "n_vectors": pkg.n_vectors, "status_counts": pkg.status_counts}
+    return out
 
 
 def tick_cost(design: Design, v: float = 0.3) -> dict:
     """Median and max wall time [us] of the controller's step, per tick, on the walk pushed
     outward at v [m/s] (from Python: the whole step, inputs, solves and write-back)."""
-    ctrl = make_controller(design)
+    ctrl = controller(design)
     step, times = ctrl.step, []
 
     def timed(*args):
@@ -127,6 +167,9 @@ def main() -> None:
     ap.add_argument("--design", default="C", choices=sorted(SCHEDULES))
     ap.add_argument("--t-push", type=float, default=T_PUSH, help="push time [s]")
     ap.add_argument("--directions", default="out,in", help="of out (+y), in (-y), fwd (+x)")
+    ap.add_argument("--c-step", action=argparse.BooleanOptionalAction, default=True,
+                    help="time the C step of the packages (fixed, location, location_timing)")
+    ap.add_argument("--vectors", type=int, default=1000, help="test vectors of each package")
     ap.add_argument("--json")
     a = ap.parse_args()
     base = Design.from_dict({**BASE, "name": a.design, "mpc.schedule": SCHEDULES[a.design],
@@ -165,13 +208,31 @@ def main() -> None:
     print("capture limit (workbench.model.capture, soles only: without the double support's "
           "hull it can be below a survived push) [m/s]: " + ", ".join(
               f"{n} {lim[n]:.3f}" for n in dirs))
+    cs = {}
+    if a.c_step:
+        cs = out["c_step"] = c_steps(base, a.vectors)
+        ref = cs["none"]["step_median_us"]
+        print(f"C step alone (make bench of each package, {a.vectors} closed-loop vectors, "
+              "fallbacks included) [us], and as a ratio of the fixed design's C step median:")
+        for mode, b in cs.items():
+            b["median_ratio"] = b["step_median_us"] / ref
+            b["p99_ratio"] = b["step_p99_us"] / ref
+            print(f"  {mode:16s} median {b['step_median_us']:9.3f}  p99 {b['step_p99_us']:9.3f}"
+                  f"  max {b['step_max_us']:9.1f}  median {b['median_ratio']:6.1f}x  p99 "
+                  f"{b['p99_ratio']:6.1f}x  ({b['n_vectors']} vectors: {b['status_counts']})")
     print("side by side, boundary [m/s] (" + ", ".join(dirs) + ", fraction of the capture "
-          "limit) and tick median / max [us]:")
+          "limit), Python controller tick median / max [us], C step median / p99 [us] (ratio "
+          "to the fixed design's C step median):")
     for mode in a.modes.split(","):
         b = "  ".join(f"{out['boundaries'][f'{mode} {n}']:.2f} "
                       f"({out['boundaries'][f'{mode} {n}'] / lim[n]:.0%})" for n in dirs)
         c = out["ticks"][mode]
-        print(f"  {mode:30s} {b}   {c['median_us']:.0f} / {c['max_us']:.0f}")
+        adapt, _, nlp = mode.partition("@")
+        step = cs.get(adapt) if nlp in ("", "gauss_newton", "c") else None
+        cstep = "" if not step else (
+            f"   C {step['step_median_us']:.2f} / {step['step_p99_us']:.2f} "
+            f"({step['median_ratio']:.1f}x / {step['p99_ratio']:.1f}x)")
+        print(f"  {mode:30s} {b}   {c['median_us']:.0f} / {c['max_us']:.0f}{cstep}")
     out["wall_s"] = time.perf_counter() - t0
     print(f"wall {out['wall_s']:.0f} s")
     if a.json:

@@ -170,7 +170,7 @@ def test_sqpmethod_agrees_with_ipopt_on_one_tick():
     ({"mpc.adapt_steps": 9}, "mpc.adapt_steps"),
     ({"mpc.step_length_max": 0.1}, "mpc.step_length_min"),   # excludes the 0.2 m stride
     ({"mpc.adapt_weight": [1.0, 2.0, 3.0]}, "mpc.adapt_weight"),
-    ({"mpc.backend": "c"}, "mpc.backend"),
+    ({"mpc.backend": "c", "mpc.nlp_solver": "ipopt"}, "mpc.backend"),  # (C: Gauss-Newton)
 ])
 def test_bad_adapt_keys_are_refused_naming_the_key(extra, key):
     with pytest.raises(SpecError) as e:
@@ -195,16 +195,17 @@ def test_an_explicit_walk_that_crosses_the_legs_is_refused(tmp_path):
     assert Design.from_dict({"walk.kind": "footprints", "walk.footprints": feet})
 
 
-def test_c_code_generation_of_an_adapting_design_is_refused_up_front(tmp_path):
+def test_c_code_generation_of_an_adapting_design_on_a_reference_nlp_solver_is_refused(tmp_path):
     cli = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
     study = tmp_path / "adapt.toml"
     study.write_text('[study]\nname = "adapt"\nstages = ["nominal", "codegen"]\n[base]\n'
-                     'walk.n_steps = 2\n[[designs]]\nname = "L"\nmpc.adapt = "location_timing"\n')
+                     'walk.n_steps = 2\n[[designs]]\nname = "L"\nmpc.adapt = "location_timing"\n'
+                     'mpc.nlp_solver = "sqpmethod"\n')
     for args in (["run", str(study), "--out", str(tmp_path / "out")],
                  ["codegen", str(study), "--design", "L", "--out", str(tmp_path / "pkg")]):
         r = subprocess.run([*cli, *args], capture_output=True, text=True)
         assert r.returncode == 2, r.stderr
-        assert "mpc.adapt" in r.stderr and "Traceback" not in r.stderr
+        assert "mpc.nlp_solver" in r.stderr and "Traceback" not in r.stderr
         assert len(r.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "out").exists() and not (tmp_path / "pkg").exists()
 

@@ -1,8 +1,9 @@
 """C code generation of designs that adapt their footprints (``mpc.adapt = "location"``): the
 package builds with its own Makefile, ``make test`` passes over closed-loop vectors (pushed,
 moved footprints, fallbacks), the C step agrees with the Python `LocationSolver` at 1e-9 m
-with the same statuses, in the closed loop too, without heap; ``location_timing`` is refused
-up front. Needs a C compiler and make."""
+with the same statuses, in the closed loop too, without heap; ``location_timing`` on a reference
+NLP solver (ipopt, sqpmethod) is refused up front (on Gauss-Newton it generates:
+``tests/test_codegen_timing.py``). Needs a C compiler and make."""
 
 from __future__ import annotations
 
@@ -161,21 +162,24 @@ def test_bench_target_times_the_step(pkg):
     make(pkg[1].path, "clean")
 
 
-def test_location_timing_is_refused_up_front_exit_2(tmp_path):
+def test_location_timing_on_ipopt_is_refused_up_front_exit_2(tmp_path):
+    """(location_timing on Gauss-Newton generates: tests/test_codegen_timing.py)"""
     cli = [sys.executable, "-c", "import sys; from workbench.cli import main; sys.exit(main())"]
     study = tmp_path / "timing.toml"
     study.write_text('[study]\nname = "t"\nstages = ["nominal", "codegen"]\n[base]\n'
-                     'walk.n_steps = 2\n[[designs]]\nname = "T"\nmpc.adapt = "location_timing"\n')
+                     'walk.n_steps = 2\n[[designs]]\nname = "T"\nmpc.adapt = "location_timing"\n'
+                     'mpc.nlp_solver = "ipopt"\n')
     for args in (["run", str(study), "--out", str(tmp_path / "out")],
                  ["codegen", str(study), "--design", "T", "--out", str(tmp_path / "pkg")]):
         r = subprocess.run([*cli, *args], capture_output=True, text=True)
         assert r.returncode == 2, r.stderr
         line = r.stderr.strip()
         assert len(line.splitlines()) == 1 and "Traceback" not in line
-        assert "mpc.adapt" in line and "location_timing" in line and "timing.toml" in line
+        assert "mpc.nlp_solver" in line and "location_timing" in line and "timing.toml" in line
     assert not (tmp_path / "out").exists() and not (tmp_path / "pkg").exists()
-    with pytest.raises(SpecError, match="mpc.adapt"):
-        codegen.generate_package(design(**{"mpc.adapt": "location_timing"}), tmp_path / "p")
+    with pytest.raises(SpecError, match="mpc.nlp_solver"):
+        codegen.generate_package(design(**{"mpc.adapt": "location_timing",
+                                           "mpc.nlp_solver": "ipopt"}), tmp_path / "p")
     assert not (tmp_path / "p").exists()
 
 

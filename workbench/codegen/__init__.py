@@ -48,11 +48,23 @@ Modules, one job each (imports: model, config, mpc, sim; never study):
   sources: CasADi's QP data with H per tick and solver calls, the step
   ``templates/adapt/cpmpc_adapt.c``), `adapt_vectors` (closed-loop vectors of the
   `AdaptiveController`), `adapt_library` (`CompiledAdaptLibrary`, `verify_adapt_package`,
-  `CompiledLocationSolver`). ``location_timing`` (an NLP) is refused up front
-  (`checks.check_adapt`).
+  `CompiledLocationSolver`). ``location_timing`` on Gauss-Newton (``mpc.nlp_solver``, the
+  default) adds the timing step ``templates/adapt/cpmpc_timing.c`` (``cpmpc_timing_step``:
+  the location step, then the Gauss-Newton QPs of `TimingNLP` from CasADi's
+  ``cpmpc_timing_gn_data`` and daqp call, with their check and fallback), vectors with the
+  timing parameters and `CompiledTimingStep` (the whole tick for an `AdaptiveController`);
+  on ipopt or sqpmethod it is refused up front (`checks.check_adapt`);
+* for the loops (``mpc.backend``): `cache`, `loop_build` (the fixed designs' sized and shape
+  builds, the adapting designs' `loop_build.build_adapt`) and `loop` (`choose`,
+  `CompiledLoopController`, `compiled_controller`: the compiled step of any design).
 """
 
-from .adapt_library import CompiledAdaptLibrary, CompiledLocationSolver, verify_adapt_package
+from .adapt_library import (
+    CompiledAdaptLibrary,
+    CompiledLocationSolver,
+    CompiledTimingStep,
+    verify_adapt_package,
+)
 from .build import (
     CASADI_DIR,
     DAQP_DIR,
@@ -82,7 +94,7 @@ from .stage import TIMING_KEYS, compare_metrics, run_stage
 from .vectors import VECTORS, collect_vectors, default_scenarios, read_vectors, write_vectors
 
 __all__ = ["BuildError", "CASADI_DIR", "CompiledAdaptLibrary", "CompiledController",
-           "CompiledLibrary", "CompiledLocationSolver", "CompiledStep",
+           "CompiledLibrary", "CompiledLocationSolver", "CompiledStep", "CompiledTimingStep",
            "GENERATOR", "MARKER", "PACKAGE_FORMAT", "Package", "TEMPLATES", "TEMPLATE_FILES",
            "TIMING_KEYS", "VECTORS", "build_shared", "check_inputs", "check_out_dir",
            "check_solver", "check_solver_options", "collect_vectors", "compare_metrics",
