@@ -57,7 +57,13 @@ def pkg(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def lib(pkg):
-    return CompiledAdaptLibrary(pkg[1].path)
+    """The compiled step of the package's design: the loop build (`build_adapt`, the session's
+    cache: the same generated sources as the package, which its own make test verified), one
+    compilation less than building the package's again."""
+    from workbench.codegen.loop_build import ADAPT_LIBRARY, build_adapt
+
+    path, _ = build_adapt(pkg[0])
+    return CompiledAdaptLibrary(path, path / ADAPT_LIBRARY)
 
 
 def make(path, target):

@@ -53,10 +53,14 @@ def location_solver(design: Design, solver: str) -> LocationSolver:
                           m.solver_options if solver == m.solver else {})
 
 
-def timing_nlp(design: Design, problem: LocationQP | None = None):
-    """The `TimingNLP` of a location_timing design (its Gauss-Newton QP and solver)."""
+def timing_nlp(design: Design, problem: LocationQP | None = None, solver: str | None = None):
+    """The `TimingNLP` of a location_timing design (its Gauss-Newton QP and its solver: the
+    plugin ``solver``, default the design's ``mpc.solver``, with the design's options only for
+    its own plugin, as `location_solver`)."""
     from ..mpc.adapt_timing import TimingNLP
 
+    if solver is not None and solver != design.mpc.solver:
+        design = design.with_updates(**{"mpc.solver": solver, "mpc.solver_options": {}})
     problem = problem or LocationQP.for_design(design)
     return TimingNLP(design, problem, AdaptInputs(design, design.make_walk()))
 
@@ -162,7 +166,7 @@ def write_adapt_sources(design: Design, solver: str, d: Path) -> dict:
     step = location_solver(design, solver)
     pb = step.problem
     adapt = design.mpc.adapt
-    tn = timing_nlp(design, pb) if adapt == "location_timing" else None
+    tn = timing_nlp(design, pb, solver) if adapt == "location_timing" else None
     functions = [pb.qp_data, pb.soft_data, step.main, step.soft]
     if tn is not None:
         functions += [tn.gn_data, tn.conic]

@@ -262,7 +262,7 @@ def collect_adapt_vectors(design: Design, n_vectors: int = 1000, solver: str = "
 
     step = location_solver(design, solver)
     pb = step.problem
-    tn = timing_nlp(design, pb) if design.mpc.adapt == "location_timing" else None
+    tn = timing_nlp(design, pb, solver) if design.mpc.adapt == "location_timing" else None
     ticks = record_ticks(design, scenarios or adapt_scenarios(design), solver)
     rng = np.random.default_rng(seed)
     n_syn_soft = max(2, n_vectors // 50)
