@@ -72,7 +72,7 @@ def make(path, target):
     return r.returncode, r.stdout + r.stderr
 
 
-def test_package_passes_make_test_on_vectors_with_moved_touchdowns_and_fallbacks(pkg):
+def test_package_passes_make_test_and_heapcheck_on_vectors_with_moved_touchdowns(pkg):
     d, p = pkg
     assert p.test_failed == 0 and p.test_passed == p.n_vectors >= N_VECTORS
     assert (p.path / "cpmpc_timing.c").is_file() and (p.path / "cpmpc_adapt.c").is_file()
@@ -84,6 +84,8 @@ def test_package_passes_make_test_on_vectors_with_moved_touchdowns_and_fallbacks
     rc, out = make(p.path, "test")  # the package's own target, again, from a clean tree
     assert rc == 0 and f"{p.n_vectors} passed, 0 failed" in out, out
     assert "timing: not attempted" in out
+    rc, out = make(p.path, "heapcheck")  # (the same build) no heap allocation in the step
+    assert rc == 0 and "heap allocations inside the step: 0" in out, out
     make(p.path, "clean")
     v = read_adapt_vectors(p.path / codegen.VECTORS)
     tags = json.loads((p.path / "vector_tags.json").read_text())
@@ -139,13 +141,6 @@ def test_c_tick_equals_an_independently_built_python_tick(pkg, lib):
             assert np.array_equal(np.isnan(a), np.isnan(e)), i
             worst = max(worst, float(np.nanmax(np.abs(a - e), initial=0.0)))
     assert worst <= TOL and moved >= 20 and fell >= 1
-
-
-def test_no_heap_allocation_in_the_timing_step(pkg):
-    rc, out = make(pkg[1].path, "heapcheck")
-    assert rc == 0, out
-    assert "heap allocations inside the step: 0" in out
-    make(pkg[1].path, "clean")
 
 
 # --- the compiled step in the loops ------------------------------------------------------------
