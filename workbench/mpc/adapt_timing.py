@@ -162,8 +162,10 @@ class TimingNLP:
         # the residuals' Jacobian elementwise (SX), the products H = Jr' Jr and g = Jr' (r0 -
         # Jr x_lin) as dense matrix products (MX: casadi_mtimes loops, in Python as in the
         # generated C; written out elementwise they were 57k instructions, 1.7 MB of C)
+        # (cse: the x and y axes' identical derivative expressions once, 20 % fewer
+        # instructions)
         self.gn_jac = ca.Function("cpmpc_timing_gn_jac", [p, xl],
-                                  [Jr, r0, ca.densify(A), lba, uba])
+                                  [Jr, r0, ca.densify(A), lba, uba], {"cse": True})
         pm, xm = ca.MX.sym("p", p.numel()), ca.MX.sym("x_lin", n)
         Jm, rm, Am, lm, um = self.gn_jac(pm, xm)
         e = ca.DM.zeros(n, 1)
