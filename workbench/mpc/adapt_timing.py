@@ -159,22 +159,20 @@ class TimingNLP:
             c = ca.substitute(term, x, xl) - ca.mtimes(Jt, xl)
             A = ca.vertcat(A, Jt)
             lba, uba = ca.vertcat(lba, -c), ca.vertcat(uba, -c)
-        # the residuals' Jacobian elementwise (SX), the products H = Jr' Jr and g = Jr' (r0 -
-        # Jr x_lin) as dense matrix products (MX: casadi_mtimes loops, in Python as in the
-        # generated C; written out elementwise they were 57k instructions, 1.7 MB of C)
-        # (cse: the x and y axes' identical derivative expressions once, 20 % fewer
-        # instructions)
-        self.gn_jac = ca.Function("cpmpc_timing_gn_jac", [p, xl],
-                                  [Jr, r0, ca.densify(A), lba, uba], {"cse": True})
-        pm, xm = ca.MX.sym("p", p.numel()), ca.MX.sym("x_lin", n)
-        Jm, rm, Am, lm, um = self.gn_jac(pm, xm)
-        e = ca.DM.zeros(n, 1)
-        e[n - 1] = GN_PROX
-        H = ca.mtimes(Jm.T, Jm) + ca.diag(e)
-        g = ca.mtimes(Jm.T, rm - ca.mtimes(Jm, xm)) - e * xm
-        H, A = ca.densify(H), Am
-        self.gn_data = ca.Function("cpmpc_timing_gn_data", [pm, xm], [H, g, A, lm, um],
-                                   ["p", "x_lin"], ["h", "g", "a", "lba", "uba"])
+        # H = Jr' Jr from the sparse columns of Jr, each product once (H is symmetric; the
+        # dense product of CasADi wrote out 43k instructions, a casadi_mtimes of the sparse
+        # Jacobian cost 5x more at run time), and CSE (the two axes' identical derivatives)
+        cols = [Jr[:, i] for i in range(n)]
+        H = ca.SX.zeros(n, n)
+        for i in range(n):
+            for j in range(i + 1):
+                H[i, j] = H[j, i] = ca.dot(cols[i], cols[j])
+        H[n - 1, n - 1] = H[n - 1, n - 1] + GN_PROX
+        g = ca.mtimes(Jr.T, r0 - ca.mtimes(Jr, xl))
+        g[n - 1] = g[n - 1] - GN_PROX * xl[n - 1]
+        A = ca.densify(A)
+        self.gn_data = ca.Function("cpmpc_timing_gn_data", [p, xl], [H, g, A, lba, uba],
+                                   ["p", "x_lin"], ["h", "g", "a", "lba", "uba"], {"cse": True})
         self.conic = ca.conic("cpmpc_timing_gn", plugin, {"h": H.sparsity(),
                                                           "a": A.sparsity()},
                               plugin_options(plugin, options))
