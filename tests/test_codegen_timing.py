@@ -217,3 +217,17 @@ def test_a_reference_nlp_solver_is_refused_for_codegen_and_the_c_backend(tmp_pat
     with pytest.raises(SpecError, match="daqp for a design with mpc.adapt = location_timing"):
         codegen.generate_package(design(), tmp_path / "q", "qrqp")
     assert not (tmp_path / "q").exists()
+
+
+def test_auto_backend_of_location_timing_by_the_loop_rules(walks, tmp_path):
+    """``mpc.backend = "auto"``: the compiled tick when its build is cached (the walks made it)
+    or when the walks sharing it save more Python time than the build costs, else Python."""
+    from workbench.codegen.cache import BuildCache
+
+    d = design(**{"mpc.backend": "auto"})
+    assert loop.choose(d).reason == "auto: the build is cached"
+    empty = BuildCache(tmp_path / "cache")
+    one = loop.choose(d, n_walks=1, cache=empty)
+    assert one.backend == "python" and "would save only" in one.reason
+    assert loop.choose(d, n_walks=1000, cache=empty).backend == "c"
+    assert loop.choose(design(**{"mpc.backend": "python"})).backend == "python"
