@@ -247,6 +247,15 @@ int cpmpc_last_n_qp(void) { return g_n_qp; }
 /* the DAQP arena rewound before a QP of another unit (cpmpc_timing.c) */
 void cpmpc_adapt_arena_rewind(void) { ARENA_REWIND(); }
 
+/* internal: the CasADi work vectors, lent to cpmpc_timing.c (which calls the generated
+ * functions only after cpmpc_adapt_step returned: never in use by both) */
+void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int** iw,
+                      casadi_real** w);
+void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int** iw,
+                      casadi_real** w) {
+  *arg = g_arg; *res = g_res; *iw = g_iw; *w = g_w;
+}
+
 void cpmpc_reset(void) { g_warm = 0; }
 
 unsigned long cpmpc_solver_heap_high_water(void) { return (unsigned long)arena_high; }

@@ -39,11 +39,13 @@
 #define NP_ (CPMPC_NQ + CPMPC_NTX)  /* parameters of TimingNLP (its p) */
 #define NG CPMPC_GN_NA              /* rows of a Gauss-Newton QP */
 
-/* CasADi work vectors (maxima over the generated functions) */
-static const casadi_real* t_arg[CPMPC_SZ_ARG];
-static casadi_real* t_res[CPMPC_SZ_RES];
-static casadi_int t_iw[CPMPC_SZ_IW];
-static casadi_real t_w[CPMPC_SZ_W];
+/* CasADi work vectors: cpmpc_adapt.c's (maxima over the generated functions), lent once */
+void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int** iw,
+                      casadi_real** w);
+static const casadi_real** t_arg;
+static casadi_real** t_res;
+static casadi_int* t_iw;
+static casadi_real* t_w;
 
 static casadi_real t_p[NP_], t_xlin[NX], t_x[NX], t_lbx[NX], t_ubx[NX], t_lo[NX], t_hi[NX];
 static casadi_real t_h[CPMPC_GN_H_NNZ], t_g[NX], t_a[CPMPC_GN_A_NNZ], t_lba[NG], t_uba[NG];
@@ -82,7 +84,8 @@ static int gn_holds(const casadi_real* x) {
 /* one Gauss-Newton QP at t_xlin into t_x; 1 if accepted */
 static int gn_qp(void) {
   double step = CPMPC_GN_STEP_MAX, lo, hi;
-  memset(t_arg, 0, sizeof t_arg); memset(t_res, 0, sizeof t_res);
+  memset(t_arg, 0, sizeof(*t_arg) * CPMPC_SZ_ARG);
+  memset(t_res, 0, sizeof(*t_res) * CPMPC_SZ_RES);
   t_arg[0] = t_p; t_arg[1] = t_xlin;
   t_res[0] = t_h; t_res[1] = t_g; t_res[2] = t_a; t_res[3] = t_lba; t_res[4] = t_uba;
   cpmpc_timing_gn_data(t_arg, t_res, t_iw, t_w, 0);
@@ -92,7 +95,8 @@ static int gn_qp(void) {
   if (hi < t_hi[NX - 1]) t_hi[NX - 1] = hi;
   /* CasADi's conic refuses lb > ub (or NaN) before calling the plugin: a failed QP */
   if (!ordered(t_lba, t_uba, NG) || !ordered(t_lo, t_hi, NX)) return 0;
-  memset(t_arg, 0, sizeof t_arg); memset(t_res, 0, sizeof t_res);
+  memset(t_arg, 0, sizeof(*t_arg) * CPMPC_SZ_ARG);
+  memset(t_res, 0, sizeof(*t_res) * CPMPC_SZ_RES);
   t_arg[0] = t_h; t_arg[1] = t_g; t_arg[2] = t_a; t_arg[3] = t_lba; t_arg[4] = t_uba;
   t_arg[5] = t_lo; t_arg[6] = t_hi; t_arg[7] = t_xlin;
   t_res[0] = t_x; t_res[1] = &t_cost; t_res[2] = t_lam_a; t_res[3] = t_lam_x;
@@ -104,7 +108,12 @@ static int gn_qp(void) {
 int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin, double p[2],
                       double P[2 * CPMPC_M], double D[2 * CPMPC_K], double* r) {
   int status, it, i, have = 0;
-  if (!t_ready) { cpmpc_init(); t_mem = cpmpc_timing_gn_checkout(); t_ready = 1; }
+  if (!t_ready) {
+    cpmpc_init();
+    cpmpc_adapt_work(&t_arg, &t_res, &t_iw, &t_w);
+    t_mem = cpmpc_timing_gn_checkout();
+    t_ready = 1;
+  }
   t_result = CPMPC_TIMING_NONE; t_iters = 0;
   *r = NAN;
   status = cpmpc_adapt_step(in, p, P, D);
@@ -146,9 +155,9 @@ int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin
 int cpmpc_timing_last_result(void) { return t_result; }
 int cpmpc_timing_last_iterations(void) { return t_iters; }
 
+/* (the work vectors are cpmpc_adapt.c's, counted by cpmpc_static_bytes) */
 unsigned long cpmpc_timing_static_bytes(void) {
-  return (unsigned long)(sizeof t_arg + sizeof t_res + sizeof t_iw + sizeof t_w + sizeof t_p
-      + sizeof t_xlin + sizeof t_x + sizeof t_lbx + sizeof t_ubx + sizeof t_lo + sizeof t_hi
+  return (unsigned long)(sizeof t_p + sizeof t_xlin + sizeof t_x + sizeof t_lbx + sizeof t_ubx + sizeof t_lo + sizeof t_hi
       + sizeof t_h + sizeof t_g + sizeof t_a + sizeof t_lba + sizeof t_uba + sizeof t_cost
       + sizeof t_lam_a + sizeof t_lam_x + sizeof t_ax);
 }
