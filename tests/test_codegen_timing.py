@@ -231,3 +231,12 @@ def test_auto_backend_of_location_timing_by_the_loop_rules(walks, tmp_path):
     assert one.backend == "python" and "would save only" in one.reason
     assert loop.choose(d, n_walks=1000, cache=empty).backend == "c"
     assert loop.choose(design(**{"mpc.backend": "python"})).backend == "python"
+
+
+def test_the_codegen_stage_compares_no_nlp_wall_times():
+    """(the stage's closed loop, C against Python, of a location_timing design: its NLP solve
+    times are wall-clock times, as the QP's)"""
+    a = {"nlp_solve_median_us": 310.0, "nlp_solve_max_us": 900.0, "nlp_solves": 281}
+    assert codegen.compare_metrics(a, {**a, "nlp_solve_median_us": 3000.0,
+                                       "nlp_solve_max_us": 1.0}) == []
+    assert codegen.compare_metrics(a, {**a, "nlp_solves": 280}) == ["nlp_solves"]

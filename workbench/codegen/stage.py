@@ -23,7 +23,8 @@ from .package import TAGS, generate_package
 from .vectors import DART_TAG
 
 #: metrics that are wall-clock times (never compared between runs)
-TIMING_KEYS = ("qp_solve_median_us", "qp_solve_max_us", "wall_s")
+TIMING_KEYS = ("qp_solve_median_us", "qp_solve_max_us", "wall_s", "nlp_solve_median_us",
+               "nlp_solve_max_us")
 #: stage metric -> key of `parse_bench_output`
 BENCH_METRICS = {"c_step_median_us": "step_median_us", "c_step_p99_us": "step_p99_us",
                  "c_step_max_us": "step_max_us",
