@@ -57,7 +57,7 @@ PY_TICK_US, PY_TICK_US_PER_VAR, C_TICK_US, BUILD_S = 150.0, 12.0, 25.0, 0.9
 #: the same for the adapting designs: the Python solve time a tick saves on the C step [us]
 #: (the inputs stay Python) and the build of the package's sources [s]
 ADAPT_SAVED_US = {"location": 400.0, "location_timing": 1700.0}
-ADAPT_BUILD_S = {"location": 6.0, "location_timing": 15.0}
+ADAPT_BUILD_S = {"location": 6.0, "location_timing": 25.0}
 
 
 @dataclass(frozen=True)
