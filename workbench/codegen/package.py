@@ -80,7 +80,8 @@ def _metadata(design: Design, solver: str, vec: dict, counts: dict, info: dict) 
             "status_counts": counts, "n_active": vec["n_active"],
             "dropped_unreliable_reference": vec["dropped_unreliable"],
             "dropped_unreliable_tags": vec.get("dropped_tags", []),
-            **({"n_moved": vec["n_moved"]} if "n_moved" in vec else {}), **info,
+            **{k: vec[k] for k in ("n_moved", "n_moved_touchdown", "n_timing_fallbacks")
+               if k in vec}, **info,
             "generated": time.strftime("%Y-%m-%dT%H:%M:%S")}
 
 
@@ -195,7 +196,7 @@ def _move_into_place(tmp: Path, out_dir: Path) -> tuple[str, ...]:
 def _write(design: Design, solver: str, d: Path, n_vectors: int, verify: bool,
            scenarios: list[Scenario] | None) -> Package:
     """Every file of the package into d, tested if verify; the package as it will be named."""
-    if design.mpc.adapt == "location":
+    if design.mpc.adapt in ("location", "location_timing"):
         info = write_adapt_sources(design, solver, d)
         vec = collect_adapt_vectors(design, n_vectors, solver, scenarios)
         write_adapt_vectors(d / VECTORS, vec)

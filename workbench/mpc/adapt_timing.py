@@ -149,23 +149,30 @@ class TimingNLP:
         r), the terminal rows linearised; the touchdown bounds are set per solve."""
         pb = self.problem
         x, p, _, res, rows, lba, uba, term = self._symbols()
-        xl = ca.SX.sym("x_lin", x.numel())
+        n = x.numel()
+        xl = ca.SX.sym("x_lin", n)
         Jr = ca.substitute(ca.jacobian(res, x), x, xl)
         r0 = ca.substitute(res, x, xl)
-        H = ca.mtimes(Jr.T, Jr)
-        n = x.numel()
-        H[n - 1, n - 1] = H[n - 1, n - 1] + GN_PROX
-        g = ca.mtimes(Jr.T, r0 - ca.mtimes(Jr, xl))
-        g[n - 1] = g[n - 1] - GN_PROX * xl[n - 1]
         A = ca.jacobian(rows, x)
         if pb.n_term:
             Jt = ca.substitute(ca.jacobian(term, x), x, xl)
             c = ca.substitute(term, x, xl) - ca.mtimes(Jt, xl)
             A = ca.vertcat(A, Jt)
             lba, uba = ca.vertcat(lba, -c), ca.vertcat(uba, -c)
-        H, A = ca.densify(H), ca.densify(A)
+        # H = Jr' Jr from the sparse columns of Jr, each product once (H is symmetric; the
+        # dense product of CasADi wrote out 43k instructions, a casadi_mtimes of the sparse
+        # Jacobian cost 5x more at run time), and CSE (the two axes' identical derivatives)
+        cols = [Jr[:, i] for i in range(n)]
+        H = ca.SX.zeros(n, n)
+        for i in range(n):
+            for j in range(i + 1):
+                H[i, j] = H[j, i] = ca.dot(cols[i], cols[j])
+        H[n - 1, n - 1] = H[n - 1, n - 1] + GN_PROX
+        g = ca.mtimes(Jr.T, r0 - ca.mtimes(Jr, xl))
+        g[n - 1] = g[n - 1] - GN_PROX * xl[n - 1]
+        A = ca.densify(A)
         self.gn_data = ca.Function("cpmpc_timing_gn_data", [p, xl], [H, g, A, lba, uba],
-                                   ["p", "x_lin"], ["h", "g", "a", "lba", "uba"])
+                                   ["p", "x_lin"], ["h", "g", "a", "lba", "uba"], {"cse": True})
         self.conic = ca.conic("cpmpc_timing_gn", plugin, {"h": H.sparsity(),
                                                           "a": A.sparsity()},
                               plugin_options(plugin, options))
@@ -241,9 +248,7 @@ class TimingNLP:
         if self.solver_name == "gauss_newton":
             if start is None:
                 return self._failed()
-            x0 = np.concatenate([start.P[:, 0], start.P[:, 1], start.D[:, 0], start.D[:, 1],
-                                 [r0]])
-            x, its = self._gauss_newton(p, x0, lbx, ubx)
+            x, its = self.gauss_newton(p, lbx, ubx, r0, start)
             if x is None:
                 return self._failed()
             return self._solution(x, t, r0, t0, its, "gauss_newton")
@@ -292,6 +297,15 @@ class TimingNLP:
         lo[-1] = max(lo[-1], x_lin[-1] - step)
         hi[-1] = min(hi[-1], x_lin[-1] + step)
         return H, g.ravel(), A, lba.ravel(), uba.ravel(), lo, hi
+
+    def gauss_newton(self, p, lbx, ubx, r0: float, start):
+        """(x, QPs solved) of the Gauss-Newton iterations of a tick's data (`tick`) from the
+        tick's location QP solution ``start`` (`AdaptSolution`) at the executed touchdown r0;
+        x None when the first QP failed (the caller falls back to ``start``). What the C step
+        of a location_timing package computes (``templates/adapt/cpmpc_timing.c``)."""
+        x0 = np.concatenate([start.P[:, 0], start.P[:, 1], start.D[:, 0], start.D[:, 1],
+                             [r0]])
+        return self._gauss_newton(p, x0, lbx, ubx)
 
     def _gauss_newton(self, p, x_lin, lbx, ubx):
         """(x, QPs solved): Gauss-Newton QPs from x_lin (module docstring), at most max_iter,
