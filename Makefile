@@ -14,7 +14,7 @@ $(BIN)/workbench: pyproject.toml
 venv: $(BIN)/workbench
 
 demo: venv
-	$(BIN)/workbench run studies/paper_nominal.toml
+	$(BIN)/workbench run studies/paper_nominal.toml --out demo/paper_nominal
 
 # the suite on every core (pytest-xdist); TEST_JOBS=0 runs it in one process
 TEST_JOBS ?= auto

@@ -1,7 +1,7 @@
 """The `workbench` command: run | report | compare | codegen | list | model. Thin: the work is in
 study/, report/ and codegen/; `catalog` (``workbench list``) is the command line's own module.
 
-Exit status (README, "Exit status"): 0 done; 1 a job of `run` failed (its result is stored as
+Exit status (docs/cli.md, "Exit status"): 0 done; 1 a job of `run` failed (its result is stored as
 failed); 2 bad input (`SpecError`: one line naming the file, the key and what was expected) or a
 tool that fails (`BuildError`: ``workbench codegen: <reason>``), before any job starts; 3 an
 internal error: one line naming it and the file its traceback was written to; 130 interrupted;

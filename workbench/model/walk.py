@@ -14,7 +14,7 @@ of the step before it, and every later phase moves with it.
 
 Phases are indexed 0 (initial DS), 2k-1 (DS of step k), 2k (SS of step k), 2n+1 (final DS).
 
-`DEFAULTS` is the walk "paper-forward" of SCENARIOS.md; the design keys ``walk.*`` and
+`DEFAULTS` is the walk "paper-forward" of docs/scenarios.md; the design keys ``walk.*`` and
 ``model.foot_*`` take their defaults from it.
 """
 
@@ -42,7 +42,7 @@ from .polygons import (
 #: (`sim/nominal.py`) and the ZMP violation metric (`violation`): `phase_in_force_at`.
 EPS_T = 1e-9
 
-#: The walk "paper-forward" of SCENARIOS.md: 8 steps of 0.2 m, feet 0.19 m apart [m, s].
+#: The walk "paper-forward" of docs/scenarios.md: 8 steps of 0.2 m, feet 0.19 m apart [m, s].
 DEFAULTS = {
     "n_steps": 8, "stride": 0.2, "lateral": 0.19,
     "t_init": 0.9, "t_ds": 0.1, "t_ss": 0.8, "t_final": 2.0,
@@ -444,7 +444,7 @@ def turning_walk(
 
     The path point of footprint k is advanced by `stride` [m] along the heading, the heading turns
     by `yaw_per_step` [rad] per step; feet sit `lateral`/2 [m] on either side of the path.
-    With yaw_per_step = 0 this is the straight walk of SCENARIOS.md.
+    With yaw_per_step = 0 this is the straight walk of docs/scenarios.md.
     """
     if n_steps < 1:
         raise ValueError(f"n_steps must be >= 1, got {n_steps}")
@@ -473,5 +473,5 @@ def turning_walk(
 
 def straight_walk(n_steps: int = DEFAULTS["n_steps"], stride: float = DEFAULTS["stride"],
                   lateral: float = DEFAULTS["lateral"], **kw) -> Walk:
-    """The straight forward walk "paper-forward" of SCENARIOS.md (defaults)."""
+    """The straight forward walk "paper-forward" of docs/scenarios.md (defaults)."""
     return turning_walk(n_steps, stride, lateral, 0.0, **kw)

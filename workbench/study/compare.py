@@ -12,7 +12,8 @@ from workbench.study.store import Store
 
 
 def run_schedules(tables: list[str], workers: int | None = None) -> dict[str, dict]:
-    """Metrics of the nominal walk (SCENARIOS.md defaults) with each schedule, by table name."""
+    """Metrics of the nominal walk (the docs/scenarios.md defaults) with each schedule, by table
+    name."""
     values = ", ".join(json.dumps(t) for t in dict.fromkeys(tables))
     text = f'[study]\nname = "compare"\n[sweep]\naxes."mpc.schedule" = [{values}]\n'
     study = parse_study(text, "workbench compare")
