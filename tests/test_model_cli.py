@@ -25,8 +25,11 @@ def run_cli(capsys, *argv):
 
 
 @pytest.mark.parametrize("robot", sorted(HUMANOIDS))
-def test_model_new_gives_a_file_model_check_accepts(tmp_path, capsys, robot):
+def test_model_new_gives_a_file_model_check_accepts(tmp_path, capsys, monkeypatch, robot):
     urdf = example_robot_data_share() / "robots" / HUMANOIDS[robot]
+    if robot == "g1":  # a path relative to the working directory (dartpy reads it as a URI)
+        monkeypatch.chdir(urdf.parents[2])
+        urdf = urdf.relative_to(urdf.parents[2])
     out = tmp_path / f"{robot}.toml"
     rc, _, err = run_cli(capsys, "model", "new", str(urdf), "--out", str(out))
     assert rc == 0, err
@@ -93,3 +96,26 @@ def test_a_studys_bad_robot_model_stops_it_before_any_job(tmp_path, capsys, old,
     assert rc == 2 and len(lines) == 1, err
     assert str(model) in lines[0] and key in lines[0], lines[0]
     assert not (out / "results.sqlite").exists()        # no job ran
+
+
+def test_model_new_names_the_foot_links_that_lack_geometry(tmp_path, capsys):
+    # example-robot-data's simple humanoid has no geometry on its legs: no sole to guess
+    urdf = example_robot_data_share() / "robots" / "simple_humanoid_description" / "urdf" / \
+        "simple_humanoid.urdf"
+    rc, _, err = run_cli(capsys, "model", "new", str(urdf), "--out", str(tmp_path / "s.toml"))
+    lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
+    assert rc == 2 and len(lines) == 1
+    assert "feet:" in lines[0] and "LLEG_LINK1" in lines[0] and "sole rectangle" in lines[0]
+    assert not (tmp_path / "s.toml").exists()
+
+
+def test_a_guessed_joint_at_its_limit_is_written_inside_it():
+    from workbench.report.model_new import _inside
+
+    lim = 0.7853981633974483  # pi / 4: rounded to 5 decimals it is 0.7854, outside
+    assert round(lim, 4) > lim
+    for v in (lim, lim + 1e-3, 2.0):
+        w = _inside(v, -lim, lim)
+        assert -lim <= w <= lim and abs(w - lim) < 1e-5
+    assert -lim <= _inside(-lim, -lim, lim) <= -lim + 1e-5
+    assert _inside(0.123456789, -lim, lim) == 0.12346

@@ -106,8 +106,13 @@ def render(sections: list[tuple[str, list[tuple[str, object, str]]]], header: st
     return "\n".join(out)
 
 
+#: link names that say "foot"
+FOOTISH = re.compile(r"foot|ankle|sole|toe", re.I)
+
+
 def _feet(skel, km0) -> dict:
-    """side -> (foot body, its lowest world z at q = 0)."""
+    """side -> (foot body, its lowest world z at q = 0): a link named like a foot
+    (`FOOTISH`) with geometry if there is one, else the lowest geometry of the side."""
     from workbench.sim.dart_world import _geometry_bounds
 
     low = {}
@@ -123,9 +128,13 @@ def _feet(skel, km0) -> dict:
         c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
                       for z in (lo[2], hi[2])]) @ T.rotation().T + T.translation()
         z = float(c[:, 2].min())
-        if side not in low or z < low[side][1] - 1e-4:
-            low[side] = (bn.getName(), z)
-    return low
+        footish = FOOTISH.search(bn.getName()) is not None
+        best = low.get(side)
+        # a link named like a foot wins over any other (a human model's arms can hang lower
+        # than its feet at q = 0), else the lowest geometry
+        if best is None or (footish, -z) > (best[2], -best[1] + 1e-4):
+            low[side] = (bn.getName(), z, footish)
+    return {side: (name, z) for side, (name, z, _) in low.items()}
 
 
 def guess(urdf_path: str) -> tuple[dict, str]:
@@ -136,7 +145,7 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     from workbench.sim.dart_world import _geometry_bounds
     from workbench.sim.robot import _resolve_packages, srdf_group_state, urdf_joint_names
 
-    urdf = pathlib.Path(urdf_path)
+    urdf = pathlib.Path(urdf_path).resolve()  # (dartpy reads a relative path as a bad URI)
     if not urdf.exists():
         raise SpecError("<command line>", "URDF", "an existing URDF file", urdf_path)
     uri, pk = _packages(urdf)
@@ -152,8 +161,13 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     srdf = _srdf_half_sitting(urdf)
     feet = _feet(skel, m)
     if set(feet) != {"left", "right"}:
-        raise SpecError(str(urdf), "feet", "two feet (links named left/right with geometry)",
-                        sorted(feet))
+        bare = [skel.getBodyNode(i).getName() for i in range(skel.getNumBodyNodes())
+                if _side(skel.getBodyNode(i).getName()) is not None]
+        raise SpecError(str(urdf), "feet", "two feet (links named left/right with geometry; "
+                        "without any, write the model file by hand and declare each sole "
+                        "rectangle on its foot link, models/README.md)",
+                        f"feet with geometry {sorted(feet)}, left/right links without it: "
+                        f"{', '.join(bare[:8])}{' ...' if len(bare) > 8 else ''}")
     d, q, posture = m.createData(), pin.neutral(m), {}
     if srdf is not None:
         have = urdf_joint_names(urdf)
@@ -282,8 +296,20 @@ def _bent_knees(km, leg: float) -> dict:
     q, _ = ik.solve(q, np.r_[com[:2], com[2] - 0.05 * leg], pin.SE3(L.rotation, L.translation),
                     pin.SE3(R.rotation, R.translation), Rt, iters=100)
     lo, hi = m.lowerPositionLimit, m.upperPositionLimit       # (an IK that diverged: clipped)
-    return {j: round(float(np.clip(q[km.idx_q(j)], lo[km.idx_q(j)], hi[km.idx_q(j)])), 5)
+    return {j: _inside(float(q[km.idx_q(j)]), lo[km.idx_q(j)], hi[km.idx_q(j)])
             for j in km.spec.ik_joints}
+
+
+def _inside(v: float, lo: float, hi: float, digits: int = 5) -> float:
+    """v clipped to [lo, hi] and rounded to `digits` decimals toward the inside (a joint at
+    its limit, 0.785398, must not be written as 0.7854, just outside it)."""
+    s = 10.0 ** digits
+    r = round(min(max(v, lo), hi), digits)
+    if r > hi:
+        r = math.floor(hi * s) / s
+    if r < lo:
+        r = math.ceil(lo * s) / s
+    return r
 
 
 def new_model(urdf_path: str, out: pathlib.Path) -> str:
