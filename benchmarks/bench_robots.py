@@ -70,7 +70,7 @@ def main() -> None:
     if a.worker:
         worker(a.worker, a.push, a.n_steps)
         return
-    from workbench.report.model_check import com_range, largest_stride, _design
+    from workbench.report.model_check import _design, com_range, largest_stride
     from workbench.sim.dart_world import DartWorld
     from workbench.sim.ik import KinematicModel
     from workbench.sim.robot import load_robot_spec

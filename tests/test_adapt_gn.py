@@ -7,13 +7,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from test_adapt import SHORT, mid_single_support, push
 
 from workbench.config import Design
 from workbench.errors import SpecError
 from workbench.mpc.adapt_controller import AdaptiveController
 from workbench.sim.nominal import simulate_nominal
-
-from test_adapt import SHORT, mid_single_support, push
 
 GN = {**SHORT, "mpc.adapt": "location_timing", "mpc.nlp_solver": "gauss_newton"}
 #: a pushed state at mid single support of step 2 (the timing moves)

@@ -260,8 +260,8 @@ def test_a_support_change_one_ulp_after_a_tick_is_in_force_at_the_tick_everywher
     projection (`_Support`) and the violation metric all take that support, checked here against
     the phase at the middle of the tick (no rounding convention at all) and the soles written
     out; a footprint landing one ulp after t stands at t (`first_variable`)."""
-    from workbench.mpc.adapt import AdaptInputs
     from workbench.model.walk import straight_walk
+    from workbench.mpc.adapt import AdaptInputs
     from workbench.sim.nominal import _Support
 
     dt, i = 0.001, 2808

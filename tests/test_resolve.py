@@ -8,11 +8,11 @@ import json
 import math
 import re
 import sqlite3
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+import tomllib
 
 from workbench.cli import main
 from workbench.sim.robot import MODELS_DIR, load_robot_spec

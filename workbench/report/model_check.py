@@ -68,7 +68,6 @@ def com_range(world, design) -> tuple[float, float] | None:
     """(lowest, highest) standing COM height [m] the IK reaches, or None."""
     from workbench.sim.fullbody.preparation import _initial_configuration
     from workbench.sim.ik import WholeBodyIK
-
     from workbench.sim.robot_design import design_for_robot
 
     spec, km = world.spec, world.km
@@ -92,8 +91,8 @@ def largest_stride(world, model: str) -> float:
     """The largest stride [m] (grid `STRIDE_STEP`) whose four-step walk the legs reach at the
     model's COM height (0 if none)."""
     from workbench.sim.fullbody.preparation import _check_reachable, _initial_configuration
-    from workbench.sim.robot_design import design_for_robot
     from workbench.sim.ik import WholeBodyIK
+    from workbench.sim.robot_design import design_for_robot
 
     spec, km = world.spec, world.km
     ik = WholeBodyIK(km)

@@ -314,8 +314,13 @@ def _inside(v: float, lo: float, hi: float, digits: int = 5) -> float:
 
 def new_model(urdf_path: str, out: pathlib.Path) -> str:
     """Guess, write `out`, then fill in the COM height and the largest stride by IK."""
-    from workbench.report.model_check import (STRIDE_MAX, _design, com_range, largest_stride,
-                                              leg_length)
+    from workbench.report.model_check import (
+        STRIDE_MAX,
+        _design,
+        com_range,
+        largest_stride,
+        leg_length,
+    )
     from workbench.sim.dart_world import DartWorld
     from workbench.sim.ik import KinematicModel
     from workbench.sim.robot import load_robot_spec
