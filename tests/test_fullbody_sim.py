@@ -77,7 +77,13 @@ def test_short_walk_design_D(walk3):
     # the COM went forward by the walk length and stopped between the feet
     mid = 0.5 * (fp[-1].center + fp[-2].center)
     assert np.linalg.norm(tr["x"][-1] - mid) < 0.03
-    assert m["cp_err_max_mm"] < 80 and m["cp_err_rms_mm"] < 30
+    # the CP tracking error as measured (TALOS, design D, this walk: rms 10.99 mm, max 40.08 mm,
+    # bit for bit the same run to run on one machine). It is the MPC's own preview error, robust
+    # to the plant: a 15 kg payload, a 20 ms ZMP delay or the MPC's COM height 20 % low move the
+    # rms by < 4 %, so +-20 % is room for other DART, BLAS and pinocchio builds; the reference
+    # read 40 ms late (+21 % rms, +43 % max) or the robot falling fails it
+    assert m["cp_err_rms_mm"] == pytest.approx(10.99, rel=0.2)
+    assert m["cp_err_max_mm"] == pytest.approx(40.08, rel=0.2)
     assert m["zmp_track_rms_20ms_mm"] < m["zmp_track_rms_mm"]
     # ZMP margin: signed distance of the measured ZMP to the edge of the soles in contact. The
     # ZMP of contact forces on the soles cannot leave them: >= 0 up to DART's contact-point
