@@ -41,6 +41,28 @@ def _targets(S, k):
     return com, left, right, yaw_rotation(rng.uniform(-0.05, 0.05))
 
 
+def _assert_fk_reaches(spec, q, com, left, right, torso_R, tol=1e-6):
+    """Forward kinematics of q on a pinocchio model built here from the robot's URDF: the COM
+    [m], both soles (the model file's sole frames moved by feet.sole_offset) [m, rad] and the
+    torso frame's rotation [rad] within tol of the targets; the joints outside ik.joints at the
+    posture."""
+    m = pin.buildModelFromUrdf(str(spec.urdf), pin.JointModelFreeFlyer())
+    d = m.createData()
+    pin.forwardKinematics(m, d, q)
+    pin.updateFramePlacements(m, d)
+    assert np.linalg.norm(pin.centerOfMass(m, d, q) - com) < tol
+    for side, frame, target in (("left", spec.left_sole, left),
+                                ("right", spec.right_sole, right)):
+        M = d.oMf[m.getFrameId(frame)] * pin.SE3(np.eye(3), np.array(spec.sole_offset_of(side)))
+        assert np.linalg.norm(M.translation - target.translation) < tol, side
+        assert np.abs(M.rotation - target.rotation).max() < tol, side
+    assert spec.torso_upright == "level"     # the torso frame itself is kept at torso_R
+    assert np.abs(d.oMf[m.getFrameId(spec.torso_frame)].rotation - torso_R).max() < tol
+    for j in range(2, m.njoints):
+        if m.names[j] not in spec.ik_joints:
+            assert q[m.joints[j].idx_q] == spec.posture.get(m.names[j], 0.0), m.names[j]
+
+
 def test_reduced_ik_is_the_full_ik(setup):
     S, _ = setup
     ik = S.ik
@@ -50,11 +72,12 @@ def test_reduced_ik_is_the_full_ik(setup):
         q_full, e_full = ik._solve_full(S.q0, *tg, iters=3, tol=1e-7, final_check=True)
         assert np.abs(q_red - q_full).max() < 1e-10
         assert e_red == pytest.approx(e_full, rel=1e-6, abs=1e-12)
-        # converged IK: the task error is that of the full model at the returned q
+        # converged IK: the returned q puts the COM, soles and torso where asked, by forward
+        # kinematics computed here on a model loaded from the URDF (not the IK's own model)
         q_conv, e_conv = ik.solve(S.q0, *tg, iters=30)
         assert e_conv < 1e-6
-        assert np.linalg.norm(ik.error(q_conv, *tg)) == pytest.approx(e_conv, abs=1e-12)
         assert np.abs(q_conv - ik._solve_full(S.q0, *tg, 30, 1e-7, True)[0]).max() < 1e-9
+        _assert_fk_reaches(S.spec, q_conv, *tg)
     # the one-iteration form of the loop reports the error before its step
     tg = _targets(S, 9)
     e0 = np.linalg.norm(ik.error(S.q0, *tg))
