@@ -191,8 +191,14 @@ def test_an_explicit_walk_that_crosses_the_legs_is_refused(tmp_path):
     assert r.returncode == 2, r.stderr
     assert "walk.footprints[5]" in r.stderr and "cross.toml" in r.stderr
     assert "Traceback" not in r.stderr and not (tmp_path / "out").exists()
-    feet[5][1] = 0.1  # on its own side: accepted
-    assert Design.from_dict({"walk.kind": "footprints", "walk.footprints": feet})
+    feet[5][1] = 0.1  # on its own side: accepted, the walk those footprints, sides alternating
+    walk = Design.from_dict({"walk.kind": "footprints", "walk.footprints": feet}).make_walk()
+    assert [[f.x, f.y, f.yaw] for f in walk.footprints] == feet
+    assert [f.side for f in walk.footprints] == ["right", "left"] * 3
+    feet[5] = [0.8, -0.1, 0]  # straight ahead of footprint 4 (on the line): refused
+    with pytest.raises(SpecError) as e:
+        Design.from_dict({"walk.kind": "footprints", "walk.footprints": feet})
+    assert e.value.key == "walk.footprints[5]"
 
 
 def test_c_code_generation_of_an_adapting_design_on_a_reference_nlp_solver_is_refused(tmp_path):
