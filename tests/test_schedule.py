@@ -48,12 +48,23 @@ def test_tables_2_and_3_fit_the_paper():
     np.testing.assert_array_equal(s.r, [0.2, 0.5, 10, 10, 10, 10, 10, 10])
 
 
-def test_constructors_return_the_same_type():
-    assert uniform(0.04, 40).n_pred == load_schedule("uniform_40ms_x40").n_pred
-    b = blocked([0.01, 0.04, 0.08, 0.16, 0.32], [1, 2, 4, 1, 1], 0.01)
-    np.testing.assert_allclose(b.control_periods, load_schedule("table1").control_periods)
+def _same_schedule(a, b):
+    """a and b: Schedules with the same rows and derived arrays (names may differ)."""
+    assert type(a) is Schedule and type(b) is Schedule
+    assert a.to_dict()["rows"] == b.to_dict()["rows"]
+    for k in ("control_periods", "prediction_dts", "control_of_pred", "q", "r"):
+        np.testing.assert_array_equal(getattr(a, k), getattr(b, k), err_msg=k)
+
+
+def test_constructors_return_schedules_equal_to_the_shipped_tables():
+    _same_schedule(uniform(0.04, 40), load_schedule("uniform_40ms_x40"))
+    _same_schedule(uniform(0.08, 20), load_schedule("uniform_80ms_x20"))
+    _same_schedule(blocked([0.01, 0.04, 0.08, 0.16, 0.32], [1, 2, 4, 1, 1], 0.01),
+                   load_schedule("table1"))
     g = geometric(0.01, 2.0, 6, 0.01)
+    _same_schedule(g, blocked([0.01, 0.02, 0.04, 0.08, 0.16, 0.32], [1] * 6, 0.01))
     np.testing.assert_allclose(g.control_periods, [0.01, 0.02, 0.04, 0.08, 0.16, 0.32])
+    assert (g.n_pred, g.horizon) == (63, 0.63)
 
 
 def test_weight_overrides_and_terminal_weight():
