@@ -242,11 +242,30 @@ def test_blocks_family_counted_before_listing():
     assert "tables" in msg and str(families.MAX_TABLES) in msg
 
 
-def test_shipped_studies_still_load():
+#: the shipped studies: file -> (designs, scenarios, jobs) as they expand today (update with an
+#: intended change of a study; anything else changing these is the expansion going wrong)
+SHIPPED = {"codegen.toml": (4, 2, 12), "paper_experiment.toml": (2, 4, 8),
+           "paper_nominal.toml": (4, 2, 8), "push_recovery.toml": (6, 10, 120),
+           "schedule_search.toml": (763, 6, 4578), "schedule_sweep.toml": (40, 2, 80),
+           "step_adaptation.toml": (6, 73, 666), "terminal.toml": (9, 8, 72),
+           "weights_sweep.toml": (30, 2, 60)}
+
+
+def test_shipped_studies_still_load(tmp_path):
     from pathlib import Path
 
-    for path in sorted((Path(__file__).parents[1] / "studies").glob("*.toml")):
-        assert load_study(path).designs, path
+    paths = sorted((Path(__file__).parents[1] / "studies").glob("*.toml"))
+    assert sorted(p.name for p in paths) == sorted(SHIPPED)
+    for path in paths:
+        st = load_study(path)
+        got = (len(st.designs), len(st.scenarios), len(st.jobs(tmp_path)))
+        assert got == SHIPPED[path.name], path.name
+        # each design point distinct, and (the small studies) its params a valid design that
+        # gives back the same params
+        assert len({d.name for d in st.designs}) == len({d.hash for d in st.designs}) == got[0]
+        for d in st.designs[:12]:
+            again = Design.from_dict(d.params, str(path), path.parent).to_dict()
+            assert again == d.params, (path.name, d.name)
 
 
 def test_parse_study_refuses_unknown_key_at_depth():
