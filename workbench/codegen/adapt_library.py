@@ -22,7 +22,7 @@ from .adapt_vectors import (
     read_adapt_vectors,
 )
 from .checks import MARKER
-from .library import SHARED_LIBRARY, _load, _ptr
+from .library import SHARED_LIBRARY, _load, _ptr, max_diff
 from .vectors import VECTORS
 
 __all__ = ["CompiledAdaptLibrary", "CompiledLocationSolver", "CompiledTimingStep",
@@ -112,13 +112,6 @@ class CompiledAdaptLibrary:
         return int(self.lib.cpmpc_static_bytes())
 
 
-def _diff(a: np.ndarray, e: np.ndarray) -> tuple[float, bool]:
-    """Largest |a - e| (NaN equal to NaN only) and whether the NaNs are in the same places."""
-    both = np.isnan(a) & np.isnan(e)
-    d = np.where(both, 0.0, np.abs(a - e))
-    return float(np.nanmax(d)) if d.size else 0.0, bool(np.all(np.isnan(a) == np.isnan(e)))
-
-
 def verify_adapt_package(pkg: Path, lib: CompiledAdaptLibrary | None = None) -> dict:
     """Run every test vector through the loaded library (cold, as the vectors were solved):
     max ZMP and footprint differences, status mismatches (location_timing: the touchdown's
@@ -134,13 +127,13 @@ def verify_adapt_package(pkg: Path, lib: CompiledAdaptLibrary | None = None) -> 
             tim = None if v["t_active"][i] < 0.5 else (v["t_r0"][i], v["t_lo"][i],
                                                        v["t_hi"][i], v["t_extra"][i])
             st, P, D, r, res, its = lib.timing_step(params, v["d_lb"][i], v["d_ub"][i], tim)
-            dr, same_r = _diff(np.array([r]), np.array([v["r"][i]]))
+            dr, same_r = max_diff(np.array([r]), np.array([v["r"][i]]))
             worst_r = max(worst_r, dr)
             mism += int(res != v["timing"][i] or its != v["iterations"][i] or not same_r)
         else:
             st, P, D = lib.step(params, v["d_lb"][i], v["d_ub"][i])
-        dp, same_p = _diff(P, v["P"][i])
-        dd, same_d = _diff(D, v["D"][i])
+        dp, same_p = max_diff(P, v["P"][i])
+        dd, same_d = max_diff(D, v["D"][i])
         worst_p, worst_d = max(worst_p, dp), max(worst_d, dd)
         mism += int(st != v["status"][i] or not (same_p and same_d))
     out = {"n": len(v["xi"]), "max_zmp_diff_m": worst_p, "max_footprint_diff_m": worst_d,

@@ -93,6 +93,15 @@ class CompiledLibrary:
         return int(self.lib.cpmpc_static_bytes())
 
 
+def max_diff(a: np.ndarray, e: np.ndarray) -> tuple[float, bool]:
+    """Largest |a - e| of two arrays of one shape (a NaN equal to a NaN only; 0 for empty
+    arrays) and whether their NaNs are in the same places: how a compiled result is compared
+    with its test vector."""
+    both = np.isnan(a) & np.isnan(e)
+    d = np.where(both, 0.0, np.abs(a - e))
+    return float(np.nanmax(d)) if d.size else 0.0, bool(np.all(np.isnan(a) == np.isnan(e)))
+
+
 def verify_package(pkg: Path, lib: CompiledLibrary | None = None,
                    indices: list[int] | None = None) -> dict:
     """Run every test vector (or those of ``indices``) through the loaded library: max ZMP
@@ -103,13 +112,9 @@ def verify_package(pkg: Path, lib: CompiledLibrary | None = None,
     idx = range(len(v["xi"])) if indices is None else indices
     for i in idx:
         st, P = lib.step(*(v[name][i] for name in PARAM_NAMES))
-        E = v["P"][i]
-        both_nan = np.isnan(E) & np.isnan(P)
-        if np.any(np.isnan(E) != np.isnan(P)):
-            mism += 1
-        diff = np.where(both_nan, 0.0, np.abs(P - E))
-        worst = max(worst, float(np.nanmax(diff)))
-        mism += int(st != v["status"][i])
+        d, same_nan = max_diff(P, v["P"][i])
+        worst = max(worst, d)
+        mism += int(not same_nan) + int(st != v["status"][i])
     return {"n": len(idx), "max_zmp_diff_m": worst, "status_mismatches": mism}
 
 
