@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import os
-import platform
-
 import numpy as np
 
 from workbench.config import Design, Scenario
 from workbench.mpc import MPCController, RecordingController
 from workbench.sim.nominal import simulate_nominal
+from workbench.study.runner import machine_info
 
 DESIGNS = {"A": "uniform_40ms_x40", "B": "uniform_80ms_x20", "C": "table1", "D": "table2_3"}
 PUSH = Scenario.from_dict({"name": "push", "pushes": [{"t": 2.0, "dv": [0.0, 0.1]}]})
@@ -28,13 +26,7 @@ def closed_loop_inputs(design: Design, limit: int | None = None) -> list[tuple]:
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+    """The machine in one line for a benchmark's header: CPU model, cores, Python (from the
+    package's `machine_info`, the one description a study records too)."""
+    m = machine_info()
+    return f"{m['cpu']}, {m['cores']} cores, Python {m['python']}"
