@@ -48,9 +48,9 @@ from .cache import BuildCache, stable_key
 from .checks import GENERATOR, MARKER, BuildError, compiler
 from .emit import (
     TEMPLATES,
-    c_array,
     config_header,
     copy_daqp,
+    data_file,
     generate_c,
     render,
     shape_placeholders,
@@ -209,13 +209,8 @@ def _runtime_config(text: str) -> str:
 
 def _shape_data(problem: QPProblem) -> str:
     """``cpmpc_data.c`` of a shape build: only the sparsity patterns (the rest is run time)."""
-    A, As = problem.A_sparsity, problem.A_soft_sparsity
-    return "\n".join([f"/* cpmpc_data.c - sparsity of a shared loop build ({GENERATOR}) */",
-                      '#include "cpmpc.h"', '#include "cpmpc_config.h"', "",
-                      c_array("casadi_int", "cpmpc_a_colind", A.colind()),
-                      c_array("casadi_int", "cpmpc_a_row", A.row()),
-                      c_array("casadi_int", "cpmpc_as_colind", As.colind()),
-                      c_array("casadi_int", "cpmpc_as_row", As.row()), ""])
+    return data_file(f"sparsity of a shared loop build ({GENERATOR})",
+                     problem.A_sparsity, problem.A_soft_sparsity)
 
 
 def sized_config(shape: dict) -> str:
