@@ -32,6 +32,7 @@ from ..mpc import Status
 from ..mpc.adapt import PARAM_NAMES, LocationSolver
 from ..mpc.adapt_controller import AdaptiveController
 from ..sim.nominal import simulate_nominal
+from .records import RecordFormat
 from .vectors import ACTIVE_TOL, default_scenarios, spread
 
 MAGIC = b"CPMPCA1\0"
@@ -64,6 +65,13 @@ def field_shapes(M: int, Np: int, NR: int, K: int, NTX: int | None = None
 
 #: fields stored column-major (CasADi matrices); P and D are stored row-major (x, y a point)
 COLUMN_MAJOR = frozenset(PARAM_NAMES)
+
+
+#: the file of a location package's vectors and of a location_timing one's
+FORMAT = RecordFormat(MAGIC, ("n", "M", "Np", "NR", "K"), field_shapes, COLUMN_MAJOR,
+                      what="test vectors file of an adapting design")
+TIMING_FORMAT = RecordFormat(TIMING_MAGIC, ("n", "M", "Np", "NR", "K", "NTX"), field_shapes,
+                             COLUMN_MAJOR, ("status", "timing", "iterations"), FORMAT.what)
 
 
 class _Recorder:
@@ -303,51 +311,17 @@ def collect_adapt_vectors(design: Design, n_vectors: int = 1000, solver: str = "
 
 # --- file format -----------------------------------------------------------------------------
 def write_adapt_vectors(path: Path, v: dict) -> None:
-    """The vectors as ``templates/adapt/vectors.h`` reads them: magic, (n, M, Np, NR, K) int32
-    (location_timing: `TIMING_MAGIC` and NTX too), one float64 record per vector (the fields of
-    `field_shapes`, parameters column-major)."""
-    n = len(v["xi"])
-    ntx = v.get("NTX")
-    cols = []
-    for name in field_shapes(v["M"], v["Np"], v["NR"], v["K"], ntx):
-        a = np.asarray(v[name], float)
-        if name in COLUMN_MAJOR and a.ndim == 3:
-            a = np.transpose(a, (0, 2, 1))  # each vector's matrix column-major
-        cols.append(a.reshape(n, -1))
-    rec = np.concatenate(cols, axis=1)
-    hdr = [n, v["M"], v["Np"], v["NR"], v["K"]] + ([] if ntx is None else [ntx])
-    with open(path, "wb") as f:
-        f.write(MAGIC if ntx is None else TIMING_MAGIC)
-        f.write(np.array(hdr, "<i4").tobytes())
-        f.write(np.ascontiguousarray(rec, "<f8").tobytes())
+    """The vectors as ``templates/adapt/vectors.h`` reads them (`FORMAT`): magic, (n, M, Np,
+    NR, K) int32 (location_timing, `TIMING_FORMAT`: `TIMING_MAGIC` and NTX too), one float64
+    record per vector (the fields of `field_shapes`, parameters column-major)."""
+    (FORMAT if v.get("NTX") is None else TIMING_FORMAT).write(path, v)
 
 
 def read_adapt_vectors(path: Path) -> dict:
     """The vectors of a file written by `write_adapt_vectors` (status, timing and iterations
     as int)."""
     raw = Path(path).read_bytes()
-    if raw[:8] not in (MAGIC, TIMING_MAGIC):
-        raise ValueError(f"{path}: not a test vectors file of an adapting design")
-    timed = raw[:8] == TIMING_MAGIC
-    nh = 6 if timed else 5
-    hdr = [int(x) for x in np.frombuffer(raw[8:8 + 4 * nh], "<i4")]
-    n, M, Np, NR, K = hdr[:5]
-    ntx = hdr[5] if timed else None
-    rec = np.frombuffer(raw[8 + 4 * nh:], "<f8").reshape(n, -1)
-    out, o = {"M": M, "Np": Np, "NR": NR, "K": K}, 0
-    if timed:
-        out["NTX"] = ntx
-    for name, shape in field_shapes(M, Np, NR, K, ntx).items():
-        size = int(np.prod(shape))
-        a = rec[:, o:o + size]
-        if name in COLUMN_MAJOR and len(shape) == 2:
-            a = np.transpose(a.reshape((n, shape[1], shape[0])), (0, 2, 1))
-        out[name] = a.reshape((n,) + shape)
-        o += size
-    for k in ("status", "timing", "iterations"):
-        if k in out:
-            out[k] = out[k].astype(int)
-    return out
+    return (TIMING_FORMAT if TIMING_FORMAT.is_file(raw) else FORMAT).read(path, raw)
 
 
 def is_adapt_vectors(path: Path) -> bool:

@@ -22,6 +22,7 @@ from ..model.polygons import INACTIVE
 from ..mpc import MPCController, RecordingController, Status
 from ..mpc.problem import PARAM_NAMES
 from ..sim.nominal import simulate_nominal
+from .records import RecordFormat
 
 #: file name of the vectors in a package
 VECTORS = "test_vectors.bin"
@@ -41,6 +42,10 @@ def field_shapes(M: int, Np: int, NR: int) -> dict[str, tuple]:
     as `QPProblem.numeric` takes them), the Python plan P and its status code."""
     shapes = ((2,), (2,), (Np, 2), (NR, 2), (NR,), (NR,))
     return {**dict(zip(PARAM_NAMES, shapes, strict=True)), "P": (M, 2), "status": ()}
+
+#: the file of a package's vectors (``templates/vectors.h``)
+FORMAT = RecordFormat(MAGIC, ("n", "M", "Np", "NR"), field_shapes)
+
 
 def default_scenarios(design: Design) -> list[Scenario]:
     """Nominal and pushed runs (mid single support of the 2nd, 4th and 6th steps)."""
@@ -275,28 +280,11 @@ def collect_vectors(design: Design, n_vectors: int = 1000, solver: str | None = 
 
 # --- file format -----------------------------------------------------------------------------
 def write_vectors(path: Path, v: dict) -> None:
-    """The vectors as ``vectors.h`` reads them: magic, (n, M, Np, NR) int32, one float64 record
-    per vector (the fields of `field_shapes` flattened, status as a double)."""
-    n = len(v["xi"])
-    rec = np.concatenate([np.asarray(v[name], float).reshape(n, -1)
-                          for name in field_shapes(v["M"], v["Np"], v["NR"])], axis=1)
-    with open(path, "wb") as f:
-        f.write(MAGIC)
-        f.write(np.array([n, v["M"], v["Np"], v["NR"]], "<i4").tobytes())
-        f.write(np.ascontiguousarray(rec, "<f8").tobytes())
+    """The vectors as ``vectors.h`` reads them (`FORMAT`): magic, (n, M, Np, NR) int32, one
+    float64 record per vector (the fields of `field_shapes` flattened, status as a double)."""
+    FORMAT.write(path, v)
 
 
 def read_vectors(path: Path) -> dict:
     """The vectors of a file written by `write_vectors` (status as int)."""
-    raw = Path(path).read_bytes()
-    if raw[:8] != MAGIC:
-        raise ValueError(f"{path}: not a test vectors file")
-    n, M, Np, NR = np.frombuffer(raw[8:24], "<i4")
-    rec = np.frombuffer(raw[24:], "<f8").reshape(n, -1)
-    out, o = {"M": int(M), "Np": int(Np), "NR": int(NR)}, 0
-    for name, shape in field_shapes(int(M), int(Np), int(NR)).items():
-        size = int(np.prod(shape))
-        out[name] = rec[:, o:o + size].reshape((n,) + shape)
-        o += size
-    out["status"] = out["status"].astype(int)
-    return out
+    return FORMAT.read(path)
