@@ -8,6 +8,7 @@ import math
 import pathlib
 import time
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 
@@ -46,14 +47,34 @@ def make_world(design: Design, opts: dict) -> DartWorld:
 
 #: the parts of a run's loop that are timed (metrics ``time_<part>_s``): physics (servo
 #: commands, push, DART step), ik (sole targets and the IK), com_ref, mpc (the controller's
-#: step), measure (COM, contacts, sole transforms, CP), monitor (fall check, foot slip),
-#: record (sensor model and the trace rows); after the loop, metrics (ZMP margin, trace and
-#: metrics). What the loop's wall time has beyond these is ``time_rest_s``.
+#: step), measure (COM, contacts, sole transforms, CP), monitor (walk phase, fall check, foot
+#: slip), record (sensor model and the trace rows); after the loop, metrics (ZMP margin, trace
+#: and metrics). What the loop's wall time has beyond these is ``time_rest_s``.
 TIMED = ("physics", "ik", "com_ref", "mpc", "measure", "monitor", "record")
 
 
+class Measured(NamedTuple):
+    """What a tick measures of the robot in DART (`_Loop._measure`)."""
+
+    c: np.ndarray           #: COM [m] (3,), DART's (with the payload)
+    cv: np.ndarray          #: COM velocity [m/s] (3,)
+    pos: np.ndarray         #: joint positions (DART's generalized coordinates)
+    vel: np.ndarray         #: joint velocities
+    cx: float               #: COM x [m]
+    cy: float               #: COM y [m]
+    xix: float              #: CP x = cx + vx / omega [m] (the controller's omega)
+    xiy: float              #: CP y [m]
+    zx: float               #: contact ZMP x [m]
+    zy: float               #: contact ZMP y [m]
+    f_left: float           #: vertical contact force on the left sole [N]
+    f_right: float          #: vertical contact force on the right sole [N]
+    in_left: bool           #: the left sole carries weight (f_left > 0)
+    in_right: bool          #: the right sole carries weight
+
+
 class _Loop:
-    """The parts of one run and the loop that ticks them."""
+    """The parts of one run and the loop that ticks them: every tick measures, checks,
+    controls, actuates and integrates (`run`), each step a method of its own."""
 
     def __init__(self, S: Setup, world: DartWorld, ctrl: Controller, opts: dict,
                  scenario: Scenario, n_ticks: int):
@@ -87,6 +108,16 @@ class _Loop:
         self.ik_err_max = 0.0
         self.times = dict.fromkeys(TIMED, 0.0)
         self.n_monitored = 0            # ticks that passed the fall check (their support data)
+        # the state the ticks carry: the joint reference the servos track (the IK's last
+        # solution), the desired ZMP [m] the MPC holds until its next solve (a failed or
+        # non-finite plan keeps the previous one)
+        self._q_ref = S.q0.copy()
+        self._p_held = (float(c0[0]), float(c0[1]))
+        self._skel = world.skel
+        self._sole_left, self._sole_right = world.sole_boxes()
+        self._payload = world.payload_kg != 0.0
+        self._ph_idx: list | None = None
+        self._support_of: dict = {}     # per phase index: (stands on left, on right)
 
     def zmp_margins(self) -> None:
         """The ZMP margin of every monitored tick into the recorder (after the loop)."""
@@ -95,128 +126,53 @@ class _Loop:
         rec.zmp_margin[:n] = self.support.margins(self.world, zmp, rec.contact[:n],
                                                   rec.sole_T[:n])
 
-    def _landed(self, t: float, ph, f_left: float, f_right: float) -> bool:
-        """An adapting design's swing foot that carries weight early re-plans the walk from
-        where it stands (`TouchdownDetector`, `AdaptiveController.land`)."""
-        if self.touchdowns is None:
-            return False
-        f = self.touchdowns.landed(t, self.swing.walk, ph, f_left, f_right)
-        if f is None:
-            return False
-        x, y, _, yaw = self.world.foot_poses()[self.swing.walk.footprints[f].side]
-        if not self.ctrl.land(t, f, (x, y), yaw):
-            return False
-        self.swing.follow(self.ctrl.walk)
-        return True
-
     def run(self) -> int:
         """Tick until the end or a fall; returns the number of ticks recorded.
 
-        It is longer than 80 lines because the tick is one sequence (measure, monitor, MPC, COM
-        reference, IK, physics) on local names, each part timed: split into calls, the calls
-        cost what this loop was made to save."""
-        world, S, rec, dt = self.world, self.S, self.rec, self.world.dt
-        skel, ik, swing, falls, support = world.skel, S.ik, self.swing, self.falls, self.support
-        sensor, com_ref, ctrl, log = self.sensor, self.com_ref, self.ctrl, self.log
-        q_ref = S.q0.copy()
-        pdx, pdy = float(self.c0[0]), float(self.c0[1])
-        z_com, omega, per_solve = S.spec.com_height, self.omega, self.per_solve
-        sole_left, sole_right = world.sole_boxes()
-        ik_iters, ik_settle, push_at = self.ik_iters, self.ik_settle, self.push_at
-        replay, replay_every = self.replay, self.replay.every
-        payload = world.payload_kg != 0.0
-        # the walk's phase of every tick (of the executed walk, tick by tick, when the MPC
-        # adapts it), and which feet each phase stands on
-        adaptive = self.adaptive
-        ph_idx = None if adaptive else np.maximum(S.walk.phase_index(rec.t), 0).tolist()
-        support_of: dict = {}
-        # the per-tick records as Python lists (the arrays are filled after the loop: no numpy
-        # call per tick)
-        measured, control, feet_at, soles = rec.rows.measured, rec.rows.control, \
-            rec.rows.feet_at, rec.rows.soles
-        feet_samples = rec.feet_samples
+        A tick at t = i dt [s]: `_measure` DART's state; `_phase` of the walk (re-planned on
+        an early touchdown, `_landed`); `_fallen` ends the run, else `_record_support` and
+        `_sense` (the ZMP sensor, the replay's sample); `_control` (the MPC every solve
+        period), `_com_target`, `_ik` towards the next tick's targets, `_record_control`;
+        `_actuate` (servo commands) and `_integrate` (push, DART step). Each part is timed into
+        `times` (`TIMED`); the trace rows are written into arrays after the loop."""
+        dt, rec, pc = self.world.dt, self.rec, time.perf_counter
+        if not self.adaptive:           # the phase of every tick, looked up once
+            self._ph_idx = np.maximum(self.S.walk.phase_index(rec.t), 0).tolist()
+        measure, phase, fallen, record_support = (self._measure, self._phase, self._fallen,
+                                                  self._record_support)
+        sense, control, com_target, ik = self._sense, self._control, self._com_target, self._ik
+        record_control, actuate, integrate = (self._record_control, self._actuate,
+                                              self._integrate)
         t_phys = t_ik = t_com = t_mpc = t_meas = t_mon = t_rec = 0.0
-        pc = time.perf_counter
-        failed = Status.FAILED
         i = 0
         try:
             for i in range(self.n_ticks + 1):
                 t = i * dt
-                # ---- measure ----
                 t0 = pc()
-                c, cv = skel.getCOM(), skel.getCOMLinearVelocity()
-                # DART's state, read once: the fall check and the servo commands use it
-                pos, vel = skel.getPositions(), skel.getVelocities()
-                zx, zy, _, f_left, f_right = world.contact_zmp()
-                cx, cy, cz = c.tolist()
-                cvx, cvy, _ = cv.tolist()
-                xix, xiy = cx + cvx / omega, cy + cvy / omega
-                in_left, in_right = f_left > 0.0, f_right > 0.0
-                if in_left or in_right:
-                    # the sole boxes in contact (the ZMP margin reads only those)
-                    soles.append((i, sole_left.getWorldTransform().matrix() if in_left else None,
-                                  sole_right.getWorldTransform().matrix() if in_right else None))
-                measured.append((cx, cy, cz, xix, xiy, zx, zy, f_left, f_right))
-                # ---- monitor ----
+                m = measure(i)
                 t1 = pc()
-                pi = swing.phase_index(t) if adaptive else ph_idx[i]
-                ph = swing.phase_of(pi, t)
-                if adaptive and ph.kind == "ss" and self._landed(t, ph, f_left, f_right):
-                    pi = swing.phase_index(t)
-                    ph = swing.phase_of(pi, t)
-                sup = support_of.get(pi)
-                if sup is None:
-                    sides = {f.side for f in ph.feet}
-                    sup = support_of[pi] = ("left" in sides, "right" in sides)
-                reason = falls.check_fast(world, c, cv, f_left, f_right, *sup, pos, vel)
+                pi, ph = phase(i, t, m.f_left, m.f_right)
+                reason = fallen(m, pi, ph)
                 if reason:
                     self.fall = (t, reason)
                     self.n_monitored = i
                     t_meas += t1 - t0
                     t_mon += pc() - t1
                     return max(i, 1)
-                feet = support.feet(world, pi, ph)
-                if feet is not None:
-                    feet_samples.append(feet)
-                feet_at.append(len(feet_samples) - 1)
-                # ---- sensor ----
+                record_support(pi, ph)
                 t2 = pc()
-                px, py = sensor.update_xy(zx, zy)
-                if i % replay_every == 0:
-                    replay.sample(i, (in_left, in_right))
-                # ---- MPC ----
+                px, py = sense(i, m)
                 t3 = pc()
-                if i % per_solve == 0:
-                    plan = ctrl.step(t, np.array((xix, xiy)), np.array((pdx, pdy)))
-                    p0x, p0y = plan.p.tolist()
-                    if plan.status != failed and math.isfinite(p0x) and math.isfinite(p0y):
-                        pdx, pdy = p0x, p0y
-                    log.add(plan)
-                    if adaptive:
-                        swing.follow(ctrl.walk)
-                # ---- COM reference and IK towards the next tick's targets ----
+                control(i, t, m)
                 t4 = pc()
-                if payload:
-                    cx, cy = world.model_com(c)
-                xcx, xcy = com_ref.update_xy(px, py, pdx, pdy, float(cx), float(cy))
+                xcx, xcy = com_target(m, px, py)
                 t5 = pc()
-                q_new, err = ik.solve(q_ref, np.array((xcx, xcy, z_com)),
-                                      *swing.targets(t + dt, ph), iters=ik_iters,
-                                      final_check=False)
-                if i > ik_settle and err > self.ik_err_max:
-                    self.ik_err_max = err
+                q_new = ik(i, t + dt, xcx, xcy, ph)
                 t6 = pc()
-                control.append((px, py, pdx, pdy, xcx, xcy))
-                # ---- physics ----
+                record_control(px, py, xcx, xcy)
                 t7 = pc()
-                # servo commands: q_new, and its rate from q_ref (DART's positions read above)
-                world.command_step(q_new, q_ref, dt, pos)
-                q_ref = q_new
-                f = push_at.get(i)
-                if f is not None:
-                    world.push(f)
-                    replay.push(i, f)
-                world.step()
+                actuate(q_new, m.pos)
+                integrate(i)
                 t8 = pc()
                 t_meas += t1 - t0
                 t_mon += t2 - t1
@@ -233,6 +189,143 @@ class _Loop:
             t_rec += pc() - t0
             self.times.update(physics=t_phys, ik=t_ik, com_ref=t_com, mpc=t_mpc,
                               measure=t_meas, monitor=t_mon, record=t_rec)
+
+    # ---- measure ----------------------------------------------------------------------------
+    def _measure(self, i: int) -> Measured:
+        """DART's state at tick i, read once (the fall check and the servo commands use it):
+        the COM [m] and its velocity [m/s], the CP [m], the contact ZMP [m] and the soles'
+        vertical forces [N]. Appends the tick's trace row, and the world transforms of the
+        soles in contact (the ZMP margin reads only those, after the loop)."""
+        skel, omega = self._skel, self.omega
+        c, cv = skel.getCOM(), skel.getCOMLinearVelocity()
+        pos, vel = skel.getPositions(), skel.getVelocities()
+        zx, zy, _, f_left, f_right = self.world.contact_zmp()
+        cx, cy, cz = c.tolist()
+        cvx, cvy, _ = cv.tolist()
+        xix, xiy = cx + cvx / omega, cy + cvy / omega
+        in_left, in_right = f_left > 0.0, f_right > 0.0
+        rows = self.rec.rows
+        if in_left or in_right:
+            rows.soles.append((i, self._sole_left.getWorldTransform().matrix() if in_left
+                               else None,
+                               self._sole_right.getWorldTransform().matrix() if in_right
+                               else None))
+        rows.measured.append((cx, cy, cz, xix, xiy, zx, zy, f_left, f_right))
+        return Measured(c, cv, pos, vel, cx, cy, xix, xiy, zx, zy, f_left, f_right,
+                        in_left, in_right)
+
+    # ---- check ------------------------------------------------------------------------------
+    def _phase(self, i: int, t: float, f_left: float, f_right: float) -> tuple:
+        """The walk's phase at tick i, t [s]: (its index, the phase) of the walk as planned,
+        or, when the MPC adapts it, of the walk as executed (re-planned from where the swing
+        foot stands when it lands early: `_landed`; forces [N])."""
+        swing = self.swing
+        if not self.adaptive:
+            pi = self._ph_idx[i]
+            return pi, swing.phase_of(pi, t)
+        pi = swing.phase_index(t)
+        ph = swing.phase_of(pi, t)
+        if ph.kind == "ss" and self._landed(t, ph, f_left, f_right):
+            pi = swing.phase_index(t)
+            ph = swing.phase_of(pi, t)
+        return pi, ph
+
+    def _landed(self, t: float, ph, f_left: float, f_right: float) -> bool:
+        """An adapting design's swing foot that carries weight early re-plans the walk from
+        where it stands (`TouchdownDetector`, `AdaptiveController.land`)."""
+        if self.touchdowns is None:
+            return False
+        f = self.touchdowns.landed(t, self.swing.walk, ph, f_left, f_right)
+        if f is None:
+            return False
+        x, y, _, yaw = self.world.foot_poses()[self.swing.walk.footprints[f].side]
+        if not self.ctrl.land(t, f, (x, y), yaw):
+            return False
+        self.swing.follow(self.ctrl.walk)
+        return True
+
+    def _fallen(self, m: Measured, pi: int, ph) -> str:
+        """Why the robot has fallen at this tick ("" or None if it has not: `FallMonitor`),
+        from the measurement and the feet phase pi stands on."""
+        sup = self._support_of.get(pi)
+        if sup is None:
+            sides = {f.side for f in ph.feet}
+            sup = self._support_of[pi] = ("left" in sides, "right" in sides)
+        return self.falls.check_fast(self.world, m.c, m.cv, m.f_left, m.f_right, *sup,
+                                     m.pos, m.vel)
+
+    def _record_support(self, pi: int, ph) -> None:
+        """The support feet of the tick (`SupportMetrics.feet`: foot slip), a new sample
+        only when they change; the tick's row points at the latest."""
+        feet_samples = self.rec.feet_samples
+        feet = self.support.feet(self.world, pi, ph)
+        if feet is not None:
+            feet_samples.append(feet)
+        self.rec.rows.feet_at.append(len(feet_samples) - 1)
+
+    def _sense(self, i: int, m: Measured) -> tuple[float, float]:
+        """The ZMP [m] the controller measures (`ZMPSensor`: delay, filter, noise on the
+        contact ZMP); the replay's sample every ``replay.every`` ticks."""
+        px, py = self.sensor.update_xy(m.zx, m.zy)
+        if i % self.replay.every == 0:
+            self.replay.sample(i, (m.in_left, m.in_right))
+        return px, py
+
+    # ---- control ----------------------------------------------------------------------------
+    def _control(self, i: int, t: float, m: Measured) -> None:
+        """The MPC's step at t [s] on every solve period's tick, from the measured CP [m] and
+        the ZMP held [m]: its first ZMP is held next, unless the plan failed or is not finite
+        (then the previous one); the plan into the solve log; an adapted walk to the swing."""
+        if i % self.per_solve != 0:
+            return
+        ctrl = self.ctrl
+        plan = ctrl.step(t, np.array((m.xix, m.xiy)), np.array(self._p_held))
+        p0x, p0y = plan.p.tolist()
+        if plan.status != Status.FAILED and math.isfinite(p0x) and math.isfinite(p0y):
+            self._p_held = (p0x, p0y)
+        self.log.add(plan)
+        if self.adaptive:
+            self.swing.follow(ctrl.walk)
+
+    def _com_target(self, m: Measured, px: float, py: float) -> tuple[float, float]:
+        """The COM target [m] of the next tick (`make_com_reference`) from the measured ZMP
+        (px, py) [m], the held one and the COM [m] the controller's model sees (without a
+        payload: DART's)."""
+        cx, cy = m.cx, m.cy
+        if self._payload:
+            cx, cy = self.world.model_com(m.c)
+        pdx, pdy = self._p_held
+        return self.com_ref.update_xy(px, py, pdx, pdy, float(cx), float(cy))
+
+    def _ik(self, i: int, t_next: float, xcx: float, xcy: float, ph) -> np.ndarray:
+        """The joint positions of tick i + 1 (t_next [s]): ``ik_iters`` IK iterations from
+        the joint reference towards the COM target [m] at the robot's COM height and the
+        swing's sole targets; its error [m] after the first ticks into ``ik_err_max``."""
+        q_new, err = self.S.ik.solve(self._q_ref, np.array((xcx, xcy, self.S.spec.com_height)),
+                                     *self.swing.targets(t_next, ph), iters=self.ik_iters,
+                                     final_check=False)
+        if i > self.ik_settle and err > self.ik_err_max:
+            self.ik_err_max = err
+        return q_new
+
+    def _record_control(self, px: float, py: float, xcx: float, xcy: float) -> None:
+        """The tick's control row: measured ZMP, held ZMP, COM target [m]."""
+        self.rec.rows.control.append((px, py, *self._p_held, xcx, xcy))
+
+    # ---- actuate, integrate ----------------------------------------------------------------
+    def _actuate(self, q_new: np.ndarray, pos: np.ndarray) -> None:
+        """The servo commands towards q_new, with its rate from the joint reference over dt
+        (DART's positions as measured this tick); q_new is the next reference."""
+        self.world.command_step(q_new, self._q_ref, self.world.dt, pos)
+        self._q_ref = q_new
+
+    def _integrate(self, i: int) -> None:
+        """One DART step of dt, under the push force [N] of tick i if any (into the replay)."""
+        f = self.push_at.get(i)
+        if f is not None:
+            self.world.push(f)
+            self.replay.push(i, f)
+        self.world.step()
 
 
 @contextlib.contextmanager
