@@ -25,6 +25,7 @@ from __future__ import annotations
 import bisect
 import math
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -158,6 +159,11 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     those of the 1 ms ticks, and the run stops at the first tick whose CP error exceeds
     ``sim.diverge_m`` (or is not finite).
 
+    The steps: the pushes as CP jumps and ZMP shifts, and the stretches between events
+    (`_stretches`); the closed loop over the stretches (`_walk_stretches`); their ticks
+    (`_Flow.fill`, `_commanded`); the first tick off the reference (`_first_divergence`); the
+    metrics and the trace (`_result`).
+
     Args:
         design: the design.
         scenario: pushes (default: none).
@@ -169,41 +175,100 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
     walk = design.make_walk()
     ctrl = controller if controller is not None else make_controller(design, walk)
     adaptive = getattr(ctrl, "adaptive", False)
-    omega, dt = design.omega, float(design.sim.dt)
+    dt = float(design.sim.dt)
     n_ticks = int(round(design.duration / dt))
+    ts = np.arange(n_ticks + 1) * dt
+    xi_ref_all = ctrl.reference.xi(ts)
+    lim = float(design.sim.diverge_m) ** 2
+    st = _stretches(design, walk, scenario, n_ticks, None if adaptive else xi_ref_all)
+    flow = _Flow(design.omega, dt)
+    run = _walk_stretches(ctrl, walk, st, flow, lim)
+    X, XI, Pz = flow.fill(run.segments, n_ticks)
+    Pc = _commanded(run.commands, n_ticks)
+    if adaptive:  # the walk as executed: its reference and its support polygons
+        walk, xi_ref_all = ctrl.walk, ctrl.reference.xi(ts)
+    last, diverged = _first_divergence(XI, xi_ref_all, run.last, run.broke, n_ticks, lim)
+    if diverged:
+        run.log.truncate(last * dt)
+    n = last + 1
+    ts, X, XI, Pz, Pc, xi_ref = ts[:n], X[:n], XI[:n], Pz[:n], Pc[:n], xi_ref_all[:n]
+    return _result(design, ctrl, walk, run.log, (ts, X, XI, Pz, Pc, xi_ref), diverged,
+                   run.support.saturated_time(float(ts[-1])), t_wall)
+
+
+class _Stretches(NamedTuple):
+    """A run's stretches between events (`_events`), as Python numbers: per stretch its
+    first tick, its end tick, the ZMP shift [m] of its push force and the CP reference [m]
+    at its start (None when the controller re-plans the walk)."""
+
+    dt: float               #: the tick [s]
+    n_ticks: int            #: the ticks of the run (the last tick's index)
+    per_solve: int          #: ticks per solve
+    starts: list            #: first tick of each stretch
+    ends: list              #: end tick of each stretch (the next one's first)
+    dv_of: dict             #: tick -> the CP's jump dv / omega [m] of a velocity push
+    shifts: list            #: per stretch: -(the push force's equivalent ZMP) [m]
+    refs: list | None       #: per stretch: the CP reference at its start [m]
+    x0: tuple               #: the initial state: between the first two footprints [m]
+
+
+def _stretches(design: Design, walk, scenario: Scenario, n_ticks: int,
+               xi_ref) -> _Stretches:
+    """The pushes into CP jumps (a velocity push: dv / omega) and ZMP shifts (a force: the
+    extra COM acceleration F / m as a shift of -F / (m omega^2)), and the stretches between
+    the events (solves, pushes, force changes, the end); xi_ref: the CP reference [m] of
+    every tick, or None (the controller adapts the walk); the run starts between the walk's
+    first two footprints."""
+    omega, dt = design.omega, float(design.sim.dt)
     per_solve = int(round(design.mpc.solve_period / dt))
     pushes = push_ticks(scenario.pushes, dt, n_ticks)
     acc = pushes.force / float(design.model.mass)
     shift = -zmp_equivalent_of_force(0.0, acc, omega)  # p - shift: the ZMP with the push force
-    flow = _Flow(omega, dt)
-    x0 = walk.footprints[0].center * 0.5 + walk.footprints[1].center * 0.5
-    # the state, the applied ZMP and the previous one as (x, y) pairs of floats
-    x = xi = p_prev = p = tuple(x0.tolist())
-    ts = np.arange(n_ticks + 1) * dt
-    log, segments = SolveLog(), []
-    xi_ref_all = ctrl.reference.xi(ts)
-    lim = float(design.sim.diverge_m) ** 2
-    last, broke = n_ticks, False
     events = _events(n_ticks, per_solve, pushes, acc)
-    # per stretch, as Python floats: its push, its force's ZMP shift, the reference at its start
-    dv_of = {int(k): tuple((v / omega).tolist()) for k, v in pushes.dv.items()}
     starts = events[:-1]
-    shifts = shift[starts].tolist()
-    refs = None if adaptive else xi_ref_all[starts].tolist()
+    x0 = walk.footprints[0].center * 0.5 + walk.footprints[1].center * 0.5
+    return _Stretches(
+        dt, n_ticks, per_solve, starts.tolist(), events[1:].tolist(),
+        {int(k): tuple((v / omega).tolist()) for k, v in pushes.dv.items()},
+        shift[starts].tolist(), None if xi_ref is None else xi_ref[starts].tolist(),
+        tuple(x0.tolist()))
+
+
+class _Walked(NamedTuple):
+    """What the closed loop over the stretches leaves (`_walk_stretches`)."""
+
+    segments: list          #: (first tick, ticks, offset [s], x0, xi0, pe, applied) (`_Flow`)
+    commands: list          #: (first tick, ticks, commanded ZMP [m])
+    log: SolveLog           #: the solves
+    support: _Support       #: the support the plant stood on (its saturated spans)
+    last: int               #: the last tick the run reached
+    broke: bool             #: the run ended at a stretch's start off its reference
+
+
+def _walk_stretches(ctrl: Controller, walk, st: _Stretches, flow: _Flow, lim: float) -> _Walked:
+    """The closed loop, stretch by stretch: a push's CP jump at its start; a solve on the
+    solve grid (from the CP and the previous command [m]); the command held over the stretch
+    and projected onto the soles; the stop at a start whose CP error squared exceeds lim
+    [m^2] (or is not finite); the exact flow to the stretch's end. One body without calls of
+    its own per stretch: the C step's walks run thousands of stretches a second."""
+    dt, per_solve, dv_of, shifts, refs = st.dt, st.per_solve, st.dv_of, st.shifts, st.refs
+    adaptive = getattr(ctrl, "adaptive", False)
+    # the state, the applied ZMP and the previous one as (x, y) pairs of floats
+    x = xi = p_prev = p = pa = st.x0
+    log, segments, commands = SolveLog(), [], []  # commands: (first tick, ticks, ZMP)
     support = _Support(walk, dt)
-    commands = []  # (first tick, ticks, commanded ZMP)
-    pa = p
-    for k, (i0, i1) in enumerate(zip(starts.tolist(), events[1:].tolist())):
-        dxi = dv_of.get(i0)
+    last, broke = st.n_ticks, False
+    for k, (i0, i1) in enumerate(zip(st.starts, st.ends)):
+        dxi = dv_of.get(i0)                     # push: the CP jumps
         if dxi is not None:
             xi = (xi[0] + dxi[0], xi[1] + dxi[1])
-        if i0 % per_solve == 0:
+        if i0 % per_solve == 0:                 # solve: its first ZMP is held
             plan = ctrl.step(i0 * dt, np.array(xi), np.array(p_prev))
             p = p_prev = tuple(np.asarray(plan.p, float).tolist())
             log.add(plan)
             if adaptive:
                 support.follow(ctrl.walk)
-        sx, sy = shifts[k]
+        sx, sy = shifts[k]                      # the command applied by the soles
         commands.append((i0, i1 - i0, p))
         pa, pieces = support.stretch(i0, i1, p)
         pe = (pa[0] - sx, pa[1] - sy)
@@ -213,35 +278,50 @@ def simulate_nominal(design: Design, scenario: Scenario | None = None,
             segments.append((i0, i1 - i0, 0.0, x, xi, pe, pa))
             last, broke = i0, True
             break
-        if pieces is None:
+        if pieces is None:                      # the exact flow over the stretch
             segments.append((i0, i1 - i0, 0.0, x, xi, pe, pa))
             x, xi = flow.end(x, xi, pe, i1 - i0)
             continue
-        for a, b, ka, kb, pa in pieces:  # the exact flow of each stretch of one support
-            pe = (pa[0] - sx, pa[1] - sy)
-            segments.append((ka, kb - ka, max(ka * dt - a, 0.0), x, xi, pe, pa))
-            x, xi = flow.end(x, xi, pe, 0, T=b - a)
+        x, xi, pa = _flow_pieces(flow, pieces, segments, x, xi, (sx, sy), dt)
     else:
-        segments.append((n_ticks, 1, 0.0, x, xi, x, pa))  # the state at the end
-        commands.append((n_ticks, 1, p))
-    X, XI, Pz = flow.fill(segments, n_ticks)
-    Pc = np.full((n_ticks + 1, 2), np.nan)  # the commanded ZMP (the stretches run from 0 on)
+        segments.append((st.n_ticks, 1, 0.0, x, xi, x, pa))  # the state at the end
+        commands.append((st.n_ticks, 1, p))
+    return _Walked(segments, commands, log, support, last, broke)
+
+
+def _flow_pieces(flow: _Flow, pieces: list, segments: list, x, xi, shift, dt: float):
+    """The exact flow of each stretch of one support inside a stretch whose support changes
+    (`_Support.stretch`'s pieces), into segments; returns (x, xi) at its end and the last
+    applied ZMP [m]."""
+    sx, sy = shift
+    for a, b, ka, kb, pa in pieces:
+        pe = (pa[0] - sx, pa[1] - sy)
+        segments.append((ka, kb - ka, max(ka * dt - a, 0.0), x, xi, pe, pa))
+        x, xi = flow.end(x, xi, pe, 0, T=b - a)
+    return x, xi, pa
+
+
+def _commanded(commands: list, n_ticks: int) -> np.ndarray:
+    """The commanded ZMP [m] of every tick ((n_ticks + 1, 2), NaN after the run: the
+    stretches run from tick 0 on)."""
+    Pc = np.full((n_ticks + 1, 2), np.nan)
     held_for = [c[1] for c in commands]
     Pc[:sum(held_for)] = np.repeat(np.array([c[2] for c in commands]), held_for, axis=0)
-    if adaptive:  # the walk as executed: its reference and its support polygons
-        walk, xi_ref_all = ctrl.walk, ctrl.reference.xi(ts)
-    # the first tick off its reference inside a stretch ends the run there (later solves go)
+    return Pc
+
+
+def _first_divergence(XI: np.ndarray, xi_ref: np.ndarray, last: int, broke: bool,
+                      n_ticks: int, lim: float) -> tuple[int, bool]:
+    """(the last tick of the run, whether it diverged): the first tick whose CP error squared
+    exceeds lim [m^2] (or is not finite) ends the run there, also inside a stretch (later
+    solves go); else the tick the loop ended at."""
     checked = last + 1 if broke else n_ticks
-    e = XI[:checked] - xi_ref_all[:checked]
+    e = XI[:checked] - xi_ref[:checked]
     held = e[:, 0] ** 2 + e[:, 1] ** 2 <= lim  # False where not finite, too
     diverged = not held.all()
     if diverged:
         last = int(np.argmin(held))
-        log.truncate(last * dt)
-    n = last + 1
-    ts, X, XI, Pz, Pc, xi_ref = ts[:n], X[:n], XI[:n], Pz[:n], Pc[:n], xi_ref_all[:n]
-    return _result(design, ctrl, walk, log, (ts, X, XI, Pz, Pc, xi_ref), diverged,
-                   support.saturated_time(float(ts[-1])), t_wall)
+    return last, diverged
 
 
 def _result(design: Design, ctrl, walk, log: SolveLog, arrays: tuple, diverged: bool,
