@@ -5,11 +5,21 @@ C step (``mpc.backend``), side by side in one run, with the loop build's time.
 
 The C path's build is cached (``$CPMPC_CACHE_DIR`` or ~/.cache/cpmpc-workbench; a fresh
 temporary cache with ``--cold``): its first use builds, which the "build s" column shows.
+
+``--compare-before REV`` times instead this tree's `simulate_nominal` against the one of git
+revision REV (its ``workbench/sim/nominal.py`` loaded beside this tree's other modules), on the
+compiled C step, where the loop's own cost shows: each walk ``--repeat`` times, before and
+after interleaved (the order swapped every repetition); medians, the ratio after / before,
+and whether the traces are bit-identical.
+
+    taskset -c 0 .venv/bin/python benchmarks/bench_walk.py --compare-before HEAD~2 --repeat 21
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import subprocess
 import sys
 import tempfile
 import time
@@ -36,13 +46,64 @@ def _median_wall(run, repeat: int):
     return float(np.median(walls)), out
 
 
+def nominal_before(rev: str):
+    """`simulate_nominal` of git revision rev: its nominal.py as a module of this tree's
+    package (``workbench.sim._nominal_before``: its relative imports are this tree's)."""
+    root = Path(__file__).resolve().parents[1]
+    path = "workbench/sim/nominal.py"
+    src = subprocess.run(["git", "-C", str(root), "show", f"{rev}:{path}"], check=True,
+                         capture_output=True, text=True).stdout
+    name = "workbench.sim._nominal_before"
+    mod = importlib.util.module_from_spec(importlib.util.spec_from_loader(name, loader=None))
+    mod.__package__ = "workbench.sim"
+    sys.modules[name] = mod
+    exec(compile(src, f"{rev}:{path}", "exec"), mod.__dict__)
+    return mod.simulate_nominal
+
+
+def compare_before(rev: str, designs: list, repeat: int, cache) -> None:
+    """This tree's walk against rev's on the C step, interleaved; medians and the ratio."""
+    before = nominal_before(rev)
+    print(f"# 11 s walks on the C step, simulate_nominal now against {rev}, median of {repeat} "
+          f"interleaved, machine: {machine()}")
+    print(f"{'design':6} {'before ms':>9} {'after ms':>9} {'after/before':>12} {'identical':>9}")
+    ratios = []
+    for name in designs:
+        d = Design.from_dict({"name": name, "mpc.schedule": DESIGNS[name]})
+        c = CompiledLoopController(d, cache=cache)
+        for sc in (None, PUSH):
+            walls = {"before": [], "after": []}
+            out = {}
+            for fn in (before, simulate_nominal):   # warm: the walk's caches, the C step
+                fn(d, sc, c)
+            for k in range(repeat):
+                order = (("before", before), ("after", simulate_nominal))
+                for label, fn in order if k % 2 == 0 else order[::-1]:
+                    t0 = time.perf_counter()
+                    out[label] = fn(d, sc, c)
+                    walls[label].append(time.perf_counter() - t0)
+            a, b = (out[k].trace for k in ("before", "after"))
+            same = a.keys() == b.keys() and all(
+                np.asarray(a[k]).tobytes() == np.asarray(b[k]).tobytes()
+                for k in a if "time" not in k)
+            wb, wa = (float(np.median(walls[k])) for k in ("before", "after"))
+            ratios.append(wa / wb)
+            label = name + ("+push" if sc else "")
+            print(f"{label:6} {wb * 1e3:9.2f} {wa * 1e3:9.2f} {wa / wb:12.3f} {str(same):>9}")
+    print(f"# median of the ratios {float(np.median(ratios)):.3f}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--designs", default=",".join(DESIGNS))
     ap.add_argument("--cold", action="store_true", help="a fresh build cache (builds counted)")
+    ap.add_argument("--compare-before", metavar="REV",
+                    help="time simulate_nominal against git revision REV's (C step) instead")
     args = ap.parse_args(argv)
     cache = BuildCache(Path(tempfile.mkdtemp()) / "cache") if args.cold else BuildCache()
+    if args.compare_before:
+        return compare_before(args.compare_before, args.designs.split(","), args.repeat, cache)
     print(f"# 11 s nominal walk (and pushed), median of {args.repeat}, machine: {machine()}")
     print(f"{'design':6} {'solves':>6} {'python s':>9} {'walks/s':>8} {'C s':>7} {'walks/s':>8} "
           f"{'ratio':>6} {'build s':>8} {'C tick us':>9} {'max |dxi| m':>11}")
