@@ -368,7 +368,27 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         `RunResult(metrics, trace)`.
     """
     t_wall0 = time.perf_counter()
-    scenario = scenario or Scenario()
+    loop = _set_up(design, scenario or Scenario(), workdir, controller)
+    t_loop0 = time.perf_counter()
+    with single_threaded_blas():
+        n = loop.run()
+    t_loop1 = time.perf_counter()
+    loop.zmp_margins()
+    tr, m = _trace_and_metrics(loop, n)
+    m.update(_run_metrics(loop, m["sim_time_s"], (t_wall0, t_loop0, t_loop1,
+                                                  time.perf_counter())))
+    if loop.adaptive:
+        m.update(loop.ctrl.metrics(m["sim_time_s"]))
+        m["swing_retargets"] = loop.swing.n_retargets
+        tr.update(loop.ctrl.trace())
+    return RunResult(m, tr)
+
+
+def _set_up(design: Design, scenario: Scenario, workdir: pathlib.Path | None,
+            controller: Callable[[Design, Walk], Controller] | None) -> _Loop:
+    """The run's options, world, preparation and controller (the settings into workdir),
+    the robot standing in its initial configuration on the ground, and the loop of
+    ``duration`` (the scenario's, else the design's) [s]."""
     opts = resolve_options(design, scenario, load_robot_spec(robot_model_path(design)))
     world = make_world(design, opts)
     S = prepare(design, opts, probe=world)
@@ -378,24 +398,32 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
     world.set_configuration(S.q0)
     world.place_on_ground()
     n_ticks = round(float(opts["duration"] or S.design.duration) / world.dt)
-    loop = _Loop(S, world, ctrl, opts, scenario, n_ticks)
-    t_loop0 = time.perf_counter()
-    with single_threaded_blas():
-        n = loop.run()
-    t_loop1 = time.perf_counter()
-    loop.zmp_margins()
+    return _Loop(S, world, ctrl, opts, scenario, n_ticks)
+
+
+def _trace_and_metrics(loop: _Loop, n: int) -> tuple[dict, dict]:
+    """The trace of the n ticks recorded and the walk metrics (`fullbody_metrics`) of the
+    walk as executed."""
+    S, world, ctrl = loop.S, loop.world, loop.ctrl
     walk = ctrl.walk if loop.adaptive else S.walk       # the walk as executed
     tr = {**loop.rec.trace(n, ctrl.reference, walk, loop.log), **loop.replay.trace(walk)}
     m = fullbody_metrics(tr, walk, loop.log, float(S.design_mpc.mpc.solve_period), world.dt,
                          loop.fall, S.design.duration, float(np.linalg.norm(world.com()[1][:2])),
                          design=S.design_mpc)
-    t_end = time.perf_counter()
-    sim_t, wall, loop_wall = m["sim_time_s"], t_end - t_wall0, t_end - t_loop0
-    rest = (t_loop1 - t_loop0) - sum(loop.times.values())
-    m.update({
-        "zmp_margin_min_mm": loop.support.margin_min * 1e3
-        if math.isfinite(loop.support.margin_min) else float("nan"),
-        "foot_slip_max_mm": loop.support.slip_max * 1e3,
+    return tr, m
+
+
+def _run_metrics(loop: _Loop, sim_t: float, clock: tuple) -> dict:
+    """The loop's own metrics: ZMP margin [mm], foot slip [mm], IK error [mm], and the time
+    split [s] and real-time factors from the perf_counter times (start, loop start, loop
+    end, end) of the run and of sim_t [s] simulated."""
+    t_wall0, t_loop0, t_loop1, t_end = clock
+    wall, loop_wall = t_end - t_wall0, t_end - t_loop0
+    support = loop.support
+    return {
+        "zmp_margin_min_mm": support.margin_min * 1e3
+        if math.isfinite(support.margin_min) else float("nan"),
+        "foot_slip_max_mm": support.slip_max * 1e3,
         "ik_err_max_mm": loop.ik_err_max * 1e3,
         "wall_s": wall,
         "rtf": sim_t / loop_wall if loop_wall > 0 else float("nan"),
@@ -403,16 +431,11 @@ def run_fullbody(design: Design, scenario: Scenario | None = None,
         "time_setup_s": t_loop0 - t_wall0,
         **{f"time_{k}_s": v for k, v in loop.times.items()},
         "time_metrics_s": t_end - t_loop1,
-        "time_rest_s": rest,
-        "robot": S.spec.name,
-        "z_com": S.spec.com_height,
-        "mass_kg": float(world.skel.getMass()),
-    })
-    if loop.adaptive:
-        m.update(ctrl.metrics(sim_t))
-        m["swing_retargets"] = loop.swing.n_retargets
-        tr.update(ctrl.trace())
-    return RunResult(m, tr)
+        "time_rest_s": (t_loop1 - t_loop0) - sum(loop.times.values()),
+        "robot": loop.S.spec.name,
+        "z_com": loop.S.spec.com_height,
+        "mass_kg": float(loop.world.skel.getMass()),
+    }
 
 
 def _write_settings(workdir: pathlib.Path, S: Setup, opts: dict, world: DartWorld) -> None:
