@@ -9,7 +9,11 @@ scenario), without and with the lateral push of 9 N s (90 N for 0.1 s on the tor
 * ``new/c``: this tree's loop with the compiled C step of the dart run's MPC design: the loop
   build of ``mpc.backend = "c"`` (`workbench.codegen.loop`, built once into a temporary cache
   before the runs), whose whole tick is one C call, as the ``controller`` factory of
-  `run_fullbody`.
+  `run_fullbody`;
+* ``old/c``: the tree of ``--old-rev`` with its own compiled C step (a revision that has the
+  loop build, e.g. the tree before a change of the loop: ``--old-rev HEAD~1 --paths
+  old/c,new/c``); ``new/c`` is then compared with it (RTF new/c / RTF old/c) instead of
+  ``old``.
 
 It prints, per run, whether the walk completes, the real-time factor and the time split
 (physics / IK / COM reference / MPC / rest, and what "rest" is made of on the new path), then
@@ -44,7 +48,7 @@ import tempfile
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 #: the tree before the fast full-body loop (issue 10): "today's path"
 OLD_REV = "a565735"
-PATHS = ("old", "new/python", "new/c")
+PATHS = ("old", "new/python", "new/c", "old/c")
 DESIGN_D = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002,
             "walk.n_steps": 8, "walk.stride": 0.2, "robot.model": "talos"}
 PUSH = {"name": "push9Ns", "pushes": [{"t": 2.0, "force": [0, 90], "duration": 0.1}]}
@@ -92,7 +96,7 @@ def worker(path: str, scenario: dict, pkg: str | None, clock: str = "wall") -> N
     from workbench.config import Scenario
     from workbench.sim.fullbody import run_fullbody
     controller = None
-    if path == "new/c":
+    if path in ("new/c", "old/c"):
         from workbench.codegen.loop import controller_factory
         controller = controller_factory()
     m = run_fullbody(design(), Scenario.from_dict(scenario), controller=controller).metrics
@@ -130,7 +134,7 @@ def export_old(rev: str, out: pathlib.Path) -> pathlib.Path:
 
 def run_worker(path: str, scenario: dict, pkg, old_tree, clock: str = "wall") -> dict:
     env = dict(os.environ)
-    if path == "old":
+    if path.startswith("old"):
         # the exported tree first on the path (ahead of any editable install of this tree)
         env["PYTHONPATH"] = os.pathsep.join([str(old_tree), env.get("PYTHONPATH", "")])
     cmd = [sys.executable, __file__, "--worker", path, "--scenario-json", json.dumps(scenario),
@@ -141,7 +145,7 @@ def run_worker(path: str, scenario: dict, pkg, old_tree, clock: str = "wall") ->
     if r.returncode != 0:
         raise RuntimeError(f"{path} worker failed:\n{r.stderr[-3000:]}")
     m = json.loads(r.stdout.strip().splitlines()[-1])
-    expect = old_tree if path == "old" else ROOT
+    expect = old_tree if path.startswith("old") else ROOT
     if not pathlib.Path(m["workbench_file"]).resolve().is_relative_to(pathlib.Path(expect)):
         raise RuntimeError(f"{path} imported {m['workbench_file']}, not the tree under test")
     return m
@@ -188,17 +192,17 @@ def compare(label: str, res: dict) -> dict:
     """Ratios of one scenario's runs: controller / physics of each, RTF of each over old, and
     the ceiling physics leaves that ratio (old busy time / this path's physics time)."""
     out = {}
-    old = res.get("old")
     for p, m in res.items():
+        old = res.get("old/c" if p == "new/c" and "old/c" in res else "old")
         s = split(m)
         out[p] = {"controller_over_physics": s["controller"] / s["physics"], "rtf": s["rtf"]}
         line = f"[{label}] {p}: controller / physics {s['controller'] / s['physics']:.2f}"
-        if old is not None and p != "old":
+        if old is not None and not p.startswith("old"):
             so = split(old)
             r = s["rtf"] / so["rtf"]
             ceiling = (so["physics"] + so["controller"]) / s["physics"]
             out[p].update(rtf_over_old=r, rtf_over_old_ceiling=ceiling)
-            line += (f", RTF {p} / RTF old {r:.2f} (physics-bound ceiling {ceiling:.2f}: "
+            line += (f", RTF {p} / RTF old {r:.3f} (physics-bound ceiling {ceiling:.2f}: "
                      "the ratio if its controller cost nothing)")
         print(line)
     return out
@@ -210,7 +214,7 @@ def medians(label: str, reps: list) -> dict:
     out = {}
     for p in reps[0]:
         out[p] = {k: statistics.median(r[p][k] for r in reps) for k in reps[0][p]}
-        keys = ", ".join(f"{k} {v:.2f}" for k, v in out[p].items())
+        keys = ", ".join(f"{k} {v:.3f}" for k, v in out[p].items())
         print(f"[{label}] {p}, median of {len(reps)} runs: {keys}")
     return out
 
@@ -243,8 +247,8 @@ def main():
     out = {}
     with tempfile.TemporaryDirectory(prefix="bench_fullbody_") as tmp:
         tmp = pathlib.Path(tmp)
-        old_tree = export_old(a.old_rev, tmp) if "old" in paths else None
-        pkg = build_loop(tmp) if "new/c" in paths else None
+        old_tree = export_old(a.old_rev, tmp) if any(p.startswith("old") for p in paths) else None
+        pkg = build_loop(tmp) if any(p.endswith("/c") for p in paths) else None
         print(OLD_REST)
         for sc in scenarios:
             reps, runs = [], []
