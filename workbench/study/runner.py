@@ -198,62 +198,93 @@ def run_study(
     """Run what is missing of `study` into `out_dir` (its SQLite store) with `executor`.
 
     Refuses (SpecError) an output directory this tool did not create and one another run is
-    using, before any job starts."""
+    using, before any job starts. The steps: claim the store and plan the jobs (`_claim`),
+    say what runs (`_announce`), execute them, each result stored as it lands (`_storing`,
+    `_execute`), then the failures of the study's jobs."""
     out_dir = str(out_dir)
     check_out_dir(out_dir)
     with OutDirLock(out_dir), Store(out_dir) as store:
         version = project_version()
-        try:
-            store.claim(study.name)
-            stale: dict = {}
-            jobs, todo = plan(study, store, out_dir, retry_failed, stale)
-            store.set_meta(
-                study_path=study.path,
-                study_text=study.text,
-                jobs=[[*j.key, j.design, j.scenario] for j in jobs],
-                machine=machine_info(),
-                executor=executor.describe(),
-                version=version,
-                timeout_s=study.timeout_s,
-                search=study.search,
-            )
-        except sqlite3.OperationalError as err:  # read-only or full before the first job
-            raise unwritable(out_dir, err, len(store.status_of())) from None
+        jobs, todo, stale = _claim(study, store, out_dir, executor, retry_failed, version)
         summary = RunSummary(out_dir, len(jobs), len(jobs) - len(todo), stale=stale)
-        if progress:
-            print(f"study {study.name}: {expansion(study)} -> {out_dir} "
-                  f"({executor.describe()})", file=sys.stderr)
-        if stale:       # said even without progress: results are replaced
-            print(f"note: {stale_text(stale)}; they run again", file=sys.stderr)
+        _announce(study, out_dir, executor, stale, progress)
         bar = Progress(len(todo), skipped=summary.skipped, enabled=progress,
                        best=stored_best(study, store, jobs, todo) if progress else None)
         bar.start()
-
-        def on_result(job: Job, result: JobResult) -> None:
-            why = no_write_error(result)
-            if why:  # not the design's result: the output directory took no more writes
-                raise unwritable(out_dir, OSError(f"{job.design} / {job.stage} / "
-                                                  f"{job.scenario}: {why}"),
-                                 summary.skipped + summary.ran)
-            result = replace(result, artifacts={
-                name: os.path.relpath(Path(job.workdir) / rel, out_dir)
-                for name, rel in result.artifacts.items()
-            })
-            store.put(job, result, version)
-            summary.ran += 1
-            summary.ok += result.ok
-            summary.failed += not result.ok
-            bar.update(result.ok, f"{job.design} / {job.stage} / {job.scenario}",
-                       result.metrics, (job.design, job.stage, job.scenario))
-
-        try:
-            executor.run(todo, study.timeout_s, on_result)
-        except KeyboardInterrupt:
-            summary.interrupted = True
-        except (OSError, sqlite3.OperationalError) as err:  # read-only or full mid-run
-            raise unwritable(out_dir, err, summary.skipped + summary.ran) from None
-        finally:
-            bar.finish()
+        on_result = _storing(store, out_dir, summary, bar, version)
+        _execute(executor, todo, study.timeout_s, on_result, summary, bar)
         summary.failures = [(f"{r.design} / {r.stage} / {r.scenario}", r.error or r.status)
                             for r in store.rows([j.key for j in jobs]) if not r.ok]
     return summary
+
+
+def _claim(study: Study, store: Store, out_dir: str, executor, retry_failed: bool,
+           version: str) -> tuple[list, list, dict]:
+    """Claim the store for the study, plan its jobs and write the run's description into the
+    store; returns (all jobs, the jobs to run, the stale results by reason). An output
+    directory that takes no writes raises `unwritable` before any job."""
+    try:
+        store.claim(study.name)
+        stale: dict = {}
+        jobs, todo = plan(study, store, out_dir, retry_failed, stale)
+        store.set_meta(
+            study_path=study.path,
+            study_text=study.text,
+            jobs=[[*j.key, j.design, j.scenario] for j in jobs],
+            machine=machine_info(),
+            executor=executor.describe(),
+            version=version,
+            timeout_s=study.timeout_s,
+            search=study.search,
+        )
+    except sqlite3.OperationalError as err:  # read-only or full before the first job
+        raise unwritable(out_dir, err, len(store.status_of())) from None
+    return jobs, todo, stale
+
+
+def _announce(study: Study, out_dir: str, executor, stale: dict, progress: bool) -> None:
+    """The run's first lines on stderr: what it expands to and where (with progress), the
+    stale results that run again (always: results are replaced)."""
+    if progress:
+        print(f"study {study.name}: {expansion(study)} -> {out_dir} "
+              f"({executor.describe()})", file=sys.stderr)
+    if stale:       # said even without progress: results are replaced
+        print(f"note: {stale_text(stale)}; they run again", file=sys.stderr)
+
+
+def _storing(store: Store, out_dir: str, summary: RunSummary, bar: Progress, version: str):
+    """The executor's callback: each job's result into the store as it lands (its artifacts
+    relative to out_dir), counted into summary and shown on the bar. A result that failed for
+    want of space raises `unwritable` (it is not the design's result: the run resumes it)."""
+    def on_result(job: Job, result: JobResult) -> None:
+        why = no_write_error(result)
+        if why:  # not the design's result: the output directory took no more writes
+            raise unwritable(out_dir, OSError(f"{job.design} / {job.stage} / "
+                                              f"{job.scenario}: {why}"),
+                             summary.skipped + summary.ran)
+        result = replace(result, artifacts={
+            name: os.path.relpath(Path(job.workdir) / rel, out_dir)
+            for name, rel in result.artifacts.items()
+        })
+        store.put(job, result, version)
+        summary.ran += 1
+        summary.ok += result.ok
+        summary.failed += not result.ok
+        bar.update(result.ok, f"{job.design} / {job.stage} / {job.scenario}",
+                   result.metrics, (job.design, job.stage, job.scenario))
+    return on_result
+
+
+def _execute(executor, todo: list, timeout_s, on_result, summary: RunSummary,
+             bar: Progress) -> None:
+    """Run the jobs to do with the executor (timeout_s [s] per job); an interrupt ends the
+    run with what was stored (``summary.interrupted``), an output directory that stops
+    taking writes raises `unwritable`; the bar is finished either way."""
+    try:
+        executor.run(todo, timeout_s, on_result)
+    except KeyboardInterrupt:
+        summary.interrupted = True
+    except (OSError, sqlite3.OperationalError) as err:  # read-only or full mid-run
+        raise unwritable(summary.out_dir, err, summary.skipped + summary.ran) from None
+    finally:
+        bar.finish()
