@@ -393,17 +393,7 @@ def footprints_canvas(panels: list[list[dict | None]], title: str):
     drawn panel, at least `FOOTPRINT_MIN_WIDTH` inches wide. Returns the matplotlib figure
     (laid out at 80 dpi; the caller saves and closes it)."""
     n_rows, n_cols = len(panels), max(len(r) for r in panels)
-    pts = np.vstack([np.vstack([q["corners_exec"].reshape(-1, 2), q["corners_plan"]
-                                .reshape(-1, 2), q["xi"]]) for r in panels for q in r
-                     if q and "plan" in q])
-    lo, hi = pts.min(axis=0) - 0.05, pts.max(axis=0) + 0.05
-    w = max(3.4, FOOTPRINT_MIN_WIDTH / n_cols)
-    per_m = (w - 1.0) / (hi[0] - lo[0])  # inches per metre (less the tick and axis labels)
-    hi[1] += LEGEND_ROOM / per_m  # room above the walk for the legend of the first panel
-    h_axes = max(1.2, per_m * (hi[1] - lo[1]))
-    extra = h_axes / per_m - (hi[1] - lo[1])  # a short walk: its panels as high as that
-    lo[1], hi[1] = lo[1] - extra / 2, hi[1] + extra / 2
-    h = h_axes + 0.75
+    lo, hi, w, h = _footprints_frame(panels, n_cols)
     fig, axes = plt.subplots(n_rows, n_cols, figsize=(w * n_cols, h * n_rows + 0.9),
                              squeeze=False, dpi=80)
     legend_ax = None
@@ -417,29 +407,7 @@ def footprints_canvas(panels: list[list[dict | None]], title: str):
                     ax.text(0.5, 0.5, f"{q['title']}\n{q.get('note', '')}", fontsize=7,
                             ha="center", va="center", transform=ax.transAxes)
                 continue
-            for c_plan, c_exec, side in zip(q["corners_plan"], q["corners_exec"], q["sides"]):
-                _foot(ax, c_exec, "C0" if side == "left" else "C3", True)
-                _foot(ax, c_plan, "k", False)
-            for f in range(len(q["plan"])):
-                moved = float(np.linalg.norm(q["exec"][f] - q["plan"][f]))
-                dt = q["td_exec"][f] - q["td_plan"][f]
-                text = ([f"{moved * 1e3:.0f} mm"] if moved > 1e-3 else []) + \
-                    ([f"{dt * 1e3:+.0f} ms"] if abs(dt) > 1e-3 else [])
-                if text:
-                    ax.annotate("\n".join(text), q["exec"][f], fontsize=6, ha="center",
-                                va="center")
-            ax.plot(q["p"][:, 0], q["p"][:, 1], color="0.5", lw=0.5, label="ZMP")
-            ax.plot(q["xi"][:, 0], q["xi"][:, 1], color="C2", lw=1.0, label="CP")
-            if q["push"] is not None:
-                (x0, y0), (dx, dy) = q["push"]
-                ax.annotate("", xy=(x0 + dx, y0 + dy), xytext=(x0, y0),
-                            arrowprops={"arrowstyle": "->", "color": "m", "lw": 1.5})
-            ax.set_xlim(lo[0], hi[0])
-            ax.set_ylim(lo[1], hi[1])
-            ax.set_aspect("equal")
-            ax.tick_params(labelsize=6)
-            ax.grid(alpha=0.25)
-            ax.set_title(q["title"], fontsize=7)
+            _footprints_panel(ax, q, lo, hi)
             if not any(_drawn(panels, k, j) for k in range(i + 1, n_rows)):
                 ax.set_xlabel("x [m]", fontsize=7)  # the lowest panel of its column
             if not any(_drawn(panels, i, k) for k in range(j)):
@@ -447,6 +415,58 @@ def footprints_canvas(panels: list[list[dict | None]], title: str):
             if q.get("note"):
                 ax.text(0.02, 0.03, q["note"], transform=ax.transAxes, fontsize=6)
             legend_ax = legend_ax or ax
+    _footprints_legend(legend_ax)
+    layout_titled(fig, title)
+    return fig
+
+
+def _footprints_frame(panels: list, n_cols: int) -> tuple:
+    """(lo, hi) [m], the corners of the area every drawn panel shows (all feet and CP paths,
+    5 cm around, room above for the legend, a short walk as high as `FOOTPRINT_MIN_WIDTH`
+    allows), and the size (w, h) [in] of one panel."""
+    pts = np.vstack([np.vstack([q["corners_exec"].reshape(-1, 2), q["corners_plan"]
+                                .reshape(-1, 2), q["xi"]]) for r in panels for q in r
+                     if q and "plan" in q])
+    lo, hi = pts.min(axis=0) - 0.05, pts.max(axis=0) + 0.05
+    w = max(3.4, FOOTPRINT_MIN_WIDTH / n_cols)
+    per_m = (w - 1.0) / (hi[0] - lo[0])  # inches per metre (less the tick and axis labels)
+    hi[1] += LEGEND_ROOM / per_m  # room above the walk for the legend of the first panel
+    h_axes = max(1.2, per_m * (hi[1] - lo[1]))
+    extra = h_axes / per_m - (hi[1] - lo[1])  # a short walk: its panels as high as that
+    lo[1], hi[1] = lo[1] - extra / 2, hi[1] + extra / 2
+    return lo, hi, w, h_axes + 0.75
+
+
+def _footprints_panel(ax, q: dict, lo, hi) -> None:
+    """One panel of `footprints_canvas`: the feet executed and planned, how far [mm] and how
+    late [ms] each landed off its plan, the ZMP and CP paths, the push's CP jump, the area
+    (lo, hi) [m] at equal aspect, the title."""
+    for c_plan, c_exec, side in zip(q["corners_plan"], q["corners_exec"], q["sides"]):
+        _foot(ax, c_exec, "C0" if side == "left" else "C3", True)
+        _foot(ax, c_plan, "k", False)
+    for f in range(len(q["plan"])):
+        moved = float(np.linalg.norm(q["exec"][f] - q["plan"][f]))
+        dt = q["td_exec"][f] - q["td_plan"][f]
+        text = ([f"{moved * 1e3:.0f} mm"] if moved > 1e-3 else []) + \
+            ([f"{dt * 1e3:+.0f} ms"] if abs(dt) > 1e-3 else [])
+        if text:
+            ax.annotate("\n".join(text), q["exec"][f], fontsize=6, ha="center", va="center")
+    ax.plot(q["p"][:, 0], q["p"][:, 1], color="0.5", lw=0.5, label="ZMP")
+    ax.plot(q["xi"][:, 0], q["xi"][:, 1], color="C2", lw=1.0, label="CP")
+    if q["push"] is not None:
+        (x0, y0), (dx, dy) = q["push"]
+        ax.annotate("", xy=(x0 + dx, y0 + dy), xytext=(x0, y0),
+                    arrowprops={"arrowstyle": "->", "color": "m", "lw": 1.5})
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    ax.set_aspect("equal")
+    ax.tick_params(labelsize=6)
+    ax.grid(alpha=0.25)
+    ax.set_title(q["title"], fontsize=7)
+
+
+def _footprints_legend(ax) -> None:
+    """The legend of `footprints_canvas` inside ax (the first drawn panel)."""
     from matplotlib.lines import Line2D
     from matplotlib.patches import Patch
 
@@ -455,10 +475,8 @@ def footprints_canvas(panels: list[list[dict | None]], title: str):
                Patch(fill=False, ls="--", label="planned"), Line2D([], [], color="C2", label="CP"),
                Line2D([], [], color="0.5", lw=0.5, label="ZMP"),
                Line2D([], [], color="m", marker=">", label="push (CP jump)")]
-    legend_ax.legend(handles=handles, loc="upper left", ncol=3, fontsize=5.5, framealpha=0.85,
-                     borderpad=0.3, handlelength=1.5, columnspacing=0.8, labelspacing=0.2)
-    layout_titled(fig, title)
-    return fig
+    ax.legend(handles=handles, loc="upper left", ncol=3, fontsize=5.5, framealpha=0.85,
+              borderpad=0.3, handlelength=1.5, columnspacing=0.8, labelspacing=0.2)
 
 
 def layout_titled(fig, title: str, fontsize: float = 9.0):
