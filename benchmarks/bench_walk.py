@@ -9,8 +9,9 @@ temporary cache with ``--cold``): its first use builds, which the "build s" colu
 ``--compare-before REV`` times instead this tree's `simulate_nominal` against the one of git
 revision REV (its ``workbench/sim/nominal.py`` loaded beside this tree's other modules), on the
 compiled C step, where the loop's own cost shows: each walk ``--repeat`` times, before and
-after interleaved (the order swapped every repetition); medians, the ratio after / before,
-and whether the traces are bit-identical.
+after interleaved (the order swapped every repetition); medians of the wall and of the process's
+CPU time (the CPU time leaves out what other processes of a shared machine take), the ratios
+after / before, and whether the traces are bit-identical.
 
     taskset -c 0 .venv/bin/python benchmarks/bench_walk.py --compare-before HEAD~2 --repeat 21
 """
@@ -66,31 +67,37 @@ def compare_before(rev: str, designs: list, repeat: int, cache) -> None:
     before = nominal_before(rev)
     print(f"# 11 s walks on the C step, simulate_nominal now against {rev}, median of {repeat} "
           f"interleaved, machine: {machine()}")
-    print(f"{'design':6} {'before ms':>9} {'after ms':>9} {'after/before':>12} {'identical':>9}")
-    ratios = []
+    print(f"{'design':6} {'before ms':>9} {'after ms':>9} {'ratio':>6} {'CPU before':>10} "
+          f"{'CPU after':>9} {'ratio':>6} {'identical':>9}")
+    ratios, cpu_ratios = [], []
     for name in designs:
         d = Design.from_dict({"name": name, "mpc.schedule": DESIGNS[name]})
         c = CompiledLoopController(d, cache=cache)
         for sc in (None, PUSH):
-            walls = {"before": [], "after": []}
+            walls, cpus = {"before": [], "after": []}, {"before": [], "after": []}
             out = {}
             for fn in (before, simulate_nominal):   # warm: the walk's caches, the C step
                 fn(d, sc, c)
             for k in range(repeat):
                 order = (("before", before), ("after", simulate_nominal))
                 for label, fn in order if k % 2 == 0 else order[::-1]:
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.process_time()
                     out[label] = fn(d, sc, c)
                     walls[label].append(time.perf_counter() - t0)
+                    cpus[label].append(time.process_time() - c0)
             a, b = (out[k].trace for k in ("before", "after"))
             same = a.keys() == b.keys() and all(
                 np.asarray(a[k]).tobytes() == np.asarray(b[k]).tobytes()
                 for k in a if "time" not in k)
             wb, wa = (float(np.median(walls[k])) for k in ("before", "after"))
+            cb, ca = (float(np.median(cpus[k])) for k in ("before", "after"))
             ratios.append(wa / wb)
+            cpu_ratios.append(ca / cb)
             label = name + ("+push" if sc else "")
-            print(f"{label:6} {wb * 1e3:9.2f} {wa * 1e3:9.2f} {wa / wb:12.3f} {str(same):>9}")
-    print(f"# median of the ratios {float(np.median(ratios)):.3f}")
+            print(f"{label:6} {wb * 1e3:9.2f} {wa * 1e3:9.2f} {wa / wb:6.3f} {cb * 1e3:10.2f} "
+                  f"{ca * 1e3:9.2f} {ca / cb:6.3f} {str(same):>9}")
+    print(f"# median of the ratios after / before: wall {float(np.median(ratios)):.3f}, CPU "
+          f"{float(np.median(cpu_ratios)):.3f} (ms: medians per walk)")
 
 
 def main(argv=None):
