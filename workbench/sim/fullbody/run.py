@@ -118,6 +118,10 @@ class _Loop:
         self._payload = world.payload_kg != 0.0
         self._ph_idx: list | None = None
         self._support_of: dict = {}     # per phase index: (stands on left, on right)
+        # the recorder's rows (Python lists, into arrays after the loop: no numpy call a tick)
+        rows = self.rec.rows
+        self._measured, self._control_rows = rows.measured, rows.control
+        self._soles, self._feet_at = rows.soles, rows.feet_at
 
     def zmp_margins(self) -> None:
         """The ZMP margin of every monitored tick into the recorder (after the loop)."""
@@ -204,15 +208,15 @@ class _Loop:
         cvx, cvy, _ = cv.tolist()
         xix, xiy = cx + cvx / omega, cy + cvy / omega
         in_left, in_right = f_left > 0.0, f_right > 0.0
-        rows = self.rec.rows
         if in_left or in_right:
-            rows.soles.append((i, self._sole_left.getWorldTransform().matrix() if in_left
-                               else None,
-                               self._sole_right.getWorldTransform().matrix() if in_right
-                               else None))
-        rows.measured.append((cx, cy, cz, xix, xiy, zx, zy, f_left, f_right))
-        return Measured(c, cv, pos, vel, cx, cy, xix, xiy, zx, zy, f_left, f_right,
-                        in_left, in_right)
+            self._soles.append((i, self._sole_left.getWorldTransform().matrix() if in_left
+                                else None,
+                                self._sole_right.getWorldTransform().matrix() if in_right
+                                else None))
+        self._measured.append((cx, cy, cz, xix, xiy, zx, zy, f_left, f_right))
+        # tuple.__new__: the tuple without Measured's keyword-taking __new__ (a tick's cost)
+        return tuple.__new__(Measured, (c, cv, pos, vel, cx, cy, xix, xiy, zx, zy, f_left,
+                                        f_right, in_left, in_right))
 
     # ---- check ------------------------------------------------------------------------------
     def _phase(self, i: int, t: float, f_left: float, f_right: float) -> tuple:
@@ -261,7 +265,7 @@ class _Loop:
         feet = self.support.feet(self.world, pi, ph)
         if feet is not None:
             feet_samples.append(feet)
-        self.rec.rows.feet_at.append(len(feet_samples) - 1)
+        self._feet_at.append(len(feet_samples) - 1)
 
     def _sense(self, i: int, m: Measured) -> tuple[float, float]:
         """The ZMP [m] the controller measures (`ZMPSensor`: delay, filter, noise on the
@@ -310,7 +314,8 @@ class _Loop:
 
     def _record_control(self, px: float, py: float, xcx: float, xcy: float) -> None:
         """The tick's control row: measured ZMP, held ZMP, COM target [m]."""
-        self.rec.rows.control.append((px, py, *self._p_held, xcx, xcy))
+        pdx, pdy = self._p_held
+        self._control_rows.append((px, py, pdx, pdy, xcx, xcy))
 
     # ---- actuate, integrate ----------------------------------------------------------------
     def _actuate(self, q_new: np.ndarray, pos: np.ndarray) -> None:
