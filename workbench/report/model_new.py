@@ -137,6 +137,20 @@ def _feet(skel, km0) -> dict:
     return {side: (name, z) for side, (name, z, _) in low.items()}
 
 
+def _two_feet(skel, m, urdf: pathlib.Path) -> dict:
+    """`_feet`, or a SpecError naming the left/right links found without geometry."""
+    feet = _feet(skel, m)
+    if set(feet) != {"left", "right"}:
+        bare = [skel.getBodyNode(i).getName() for i in range(skel.getNumBodyNodes())
+                if _side(skel.getBodyNode(i).getName()) is not None]
+        raise SpecError(str(urdf), "feet", "two feet (links named left/right with geometry; "
+                        "without any, write the model file by hand and declare each sole "
+                        "rectangle on its foot link, models/README.md)",
+                        f"feet with geometry {sorted(feet)}, left/right links without it: "
+                        f"{', '.join(bare[:8])}{' ...' if len(bare) > 8 else ''}")
+    return feet
+
+
 def guess(urdf_path: str) -> tuple[dict, str]:
     """The guessed model (a dict of sections) and the robot's name."""
     import dartpy as dart
@@ -159,15 +173,7 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     m = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
     name = ET.parse(urdf).getroot().get("name") or urdf.stem
     srdf = _srdf_half_sitting(urdf)
-    feet = _feet(skel, m)
-    if set(feet) != {"left", "right"}:
-        bare = [skel.getBodyNode(i).getName() for i in range(skel.getNumBodyNodes())
-                if _side(skel.getBodyNode(i).getName()) is not None]
-        raise SpecError(str(urdf), "feet", "two feet (links named left/right with geometry; "
-                        "without any, write the model file by hand and declare each sole "
-                        "rectangle on its foot link, models/README.md)",
-                        f"feet with geometry {sorted(feet)}, left/right links without it: "
-                        f"{', '.join(bare[:8])}{' ...' if len(bare) > 8 else ''}")
+    feet = _two_feet(skel, m, urdf)
     d, q, posture = m.createData(), pin.neutral(m), {}
     if srdf is not None:
         have = urdf_joint_names(urdf)
