@@ -438,3 +438,35 @@ def test_push_boundary_tables_show_the_capture_limit_and_the_fraction_of_it(tmp_
                 assert frac == f"< {SIZES[0] / want:.0%}"
             else:
                 assert frac == (">= " if b == max(SIZES) else "") + f"{b / want:.0%}"
+
+
+def test_the_capture_limit_starts_from_the_cp_of_the_designs_unpushed_run(tmp_path):
+    """With the design's unpushed trace stored, the limit is the program's from the CP that
+    run had at the push time (a design that lags its reference starts the push elsewhere);
+    without it, from the walk's reference."""
+    from dataclasses import replace
+
+    from workbench.model.reference import CPReference
+    from workbench.report.limits import Limits
+    from workbench.sim.capture import capture_limit_of
+    from workbench.study.traces import save_trace
+
+    params = {"model.mass": 60.0, "mpc.adapt": "none", "mpc.schedule": "table1"}
+    rows = [replace(r, params=params) for r in ladder_rows(times=(2.3,))
+            if r.design == "C-fixed"]
+    design = Design.from_dict(params)
+    ts = np.arange(0.0, 3.0, 0.001)
+    xi = CPReference(design.make_walk(), design.omega, design.mpc.preview).xi(ts)
+    xi[:, 1] -= 0.02                                   # the run lags its reference by 20 mm
+    save_trace({"t": ts, "xi": xi}, tmp_path / "trace.npz")
+    rows = [replace(r, artifacts={TRACE_ARTIFACT: "trace.npz"}) if r.scenario == "nominal"
+            else r for r in rows]
+    e = next(e for e in an.boundary_entries(rows) if e.direction == "+y")
+    i = int(np.searchsorted(ts, 2.3 - 1e-9))
+    np.testing.assert_array_equal(Limits(rows, tmp_path).start("C-fixed", "nominal", 2.3), xi[i])
+    from_run = Limits(rows, tmp_path).of(e)
+    from_ref = Limits(rows).of(e)
+    assert from_run == pytest.approx(capture_limit_of(design, 2.3, (0, 1), xi0=xi[i]).v)
+    assert from_ref == pytest.approx(capture_limit_of(design, 2.3, (0, 1)).v)
+    # 20 mm further from the outer edge: omega * 0.02 m/s more push along +y
+    assert from_run - from_ref == pytest.approx(design.omega * 0.02, rel=0.05)
