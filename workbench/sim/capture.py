@@ -18,9 +18,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..config.adapt import Region
 from ..config.design import Design
 from ..model.capture import CaptureLimit, capture_limit
 from ..model.reference import CPReference
+from ..model.walk import EPS_T
 
 #: the grids of the candidate touchdowns [s]: the window on the coarse one, then the fine one
 #: within a coarse step of the best
@@ -43,24 +45,16 @@ def capture_limit_of(design: Design, t_push: float, u, steps: int | None = None,
         xi0 = CPReference(walk, design.omega, m.preview).xi(t_push)[0]
     half = (0.5 * walk.foot_length, 0.5 * walk.foot_width)
     n2 = walk.n_steps + 2
-    first = next((f for f in range(2, n2) if walk.touchdown(f) > t_push + 1e-9), None)
+    first = next((f for f in range(2, n2) if walk.touchdown(f) > t_push + EPS_T), None)
     if first is None:  # after the last touchdown: both feet stay, no step
         return capture_limit(design.omega, xi0, u, fp[-1].center, half, (),
                              lifting=fp[-2].center, t_liftoff=np.inf)
     ss_start = walk.step_start(first - 1) + walk.t_ds
-    lifting = fp[first - 2].center if t_push < ss_start - 1e-9 else None
-    boxes = []
+    lifting = fp[first - 2].center if t_push < ss_start - EPS_T else None
     last = n2 if steps is None else min(first + steps, n2)
-    for f in range(first, last):
-        if m.adapt == "none":
-            d = fp[f].center - fp[f - 1].center
-            boxes.append((d, d))
-        elif fp[f].side == "left":
-            boxes.append(((m.step_length_min, m.step_width_min),
-                          (m.step_length_max, m.step_width_max)))
-        else:
-            boxes.append(((m.step_length_min, -m.step_width_max),
-                          (m.step_length_max, -m.step_width_min)))
+    region = Region.of(m)  # its rows in the frame of the foot before: the world's, no yaw
+    boxes = [(fp[f].center - fp[f - 1].center,) * 2 if m.adapt == "none"
+             else region.rows(fp[f - 1], fp[f].side)[1:] for f in range(first, last)]
     planned = walk.touchdown(first) - t_push
     args = dict(t_step=walk.t_ds + walk.t_ss, t_ds=walk.t_ds, lifting=lifting,
                 t_liftoff=max(ss_start - t_push, 0.0), final_ds=last == n2)
