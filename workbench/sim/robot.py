@@ -3,9 +3,12 @@
 The annotated format is documented in ``models/README.md``. Everything the full-body simulation
 needs to know about a robot lives in that file, so a second robot needs a second file and no code.
 
-`load_robot_spec(path)` parses and validates the file (types, ranges, that the URDF/SRDF exist and
-the packages they reference resolve); names of frames and joints are checked against the URDF when
-the kinematic model is built (`workbench.sim.ik.KinematicModel`). Every problem is a
+`load_robot_spec(path)` reads the file, checks it against the key table
+`workbench.config.robot_keys.MODEL_KEYS` (types, units, ranges, defaults; the table
+`workbench list keys --model` prints), resolves the files it names (the URDF/SRDF exist, the
+packages they reference resolve, every mesh exists) and builds the `RobotSpec`; names of frames
+and joints are checked against the URDF when the kinematic model is built
+(`workbench.sim.ik.KinematicModel`). Every problem is a
 `workbench.errors.SpecError(model_file, key, expected, got)`.
 """
 
@@ -21,6 +24,7 @@ from dataclasses import dataclass, field
 
 from workbench import tomlio
 from workbench.config.keys import suggest
+from workbench.config.robot_keys import MODEL_KEYS, model_values
 from workbench.errors import SpecError
 
 #: the robot model files shipped with the package (package data ``workbench.models``: in the
@@ -33,7 +37,10 @@ PACKAGE_URI = re.compile(r"^package://([^/]+)/(.*)$")
 
 @dataclass(frozen=True)
 class RobotSpec:
-    """A validated robot model file. Lengths in m, angles in rad, masses in kg."""
+    """A validated robot model file. Lengths in m, angles in rad, masses in kg. The fields
+    that a key of the file fills are named by its `ModelKey.field`
+    (`workbench.config.robot_keys.MODEL_KEYS`, with the defaults); ``urdf``, ``srdf``,
+    ``packages`` and ``posture`` are resolved from their keys, ``raw`` is the parsed file."""
 
     source: str                      # the model file
     name: str
@@ -176,147 +183,56 @@ def urdf_joint_names(urdf: pathlib.Path) -> set:
             if j.get("type") != "fixed"}
 
 
-def _vec3(raw: dict, dotted: str, src: str, default=(0.0, 0.0, 0.0)) -> tuple:
-    """An optional list of three numbers."""
-    cur = raw
-    for p in dotted.split("."):
-        if not isinstance(cur, dict) or p not in cur:
-            return tuple(default)
-        cur = cur[p]
-    if (not isinstance(cur, list) or len(cur) != 3
-            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in cur)):
-        raise _err(src, dotted, "a list of three numbers", cur)
-    return tuple(float(x) for x in cur)
-
-
-def _get(d: dict, dotted: str, src: str, kind, default=..., check=None, expected=None):
-    cur = d
-    parts = dotted.split(".")
-    for p in parts:
-        if not isinstance(cur, dict) or p not in cur:
-            if default is ...:
-                name = kind.__name__ if isinstance(kind, type) else kind
-                raise _err(src, dotted, expected or f"a {name}")
-            return default
-        cur = cur[p]
-    v = cur
-    if kind is float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise _err(src, dotted, expected or "a number", v)
-        v = float(v)
-    elif kind is bool:
-        if not isinstance(v, bool):
-            raise _err(src, dotted, expected or "true or false", v)
-    elif kind is str:
-        if not isinstance(v, str) or not v:
-            raise _err(src, dotted, expected or "a non-empty string", v)
-    elif kind is list and (not isinstance(v, list) or not all(isinstance(x, str) for x in v)):
-        raise _err(src, dotted, expected or "a list of strings", v)
-    if check is not None and not check(v):
-        raise _err(src, dotted, expected or "a valid value", v)
-    return v
-
-
-def _posture(raw: dict, posture_name: str, srdf: pathlib.Path | None, src: str,
-             urdf: pathlib.Path | None = None) -> dict:
+def _posture(values: dict, srdf: pathlib.Path | None, urdf: pathlib.Path, src: str) -> dict:
     """Joint name -> position [rad]: the SRDF group_state ``posture.group_state`` (if any;
     with ``posture.skip_absent`` its joints that the URDF lacks are dropped), overridden by the
     table ``posture.joints``."""
     posture = {}
-    if posture_name:
-        if srdf is None:
-            raise _err(src, "posture.group_state", "robot.srdf to be set to read a group_state")
-        posture.update(srdf_group_state(srdf, posture_name, src, "posture.group_state"))
-        if _get(raw, "posture.skip_absent", src, bool, default=False) and urdf is not None:
+    state = values["posture.group_state"]
+    if state:
+        posture.update(srdf_group_state(srdf, state, src, "posture.group_state"))
+        if values["posture.skip_absent"]:
             have = urdf_joint_names(urdf)
             posture = {j: v for j, v in posture.items() if j in have}
-    over = raw.get("posture", {}).get("joints", {})
-    if not isinstance(over, dict):
-        raise _err(src, "posture.joints", "a table joint name -> position [rad]", over)
-    for j, v in over.items():
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise _err(src, f"posture.joints.{j}", "a number [rad]", v)
-        posture[j] = float(v)
+    posture.update(values["posture.joints"])
     return posture
 
 
-def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
-    """Parse and validate a robot model file (a name of `MODELS_DIR` or a path)."""
+def _model_file(model: str | pathlib.Path) -> pathlib.Path:
+    """The model file of a name or a path; a missing one is a SpecError listing the shipped
+    models (with the closest)."""
     path = resolve_model_path(model)
-    src = str(path)
     if not path.exists():
         known = sorted(p.stem for p in MODELS_DIR.glob("*.toml"))
         hint = suggest(str(model), known).removeprefix("; ")
-        raise _err(src, "robot.model", "an existing model TOML file or the name of a shipped "
-                   f"model ({', '.join(known)}{'; ' + hint if hint else ''})", str(model))
+        raise _err(str(path), "robot.model", "an existing model TOML file or the name of a "
+                   f"shipped model ({', '.join(known)}{'; ' + hint if hint else ''})", str(model))
+    return path
+
+
+def load_robot_spec(model: str | pathlib.Path) -> RobotSpec:
+    """Parse and validate a robot model file (a name of `MODELS_DIR` or a path).
+
+    The steps: read the TOML; check it against the key table
+    (`workbench.config.robot_keys.MODEL_KEYS`: types, ranges, defaults); resolve the files it
+    names (packages, URDF, SRDF, every mesh); read the posture; build the spec from the
+    table's fields.
+
+    Raises:
+        SpecError: naming the model file and the key, for any problem of the file.
+    """
+    path = _model_file(model)
+    src = str(path)
     raw = tomlio.read(path, src, "robot.model", "an existing model TOML file")
-    base = path.parent
-
-    def pos(v):
-        return v > 0
-
-    name = _get(raw, "robot.name", src, str)
-    packages = _resolve_packages(raw.get("packages", {}), base, src)
-    urdf = _resolve_uri(_get(raw, "robot.urdf", src, str), packages, base, src, "robot.urdf")
-    srdf_uri = _get(raw, "robot.srdf", src, str, default=None)
-    srdf = _resolve_uri(srdf_uri, packages, base, src, "robot.srdf") if srdf_uri else None
+    values = model_values(raw, src)
+    packages = _resolve_packages(values["packages"], path.parent, src)
+    urdf = _resolve_uri(values["robot.urdf"], packages, path.parent, src, "robot.urdf")
+    srdf = values["robot.srdf"]
+    srdf = _resolve_uri(srdf, packages, path.parent, src, "robot.srdf") if srdf else None
     _check_meshes(urdf, packages, src)
-    posture_name = _get(raw, "posture.group_state", src, str, default="")
-    posture = _posture(raw, posture_name, srdf, src, urdf)
-    spec = RobotSpec(
-        source=src,
-        name=name,
-        urdf=urdf,
-        srdf=srdf,
-        packages=packages,
-        posture=posture,
-        posture_name=posture_name,
-        left_sole=_get(raw, "feet.left_sole_frame", src, str),
-        right_sole=_get(raw, "feet.right_sole_frame", src, str),
-        left_foot_body=_get(raw, "feet.left_body", src, str),
-        right_foot_body=_get(raw, "feet.right_body", src, str),
-        foot_length=_get(raw, "feet.length", src, float, check=pos, expected="a length > 0 [m]"),
-        foot_width=_get(raw, "feet.width", src, float, check=pos, expected="a width > 0 [m]"),
-        zmp_margin=_get(raw, "feet.zmp_margin", src, float, default=0.0,
-                        check=lambda v: v >= 0, expected="a margin >= 0 [m]"),
-        torso_frame=_get(raw, "ik.torso_frame", src, str),
-        ik_joints=tuple(_get(raw, "ik.joints", src, list, check=lambda v: len(v) > 0)),
-        com_height=_get(raw, "walk.com_height", src, float, check=pos, expected="a height > 0 [m]"),
-        lateral=_get(raw, "walk.lateral", src, float, check=pos, expected="a distance > 0 [m]"),
-        swing_clearance=_get(raw, "walk.swing_clearance", src, float, default=0.05,
-                             check=lambda v: 0 < v < 0.5, expected="a height in (0, 0.5) [m]"),
-        max_stride=_get(raw, "walk.max_stride", src, float, default=None, check=pos),
-        touchdown_freeze=_get(raw, "walk.touchdown_freeze", src, float, default=0.0,
-                              check=lambda v: 0 <= v < 2, expected="a time in [0, 2) [s]"),
-        servo_gain=_get(raw, "actuation.servo_gain", src, float, default=200.0, check=pos,
-                        expected="a gain > 0 [1/s]"),
-        friction=_get(raw, "contact.friction", src, float, default=1.0, check=pos),
-        self_collision=_get(raw, "contact.self_collision", src, bool, default=False),
-        detector=_get(raw, "contact.detector", src, str, default="fcl",
-                      check=lambda v: v in ("fcl", "dart", "ode", "bullet"),
-                      expected="one of fcl, dart, ode, bullet"),
-        ankle_joints=tuple(_get(raw, "actuation.ankle_joints", src, list, default=[])),
-        hold_stiffness=_get(raw, "actuation.hold_stiffness", src, float, default=0.0,
-                            check=lambda v: v >= 0, expected="a stiffness >= 0 [N m/rad]"),
-        hold_damping=_get(raw, "actuation.hold_damping", src, float, default=50.0,
-                          check=lambda v: v >= 0, expected="a damping >= 0 [N m s/rad]"),
-        sole_shape=_get(raw, "feet.sole", src, str, default="urdf",
-                        check=lambda v: v in ("urdf", "rectangle"),
-                        expected="'urdf' (the foot link's box) or 'rectangle' (declared here)"),
-        sole_offset=_vec3(raw, "feet.sole_offset", src),
-        base_rpy=_vec3(raw, "posture.base_rpy", src),
-        torso_upright=_get(raw, "ik.torso_upright", src, str, default="level",
-                           check=lambda v: v in ("level", "posture"),
-                           expected="'level' or 'posture'"),
-        raw=raw,
-    )
-    if 2 * spec.zmp_margin >= min(spec.foot_length, spec.foot_width):
-        raise _err(src, "feet.zmp_margin", "less than half the foot width", spec.zmp_margin)
-    act = _get(raw, "actuation.type", src, str, default="servo")
-    if act != "servo":
-        raise _err(src, "actuation.type", "'servo' (joint velocity servo tracking the IK targets)",
-                   act)
-    return spec
+    fields = {k.field: values[key] for key, k in MODEL_KEYS.items() if k.field}
+    return RobotSpec(source=src, urdf=urdf, srdf=srdf, packages=packages,
+                     posture=_posture(values, srdf, urdf, src), raw=raw, **fields)
 
 
 def _check_meshes(urdf: pathlib.Path, packages: dict, src: str) -> None:
