@@ -166,7 +166,10 @@ def _cmd_list(args: argparse.Namespace) -> int:
     """``list TOPIC``: the keys, schedules, plugins, studies or robot models."""
     from workbench.cli.catalog import listing
 
-    print(listing(args.topic, args.dir))
+    if args.model and args.topic != "keys":
+        raise SpecError("<command line>", "--model", "the topic keys (list keys --model: the "
+                        "keys of a robot model file)", args.topic)
+    print(listing(args.topic, args.dir, model=args.model))
     return 0
 
 
@@ -179,6 +182,8 @@ def _add_list(sub) -> None:
                      "studies (study files of --dir), models (robot models)")
     lst.add_argument("--dir", default="studies", help="where `list studies` looks "
                      "(default studies/)")
+    lst.add_argument("--model", action="store_true", help="with keys: the keys of a robot "
+                     "model file (models/README.md) instead of a design's")
     lst.set_defaults(func=_cmd_list)
 
 

@@ -4,6 +4,8 @@
   (`workbench.sim.fullbody.OPTIONS`) and the codegen stage's ``codegen.*``
   (`workbench.codegen.stage.KEYS`): type, default, unit (the ``[...]`` of the description) and
   the description;
+* keys --model: the keys of a robot model file (`workbench.config.robot_keys.MODEL_KEYS`):
+  type, default, unit, what it accepts (range or choices) and meaning;
 * schedules: the named tables (`workbench.config.schedule.named_tables`);
 * plugins: the QP plugins a design may name, whether this CasADi loads them and generates C;
 * studies: the study files of a directory (default ``studies/``);
@@ -129,6 +131,8 @@ def _show(v) -> str:
         return "true" if v else "false"
     if isinstance(v, str):
         return repr(v)
+    if isinstance(v, tuple):
+        return str(list(v))
     return str(v)
 
 
@@ -138,9 +142,22 @@ def _columns(rows: list[list[str]]) -> list[str]:
     return ["  ".join(c.ljust(w) for c, w in zip(r, widths)) + "  " + r[-1] for r in rows]
 
 
-def listing(topic: str, studies_dir: str | Path = "studies") -> str:
-    """The text `workbench list TOPIC` prints."""
-    if topic == "keys":
+def model_key_rows() -> list[dict]:
+    """Every key of a robot model file: key, type, default, unit, accepts, description."""
+    from workbench.config.robot_keys import key_rows as model_keys
+
+    return model_keys()
+
+
+def listing(topic: str, studies_dir: str | Path = "studies", model: bool = False) -> str:
+    """The text `workbench list TOPIC` prints (``model``: `list keys --model`, the keys of
+    a robot model file)."""
+    if topic == "keys" and model:
+        rows = [["key", "type", "default", "unit", "accepts", "description"]]
+        rows += [[r["key"], r["type"], r["default"] if r["default"] == "required"
+                  else _show(r["default"]), r["unit"] or "-", r["accepts"], r["description"]]
+                 for r in model_key_rows()]
+    elif topic == "keys":
         rows = [["key", "type", "default", "unit", "description"]]
         rows += [[r["key"], r["type"], _show(r["default"]), r["unit"] or "-", r["description"]]
                  for r in key_rows()]
