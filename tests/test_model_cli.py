@@ -79,9 +79,16 @@ def test_model_check_bad_file_is_one_line_exit_2(tmp_path, capsys, old, new, key
 
 
 @pytest.mark.parametrize("old,new,key", [
+    # issue 21's four: a missing frame, a posture out of joint limits, a sole outside its
+    # link's geometry, an unreachable COM height (in the key's range: only the IK can tell)
+    ('left_sole_frame = "left_ankle_roll_link"', 'left_sole_frame = "left_sole_nowhere"',
+     "feet.left_sole_frame"),
+    ("left_knee_joint = 0.6", "left_knee_joint = 4.0", "posture.joints.left_knee_joint"),
     ("sole_offset = [0.035, 0.0, -0.035]", "sole_offset = [0.035, 0.2, -0.035]",
      "feet.sole_offset"),
-    ("left_knee_joint = 0.6", "left_knee_joint = 4.0", "posture.joints.left_knee_joint"),
+    ("com_height = 0.64", "com_height = 0.9", "walk.com_height"),
+    # and one the key table refuses when the file is read (a COM height in centimetres)
+    ("com_height = 0.64", "com_height = 64", "walk.com_height"),
 ])
 def test_a_studys_bad_robot_model_stops_it_before_any_job(tmp_path, capsys, old, new, key):
     model = tmp_path / "bad_g1.toml"
@@ -94,8 +101,8 @@ def test_a_studys_bad_robot_model_stops_it_before_any_job(tmp_path, capsys, old,
     rc, _, err = run_cli(capsys, "run", str(study), "--out", str(out), "--workers", "1")
     lines = [ln for ln in err.splitlines() if ln.startswith("error:")]
     assert rc == 2 and len(lines) == 1, err
-    assert str(model) in lines[0] and key in lines[0], lines[0]
-    assert not (out / "results.sqlite").exists()        # no job ran
+    assert lines[0].startswith(f"error: {model}: {key}: expected "), lines[0]
+    assert not out.exists()                             # no job started, nothing written
 
 
 def test_model_new_names_the_foot_links_that_lack_geometry(tmp_path, capsys):
