@@ -126,3 +126,36 @@ def test_a_guessed_joint_at_its_limit_is_written_inside_it():
         assert -lim <= w <= lim and abs(w - lim) < 1e-5
     assert -lim <= _inside(-lim, -lim, lim) <= -lim + 1e-5
     assert _inside(0.123456789, -lim, lim) == 0.12346
+
+
+def test_model_new_turns_isb_foot_frames_and_model_check_accepts(tmp_path, capsys):
+    # example-robot-data's human: ISB frames (y up, z to the right) in every link, so neither
+    # the foot frames nor the base are z up; the guess reads up and left from where the feet
+    # and the base are
+    import numpy as np
+    import pinocchio as pin
+
+    urdf = example_robot_data_share() / "robots" / "human_description" / "robots" / "human.urdf"
+    out = tmp_path / "human.toml"
+    rc, _, err = run_cli(capsys, "model", "new", str(urdf), "--out", str(out))
+    assert rc == 0, err
+    raw = tomllib.loads(out.read_text())
+    # independently of the code under test: pinocchio at the written posture and base turn
+    m = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
+    d, q = m.createData(), pin.neutral(m)
+    for j, v in raw["posture"]["joints"].items():
+        q[m.joints[m.getJointId(j)].idx_q] = v
+    q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(*raw["posture"]["base_rpy"])).coeffs()
+    pin.framesForwardKinematics(m, d, q)
+    turn = pin.rpy.rpyToMatrix(*raw["feet"]["sole_rpy"])
+    for side in ("left", "right"):
+        R = d.oMf[m.getFrameId(raw["feet"][f"{side}_sole_frame"])].rotation @ turn
+        assert R[:, 2] @ [0, 0, 1] > np.cos(np.radians(1.0)), side    # the sole is flat
+        assert R[:, 0] @ [1, 0, 0] > np.cos(np.radians(1.0)), side    # and faces +x
+    pl, pr = (d.oMf[m.getFrameId(f"{s}_foot")].translation for s in ("left", "right"))
+    assert pl[1] - pr[1] > 0.1                                # the left foot is on the left
+    assert 0.1 < raw["walk"]["lateral"] < 0.3                 # the stance, not 0
+    assert d.oMi[1].translation[2] - max(pl[2], pr[2]) > 0.5  # the base above the feet
+    facts, problems = check_model(str(out), dart=False)
+    assert problems == [], problems
+    assert any(f.startswith("COM height reachable") for f in facts)

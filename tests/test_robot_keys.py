@@ -26,6 +26,9 @@ from workbench.tomlio import tomllib
 DATA = pathlib.Path(__file__).parent / "data" / "robot_specs.json"
 REFERENCE = json.loads(DATA.read_text())
 SHARE = "<example-robot-data>/"
+#: RobotSpec fields added after the reference was captured, and their value in every shipped
+#: model (the one that changes nothing: no turned sole frame)
+ADDED = {"sole_rpy": (0.0, 0.0, 0.0)}
 
 
 def _decode(kind: str, value, share: pathlib.Path):
@@ -44,7 +47,11 @@ def test_shipped_model_loads_to_the_old_loaders_spec(robot):
     share = example_robot_data_share()
     ref = REFERENCE[robot]
     names = {f.name for f in dataclasses.fields(spec)} - {"raw", "source"}
-    assert names == set(ref), "a RobotSpec field without a reference (or one gone)"
+    # fields added since: each at the value that leaves the others' meaning as it was
+    for name, value in ADDED.items():
+        assert getattr(spec, name) == value, name
+    assert names - set(ADDED) == set(ref), "a RobotSpec field without a reference (or one gone)"
+    names -= set(ADDED)
     for name in sorted(names):
         kind, value = ref[name]
         got = getattr(spec, name)

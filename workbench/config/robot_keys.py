@@ -86,6 +86,10 @@ MODEL_KEYS: dict[str, ModelKey] = {
                    choices=("urdf", "rectangle")),
     "feet.sole_offset": K(VECTOR3, (0.0, 0.0, 0.0), "m", "sole centre in the left sole frame "
                           "(the right foot's mirrored in y)", "sole_offset"),
+    "feet.sole_rpy": K(VECTOR3, (0.0, 0.0, 0.0), "rad", "roll, pitch, yaw of the sole frame in "
+                       "feet.*_sole_frame, both feet: for foot frames that are not z up, x "
+                       "forward (ISB frames: y up, [pi/2, 0, 0]); nonzero: the IK's sole frame "
+                       "is a frame added so turned", "sole_rpy"),
     "feet.length": K(NUMBER, REQUIRED, "m", "sole rectangle along foot x", "foot_length",
                      range=(0.0, 1.0, True, False)),
     "feet.width": K(NUMBER, REQUIRED, "m", "sole rectangle along foot y", "foot_width",

@@ -11,7 +11,10 @@ The guesses, in order (each from the URDF's own kinematics and geometry):
   sole frame, centred on it (``feet.sole = "rectangle"``, the offset to its centre);
 * leg chains (``ik.joints``): the 1-dof joints from the root to each foot; ankles: the last two;
 * posture: an SRDF ``half_sitting`` beside the URDF (``../srdf/*.srdf``) with ``skip_absent``,
-  else q = 0; ``posture.base_rpy`` turns a base whose sole frames are not level and forward;
+  else q = 0; which of the sole frame's axes are up, left and forward, from the world
+  positions of the feet and the base (`_sole_turn`; ``feet.sole_rpy`` when they are not z, y,
+  x: ISB frames); ``posture.base_rpy`` turns a base whose sole frames, so turned, are not
+  level and forward;
   the torso: a link named ``torso``/``chest``/``trunk`` (else the root), kept at its posture
   attitude if that is not level;
 * COM height: the reachable standing range by IK (`workbench.report.model_check.com_range`),
@@ -156,7 +159,6 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     import dartpy as dart
     import pinocchio as pin
 
-    from workbench.sim.dart_world import _geometry_bounds
     from workbench.sim.robot import _resolve_packages, srdf_group_state, urdf_joint_names
 
     urdf = pathlib.Path(urdf_path).resolve()  # (dartpy reads a relative path as a bad URI)
@@ -182,30 +184,18 @@ def guess(urdf_path: str) -> tuple[dict, str]:
         for j, v in posture.items():
             q[m.joints[m.getJointId(j)].idx_q] = v
     pin.framesForwardKinematics(m, d, q)
-    sole, chains, offs, ext = {}, {}, {}, {}
-    for side, (body, _) in feet.items():
-        bid = m.getFrameId(body)
-        pj = m.frames[bid].parentJoint
-        cands = [f.name for f in m.frames if f.parentJoint == pj and "sole" in f.name.lower()]
-        sole[side] = cands[0] if cands else body
-        j, chain = pj, []
-        while j > 1:
-            if m.joints[j].nq == 1:
-                chain.append(m.names[j])
-            j = m.parents[j]
-        chains[side] = chain[::-1]
-        # the foot geometry in the sole frame
-        bn = skel.getBodyNode(body)
-        lo, hi = _geometry_bounds(bn)
-        c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
-                      for z in (lo[2], hi[2])])
-        rel = m.frames[bid].placement.inverse() * m.frames[m.getFrameId(sole[side])].placement
-        cs = (c - rel.translation) @ rel.rotation
+    sole, chains, ext = _sole_frames(m, skel, feet)
+    offs = {}
+    # the sole frames' axes that are forward, left and up (`_sole_turn`: from where the feet
+    # and the base are, not from the frames' own axes), then the base turned so that the left
+    # sole frame, so turned, is level and faces +x
+    turn = _sole_turn(m, d, sole)
+    for side in ("left", "right"):
+        cs = ext[side] @ turn                                  # in the turned sole frame
         offs[side] = np.r_[0.5 * (cs.min(0)[:2] + cs.max(0)[:2]), cs.min(0)[2]]
         ext[side] = cs.max(0)[:2] - cs.min(0)[:2]
-    # the base turned so that the left sole frame is level and faces +x
-    Rl = d.oMf[m.getFrameId(sole["left"])].rotation
-    Rr = d.oMf[m.getFrameId(sole["right"])].rotation
+    Rl = d.oMf[m.getFrameId(sole["left"])].rotation @ turn
+    Rr = d.oMf[m.getFrameId(sole["right"])].rotation @ turn
     base = pin.rpy.matrixToRpy(Rl.T)
     base_rpy = [0.0, 0.0, 0.0] if np.allclose(Rl, np.eye(3), atol=2e-3) else \
         [round(float(x), 4) for x in base]
@@ -216,6 +206,8 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     width = round(0.9 * float(min(ext["left"][1], ext["right"][1])), 3)
     off = offs["left"]
     lateral = round(float(abs((pl + Rb @ Rl @ off)[1] - (pr + Rb @ Rr @ offs["right"])[1])), 3)
+    sole_rpy = [0.0, 0.0, 0.0] if np.allclose(turn, np.eye(3)) else \
+        [round(float(x), 6) for x in pin.rpy.matrixToRpy(turn)]
     torso = next((f.name for f in m.frames if f.type == pin.FrameType.BODY
                   and re.fullmatch(r"(torso|chest|trunk)(_link)?", f.name, re.I)),
                  m.frames[m.getFrameId(m.names[1])].name if m.nframes > 1 else "base_link")
@@ -227,7 +219,62 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     model = _sections(name=name, uri=uri, srdf=srdf, pk=pk, base_rpy=base_rpy, sole=sole,
                       feet=feet, off=off, length=length, width=width, lateral=lateral, torso=torso,
                       tilt=tilt, chains=chains, mass=mass)
+    if any(sole_rpy):
+        model["feet"].insert(6, ("sole_rpy", sole_rpy, "guess: turns the sole frames so that "
+                                 "z is up and x forward (a foot frame that is not: ISB)"))
     return model, name
+
+
+def _sole_frames(m, skel, feet: dict) -> tuple[dict, dict, dict]:
+    """Per side: the sole frame (a ``*sole*`` frame of the foot body, else the body), the leg
+    chain (the 1-dof joints from the root to the foot) and the corners (8, 3) of the foot
+    geometry's bounding box in the sole frame [m]."""
+    from workbench.sim.dart_world import _geometry_bounds
+
+    sole, chains, corners = {}, {}, {}
+    for side, (body, _) in feet.items():
+        bid = m.getFrameId(body)
+        pj = m.frames[bid].parentJoint
+        cands = [f.name for f in m.frames if f.parentJoint == pj and "sole" in f.name.lower()]
+        sole[side] = cands[0] if cands else body
+        j, chain = pj, []
+        while j > 1:
+            if m.joints[j].nq == 1:
+                chain.append(m.names[j])
+            j = m.parents[j]
+        chains[side] = chain[::-1]
+        lo, hi = _geometry_bounds(skel.getBodyNode(body))
+        c = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1])
+                      for z in (lo[2], hi[2])])
+        rel = m.frames[bid].placement.inverse() * m.frames[m.getFrameId(sole[side])].placement
+        corners[side] = (c - rel.translation) @ rel.rotation
+    return sole, chains, corners
+
+
+def _sole_turn(m, d, sole: dict) -> np.ndarray:
+    """The rotation (3, 3) from the left sole frame to a frame with x forward, y left, z up,
+    each axis one of the sole frame's own (signed): up is the axis closest to the direction
+    from the feet to the base, left the one closest to the direction from the right foot to
+    the left one (both from the world positions at the posture, d), forward left x up. The
+    identity for a sole frame that is already so (every robot whose URDF follows REP 103);
+    not for the ISB frames of a human model (y up)."""
+    pl = d.oMf[m.getFrameId(sole["left"])].translation
+    pr = d.oMf[m.getFrameId(sole["right"])].translation
+    up = d.oMi[1].translation - 0.5 * (pl + pr)
+    up = up / np.linalg.norm(up)
+    left = (pl - pr) - ((pl - pr) @ up) * up
+    left = left / np.linalg.norm(left)
+    R = d.oMf[m.getFrameId(sole["left"])].rotation          # the sole frame's axes in the world
+
+    def snap(v):
+        c = R.T @ v                                            # v in the sole frame
+        i = int(np.argmax(np.abs(c)))
+        out = np.zeros(3)
+        out[i] = np.sign(c[i])
+        return out
+
+    z, y = snap(up), snap(left)
+    return np.column_stack([np.cross(y, z), y, z])
 
 
 def _sections(*, name, uri, srdf, pk, base_rpy, sole, feet,

@@ -134,6 +134,15 @@ def _corners(size):
     return np.array([[a, b, c] for a in (-1, 1) for b in (-1, 1) for c in (-1, 1)]) * s
 
 
+def _rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rz(yaw) Ry(pitch) Rx(roll) (pinocchio's rpy convention) [rad]."""
+    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
+                              math.cos(yaw), math.sin(yaw))
+    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+                     [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
+                     [-sp, cp * sr, cp * cr]])
+
+
 class DartWorld:
     """The simulated robot. ``q`` in and out are pinocchio configurations (free flyer first).
 
@@ -150,6 +159,8 @@ class DartWorld:
                  self_collision=None, ankle_stiffness=None, ankle_damping=None, payload_kg=0.0,
                  payload_body=None):
         self.spec, self.km, self.dt = spec, km, dt
+        #: the sole frame's turn in the foot link (feet.sole_rpy), None when there is none
+        self._sole_turn = _rpy_matrix(*spec.sole_rpy) if any(spec.sole_rpy) else None
         loader = dart.utils.DartLoader()
         for name, d in spec.packages.items():
             loader.addPackageDirectory(name, str(d))
@@ -498,7 +509,7 @@ class DartWorld:
             T = bn.getTransform()                  # = getWorldTransform, ~5 us cheaper
             off = self._sole_offset(side)
             p = T.rotation() @ off + T.translation()
-            R = T.rotation()
+            R = T.rotation() if self._sole_turn is None else T.rotation() @ self._sole_turn
             out[side] = np.array([p[0], p[1], p[2], np.arctan2(R[1, 0], R[0, 0])])
         return out
 

@@ -73,13 +73,15 @@ class KinematicModel:
             q[3:7] = [quat.x, quat.y, quat.z, quat.w]
         self.q_posture = q
         # the frames the IK puts on the footprints and keeps upright: the model file's, or
-        # frames added at the sole centre (feet.sole_offset) and with the torso's posture
-        # orientation (ik.torso_upright = "posture")
+        # frames added at the sole centre (feet.sole_offset, turned by feet.sole_rpy) and with
+        # the torso's posture orientation (ik.torso_upright = "posture")
         self.sole_frames = {}
+        turn = pin.rpy.rpyToMatrix(*spec.sole_rpy) if any(spec.sole_rpy) else np.eye(3)
         for side, fr in (("left", spec.left_sole), ("right", spec.right_sole)):
-            off = spec.sole_offset_of(side)
-            if any(off):
-                fr = self._add_frame(fr, f"{fr}__sole_centre", pin.SE3(np.eye(3), np.array(off)))
+            off = spec.sole_offset_of(side)    # in the turned sole frame (feet.sole_rpy)
+            if any(off) or any(spec.sole_rpy):
+                fr = self._add_frame(fr, f"{fr}__sole_centre",
+                                     pin.SE3(turn, turn @ np.array(off)))
             self.sole_frames[side] = fr
         self.torso_ik_frame = spec.torso_frame
         if spec.torso_upright == "posture":

@@ -75,6 +75,7 @@ class RobotSpec:
     #: collision shapes are removed
     sole_shape: str = "urdf"
     sole_offset: tuple = (0.0, 0.0, 0.0)   # m: sole centre in the left sole frame (right: y < 0)
+    sole_rpy: tuple = (0.0, 0.0, 0.0)      # rad: the sole frame turned in feet.*_sole_frame
     base_rpy: tuple = (0.0, 0.0, 0.0)      # rad: the free flyer's orientation in the posture
     torso_upright: str = "level"           # "level": torso frame level; "posture": as in posture
     raw: dict = field(repr=False, default_factory=dict)
