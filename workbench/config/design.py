@@ -25,7 +25,7 @@ from ..model.dynamics import omega_of
 from ..model.walk import DEFAULTS as WALK
 from ..model.walk import Footprint, Walk, turning_walk
 from .adapt import check_adapt, check_crossing
-from .keys import FREE_SECTIONS, flatten, suggest
+from .keys import FREE_SECTIONS, flatten, range_words, suggest
 from .plugins import QP_PLUGINS
 from .schedule import Schedule, load_schedule
 
@@ -290,10 +290,7 @@ def range_text(key: str) -> str:
     """``"in (0, 5] s"``: the documented range of a key (its unit from the description)."""
     lo, hi, open_low = RANGES[key]
     unit = re.search(r"\[([^\]]+)\]", KEYS[key][2])
-    kind = "positive " if lo > 0 or (lo == 0 and open_low) else (
-        "non-negative " if lo == 0 else "")
-    return (f"a {kind}number in {'(' if open_low else '['}{lo:g}, {hi:g}]"
-            + (f" [{unit.group(1)}]" if unit else ""))
+    return range_words(lo, hi, open_low, unit.group(1) if unit else "")
 
 
 def _check_values(values: dict, source) -> None:

@@ -36,3 +36,13 @@ def suggest(key: str, known: Iterable[str]) -> str:
     """``"; did you mean 'mpc.schedule'?"`` for the closest known key, or ``""``."""
     m = difflib.get_close_matches(key, sorted(known), n=1)
     return f"; did you mean {m[0]!r}?" if m else ""
+
+
+def range_words(lo: float, hi: float, open_low: bool, unit: str = "",
+                open_high: bool = False) -> str:
+    """``"a positive number in (0, 5] [s]"``: a number's range in words (the design keys'
+    `workbench.config.design.range_text`, the model keys' `workbench.config.robot_keys`)."""
+    kind = "positive " if lo > 0 or (lo == 0 and open_low) else (
+        "non-negative " if lo == 0 else "")
+    return (f"a {kind}number in {'(' if open_low else '['}{lo:g}, {hi:g}"
+            f"{')' if open_high else ']'}" + (f" [{unit}]" if unit else ""))

@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass
 
 from ..errors import SpecError
-from .keys import suggest
+from .keys import range_words, suggest
 
 #: the default of a key the file must set
 REQUIRED = object()
@@ -146,9 +146,7 @@ def range_text(key: str) -> str:
     """``"a positive number in (0, 1] [m]"``: what a number key accepts."""
     k = MODEL_KEYS[key]
     lo, hi, open_lo, open_hi = k.range
-    kind = "positive " if lo > 0 or (lo == 0 and open_lo) else "non-negative " if lo == 0 else ""
-    return (f"a {kind}number in {'(' if open_lo else '['}{lo:g}, {hi:g}{')' if open_hi else ']'}"
-            + (f" [{k.unit}]" if k.unit else ""))
+    return range_words(lo, hi, open_lo, k.unit, open_hi)
 
 
 def expected_text(key: str) -> str:
