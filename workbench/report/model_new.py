@@ -207,7 +207,7 @@ def guess(urdf_path: str) -> tuple[dict, str]:
     off = offs["left"]
     lateral = round(float(abs((pl + Rb @ Rl @ off)[1] - (pr + Rb @ Rr @ offs["right"])[1])), 3)
     sole_rpy = [0.0, 0.0, 0.0] if np.allclose(turn, np.eye(3)) else \
-        [round(float(x), 6) for x in pin.rpy.matrixToRpy(turn)]
+        [round(float(x), 6) + 0.0 for x in pin.rpy.matrixToRpy(turn)]
     torso = next((f.name for f in m.frames if f.type == pin.FrameType.BODY
                   and re.fullmatch(r"(torso|chest|trunk)(_link)?", f.name, re.I)),
                  m.frames[m.getFrameId(m.names[1])].name if m.nframes > 1 else "base_link")
@@ -261,9 +261,12 @@ def _sole_turn(m, d, sole: dict) -> np.ndarray:
     pl = d.oMf[m.getFrameId(sole["left"])].translation
     pr = d.oMf[m.getFrameId(sole["right"])].translation
     up = d.oMi[1].translation - 0.5 * (pl + pr)
-    up = up / np.linalg.norm(up)
-    left = (pl - pr) - ((pl - pr) @ up) * up
-    left = left / np.linalg.norm(left)
+    left = (pl - pr) - ((pl - pr) @ up) * up / max(up @ up, 1e-12)
+    if np.linalg.norm(up) < 1e-3 or np.linalg.norm(left) < 1e-3:
+        log.debug("the base is not above the feet or the feet coincide at the posture: the "
+                  "sole frames' own axes are taken as forward, left, up")
+        return np.eye(3)
+    up, left = up / np.linalg.norm(up), left / np.linalg.norm(left)
     R = d.oMf[m.getFrameId(sole["left"])].rotation          # the sole frame's axes in the world
 
     def snap(v):
@@ -274,6 +277,9 @@ def _sole_turn(m, d, sole: dict) -> np.ndarray:
         return out
 
     z, y = snap(up), snap(left)
+    if abs(z @ y) > 0.5:            # up and left nearest the same axis: no turn to read
+        log.debug("up and left are nearest the same axis of the sole frame: not turned")
+        return np.eye(3)
     return np.column_stack([np.cross(y, z), y, z])
 
 
