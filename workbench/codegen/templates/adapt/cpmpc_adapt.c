@@ -96,254 +96,43 @@ static size_t arena_base = 0;
 #define ARENA_REWIND() (arena_top = arena_base)
 
 /* ---------------- the main QP on a persistent, warm-started DAQP workspace -----------------
- * The same QP as CasADi's generated DAQP call (H, g, A and the row bounds of the tick, the
- * deviation box, equality rows marked active and immutable, DAQP's default settings), solved
- * on a DAQP workspace that persists across ticks, laid out for speed:
- *  - variables in the order (p_x, d_x, p_y, d_y): H is then block diagonal (the cost weighs
- *    each axis on its own), so R^-1 is two blocks of M + K (one when both are equal, as they
- *    are: G is the same for x and y); an H that is not block diagonal is factored whole;
- *  - M = A R^-1 from A's nonzeros only (a ZMP row touches two ZMP variables and at most two
- *    footprints; DAQP's update_M runs over dense rows);
- *  - rows packed: a ZMP row whose bounds move alike with the footprints (w_lo = w_hi: the row
- *    of one foot) is the same row of A in its lower and upper copy and takes one two-sided row;
- *    the deviation box is 2K rows; the bounds -inf <= P <= inf of CasADi's call are left out (no
- *    bound of them can enter the working set, so the iterates are the same). DAQP runs over the
- *    tick's rows only (its m is the tick's count, at most NW, the size it was set up with).
- * H changes every tick (through G), so R^-1, M and the working set's factors are computed every
- * tick. The solve starts from the working set of the previous CPMPC_OK optimum (DAQP's warm
- * start: those rows marked active in sense): the dual active set method goes from it to the
- * unique optimum of the strictly convex QP, so the plan equals the cold solve's up to rounding.
- * A warm solve that fails is solved again cold before the chain goes on, as Python's cold call
- * would have been. */
-#include <daqp/api.h>
-#include <daqp/daqp.h>
-#include <daqp/utils.h>
-#include <daqp/auxiliary.h>
-#define NB (2 * CPMPC_K)      /* the deviation box as rows */
-#define NW (NA + NB)          /* rows of the workspace, at most */
-#define BL (CPMPC_M + CPMPC_K) /* variables of an axis */
-static struct {
-  DAQPWorkspace work;
-  DAQPProblem qp;
-  DAQPSettings set;
-  c_float H[NZ * NZ], A[NW * NZ], bl[NW], bu[NW], f[NZ];
-  c_float rb[BL * (BL + 1) / 2];  /* R^-1 of one axis block, row-packed */
-  int sense[NW];
-  int prev[NW];       /* the last optimum's working set, by row of CasADi's QP (+ box rows) */
-  int perm[NZ];       /* variable of CasADi's QP -> variable of the workspace */
-  int slot[NW];       /* row of CasADi's QP (+ box) -> row of the workspace, -1: merged away */
-  int src[NW];        /* row of the workspace -> row of CasADi's QP (+ box) */
-  int merged[NR];     /* ZMP row k's lower and upper rows are one row this tick */
-  int m;              /* rows of the workspace this tick */
-  int blocks;         /* H is block diagonal in the workspace's order */
-  int ready;
-} wq;
+ * (cpmpc_warm.h): variables per axis (p_x, d_x, p_y, d_y), so R^-1 is one (M + K)-block a
+ * tick; a ZMP row of one foot (w_lo = w_hi: its lower and upper copies are the same row of A)
+ * as one two-sided row; the deviation box as 2K rows; started from the working set of the last
+ * CPMPC_OK optimum (g_warm; cpmpc_reset forgets it). */
+#define ARENA_KEEP() (arena_base = arena_top)
+#define WARM_N NZ
+#define WARM_NA NA
+#define WARM_NR NR
+#define WARM_NB (2 * CPMPC_K)
+#define WARM_BL (CPMPC_M + CPMPC_K)
+#include "cpmpc_warm.h"
+static warm_qp wq;
 static const cpmpc_adapt_input* g_in = 0;  /* the tick's input (its w_lo, w_hi) */
 
-/* row-packed upper triangle of an n x n matrix: row i starts at i n - i (i - 1) / 2 */
-#define PACKED_ROW(i, n) ((i) * (n) - (i) * ((i) - 1) / 2)
-
-/* DAQP's update_Rinv (Cholesky H = R'R, then R^-1 in place) on the block of H at (o, o) of
- * size BL, into wq.rb; 0 if the block is not positive definite */
-static int block_rinv(int o) {
-  c_float* r = wq.rb;
-  const c_float* h = wq.H;
-  int i, j, k, disp, disp2;
-  const int n = BL;
-  for (i = 0, disp = 0; i < n; disp += n - i, i++) {
-    r[disp] = h[(o + i) * NZ + o + i] + wq.set.eps_prox;
-    for (k = 0, disp2 = i; k < i; k++, disp2 += n - k) r[disp] -= r[disp2] * r[disp2];
-    if (r[disp] <= 0) return 0;
-    r[disp] = sqrt(r[disp]);
-    for (j = 1; j < n - i; j++) {
-      r[disp + j] = h[(o + i) * NZ + o + i + j];
-      for (k = 0, disp2 = i; k < i; k++, disp2 += n - k) r[disp + j] -= r[disp2] * r[disp2 + j];
-      r[disp + j] /= r[disp];
-    }
-    r[disp] = 1 / r[disp];
+/* the main QP with row bounds lba, uba (warm: from the last optimum's working set) */
+static int solve_main(const casadi_real* lba, const casadi_real* uba, casadi_real* x) {
+  static int perm[NZ];
+  int i, f;
+  if (!well_posed(lba, uba, NA) || !well_posed(q_lbx, q_ubx, NZ)) return 0;
+  if (!wq.ready) {
+    for (i = 0; i < NZ; ++i)
+      perm[i] = i < M_ ? i : i < 2 * M_ ? WARM_BL + i - M_ : i < 2 * M_ + K_ ? i - M_ : i;
+    if (!warm_setup(&wq, perm, cpmpc_h_colind, cpmpc_h_row)) return 0;
   }
-  for (k = 0, disp = 0; k < n; k++) {
-    disp2 = disp;
-    r[disp] = r[disp2++];
-    for (j = k + 1; j < n; j++) r[disp2++] *= -r[disp];
-    disp++;
-    for (i = k + 1; i < n; i++, disp++) {
-      r[disp] *= r[disp2++];
-      for (j = 1; j < n - i; j++) r[disp + j] -= r[disp2++] * r[disp];
-    }
-  }
-  return 1;
-}
-
-/* the tick's R^-1 into the workspace (two blocks, or DAQP's whole factorisation) */
-static int wq_rinv(void) {
-  DAQPWorkspace* w = &wq.work;
-  int b, i, j, same = 1;
-  if (!wq.blocks) return update_Rinv(w) >= 0;
-  for (i = 0; i < BL && same; ++i)
-    for (j = 0; j < BL; ++j)
-      if (!(wq.H[i * NZ + j] == wq.H[(BL + i) * NZ + BL + j])) { same = 0; break; }
-  memset(w->Rinv, 0, sizeof(c_float) * (size_t)(NZ * (NZ + 1) / 2));
-  for (b = 0; b < 2; ++b) {
-    if ((b == 0 || !same) && !block_rinv(b * BL)) return 0;
-    for (i = 0; i < BL; ++i)
-      memcpy(w->Rinv + PACKED_ROW(b * BL + i, NZ), wq.rb + PACKED_ROW(i, BL),
-             sizeof(c_float) * (size_t)(BL - i));
-  }
-  return 1;
-}
-
-/* M = A R^-1 from A's nonzeros (the packed rows), then DAQP's row scaling */
-static void wq_update_m(void) {
-  DAQPWorkspace* w = &wq.work;
-  const c_float* ri;
-  c_float* mr;
-  int c, k, j, pc, end, s;
-  memset(w->M, 0, sizeof(c_float) * (size_t)wq.m * (size_t)NZ);
-  for (c = 0; c < NZ; ++c) {
-    pc = wq.perm[c];
-    end = wq.blocks ? (pc < BL ? BL : NZ) : NZ;
-    ri = w->Rinv + PACKED_ROW(pc, NZ);
-    for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k) {
-      c_float a = q_a[k];
-      if ((s = wq.slot[cpmpc_a_row[k]]) < 0) continue;
-      mr = w->M + (size_t)s * NZ + pc;
-      for (j = 0; j < end - pc; ++j) mr[j] += a * ri[j];
-    }
-  }
-  for (k = 0; k < NB; ++k) {  /* box row k: the variable 2M + k */
-    pc = wq.perm[2 * M_ + k];
-    end = wq.blocks ? (pc < BL ? BL : NZ) : NZ;
-    ri = w->Rinv + PACKED_ROW(pc, NZ);
-    mr = w->M + (size_t)wq.slot[NA + k] * NZ + pc;
-    for (j = 0; j < end - pc; ++j) mr[j] = ri[j];
-  }
-  normalize_M(w);
-}
-
-/* the tick's H (CasADi's column-compressed nonzeros q_h) as a dense row-major matrix in the
- * workspace's variable order */
-static void wq_fill_h(void) {
-  int c, k;
-  memset(wq.H, 0, sizeof wq.H);
-  for (c = 0; c < NZ; ++c)
-    for (k = cpmpc_h_colind[c]; k < cpmpc_h_colind[c + 1]; ++k)
-      wq.H[wq.perm[cpmpc_h_row[k]] * NZ + wq.perm[c]] = q_h[k];
-}
-
-/* the variable order, whether H is block diagonal in it, and the workspace (set up once at
- * NW rows on a neutral QP: every tick then writes all that DAQP reads) */
-static int wq_setup(void) {
-  int c, k, i;
-  for (i = 0; i < NZ; ++i)
-    wq.perm[i] = i < M_ ? i : i < 2 * M_ ? BL + i - M_ : i < 2 * M_ + K_ ? i - M_ : i;
-  wq.blocks = 1;
-  for (c = 0; c < NZ; ++c)
-    for (k = cpmpc_h_colind[c]; k < cpmpc_h_colind[c + 1]; ++k)
-      if ((wq.perm[cpmpc_h_row[k]] < BL) != (wq.perm[c] < BL)) wq.blocks = 0;
-  memset(wq.A, 0, sizeof wq.A);
-  memset(wq.H, 0, sizeof wq.H);
-  for (i = 0; i < NZ; ++i) {  /* positive definite, not diagonal (DAQP keeps no R^-1 then) */
-    wq.H[i * NZ + i] = 1; wq.f[i] = 0;
-    if (i > 0) wq.H[i * NZ + i - 1] = wq.H[(i - 1) * NZ + i] = 0.25;
-  }
-  for (i = 0; i < NW; ++i) { wq.bl[i] = -INFINITY; wq.bu[i] = INFINITY; wq.sense[i] = 0; }
-  wq.qp.n = NZ; wq.qp.m = NW; wq.qp.ms = 0;
-  wq.qp.H = wq.H; wq.qp.f = wq.f; wq.qp.A = wq.A; wq.qp.blower = wq.bl; wq.qp.bupper = wq.bu;
-  wq.qp.sense = wq.sense;
-  daqp_default_settings(&wq.set);
-  wq.work.settings = &wq.set;
-  arena_top = 0;
-  if (setup_daqp(&wq.qp, &wq.work, 0) < 0) return 0;
-  arena_base = arena_top;
-  wq.ready = 1;
-  return 1;
-}
-
-/* the initial sense of a row from the last optimum's working set (row r of CasADi's QP, its
- * side), where that bound is finite; equality rows active and immutable as CasADi marks them */
-static int warm_sense(int s, int lower_row, int upper_row, int warm) {
-  if (wq.bl[s] == wq.bu[s]) return ACTIVE + IMMUTABLE;
-  if (!warm) return 0;
-  if (lower_row >= 0 && wq.prev[lower_row] == ACTIVE + LOWER) return isfinite(wq.bl[s]) ? ACTIVE + LOWER : 0;
-  if (upper_row >= 0 && wq.prev[upper_row] == ACTIVE) return isfinite(wq.bu[s]) ? ACTIVE : 0;
-  if (lower_row >= 0 && upper_row >= 0) return 0;
-  return 0;
-}
-
-/* the tick's rows (packed), bounds, gradient and initial working set */
-static void wq_rows(const casadi_real* lba, const casadi_real* uba, int warm) {
-  int i, f, s = 0, r;
   for (i = 0; i < NR; ++i) {
     wq.merged[i] = 1;
     for (f = 0; f < K_; ++f)
       if (!(g_in->w_lo[i * K_ + f] == g_in->w_hi[i * K_ + f])) wq.merged[i] = 0;
   }
-  for (r = 0; r < NW; ++r) wq.slot[r] = -1;
-  for (i = 0; i < NR; ++i) {  /* ZMP rows: one (merged) or the lower row here, ... */
-    wq.slot[i] = s; wq.src[s] = i;
-    wq.bl[s] = lba[i]; wq.bu[s] = wq.merged[i] ? uba[NR + i] : uba[i];
-    wq.sense[s] = warm_sense(s, i, wq.merged[i] ? NR + i : i, warm);
-    ++s;
-  }
-  for (r = NR; r < NW; ++r) {  /* ... the unmerged upper rows, kinematic, terminal, box */
-    if (r < 2 * NR && wq.merged[r - NR]) continue;
-    wq.slot[r] = s; wq.src[s] = r;
-    wq.bl[s] = r < NA ? lba[r] : q_lbx[2 * M_ + r - NA];
-    wq.bu[s] = r < NA ? uba[r] : q_ubx[2 * M_ + r - NA];
-    wq.sense[s] = warm_sense(s, r, r, warm);
-    ++s;
-  }
-  wq.m = s;
-  for (i = 0; i < NZ; ++i) wq.f[wq.perm[i]] = q_g[i];
+  return warm_solve(&wq, cpmpc_h_colind, cpmpc_h_row, q_h, q_g, cpmpc_a_colind, cpmpc_a_row,
+                    q_a, lba, uba, q_lbx, q_ubx, g_warm, x);
 }
-
-/* one solve of the workspace from the tick's rows and wq.sense; x: NZ (CasADi's order) */
-static int wq_run(casadi_real* x) {
-  DAQPWorkspace* w = &wq.work;
-  int i, ex;
-  w->m = wq.qp.m = wq.m;
-  memcpy(w->sense, wq.sense, sizeof(int) * (size_t)wq.m);
-  if (!wq_rinv()) return 0;
-  wq_update_m();
-  if (update_ldp(UPDATE_v + UPDATE_d, w) < 0) return 0;
-  reset_daqp_workspace(w);
-  if (activate_constraints(w) < 0) return 0;
-  ex = daqp_ldp(w);
-  if (ex > 0) ldp2qp_solution(w);
-  if (ex != EXIT_OPTIMAL) return 0;
-  for (i = 0; i < NZ; ++i) x[i] = w->x[wq.perm[i]];
-  return 1;
-}
-
-/* the main QP with row bounds lba, uba (warm: from the last optimum's working set) */
-static int solve_main(const casadi_real* lba, const casadi_real* uba, casadi_real* x) {
-  int s, r, a;
-  if (!well_posed(lba, uba, NA) || !well_posed(q_lbx, q_ubx, NZ)) return 0;
-  if (!wq.ready && !wq_setup()) return 0;
-  wq_fill_h();
-  if (g_warm) {
-    wq_rows(lba, uba, 1);
-    if (wq_run(x)) goto solved;
-  }
-  wq_rows(lba, uba, 0);
-  if (!wq_run(x)) return 0;
-solved:
-  memset(wq.prev, 0, sizeof wq.prev);
-  for (s = 0; s < wq.m; ++s) {
-    a = wq.work.sense[s];
-    if (!(a & ACTIVE) || (a & IMMUTABLE)) continue;
-    r = wq.src[s];
-    if (r < NR && wq.merged[r] && !(a & LOWER)) wq.prev[NR + r] = ACTIVE;  /* its upper half */
-    else wq.prev[r] = a & (ACTIVE + LOWER);
-  }
-  return 1;
-}
-#define WARM_STATIC_BYTES (sizeof wq)
+#define WARM_BYTES (sizeof wq)
 #else
 #define ARENA_REWIND() ((void)0)
 #define ARENA_BYTES 0
-#define WARM_STATIC_BYTES 0
+#define WARM_BYTES 0
 static size_t arena_high = 0;
 static int arena_overflow = 0;
 #endif
@@ -500,8 +289,15 @@ int cpmpc_adapt_step(const cpmpc_adapt_input* in, double p[2], double P[2 * CPMP
 
 int cpmpc_last_n_qp(void) { return g_n_qp; }
 
-/* the DAQP arena rewound before a QP of another unit (cpmpc_timing.c) */
+/* the DAQP arena rewound before a QP of another unit (cpmpc_timing.c), and what it holds
+ * kept (that unit's persistent workspace) */
 void cpmpc_adapt_arena_rewind(void) { ARENA_REWIND(); }
+void cpmpc_adapt_arena_keep(void);
+void cpmpc_adapt_arena_keep(void) {
+#ifdef CPMPC_SOLVER_DAQP
+  ARENA_KEEP();
+#endif
+}
 
 /* internal: the CasADi work vectors, lent to cpmpc_timing.c (which calls the generated
  * functions only after cpmpc_adapt_step returned: never in use by both) */
@@ -512,7 +308,11 @@ void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int**
   *arg = g_arg; *res = g_res; *iw = g_iw; *w = g_w;
 }
 
-void cpmpc_reset(void) { g_warm = 0; }  /* daqp: the next main QP starts cold */
+static int g_resets = 0;
+void cpmpc_reset(void) { g_warm = 0; ++g_resets; }  /* daqp: the next main QP starts cold */
+/* internal: how many resets so far (cpmpc_timing.c forgets its warm start at each) */
+int cpmpc_adapt_resets(void);
+int cpmpc_adapt_resets(void) { return g_resets; }
 
 unsigned long cpmpc_solver_heap_high_water(void) { return (unsigned long)arena_high; }
 int cpmpc_solver_arena_overflow(void) { return arena_overflow; }
@@ -523,5 +323,5 @@ unsigned long cpmpc_static_bytes(void) {
       + sizeof q_lbx + sizeof q_ubx + sizeof q_x + sizeof q_x0 + sizeof s_h + sizeof s_g
       + sizeof s_a + sizeof s_lba + sizeof s_uba + sizeof s_lbx + sizeof s_ubx + sizeof s_x
       + sizeof q_cost + sizeof q_lam_a + sizeof q_lam_x + sizeof s_cost + sizeof s_lam_a
-      + sizeof s_lam_x + sizeof r_ax + ARENA_BYTES + WARM_STATIC_BYTES);
+      + sizeof s_lam_x + sizeof r_ax + ARENA_BYTES + WARM_BYTES);
 }

@@ -22,8 +22,9 @@
  *      controller falls back to the location QP at the executed timing.
  * The QP parameters p of TimingNLP are the location parameters (the first CPMPC_NQ doubles of
  * cpmpc_adapt_input, in PARAM_NAMES order) followed by in->extra (TimingNLP.tick).
- * No heap allocation: every buffer below is static (DAQP's setup runs on the static arena of
- * cpmpc_arena.h, rewound before each QP). Not reentrant.
+ * No heap allocation: every buffer below is static (DAQP's setup runs once on the static arena
+ * of cpmpc_arena.h: daqp solves the Gauss-Newton QPs on a persistent, warm-started workspace,
+ * cpmpc_warm.h). Not reentrant.
  */
 #include <math.h>
 #include <string.h>
@@ -34,7 +35,7 @@
 #define M_ CPMPC_M
 #define K_ CPMPC_K
 #define NZ CPMPC_NZ                 /* variables of the location QP */
-#define NX (CPMPC_NZ + 1)           /* variables of a Gauss-Newton QP: z, the touchdown r */
+#define NXT (CPMPC_NZ + 1)           /* variables of a Gauss-Newton QP: z, the touchdown r */
 #define NQ CPMPC_NQ                 /* doubles of the location parameters */
 #define NP_ (CPMPC_NQ + CPMPC_NTX)  /* parameters of TimingNLP (its p) */
 #define NG CPMPC_GN_NA              /* rows of a Gauss-Newton QP */
@@ -47,12 +48,53 @@ static casadi_real** t_res;
 static casadi_int* t_iw;
 static casadi_real* t_w;
 
-static casadi_real t_p[NP_], t_xlin[NX], t_x[NX], t_lbx[NX], t_ubx[NX], t_lo[NX], t_hi[NX];
-static casadi_real t_h[CPMPC_GN_H_NNZ], t_g[NX], t_a[CPMPC_GN_A_NNZ], t_lba[NG], t_uba[NG];
-static casadi_real t_cost, t_lam_a[NG], t_lam_x[NX], t_ax[NG];
+static casadi_real t_p[NP_], t_xlin[NXT], t_x[NXT], t_lbx[NXT], t_ubx[NXT], t_lo[NXT], t_hi[NXT];
+static casadi_real t_h[CPMPC_GN_H_NNZ], t_g[NXT], t_a[CPMPC_GN_A_NNZ], t_lba[NG], t_uba[NG];
+static casadi_real t_cost, t_lam_a[NG], t_lam_x[NXT], t_ax[NG];
 static int t_ready = 0, t_mem = 0, t_result = CPMPC_TIMING_NONE, t_iters = 0;
 
 #define ARENA_REWIND() cpmpc_adapt_arena_rewind()  /* the static arena is cpmpc_adapt.c's */
+
+#ifdef CPMPC_SOLVER_DAQP
+/* the Gauss-Newton QP on a persistent, warm-started DAQP workspace (cpmpc_warm.h): H is dense
+ * (the touchdown couples every variable), A is the location QP's rows (the touchdown's column
+ * zero) as CasADi's dense column-major output; a ZMP row whose lower and upper copies are the
+ * same row of A is one two-sided row; the box of D and of the touchdown as 2K + 1 rows; each
+ * QP starts from the working set of the last accepted one (of this tick or an earlier one) */
+void cpmpc_adapt_arena_keep(void);
+#define ARENA_KEEP() cpmpc_adapt_arena_keep()
+#define WARM_N NXT
+#define WARM_NA NG
+#define WARM_NR CPMPC_NR
+#define WARM_NB (2 * CPMPC_K + 1)
+#define WARM_BL 0
+#include "cpmpc_warm.h"
+static warm_qp t_wq;
+static casadi_int t_a_colind[NXT + 1], t_a_row[NG * NXT];  /* the dense A as a sparse pattern */
+
+int cpmpc_adapt_resets(void);
+static int t_resets = 0;  /* cpmpc_reset forgets the Gauss-Newton warm start too */
+
+static int gn_solve(void) {
+  int i, c;
+  if (cpmpc_adapt_resets() != t_resets) { t_resets = cpmpc_adapt_resets(); t_wq.has_prev = 0; }
+  if (!t_wq.ready) {
+    for (c = 0; c <= NXT; ++c) t_a_colind[c] = (casadi_int)c * NG;
+    for (i = 0; i < NG * NXT; ++i) t_a_row[i] = i % NG;
+    if (!warm_setup(&t_wq, 0, cpmpc_gn_h_colind, cpmpc_gn_h_row)) return 0;
+  }
+  for (i = 0; i < CPMPC_NR; ++i) {
+    t_wq.merged[i] = 1;
+    for (c = 0; c < NXT; ++c)
+      if (!(t_a[c * NG + i] == t_a[c * NG + CPMPC_NR + i])) { t_wq.merged[i] = 0; break; }
+  }
+  return warm_solve(&t_wq, cpmpc_gn_h_colind, cpmpc_gn_h_row, t_h, t_g, t_a_colind, t_a_row,
+                    t_a, t_lba, t_uba, t_lo, t_hi, 1, t_x);
+}
+#define GN_STATIC_BYTES (sizeof t_wq + sizeof t_a_colind + sizeof t_a_row)
+#else
+#define GN_STATIC_BYTES 0
+#endif
 
 static int finite_all(const casadi_real* x, int n) {
   int i;
@@ -70,13 +112,13 @@ static int ordered(const casadi_real* lb, const casadi_real* ub, int n) {
  * major: the generated function's densified output), x within [lo - tol, hi + tol] */
 static int gn_holds(const casadi_real* x) {
   int r, c;
-  if (!finite_all(x, NX)) return 0;
+  if (!finite_all(x, NXT)) return 0;
   for (r = 0; r < NG; ++r) t_ax[r] = 0;
-  for (c = 0; c < NX; ++c)
+  for (c = 0; c < NXT; ++c)
     for (r = 0; r < NG; ++r) t_ax[r] += t_a[c * NG + r] * x[c];
   for (r = 0; r < NG; ++r)
     if (t_ax[r] < t_lba[r] - CPMPC_FEAS_TOL || t_ax[r] > t_uba[r] + CPMPC_FEAS_TOL) return 0;
-  for (c = 0; c < NX; ++c)
+  for (c = 0; c < NXT; ++c)
     if (x[c] < t_lo[c] - CPMPC_FEAS_TOL || x[c] > t_hi[c] + CPMPC_FEAS_TOL) return 0;
   return 1;
 }
@@ -90,11 +132,14 @@ static int gn_qp(void) {
   t_res[0] = t_h; t_res[1] = t_g; t_res[2] = t_a; t_res[3] = t_lba; t_res[4] = t_uba;
   cpmpc_timing_gn_data(t_arg, t_res, t_iw, t_w, 0);
   memcpy(t_lo, t_lbx, sizeof t_lo); memcpy(t_hi, t_ubx, sizeof t_hi);
-  lo = t_xlin[NX - 1] - step; hi = t_xlin[NX - 1] + step;   /* Python's max / min */
-  if (lo > t_lo[NX - 1]) t_lo[NX - 1] = lo;
-  if (hi < t_hi[NX - 1]) t_hi[NX - 1] = hi;
+  lo = t_xlin[NXT - 1] - step; hi = t_xlin[NXT - 1] + step;   /* Python's max / min */
+  if (lo > t_lo[NXT - 1]) t_lo[NXT - 1] = lo;
+  if (hi < t_hi[NXT - 1]) t_hi[NXT - 1] = hi;
   /* CasADi's conic refuses lb > ub (or NaN) before calling the plugin: a failed QP */
-  if (!ordered(t_lba, t_uba, NG) || !ordered(t_lo, t_hi, NX)) return 0;
+  if (!ordered(t_lba, t_uba, NG) || !ordered(t_lo, t_hi, NXT)) return 0;
+#ifdef CPMPC_SOLVER_DAQP
+  if (!gn_solve()) return 0;
+#else
   memset(t_arg, 0, sizeof(*t_arg) * CPMPC_SZ_ARG);
   memset(t_res, 0, sizeof(*t_res) * CPMPC_SZ_RES);
   t_arg[0] = t_h; t_arg[1] = t_g; t_arg[2] = t_a; t_arg[3] = t_lba; t_arg[4] = t_uba;
@@ -102,6 +147,7 @@ static int gn_qp(void) {
   t_res[0] = t_x; t_res[1] = &t_cost; t_res[2] = t_lam_a; t_res[3] = t_lam_x;
   ARENA_REWIND();
   if (cpmpc_timing_gn(t_arg, t_res, t_iw, t_w, t_mem) != 0) return 0;
+#endif
   return gn_holds(t_x);
 }
 
@@ -123,17 +169,17 @@ int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin
   for (i = 0; i < K_; ++i) {
     t_xlin[2 * M_ + i] = D[2 * i]; t_xlin[2 * M_ + K_ + i] = D[2 * i + 1];
   }
-  t_xlin[NX - 1] = tin->r0;
+  t_xlin[NXT - 1] = tin->r0;
   memcpy(t_p, in, sizeof(double) * NQ);
   memcpy(t_p + NQ, tin->extra, sizeof(double) * CPMPC_NTX);
   for (i = 0; i < 2 * M_; ++i) { t_lbx[i] = -INFINITY; t_ubx[i] = INFINITY; }
   for (i = 0; i < 2 * K_; ++i) { t_lbx[2 * M_ + i] = in->d_lb[i]; t_ubx[2 * M_ + i] = in->d_ub[i]; }
-  t_lbx[NX - 1] = tin->r_lo; t_ubx[NX - 1] = tin->r_hi;
+  t_lbx[NXT - 1] = tin->r_lo; t_ubx[NXT - 1] = tin->r_hi;
   for (it = 1; it <= CPMPC_GN_MAX_ITER; ++it) {
     double moved = 0;
     t_iters = it;
     if (!gn_qp()) break;
-    for (i = 0; i < NX; ++i) {
+    for (i = 0; i < NXT; ++i) {
       double dx = fabs(t_x[i] - t_xlin[i]);
       if (dx > moved) moved = dx;
     }
@@ -147,7 +193,7 @@ int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin
     D[2 * i] = t_xlin[2 * M_ + i]; D[2 * i + 1] = t_xlin[2 * M_ + K_ + i];
   }
   p[0] = P[0]; p[1] = P[1];
-  *r = t_xlin[NX - 1];
+  *r = t_xlin[NXT - 1];
   t_result = CPMPC_TIMING_SOLVED;
   return status;
 }
@@ -159,5 +205,5 @@ int cpmpc_timing_last_iterations(void) { return t_iters; }
 unsigned long cpmpc_timing_static_bytes(void) {
   return (unsigned long)(sizeof t_p + sizeof t_xlin + sizeof t_x + sizeof t_lbx + sizeof t_ubx + sizeof t_lo + sizeof t_hi
       + sizeof t_h + sizeof t_g + sizeof t_a + sizeof t_lba + sizeof t_uba + sizeof t_cost
-      + sizeof t_lam_a + sizeof t_lam_x + sizeof t_ax);
+      + sizeof t_lam_a + sizeof t_lam_x + sizeof t_ax + GN_STATIC_BYTES);
 }
