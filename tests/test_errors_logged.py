@@ -55,15 +55,15 @@ def _lib(tmp_path, monkeypatch, name: str, body: str) -> str:
 
 def test_a_library_that_fails_to_import_is_broken_with_its_reason_and_a_warning(
         tmp_path, monkeypatch, caplog):
-    from workbench.study import runner
+    from workbench import machine
 
     bad = _lib(tmp_path, monkeypatch, "wb_test_broken_lib",
                "raise ImportError('libfoo.so: undefined symbol: bar')\n")
     dep = _lib(tmp_path, monkeypatch, "wb_test_lib_missing_dep", "import wb_test_no_such_dep\n")
     ok = _lib(tmp_path, monkeypatch, "wb_test_fine_lib", "__version__ = '1.2.3'\n")
-    monkeypatch.setattr(runner, "VERSIONED", (bad, dep, ok, "wb_test_not_there"))
-    with caplog.at_level(logging.WARNING, logger=runner.__name__):
-        info = runner.machine_info()
+    monkeypatch.setattr(machine, "VERSIONED", (bad, dep, ok, "wb_test_not_there"))
+    with caplog.at_level(logging.WARNING, logger=machine.__name__):
+        info = machine.machine_info()
     assert info[bad] == "broken (ImportError: libfoo.so: undefined symbol: bar)", info
     assert info[dep].startswith("broken (ModuleNotFoundError") and \
         "wb_test_no_such_dep" in info[dep], info

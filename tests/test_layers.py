@@ -24,7 +24,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "workbench"
 DOC = ROOT / "docs" / "architecture.md"
-BASE = "base"  # errors.py, tomlio.py, __init__.py: importable from every layer
+BASE = "base"  # errors.py, tomlio.py, machine.py, __init__.py: importable from every layer
 #: third-party packages a layer must not import
 FORBIDDEN = {
     "model": {"casadi", "dartpy", "pinocchio", "matplotlib", "distributed", "dask"},
@@ -41,7 +41,7 @@ WHY = "longer than 80 lines because"
 def layer_of(module: str) -> str:
     """`workbench.mpc.problem` -> "mpc"; the cli module is "cli"; base modules "base"."""
     parts = module.split(".")
-    if len(parts) == 1 or parts[1] in ("errors", "tomlio", "__main__"):
+    if len(parts) == 1 or parts[1] in ("errors", "tomlio", "machine", "__main__"):
         return BASE
     return parts[1]
 

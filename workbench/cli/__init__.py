@@ -189,7 +189,7 @@ class _Version(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, help="print the version and exit")
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from workbench.study.runner import project_version
+        from workbench.machine import project_version
 
         print(f"workbench {project_version()}")
         parser.exit()

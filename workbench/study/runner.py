@@ -14,86 +14,23 @@ job that failed for want of space is not stored as a result of its design, so th
 from __future__ import annotations
 
 import errno
-import importlib
 import logging
 import os
-import platform
 import re
-import socket
 import sqlite3
-import subprocess
 import sys
 from collections import Counter
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import workbench
 from workbench.errors import SpecError
+from workbench.machine import machine_info, project_version
 from workbench.study.progress import Best, Progress, expansion, main_metric
 from workbench.study.result import OK, JobResult
 from workbench.study.spec import Job, Study
 from workbench.study.store import OutDirLock, Store, check_out_dir, stale_reason
 
 log = logging.getLogger(__name__)
-#: the libraries whose versions `machine_info` records
-VERSIONED = ("numpy", "casadi", "dartpy")
-
-
-def project_version() -> str:
-    """The package version, with the git commit of the source tree when there is one."""
-    here = Path(workbench.__file__).resolve().parent
-    try:
-        sha = subprocess.run(
-            ["git", "-C", str(here), "rev-parse", "--short", "HEAD"],
-            capture_output=True, text=True, timeout=5, check=True,
-        ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return workbench.__version__
-    return f"{workbench.__version__}+g{sha}" if sha else workbench.__version__
-
-
-def machine_info() -> dict:
-    """Where the study ran: host, CPU model, cores, OS, Python and key library versions (each
-    `library_version`)."""
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError as err:
-        log.debug("no /proc/cpuinfo (%s): the CPU is named by platform, %r", err, cpu)
-    info = {
-        "host": socket.gethostname(),
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "os": platform.platform(),
-        "python": platform.python_version(),
-    }
-    for mod in VERSIONED:
-        info[mod] = library_version(mod)
-    return info
-
-
-def library_version(mod: str) -> str:
-    """The version of an installed library; "not installed" when there is no such module;
-    "broken (Type: message)" when it is installed but fails to import (logged as a warning:
-    the run goes on, the jobs that need it fail with the reason)."""
-    try:
-        module = importlib.import_module(mod)
-    except ModuleNotFoundError as err:
-        if err.name != mod:  # the library is there, one of its own imports is missing
-            return _broken(mod, err)
-        return "not installed"
-    except Exception as err:  # noqa: BLE001 - any failure of a broken install is reported
-        return _broken(mod, err)
-    return str(getattr(module, "__version__", "unknown"))
-
-
-def _broken(mod: str, err: BaseException) -> str:
-    why = f"{type(err).__name__}: {' '.join(str(err).split())}"
-    log.warning("%s is installed but fails to import (%s): machine info says broken", mod, why)
-    return f"broken ({why})"
 
 
 @dataclass
