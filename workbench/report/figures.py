@@ -1,8 +1,14 @@
 """Report figures: Pareto fronts, CP/ZMP traces (the paper's Figs. 5-7), QP solutions over time
-(Figs. 11-12) and push boundaries. Drawing only: what to draw comes from `analysis`."""
+(Figs. 11-12) and push boundaries. Drawing only: what to draw comes from `analysis`.
+
+Every figure is written by `save_png`: a palette PNG of at most `PALETTE` colours (a plot has
+few colours; its anti-aliased edges are what fill a true-colour PNG), about a third of the bytes
+of matplotlib's RGBA file, so that the committed reports stay light.
+"""
 
 from __future__ import annotations
 
+import io
 import multiprocessing as mp
 import os
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -13,8 +19,37 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from PIL import Image
 
 from workbench.report.analysis import pareto_front
+
+#: colours of a saved figure's palette (`save_png`)
+PALETTE = 256
+#: designs drawn in the push-boundary figure at most (the largest boundaries; the report's
+#: tables list every design)
+MAX_BOUNDARY_DESIGNS = 30
+
+
+def save_png(fig, path: Path, dpi: float, **kwargs) -> Path:
+    """Write `fig` to `path` as a palette PNG (`PALETTE` colours, no dithering: the lines and
+    text keep their colours; the anti-aliased edges take the nearest of the palette).
+
+    Args:
+        fig: the matplotlib figure (its background opaque, as every report figure's).
+        path: the PNG file to write.
+        dpi: the resolution [dots per inch] of `fig.savefig`.
+        kwargs: more `fig.savefig` options (``bbox_inches``, ``pad_inches``).
+
+    Returns:
+        path."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, **kwargs)
+    buf.seek(0)
+    with Image.open(buf) as im:
+        rgb = im.convert("RGB")
+    rgb.quantize(colors=PALETTE, method=Image.Quantize.FASTOCTREE,
+                 dither=Image.Dither.NONE).save(path, format="PNG", optimize=True)
+    return path
 
 
 class FigurePool:
@@ -147,7 +182,7 @@ def pareto_figure(series: dict[str, list[tuple[float, float, str]]], xlabel: str
     fig.subplots_adjust(left=0.11, right=0.97, bottom=0.11, top=0.97)
     fig.canvas.draw()
     place_labels(ax, pts_all, labels, obstacles=[leg.get_window_extent().extents])
-    fig.savefig(path, dpi=110, bbox_inches="tight", pad_inches=0.1)  # long tick labels fit
+    save_png(fig, path, dpi=110, bbox_inches="tight", pad_inches=0.1)  # long tick labels fit
     plt.close(fig)
     return path
 
@@ -178,7 +213,7 @@ def cp_zmp_figure(trace: dict, title: str, path: Path) -> Path:
     axes[1, 1].set_xlabel("t [s]")
     fig.suptitle(title, fontsize=10)
     fig.subplots_adjust(left=0.085, right=0.99, bottom=0.09, top=0.92, wspace=0.22, hspace=0.08)
-    fig.savefig(path, dpi=100)  # fixed margins, as `pareto_figure`
+    save_png(fig, path, dpi=100)  # fixed margins, as `pareto_figure`
     plt.close(fig)
     return path
 
@@ -207,7 +242,7 @@ def qp_solution_figure(trace: dict, title: str, path: Path, horizon: float | Non
     axes[0].set_ylabel("time ahead in the horizon [s]")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_png(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -215,13 +250,26 @@ def qp_solution_figure(trace: dict, title: str, path: Path, horizon: float | Non
 def push_boundary_figure(entries: dict, path: Path) -> Path:
     """Grouped bars: the push boundary [m/s] of each design, one bar per stage and direction
     (`entries`: key -> its `analysis.Boundary` entries); a bar at the top of the ladder is
-    marked ">=", one below its smallest push "< x"."""
+    marked ">=", one below its smallest push "< x". More than `MAX_BOUNDARY_DESIGNS` designs
+    (a search): the designs of the largest boundaries (over the stages and directions), in
+    that order, the figure's title says how many of how many."""
     designs = list(dict.fromkeys(e.design for v in entries.values() for e in v))
+    n_all = len(designs)
+    if n_all > MAX_BOUNDARY_DESIGNS:
+        best: dict[str, float] = {}
+        for v in entries.values():
+            for e in v:
+                best[e.design] = max(best.get(e.design, -np.inf), e.boundary)
+        designs = sorted(designs, key=lambda d: -best[d])[:MAX_BOUNDARY_DESIGNS]
     keys = list(entries)
     width = 0.8 / max(len(keys), 1)
     fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(designs) + 2), 3.8))
     x = np.arange(len(designs))
     top = max([e.boundary for v in entries.values() for e in v] + [1e-3])
+    notes = []
+    if n_all > len(designs):
+        notes.append(f"the {len(designs)} designs of the largest boundaries, of {n_all} (the "
+                     "tables list every design)")
     for i, k in enumerate(keys):
         by = {e.design: e for e in entries[k]}
         xs = x + (i - (len(keys) - 1) / 2) * width
@@ -235,12 +283,14 @@ def push_boundary_figure(entries: dict, path: Path) -> Path:
     ax.set_ylabel("push boundary [m/s]")
     ax.set_ylim(0, top * 1.15)
     ax.grid(alpha=0.3, axis="y")
-    if any(e.at_top or e.at_bottom for v in entries.values() for e in v):
-        ax.set_title(">=: every push tried survived (top of the ladder); < x: the smallest "
-                     "push x already failed", fontsize=7)
+    if any(e.at_top or e.at_bottom for v in entries.values() for e in v if e.design in designs):
+        notes.append(">=: every push tried survived (top of the ladder); < x: the smallest "
+                     "push x already failed")
+    if notes:
+        ax.set_title("\n".join(notes), fontsize=7)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_png(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -293,7 +343,7 @@ def filmstrip_figure(points: np.ndarray, segments: list, labels: list, trace: di
             if c == 0:
                 ax.set_ylabel(f"{'side (x)' if h == 0 else 'front (y)'}: z [m]", fontsize=8)
     layout_titled(fig, title, fontsize=9)
-    fig.savefig(path, dpi=80, bbox_inches="tight", pad_inches=0.1)
+    save_png(fig, path, dpi=80, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)
     return path
 
@@ -340,7 +390,7 @@ def boundary_time_figure(data: dict, styles: dict[str, tuple[str, str]], title: 
     axes[0, -1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_png(fig, path, dpi=90)
     plt.close(fig)
     return path
 
@@ -374,7 +424,7 @@ def footprints_figure(panels: list[list[dict | None]], title: str, path: Path) -
     """The footprints figure (`footprints_canvas`) written to `path` (80 dpi, the empty
     margins cut off)."""
     fig = footprints_canvas(panels, title)
-    fig.savefig(path, dpi=80, bbox_inches="tight", pad_inches=0.1)
+    save_png(fig, path, dpi=80, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)
     return path
 
@@ -542,6 +592,6 @@ def cp_error_figure(panels: list[dict], title: str, path: Path) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6, loc="upper left", framealpha=0.85)
     layout_titled(fig, title, fontsize=10)
-    fig.savefig(path, dpi=90, bbox_inches="tight", pad_inches=0.1)
+    save_png(fig, path, dpi=90, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)
     return path
