@@ -10,24 +10,32 @@ the table gives the ratio of each mode's boundary to that of the first mode. ``-
 bisects [lo, hi] instead (``--iters`` runs after the two brackets). A mode ``location:0.08`` runs
 ``location`` with ``mpc.adapt_deviation_max = 0.08``; ``location_timing@ipopt`` sets
 ``mpc.nlp_solver`` (``location_timing`` alone: the default, gauss_newton); ``--set KEY=VALUE``
-sets a design key for every mode; ``--direction in`` pushes toward the stance leg (-y). Every run is listed (+ survived, x fell): on TALOS survival
-is not monotonic in the impulse, so a bisection's bracket is that of its path, not a proof
-that every smaller push is survived (the ladder is).
+sets a design key for every mode; ``--direction in`` pushes toward the stance leg (-y). Every
+run is listed (+ survived, x fell): on TALOS survival is not monotonic in the impulse, so a
+bisection's bracket is that of its path, not a proof that every smaller push is survived (the
+ladder is).
 
     .venv/bin/python benchmarks/bench_adapt_fullbody.py
         [--modes none,location,location_timing]
         [--lo 10] [--step 2] [--hi 40] [--bisect --iters 4] [--push-time 2.3] [--direction out|in]
-        [--set mpc.t_touchdown_min=0.2] [--json out.json]
+        [--set mpc.t_touchdown_min=0.2] [--json PATH]
+
+Results: benchmarks/results/bench_adapt_fullbody.json (or --json PATH), see
+benchmarks/common.py.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 import time
+from pathlib import Path
 
-from workbench.config import Design, Scenario
-from workbench.sim.fullbody import run_fullbody
+sys.path.insert(0, str(Path(__file__).parent))
+from common import Results, sig  # noqa: E402
+
+from workbench.config import Design, Scenario  # noqa: E402
+from workbench.sim.fullbody import run_fullbody  # noqa: E402
 
 DESIGN = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.005,
           "walk.stride": 0.2, "robot.model": "talos", "walk.n_steps": 4, "walk.t_final": 1.0,
@@ -105,8 +113,10 @@ def main() -> None:
                     help="out: +y, toward the swinging left leg; in: -y, toward the stance leg")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a design key for every mode (a number or a string)")
-    ap.add_argument("--json")
+    ap.add_argument("--json",
+                    help="results file (default benchmarks/results/bench_adapt_fullbody.json)")
     a = ap.parse_args()
+    res = Results(__file__, a.json)
     extra = {}
     for kv in a.set:
         k, _, v = kv.partition("=")
@@ -129,12 +139,23 @@ def main() -> None:
               + ", ".join(f"{i:.2f}{'+' if ok else 'x'}" for i, ok, _ in r["runs"]), flush=True)
     base = out[0]["lo"]
     print(f"\n{'mode':16s} {'boundary [N s]':>15s} {'x ' + out[0]['mode']:>10s}")
+    how = (f"bisection of [{a.lo}, {a.hi}] N s, {a.iters} iterations" if a.bisect else
+           f"ladder {a.lo}, {a.lo + a.step}, ... <= {a.hi} N s to the first fall")
+    table = res.table(
+        f"TALOS push boundary, push {'+y (out)' if sign > 0 else '-y (in)'} at {a.push_time} s "
+        f"over {PUSH_DURATION} s, {how}",
+        ["mode", "boundary [N s]", "first fall [N s]", f"x {out[0]['mode']}", "runs",
+         "wall [s]"],
+        notes=["boundary: the largest impulse survived with every smaller one of the ladder "
+               "(a bisection's: of its path); runs: each impulse, + survived, x fell."]
+        + ([f"design keys set for every mode: {extra}"] if extra else []))
     for r in out:
         ratio = r["lo"] / base if base > 0 else float("nan")
         print(f"{r['mode']:16s} {r['lo']:15.2f} {ratio:10.2f}")
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(out, f, indent=1)
+        table.append([r["mode"], sig(r["lo"]), sig(r["hi"]), sig(ratio),
+                      ", ".join(f"{i:g}{'+' if ok else 'x'}" for i, ok, _ in r["runs"]),
+                      sig(r["wall_s"])])
+    res.write()
 
 
 if __name__ == "__main__":

@@ -31,23 +31,28 @@ last table puts side by side, per mode, the boundaries, the Python controller ti
 step.
 
     .venv/bin/python benchmarks/bench_adapt_ladder.py [--modes none,location_timing@ipopt]
-        [--design D] [--t-push 2.75] [--directions out,in,fwd] [--no-c-step] [--json out.json]
+        [--design D] [--t-push 2.75] [--directions out,in,fwd] [--no-c-step] [--json PATH]
+
+Results: benchmarks/results/bench_adapt_ladder.json (or --json PATH), see benchmarks/common.py.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from workbench.config import Design, Scenario
-from workbench.mpc.controller import make_controller
-from workbench.sim.capture import capture_limit_of
-from workbench.sim.nominal import simulate_nominal
+sys.path.insert(0, str(Path(__file__).parent))
+from common import Results, sig  # noqa: E402
+
+from workbench.config import Design, Scenario  # noqa: E402
+from workbench.mpc.controller import make_controller  # noqa: E402
+from workbench.sim.capture import capture_limit_of  # noqa: E402
+from workbench.sim.nominal import simulate_nominal  # noqa: E402
 
 BASE = {"walk.n_steps": 4, "walk.t_final": 1.0, "mpc.terminal": "none", "mpc.backend": "python"}
 SCHEDULES = {"C": "table1", "D": "table2_3"}
@@ -149,8 +154,10 @@ def main() -> None:
     ap.add_argument("--c-step", action=argparse.BooleanOptionalAction, default=True,
                     help="time the C step of the packages (fixed, location, location_timing)")
     ap.add_argument("--vectors", type=int, default=1000, help="test vectors of each package")
-    ap.add_argument("--json")
+    ap.add_argument("--json",
+                    help="results file (default benchmarks/results/bench_adapt_ladder.json)")
     a = ap.parse_args()
+    res = Results(__file__, a.json)
     base = Design.from_dict({**BASE, "name": a.design, "mpc.schedule": SCHEDULES[a.design],
                              "mpc.ds_polygon": a.ds_polygon})
     out: dict = {"design": a.design, "t_push_s": a.t_push, "ds_polygon": a.ds_polygon,
@@ -214,9 +221,45 @@ def main() -> None:
         print(f"  {mode:30s} {b}   {c['median_us']:.0f} / {c['max_us']:.0f}{cstep}")
     out["wall_s"] = time.perf_counter() - t0
     print(f"wall {out['wall_s']:.0f} s")
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(out, f, indent=1)
+    record(res, out, a, lim, cs)
+    res.write()
+
+
+def record(res: Results, out: dict, a, lim: dict, cs: dict) -> None:
+    """Per mode and direction the boundary, the commanded violation and saturation of the
+    survived rungs, the capture limit; the ticks; the C step."""
+    table = res.table(
+        f"Push ladders of design {a.design} (ds_polygon {a.ds_polygon}) at {a.t_push} s, rungs "
+        f"of {RUNG} m/s", ["mode", "direction", "boundary [m/s]", "survived up to [m/s]",
+                           "capture limit [m/s]", "boundary / limit",
+                           "max commanded violation, survived [mm]",
+                           "max saturated, survived [s]", "rungs"],
+        notes=["boundary: the largest rung survived with every smaller one; violation: the "
+               "commanded ZMP's largest distance outside the true support on the survived "
+               "rungs; saturated: the time the plant held the applied ZMP on the support's "
+               "edge; capture limit: `workbench.sim.capture.capture_limit_of` for the mode's "
+               "freedom (an upper bound)."])
+    for key, rows in out["ladders"].items():
+        mode, name = key.rsplit(" ", 1)
+        mono, best = boundary(rows)
+        ok = [r for r in rows if r["survived"]]
+        table.append([mode, name, mono, best, sig(lim[mode][name]),
+                      sig(mono / lim[mode][name]) if lim[mode][name] else None,
+                      sig(max((r["zmp_violation_max_mm"] for r in ok), default=0.0), 2),
+                      sig(max((r["zmp_saturated_s"] for r in ok), default=0.0), 2), len(rows)])
+    res.table("Whole controller step from Python per tick, the walk pushed out at 0.3 m/s",
+              ["mode", "median [us]", "max [us]", "ticks", "diverged"],
+              [[m, sig(c["median_us"]), sig(c["max_us"]), c["ticks"], c["diverged"]]
+               for m, c in out["ticks"].items()])
+    if cs:
+        res.table(f"C step alone (make bench of each package, {a.vectors} closed-loop vectors, "
+                  "fallbacks included)",
+                  ["mode", "median [us]", "p99 [us]", "max [us]", "median / fixed median",
+                   "p99 / fixed median", "vectors", "statuses"],
+                  [[m, sig(b["step_median_us"]), sig(b["step_p99_us"]), sig(b["step_max_us"]),
+                    sig(b["median_ratio"]), sig(b["p99_ratio"]), b["n_vectors"],
+                    ", ".join(f"{k} {v}" for k, v in b["status_counts"].items())]
+                   for m, b in cs.items()])
 
 
 if __name__ == "__main__":

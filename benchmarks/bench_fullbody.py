@@ -35,6 +35,8 @@ other processes hold the core is not counted (the same code and the same definit
     .venv/bin/python benchmarks/bench_fullbody.py --ablation # + the pushed walk with the previous
                                                              #   open-loop COM reference etc.
     .venv/bin/python benchmarks/bench_fullbody.py --boundary # + push boundary (bisection, ~6 min)
+
+Results: benchmarks/results/bench_fullbody.json (or --json PATH), see benchmarks/common.py.
 """
 
 import argparse
@@ -49,6 +51,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 #: the tree before the fast full-body loop (issue 10): "today's path"
 OLD_REV = "a565735"
 PATHS = ("old", "new/python", "new/c", "old/c")
+#: the paths run by default (old/c needs an --old-rev that has the loop build: not OLD_REV)
+DEFAULT_PATHS = ("old", "new/python", "new/c")
 DESIGN_D = {"name": "D", "mpc.schedule": "table2_3", "mpc.solve_period": 0.002,
             "walk.n_steps": 8, "walk.stride": 0.2, "robot.model": "talos"}
 PUSH = {"name": "push9Ns", "pushes": [{"t": 2.0, "force": [0, 90], "duration": 0.1}]}
@@ -224,8 +228,8 @@ def main():
     ap.add_argument("--no-push", action="store_true")
     ap.add_argument("--boundary", action="store_true")
     ap.add_argument("--ablation", action="store_true")
-    ap.add_argument("--json", action="store_true")
-    ap.add_argument("--paths", default=",".join(PATHS),
+    ap.add_argument("--json", help="results file (default benchmarks/results/bench_fullbody.json)")
+    ap.add_argument("--paths", default=",".join(DEFAULT_PATHS),
                     help=f"comma-separated subset of {', '.join(PATHS)}")
     ap.add_argument("--old-rev", default=OLD_REV, help="git revision of the old path")
     ap.add_argument("--duration", type=float, default=None, help="simulated time [s]")
@@ -239,11 +243,15 @@ def main():
     a = ap.parse_args()
     if a.worker:
         return worker(a.worker, json.loads(a.scenario_json), a.pkg, a.clock)
+    # not at the top: a worker must not import this tree's package before its own (old trees)
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from common import Results
     paths = [p for p in a.paths.split(",") if p]
     if unknown := set(paths) - set(PATHS):
         ap.error(f"unknown paths {sorted(unknown)}")
     scenarios = ["nominal"] + ([] if a.no_push else ["push"])
     scenarios += list(ABLATION) if a.ablation else []
+    res = Results(__file__, a.json)
     out = {}
     with tempfile.TemporaryDirectory(prefix="bench_fullbody_") as tmp:
         tmp = pathlib.Path(tmp)
@@ -273,8 +281,49 @@ def main():
             print(f"[boundary {name}] survives {b['impulse_Ns']} N s, falls at "
                   f"{b.get('fall_impulse_Ns')} N s; runs {b['runs']}")
             out[f"boundary {name}"] = b
-    if a.json:
-        print(json.dumps(out, default=str))
+    record(res, out, a)
+    res.write()
+
+
+def record(res, out: dict, a) -> None:
+    """The runs, the ratios (medians over the repetitions) and the boundaries as tables."""
+    from common import sig
+    what = (f"design D on TALOS, {a.duration or 11} s of the walk, each walk in its own process, "
+            f"{a.clock} clock")
+    runs = res.table(f"Every walk: {what}", [
+        "scenario", "path", "completed", "RTF", "physics [s]", "IK [s]", "COM ref [s]",
+        "MPC [s]", "rest [s]", "controller / physics", "CP err rms [mm]"], notes=[
+        "RTF: simulated time / (wall time - setup); controller: the loop's time outside "
+        "DART's step; old: the tree of --old-rev with the Python MPC, old/c: with its own C "
+        "step."])
+    med = ", median of the repetitions" if a.repeat > 1 else ""
+    ratios = res.table(f"Ratios per scenario{med}",
+                       ["scenario", "path", "controller / physics", "RTF", "RTF / old",
+                        "ceiling"], notes=[
+        "RTF / old: the real-time factor over the old path's (over old/c's for new/c when "
+        "old/c ran); ceiling: the ratio physics leaves (the old run's busy time over this "
+        "path's physics time: the ratio if the controller cost nothing)."])
+    for sc, o in out.items():
+        if sc.startswith("boundary"):
+            continue
+        for k, rep in enumerate(o.get("all_runs", [o["runs"]])):
+            label = sc if a.repeat == 1 else f"{sc} #{k + 1}"
+            for p, m in rep.items():
+                s = split(m)
+                runs.append([label, p, f"{m['steps_completed']}/{m['n_steps']}"
+                             + (" fell" if m["fell"] else ""), sig(s["rtf"]),
+                             sig(s["physics"]), sig(s["ik"]), sig(s["com_ref"]), sig(s["mpc"]),
+                             sig(s["rest"]), sig(s["controller"] / s["physics"]),
+                             sig(m["cp_err_rms_mm"])])
+        for p, r in o.get("median", o["ratios"]).items():
+            ratios.append([sc, p, sig(r["controller_over_physics"]), sig(r["rtf"]),
+                           sig(r.get("rtf_over_old")), sig(r.get("rtf_over_old_ceiling"))])
+    bounds = [[k.removeprefix("boundary "), b["impulse_Ns"], b.get("fall_impulse_Ns"),
+               len(b["runs"]) if isinstance(b["runs"], list) else b["runs"]]
+              for k, b in out.items() if k.startswith("boundary")]
+    if bounds:
+        res.table("Push boundary (bisection, new path)", ["direction", "survives [N s]",
+                                                          "falls at [N s]", "runs"], bounds)
 
 
 if __name__ == "__main__":

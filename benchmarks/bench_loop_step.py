@@ -7,6 +7,8 @@ them through ctypes, the two libraries alternating round by round. Per-call time
 ctypes call, the same for both.
 
     taskset -c 1 .venv/bin/python benchmarks/bench_loop_step.py [--designs C,D] [--rounds 5]
+
+Results: benchmarks/results/bench_loop_step.json (or --json PATH), see benchmarks/common.py.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import DESIGNS, closed_loop_inputs, machine  # noqa: E402
+from common import DESIGNS, Results, closed_loop_inputs, machine, sig  # noqa: E402
 
 from workbench.codegen import generate_package  # noqa: E402
 from workbench.codegen.cache import BuildCache  # noqa: E402
@@ -53,7 +55,17 @@ def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--designs", default="C,D")
     ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--json", help="results file (default benchmarks/results/bench_loop_step.json)")
     args = ap.parse_args(argv)
+    res = Results(__file__, args.json, argv)
+    table = res.table(
+        f"cpmpc_step of the sized loop build against the design's package, median over "
+        f"{args.rounds} alternating rounds",
+        ["design", "ticks", "package [us]", "sized [us]", "sized / package", "p99 package [us]",
+         "p99 sized [us]", "max abs(dP) [m]"],
+        notes=["Per call, ctypes included, on the QP inputs of the design's nominal and pushed "
+               "11 s walks in solve order; sized / package near 1: the run-time sizes cost the "
+               "step nothing measurable. The statuses of both are equal (checked)."])
     print(f"# machine: {machine()}; median over {args.rounds} alternating rounds")
     print(f"{'design':6} {'ticks':>6} {'package us':>10} {'sized us':>9} {'sized/pkg':>9} "
           f"{'p99 pkg':>8} {'p99 sized':>9} {'max |dP| m':>10}")
@@ -87,8 +99,12 @@ def main(argv=None) -> None:
             print(f"{name:6} {len(inputs):6d} {med['package']:10.2f} {med['sized']:9.2f} "
                   f"{med['sized'] / med['package']:8.3f}x {p99['package']:8.2f} "
                   f"{p99['sized']:9.2f} {dP:10.1e}")
+            table.append([name, len(inputs), sig(med["package"]), sig(med["sized"]),
+                          sig(med["sized"] / med["package"]), sig(p99["package"]),
+                          sig(p99["sized"]), sig(dP, 2)])
     print("# per call, ctypes included; sized/pkg near 1: the run-time sizes cost the step "
           "nothing measurable")
+    res.write()
 
 
 if __name__ == "__main__":

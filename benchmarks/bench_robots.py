@@ -12,6 +12,8 @@ fresh process one after the other (the machine is shared: the RTF is the wall cl
 
     .venv/bin/python benchmarks/bench_robots.py                 # all robots, nominal and push
     .venv/bin/python benchmarks/bench_robots.py --robots g1,icub --no-push
+
+Results: benchmarks/results/bench_robots.json (or --json PATH), see benchmarks/common.py.
 """
 
 import argparse
@@ -66,10 +68,26 @@ def main() -> None:
     ap.add_argument("--n-steps", type=int, default=8)
     ap.add_argument("--worker")
     ap.add_argument("--push", action="store_true")
+    ap.add_argument("--json", help="results file (default benchmarks/results/bench_robots.json)")
     a = ap.parse_args()
     if a.worker:
         worker(a.worker, a.push, a.n_steps)
         return
+    # not at the top: a worker must not import this tree's package before its own (old trees)
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from common import Results, sig
+    res = Results(__file__, a.json)
+    table = res.table(
+        f"Design D, {a.n_steps} steps, each shipped robot in DART (Python MPC step, each walk in "
+        f"a fresh process)", ["robot", "mass [kg]", "stride [m]", "scenario", "fell",
+                              "CP err rms [mm]", "RTF", "physics [us/tick]",
+                              "controller [us/tick]", "controller / physics"],
+        notes=[f"push: {PUSH_PER_KG} N s per kg of the robot sideways at 2 s over 0.1 s; RTF: "
+               "simulated time / loop wall time (the wall clock of a shared machine: compare "
+               "within a run); controller: IK + COM reference + MPC."])
+    model = res.table("The model check's numbers (IK, `workbench.report.model_check`)",
+                      ["robot", "standing COM height reachable [m]", "model's COM height [m]",
+                       "largest stride, 4 steps [m]"])
     from workbench.report.model_check import _design, com_range, largest_stride
     from workbench.sim.dart_world import DartWorld
     from workbench.sim.ik import KinematicModel
@@ -86,11 +104,14 @@ def main() -> None:
         big = largest_stride(world, robot)
         facts.append(f"{robot}: COM height reachable standing {rng[0]:.2f} - {rng[1]:.2f} m "
                      f"(model {spec.com_height} m), largest stride {big:.3f} m (IK, 4 steps)")
+        model.append([robot, f"{rng[0]:.2f} - {rng[1]:.2f}", spec.com_height, sig(big)])
         for push in ((False,) if a.no_push else (False, True)):
             m = run_one(robot, push, a.n_steps)
             name = "push" if push else "nominal"
             if "error" in m:
                 print(f"{robot:<6} {'':>5} {STRIDES[robot]:>6.2f} {name:<8} error: {m['error']}")
+                table.append([robot, None, STRIDES[robot], name, f"error: {m['error']}"]
+                             + [None] * 5)
                 continue
             ticks = m["sim_time_s"] / 1e-3
             phys = m["time_physics_s"] / ticks * 1e6
@@ -99,8 +120,12 @@ def main() -> None:
             print(f"{robot:<6} {m['mass_kg']:>5.1f} {STRIDES[robot]:>6.2f} {name:<8} {fell:<5} "
                   f"{m['cp_err_rms_mm']:>6.1f} {m['rtf']:>5.2f} {phys:>7.0f} {ctrl:>7.0f} "
                   f"{ctrl / phys:>9.2f}")
+            table.append([robot, sig(m["mass_kg"]), STRIDES[robot], name, fell,
+                          sig(m["cp_err_rms_mm"]), sig(m["rtf"]), sig(phys), sig(ctrl),
+                          sig(ctrl / phys)])
     print()
     print("\n".join(facts))
+    res.write()
 
 
 if __name__ == "__main__":

@@ -17,6 +17,9 @@
 
     .venv/bin/python benchmarks/bench_runner.py --cold-sweep studies/schedule_sweep.toml \
         --tree old=/tmp/old [--rounds 1]
+
+Results: benchmarks/results/bench_runner.json (bench_runner_cold_sweep.json with --cold-sweep;
+or --json PATH), see benchmarks/common.py.
 """
 
 from __future__ import annotations
@@ -32,7 +35,10 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.study import DaskExecutor, LocalExecutor, Store, parse_study, run_study
+sys.path.insert(0, str(Path(__file__).parent))
+from common import RESULTS, Results, sig  # noqa: E402
+
+from workbench.study import DaskExecutor, LocalExecutor, Store, parse_study, run_study  # noqa: E402
 
 TIMING = ("qp_solve_median_us", "qp_solve_max_us", "wall_s")
 SCHEDULES = ["uniform_40ms_x40", "uniform_80ms_x20", "table1", "table2_3"]
@@ -80,7 +86,7 @@ def cli_run_wall(tree: Path, study: Path, out: Path, cache: Path,
             r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
 
 
-def cold_sweep(study: Path, trees: list[str], rounds: int) -> None:
+def cold_sweep(study: Path, trees: list[str], rounds: int, res: Results) -> None:
     """Part 4 of the module docstring."""
     here = Path(__file__).resolve().parents[1]
     others = [(lb, Path(d).resolve()) for lb, d in (t.split("=", 1) for t in trees)]
@@ -102,11 +108,21 @@ def cold_sweep(study: Path, trees: list[str], rounds: int) -> None:
                 print(f"round {r + 1}: {label}: {w:.2f} s wall, {c:.2f} s CPU", flush=True)
     print(f"{study.name}, 2 workers, report included, median of {rounds} round(s) "
           "(CPU: user + system of the command and its workers; less sensitive to other load):")
+    table = res.table(
+        f"workbench run {study.name} --workers 2, report included, median of {rounds} round(s)",
+        ["tree", "wall [s]", "CPU [s]"] + [f"{lb} / this, wall" for lb, _ in others]
+        + [f"{lb} / this, CPU" for lb, _ in others],
+        notes=["CPU: user + system of the command and its workers (less sensitive to other "
+               "load); new: this tree with a fresh build cache, then with that cache filled."])
+    med = [{k: float(np.median([x[i] for x in v])) for k, v in runs.items()} for i in (0, 1)]
     for i, what in ((0, "wall"), (1, "CPU")):
-        med = {k: float(np.median([x[i] for x in v])) for k, v in runs.items()}
-        for k, v in med.items():
+        for k, v in med[i].items():
             print(f"  {what:4} {k:22} {v:7.2f} s" + "".join(
-                f"   {lb} / this: {med[lb] / v:.2f}x" for lb, _ in others if k != lb))
+                f"   {lb} / this: {med[i][lb] / v:.2f}x" for lb, _ in others if k != lb))
+    for k in runs:
+        table.append([k, sig(med[0][k]), sig(med[1][k])]
+                     + [None if k == lb else sig(med[i][lb] / med[i][k])
+                        for i in (0, 1) for lb, _ in others])
 
 
 def main() -> None:
@@ -117,10 +133,22 @@ def main() -> None:
                     help="time STUDY's cold run against --tree checkouts (part 4) instead")
     ap.add_argument("--tree", action="append", default=[], metavar="LABEL=DIR")
     ap.add_argument("--rounds", type=int, default=1)
+    ap.add_argument("--json", help="results file (default benchmarks/results/bench_runner.json, "
+                    "bench_runner_cold_sweep.json with --cold-sweep)")
     args = ap.parse_args()
     if args.cold_sweep:
-        cold_sweep(args.cold_sweep, args.tree, args.rounds)
+        res = Results(__file__, args.json or RESULTS / "bench_runner_cold_sweep.json")
+        cold_sweep(args.cold_sweep, args.tree, args.rounds, res)
+        res.write()
         return
+    res = Results(__file__, args.json)
+    table = res.table(
+        f"A {args.designs}-design nominal study (11 s walks), local workers and Dask",
+        ["executor", "wall [s]", "designs' compute [s]", "overhead [%]", "speed-up vs 1 worker",
+         "designs with results", "metrics differing from local"],
+        notes=["overhead: (wall x workers - the jobs' own wall times) / the jobs' wall times, "
+               "worker start-up included; metrics differing: the Dask run's metric values "
+               "(timings excluded) against the 2-worker local run's."])
     study = parse_study(study_text(args.designs), "bench_runner")
     n = len(study.designs)
     print(f"{n} designs x 1 scenario (nominal 11 s walk); cores: {os.cpu_count()}; "
@@ -139,6 +167,11 @@ def main() -> None:
               f"{compute1 / w1 * 100:.0f} % / {compute2 / (2 * w2) * 100:.0f} %; a design's "
               f"compute with 2 workers / with 1: {compute2 / compute1:.2f} (> 1: the cores are "
               "shared)")
+        table.append(["local, 1 worker", sig(w1), sig(compute1),
+                      sig((w1 - compute1) / compute1 * 100, 2), 1.0, f"{len(rows1)}/{n}", None])
+        table.append(["local, 2 workers", sig(w2), sig(compute2),
+                      sig((2 * w2 - compute2) / compute2 * 100, 2), sig(w1 / w2),
+                      f"{len(rows2)}/{n}", None])
         if not args.no_dask:
             from distributed import LocalCluster
 
@@ -152,7 +185,10 @@ def main() -> None:
                         diffs += 1
             print(f"Dask LocalCluster (2 workers): {wd:7.2f} s wall; designs with results: "
                   f"{len(rowsd)}/{n}; metric values differing from the local run: {diffs}")
+            table.append(["Dask LocalCluster, 2 workers", sig(wd), None, None, sig(w1 / wd),
+                          f"{len(rowsd)}/{n}", diffs])
     print(f"load average after: {os.getloadavg()[0]:.2f}")
+    res.write()
 
 
 if __name__ == "__main__":

@@ -14,6 +14,9 @@ CPU time (the CPU time leaves out what other processes of a shared machine take)
 after / before, and whether the traces are bit-identical.
 
     taskset -c 0 .venv/bin/python benchmarks/bench_walk.py --compare-before HEAD~2 --repeat 21
+
+Results: benchmarks/results/bench_walk.json (bench_walk_compare.json with --compare-before; or
+--json PATH), see benchmarks/common.py.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
-from common import DESIGNS, PUSH, machine  # noqa: E402
+from common import DESIGNS, PUSH, RESULTS, Results, machine, sig  # noqa: E402
 
 from workbench.codegen.cache import BuildCache  # noqa: E402
 from workbench.codegen.loop import CompiledLoopController  # noqa: E402
@@ -62,9 +65,14 @@ def nominal_before(rev: str):
     return mod.simulate_nominal
 
 
-def compare_before(rev: str, designs: list, repeat: int, cache) -> None:
+def compare_before(rev: str, designs: list, repeat: int, cache, res: Results) -> None:
     """This tree's walk against rev's on the C step, interleaved; medians and the ratio."""
     before = nominal_before(rev)
+    table = res.table(
+        f"11 s walks on the C step, simulate_nominal of this tree against {rev}'s, median of "
+        f"{repeat} interleaved",
+        ["walk", "before [ms]", "after [ms]", "after / before", "CPU before [ms]",
+         "CPU after [ms]", "CPU after / before", "traces bit-identical"])
     print(f"# 11 s walks on the C step, simulate_nominal now against {rev}, median of {repeat} "
           f"interleaved, machine: {machine()}")
     print(f"{'design':6} {'before ms':>9} {'after ms':>9} {'ratio':>6} {'CPU before':>10} "
@@ -96,8 +104,12 @@ def compare_before(rev: str, designs: list, repeat: int, cache) -> None:
             label = name + ("+push" if sc else "")
             print(f"{label:6} {wb * 1e3:9.2f} {wa * 1e3:9.2f} {wa / wb:6.3f} {cb * 1e3:10.2f} "
                   f"{ca * 1e3:9.2f} {ca / cb:6.3f} {str(same):>9}")
-    print(f"# median of the ratios after / before: wall {float(np.median(ratios)):.3f}, CPU "
-          f"{float(np.median(cpu_ratios)):.3f} (ms: medians per walk)")
+            table.append([label, sig(wb * 1e3), sig(wa * 1e3), sig(wa / wb), sig(cb * 1e3),
+                          sig(ca * 1e3), sig(ca / cb), same])
+    line = (f"median of the ratios after / before: wall {float(np.median(ratios)):.3f}, CPU "
+            f"{float(np.median(cpu_ratios)):.3f} (ms: medians per walk)")
+    print(f"# {line}")
+    res.note(line)
 
 
 def main(argv=None):
@@ -107,10 +119,25 @@ def main(argv=None):
     ap.add_argument("--cold", action="store_true", help="a fresh build cache (builds counted)")
     ap.add_argument("--compare-before", metavar="REV",
                     help="time simulate_nominal against git revision REV's (C step) instead")
+    ap.add_argument("--json", help="results file (default benchmarks/results/bench_walk.json, "
+                    "bench_walk_compare.json with --compare-before)")
     args = ap.parse_args(argv)
     cache = BuildCache(Path(tempfile.mkdtemp()) / "cache") if args.cold else BuildCache()
     if args.compare_before:
-        return compare_before(args.compare_before, args.designs.split(","), args.repeat, cache)
+        res = Results(__file__, args.json or RESULTS / "bench_walk_compare.json", argv)
+        compare_before(args.compare_before, args.designs.split(","), args.repeat, cache, res)
+        res.write()
+        return
+    res = Results(__file__, args.json, argv)
+    table = res.table(
+        f"11 s nominal (and pushed) walk, Python MPC against the compiled C step, median of "
+        f"{args.repeat}" + (", a fresh build cache" if args.cold else ""),
+        ["walk", "solves", "Python [s]", "Python walks/s", "C [s]", "C walks/s", "C / Python",
+         "build [s]", "C tick [us]", "max abs(dxi) [m]"],
+        notes=["C / Python: walks per second of the C step over the Python MPC's (the Python "
+               "walk builds its CasADi QP each time); build: the loop build of the design, "
+               "shown on its first walk; C tick: median of the whole C tick (reference, rows, "
+               "QP); max abs(dxi): the largest CP difference between the two walks."])
     print(f"# 11 s nominal walk (and pushed), median of {args.repeat}, machine: {machine()}")
     print(f"{'design':6} {'solves':>6} {'python s':>9} {'walks/s':>8} {'C s':>7} {'walks/s':>8} "
           f"{'ratio':>6} {'build s':>8} {'C tick us':>9} {'max |dxi| m':>11}")
@@ -128,8 +155,12 @@ def main(argv=None):
             print(f"{label:6} {rp.metrics['n_solves']:6d} {wp:9.3f} {1 / wp:8.2f} {wc:7.3f} "
                   f"{1 / wc:8.2f} {wp / wc:5.1f}x {build:8.2f} "
                   f"{np.median(rc.trace['solve_time']) * 1e6:9.1f} {dxi:11.1e}")
+            table.append([label, int(rp.metrics["n_solves"]), sig(wp), sig(1 / wp), sig(wc),
+                          sig(1 / wc), sig(wp / wc), sig(build),
+                          sig(np.median(rc.trace["solve_time"]) * 1e6), sig(dxi, 2)])
             build = 0.0
     print("# ratio = C walks/s / Python walks/s; the Python walk builds its CasADi QP each time")
+    res.write()
 
 
 if __name__ == "__main__":
