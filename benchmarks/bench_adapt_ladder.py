@@ -238,7 +238,9 @@ def record(res: Results, out: dict, a, lim: dict, cs: dict) -> None:
                "commanded ZMP's largest distance outside the true support on the survived "
                "rungs; saturated: the time the plant held the applied ZMP on the support's "
                "edge; capture limit: `workbench.sim.capture.capture_limit_of` for the mode's "
-               "freedom (an upper bound)."])
+               "freedom (an upper bound).",
+               f"A ladder stops at the first rung that diverges or at --top ({a.top} m/s): a "
+               "boundary at the top is at least that."])
     for key, rows in out["ladders"].items():
         mode, name = key.rsplit(" ", 1)
         mono, best = boundary(rows)

@@ -251,7 +251,7 @@ def main():
         ap.error(f"unknown paths {sorted(unknown)}")
     scenarios = ["nominal"] + ([] if a.no_push else ["push"])
     scenarios += list(ABLATION) if a.ablation else []
-    res = Results(__file__, a.json)
+    results = Results(__file__, a.json)
     out = {}
     with tempfile.TemporaryDirectory(prefix="bench_fullbody_") as tmp:
         tmp = pathlib.Path(tmp)
@@ -281,8 +281,8 @@ def main():
             print(f"[boundary {name}] survives {b['impulse_Ns']} N s, falls at "
                   f"{b.get('fall_impulse_Ns')} N s; runs {b['runs']}")
             out[f"boundary {name}"] = b
-    record(res, out, a)
-    res.write()
+    record(results, out, a)
+    results.write()
 
 
 def record(res, out: dict, a) -> None:

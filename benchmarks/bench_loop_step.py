@@ -57,8 +57,8 @@ def main(argv=None) -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--json", help="results file (default benchmarks/results/bench_loop_step.json)")
     args = ap.parse_args(argv)
-    res = Results(__file__, args.json, argv)
-    table = res.table(
+    results = Results(__file__, args.json, argv)
+    table = results.table(
         f"cpmpc_step of the sized loop build against the design's package, median over "
         f"{args.rounds} alternating rounds",
         ["design", "ticks", "package [us]", "sized [us]", "sized / package", "p99 package [us]",
@@ -104,7 +104,7 @@ def main(argv=None) -> None:
                           sig(p99["sized"]), sig(dP, 2)])
     print("# per call, ctypes included; sized/pkg near 1: the run-time sizes cost the step "
           "nothing measurable")
-    res.write()
+    results.write()
 
 
 if __name__ == "__main__":
