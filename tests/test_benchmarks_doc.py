@@ -41,7 +41,7 @@ def test_every_benchmark_script_runs_in_make_and_writes_a_stored_result():
     # and the page lists exactly these commands, under their target
     doc = (ROOT / "docs" / "benchmarks.md").read_text()
     for target, cmds in commands.items():
-        block = doc.split(f"`make {target}` (", 1)[1].split("```sh\n", 1)[1].split("```", 1)[0]
+        block = doc.split(f"`make {target}`: ", 1)[1].split("```sh\n", 1)[1].split("```", 1)[0]
         assert block.splitlines() == cmds
 
 
