@@ -45,51 +45,57 @@ def test_saved_figures_are_palette_pngs_close_to_matplotlibs_and_lighter(tmp_pat
     assert path.stat().st_size < 0.6 * len(buf.getvalue())
 
 
-def _entry(design: str, boundary: float, key: str = "nominal +y at 2.0 s"):
+def _entry(design: str, boundary: float, key: str = "nominal +y at 2.0 s", top: bool = False):
     from workbench.report.analysis import Boundary
 
     return Boundary(key=key, stage="nominal", direction="+y", t=2.0, design=design,
-                    boundary=boundary, first_fail=(boundary + 0.05, None), largest=object())
+                    boundary=boundary, first_fail=None if top else (boundary + 0.02, None),
+                    largest=object())
 
 
-def test_the_push_boundary_figure_of_a_search_shows_its_largest_boundaries(tmp_path):
+def _drawn_axes(fn, *args, **kwargs):
+    """The axes `fn` draws on (plt.subplots watched), and fn's return value."""
     import matplotlib.pyplot as plt
 
-    from workbench.report import figures
+    drawn, real = [], plt.subplots
 
-    n, cap = 200, figures.MAX_BOUNDARY_DESIGNS
-    rng = np.random.default_rng(1)
-    values = rng.uniform(0.05, 0.5, n)
-    entries = {"nominal +y at 2.0 s": [_entry(f"d{i:03d}", v) for i, v in enumerate(values)]}
-    drawn = []
-    real_subplots = plt.subplots
-
-    def spy(*args, **kwargs):
-        fig, ax = real_subplots(*args, **kwargs)
+    def spy(*a, **kw):
+        fig, ax = real(*a, **kw)
         drawn.append(ax)
         return fig, ax
 
     plt.subplots = spy
     try:
-        png = figures.push_boundary_figure(entries, tmp_path / "push_boundary.png")
+        out = fn(*args, **kwargs)
     finally:
-        plt.subplots = real_subplots
-    ax = drawn[0]
+        plt.subplots = real
+    return drawn[0], out
+
+
+def test_the_push_boundary_figure_of_a_search_counts_the_designs_at_each_boundary(tmp_path):
+    """A search's hundreds of designs made a figure 68870 px wide: now, past
+    MAX_BOUNDARY_DESIGNS, the bars count the designs at each boundary of each group (against
+    numpy's count of the same draws), and the figure stays a page wide."""
+    from workbench.report import figures
+
+    n = 300
+    rng = np.random.default_rng(1)
+    rungs = np.round(np.arange(0.02, 0.22, 0.02), 2)
+    draws = {k: rng.choice(rungs, n) for k in ("nominal +y at 2.0 s", "nominal -y at 2.0 s")}
+    entries = {k: [_entry(f"d{i:03d}", float(v), k, top=(v == rungs[-1]))
+                   for i, v in enumerate(vals)] for k, vals in draws.items()}
+    ax, png = _drawn_axes(figures.push_boundary_figure, entries,
+                          tmp_path / "push_boundary.png")
     labels = [t.get_text() for t in ax.get_xticklabels()]
-    best = [f"d{i:03d}" for i in np.argsort(-values)[:cap]]
-    assert labels == best  # the largest boundaries, largest first
-    heights = [p.get_height() for p in ax.patches]
-    np.testing.assert_allclose(heights, np.sort(values)[::-1][:cap])
-    assert f"the {cap} designs of the largest boundaries, of {n}" in ax.get_title()
+    assert labels == [f"{v:g}" for v in rungs[:-1]] + [f">= {rungs[-1]:g}"]
+    heights = np.array([p.get_height() for p in ax.patches]).reshape(2, len(rungs))
+    for row, vals in zip(heights, draws.values()):
+        np.testing.assert_array_equal(row, [np.sum(vals == r) for r in rungs])
+    assert f"{n} designs" in ax.get_title()
     w, h = Image.open(png).size
-    assert w <= (0.9 * cap + 2) * 100 + 1 and h <= 400
-    # a study of few designs: every one drawn, in its order, no note
+    assert w <= 1600 and h <= 400, (w, h)
+    # a study of few designs: a bar per design, in its order
     few = {"k": [_entry(d, v, "k") for d, v in (("B", 0.2), ("A", 0.3))]}
-    drawn.clear()
-    plt.subplots = spy
-    try:
-        figures.push_boundary_figure(few, tmp_path / "few.png")
-    finally:
-        plt.subplots = real_subplots
-    assert [t.get_text() for t in drawn[0].get_xticklabels()] == ["B", "A"]
-    assert "designs of the largest" not in drawn[0].get_title()
+    ax, _ = _drawn_axes(figures.push_boundary_figure, few, tmp_path / "few.png")
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["B", "A"]
+    np.testing.assert_allclose([p.get_height() for p in ax.patches], [0.2, 0.3])

@@ -25,8 +25,8 @@ from workbench.report.analysis import pareto_front
 
 #: colours of a saved figure's palette (`save_png`)
 PALETTE = 256
-#: designs drawn in the push-boundary figure at most (the largest boundaries; the report's
-#: tables list every design)
+#: designs the push-boundary figure draws a bar each for, at most (more: how many designs
+#: reach each boundary, `boundary_counts_figure`; the report's tables list every design)
 MAX_BOUNDARY_DESIGNS = 30
 
 
@@ -251,25 +251,16 @@ def push_boundary_figure(entries: dict, path: Path) -> Path:
     """Grouped bars: the push boundary [m/s] of each design, one bar per stage and direction
     (`entries`: key -> its `analysis.Boundary` entries); a bar at the top of the ladder is
     marked ">=", one below its smallest push "< x". More than `MAX_BOUNDARY_DESIGNS` designs
-    (a search): the designs of the largest boundaries (over the stages and directions), in
-    that order, the figure's title says how many of how many."""
+    (a search, whose bars would not be read): how many designs reach each boundary instead
+    (`boundary_counts_figure`)."""
     designs = list(dict.fromkeys(e.design for v in entries.values() for e in v))
-    n_all = len(designs)
-    if n_all > MAX_BOUNDARY_DESIGNS:
-        best: dict[str, float] = {}
-        for v in entries.values():
-            for e in v:
-                best[e.design] = max(best.get(e.design, -np.inf), e.boundary)
-        designs = sorted(designs, key=lambda d: -best[d])[:MAX_BOUNDARY_DESIGNS]
+    if len(designs) > MAX_BOUNDARY_DESIGNS:
+        return boundary_counts_figure(entries, path)
     keys = list(entries)
     width = 0.8 / max(len(keys), 1)
     fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(designs) + 2), 3.8))
     x = np.arange(len(designs))
     top = max([e.boundary for v in entries.values() for e in v] + [1e-3])
-    notes = []
-    if n_all > len(designs):
-        notes.append(f"the {len(designs)} designs of the largest boundaries, of {n_all} (the "
-                     "tables list every design)")
     for i, k in enumerate(keys):
         by = {e.design: e for e in entries[k]}
         xs = x + (i - (len(keys) - 1) / 2) * width
@@ -283,11 +274,42 @@ def push_boundary_figure(entries: dict, path: Path) -> Path:
     ax.set_ylabel("push boundary [m/s]")
     ax.set_ylim(0, top * 1.15)
     ax.grid(alpha=0.3, axis="y")
-    if any(e.at_top or e.at_bottom for v in entries.values() for e in v if e.design in designs):
-        notes.append(">=: every push tried survived (top of the ladder); < x: the smallest "
-                     "push x already failed")
-    if notes:
-        ax.set_title("\n".join(notes), fontsize=7)
+    if any(e.at_top or e.at_bottom for v in entries.values() for e in v):
+        ax.set_title(">=: every push tried survived (top of the ladder); < x: the smallest "
+                     "push x already failed", fontsize=7)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    save_png(fig, path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def boundary_counts_figure(entries: dict, path: Path) -> Path:
+    """Grouped bars: for each push boundary a design reached (x, as the ladder bounds it:
+    "< 0.1", "0.16", ">= 1.2", in the order of the boundaries), how many designs reached it
+    (y), one bar per stage and direction (`entries`: key -> its `analysis.Boundary`
+    entries). The push-boundary figure of a study of many designs: the report's tables name
+    every design."""
+    slots = sorted({(e.boundary, e.at_bottom, e.text) for v in entries.values() for e in v},
+                   key=lambda s: (s[0], not s[1]))
+    index = {s: i for i, s in enumerate(slots)}
+    keys = list(entries)
+    width = 0.8 / max(len(keys), 1)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(slots) + 2), 3.8))
+    x = np.arange(len(slots))
+    for i, k in enumerate(keys):
+        counts = np.zeros(len(slots), int)
+        for e in entries[k]:
+            counts[index[(e.boundary, e.at_bottom, e.text)]] += 1
+        ax.bar(x + (i - (len(keys) - 1) / 2) * width, counts, width, label=k)
+    ax.set_xticks(x, [s[2] for s in slots], rotation=45, ha="right", fontsize=8)
+    ax.set_xlabel("push boundary [m/s]")
+    ax.set_ylabel("designs")
+    ax.grid(alpha=0.3, axis="y")
+    n = len({e.design for v in entries.values() for e in v})
+    ax.set_title(f"{n} designs: how many reach each push boundary (the tables name them; "
+                 ">= x: every push tried survived, < x: the smallest push x already failed)",
+                 fontsize=7)
     ax.legend(fontsize=7)
     fig.tight_layout()
     save_png(fig, path, dpi=100)
