@@ -1,8 +1,14 @@
 """Report figures: Pareto fronts, CP/ZMP traces (the paper's Figs. 5-7), QP solutions over time
-(Figs. 11-12) and push boundaries. Drawing only: what to draw comes from `analysis`."""
+(Figs. 11-12) and push boundaries. Drawing only: what to draw comes from `analysis`.
+
+Every figure is written by `save_png`: a palette PNG of at most `PALETTE` colours (a plot has
+few colours; its anti-aliased edges are what fill a true-colour PNG), about a third of the bytes
+of matplotlib's RGBA file, so that the committed reports stay light.
+"""
 
 from __future__ import annotations
 
+import io
 import multiprocessing as mp
 import os
 from concurrent.futures import Future, ProcessPoolExecutor
@@ -13,8 +19,37 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from PIL import Image
 
 from workbench.report.analysis import pareto_front
+
+#: colours of a saved figure's palette (`save_png`)
+PALETTE = 256
+#: designs the push-boundary figure draws a bar each for, at most (more: how many designs
+#: reach each boundary, `boundary_counts_figure`; the report's tables list every design)
+MAX_BOUNDARY_DESIGNS = 30
+
+
+def save_png(fig, path: Path, dpi: float, **kwargs) -> Path:
+    """Write `fig` to `path` as a palette PNG (`PALETTE` colours, no dithering: the lines and
+    text keep their colours; the anti-aliased edges take the nearest of the palette).
+
+    Args:
+        fig: the matplotlib figure (its background opaque, as every report figure's).
+        path: the PNG file to write.
+        dpi: the resolution [dots per inch] of `fig.savefig`.
+        kwargs: more `fig.savefig` options (``bbox_inches``, ``pad_inches``).
+
+    Returns:
+        path."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, **kwargs)
+    buf.seek(0)
+    with Image.open(buf) as im:
+        rgb = im.convert("RGB")
+    rgb.quantize(colors=PALETTE, method=Image.Quantize.FASTOCTREE,
+                 dither=Image.Dither.NONE).save(path, format="PNG", optimize=True)
+    return path
 
 
 class FigurePool:
@@ -147,7 +182,7 @@ def pareto_figure(series: dict[str, list[tuple[float, float, str]]], xlabel: str
     fig.subplots_adjust(left=0.11, right=0.97, bottom=0.11, top=0.97)
     fig.canvas.draw()
     place_labels(ax, pts_all, labels, obstacles=[leg.get_window_extent().extents])
-    fig.savefig(path, dpi=110, bbox_inches="tight", pad_inches=0.1)  # long tick labels fit
+    save_png(fig, path, dpi=110, bbox_inches="tight", pad_inches=0.1)  # long tick labels fit
     plt.close(fig)
     return path
 
@@ -178,7 +213,7 @@ def cp_zmp_figure(trace: dict, title: str, path: Path) -> Path:
     axes[1, 1].set_xlabel("t [s]")
     fig.suptitle(title, fontsize=10)
     fig.subplots_adjust(left=0.085, right=0.99, bottom=0.09, top=0.92, wspace=0.22, hspace=0.08)
-    fig.savefig(path, dpi=100)  # fixed margins, as `pareto_figure`
+    save_png(fig, path, dpi=100)  # fixed margins, as `pareto_figure`
     plt.close(fig)
     return path
 
@@ -207,7 +242,7 @@ def qp_solution_figure(trace: dict, title: str, path: Path, horizon: float | Non
     axes[0].set_ylabel("time ahead in the horizon [s]")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_png(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -215,8 +250,12 @@ def qp_solution_figure(trace: dict, title: str, path: Path, horizon: float | Non
 def push_boundary_figure(entries: dict, path: Path) -> Path:
     """Grouped bars: the push boundary [m/s] of each design, one bar per stage and direction
     (`entries`: key -> its `analysis.Boundary` entries); a bar at the top of the ladder is
-    marked ">=", one below its smallest push "< x"."""
+    marked ">=", one below its smallest push "< x". More than `MAX_BOUNDARY_DESIGNS` designs
+    (a search, whose bars would not be read): how many designs reach each boundary instead
+    (`boundary_counts_figure`)."""
     designs = list(dict.fromkeys(e.design for v in entries.values() for e in v))
+    if len(designs) > MAX_BOUNDARY_DESIGNS:
+        return boundary_counts_figure(entries, path)
     keys = list(entries)
     width = 0.8 / max(len(keys), 1)
     fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * len(designs) + 2), 3.8))
@@ -240,7 +279,40 @@ def push_boundary_figure(entries: dict, path: Path) -> Path:
                      "push x already failed", fontsize=7)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    save_png(fig, path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def boundary_counts_figure(entries: dict, path: Path) -> Path:
+    """Grouped bars: for each push boundary a design reached (x, as the ladder bounds it:
+    "< 0.1", "0.16", ">= 1.2", in the order of the boundaries), how many designs reached it
+    (y), one bar per stage and direction (`entries`: key -> its `analysis.Boundary`
+    entries). The push-boundary figure of a study of many designs: the report's tables name
+    every design."""
+    slots = sorted({(e.boundary, e.at_bottom, e.text) for v in entries.values() for e in v},
+                   key=lambda s: (s[0], not s[1]))
+    index = {s: i for i, s in enumerate(slots)}
+    keys = list(entries)
+    width = 0.8 / max(len(keys), 1)
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.45 * len(slots) + 2), 3.8))
+    x = np.arange(len(slots))
+    for i, k in enumerate(keys):
+        counts = np.zeros(len(slots), int)
+        for e in entries[k]:
+            counts[index[(e.boundary, e.at_bottom, e.text)]] += 1
+        ax.bar(x + (i - (len(keys) - 1) / 2) * width, counts, width, label=k)
+    ax.set_xticks(x, [s[2] for s in slots], rotation=45, ha="right", fontsize=8)
+    ax.set_xlabel("push boundary [m/s]")
+    ax.set_ylabel("designs")
+    ax.grid(alpha=0.3, axis="y")
+    n = len({e.design for v in entries.values() for e in v})
+    ax.set_title(f"{n} designs: how many reach each push boundary (the tables name them; "
+                 ">= x: every push tried survived, < x: the smallest push x already failed)",
+                 fontsize=7)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    save_png(fig, path, dpi=100)
     plt.close(fig)
     return path
 
@@ -293,7 +365,7 @@ def filmstrip_figure(points: np.ndarray, segments: list, labels: list, trace: di
             if c == 0:
                 ax.set_ylabel(f"{'side (x)' if h == 0 else 'front (y)'}: z [m]", fontsize=8)
     layout_titled(fig, title, fontsize=9)
-    fig.savefig(path, dpi=80, bbox_inches="tight", pad_inches=0.1)
+    save_png(fig, path, dpi=80, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)
     return path
 
@@ -340,7 +412,7 @@ def boundary_time_figure(data: dict, styles: dict[str, tuple[str, str]], title: 
     axes[0, -1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    save_png(fig, path, dpi=90)
     plt.close(fig)
     return path
 
@@ -374,7 +446,7 @@ def footprints_figure(panels: list[list[dict | None]], title: str, path: Path) -
     """The footprints figure (`footprints_canvas`) written to `path` (80 dpi, the empty
     margins cut off)."""
     fig = footprints_canvas(panels, title)
-    fig.savefig(path, dpi=80, bbox_inches="tight", pad_inches=0.1)
+    save_png(fig, path, dpi=80, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)
     return path
 
@@ -542,6 +614,6 @@ def cp_error_figure(panels: list[dict], title: str, path: Path) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=6, loc="upper left", framealpha=0.85)
     layout_titled(fig, title, fontsize=10)
-    fig.savefig(path, dpi=90, bbox_inches="tight", pad_inches=0.1)
+    save_png(fig, path, dpi=90, bbox_inches="tight", pad_inches=0.1)
     plt.close(fig)
     return path
