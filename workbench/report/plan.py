@@ -58,7 +58,9 @@ def dry_run_text(study, out_dir: str) -> str:
     lines += _table([["name", *keys]] + [[d.name, *(_value(f.get(k)) for k in keys)]
                                          for d, f in zip(study.designs, flat)])
     lines += ["", f"stages ({len(study.stages)})"]
-    lines += _table([[st.name, "on " + ", ".join(st.scenarios)] for st in study.stages])
+    lines += _table([[st.name, "on " + ", ".join(st.scenarios)
+                      + (" (designs " + ", ".join(st.designs) + ")" if st.designs else "")]
+                     for st in study.stages])
     lines += ["", f"scenarios ({len(study.scenarios)})"]
     for s in study.scenarios:
         settings = {k: v for k, v in s.params.items() if k != "name" and v not in (None, [], {})}

@@ -185,6 +185,12 @@ def expansion(study) -> str:
     if all(len(st.scenarios) == n_scen for st in study.stages):
         return (f"{plural(len(study.designs), 'design')} x {plural(len(study.stages), 'stage')}"
                 f" x {plural(n_scen, 'scenario')} = {jobs}")
+    if any(st.designs for st in study.stages):   # stages on some designs: count per stage
+        counts = [(st, sum(st.runs(d.name) for d in study.designs)) for st in study.stages]
+        total = plural(sum(n * len(st.scenarios) for st, n in counts), "job")
+        stages = " + ".join(f"{st.name}: {plural(n, 'design')} on "
+                            f"{plural(len(st.scenarios), 'scenario')}" for st, n in counts)
+        return f"{plural(len(study.designs), 'design')}; {stages} = {total}"
     stages = " + ".join(f"{st.name} on {plural(len(st.scenarios), 'scenario')}"
                         for st in study.stages)
     return f"{plural(len(study.designs), 'design')} x ({stages}) = {jobs}"

@@ -60,7 +60,7 @@ def select_study(study, sel: Selection):
             continue
         kept = tuple(s for s in st.scenarios if not sel.scenarios
                      or any(fnmatch.fnmatchcase(s, g) for g in sel.scenarios))
-        if kept:
+        if kept and any(st.runs(d.name) for d in designs):
             stages.append(replace(st, scenarios=kept))
     if not designs or not stages:
         raise SpecError(study.path, "--design/--scenario/--stage", "a selection that keeps "

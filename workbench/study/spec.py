@@ -16,6 +16,7 @@ them beside the result, and a result whose inputs changed is stale (`workbench.s
 
 from __future__ import annotations
 
+import fnmatch
 import hashlib
 import json
 import math
@@ -76,10 +77,16 @@ class ScenarioPoint:
 
 @dataclass(frozen=True)
 class StageSpec:
-    """A stage to run and the names of the scenarios it runs on."""
+    """A stage to run, the names of the scenarios it runs on and the globs of the designs it
+    runs (empty: every design)."""
 
     name: str
     scenarios: tuple[str, ...]
+    designs: tuple[str, ...] = ()
+
+    def runs(self, design: str) -> bool:
+        """Whether the stage runs the design of this name."""
+        return not self.designs or any(fnmatch.fnmatchcase(design, g) for g in self.designs)
 
 
 @dataclass(frozen=True)
@@ -127,6 +134,8 @@ class Study:
         jobs, robots = [], {}
         for d in self.designs:
             for st in self.stages:
+                if not st.runs(d.name):
+                    continue
                 for sname in st.scenarios:
                     s = by_name[sname]
                     slug = re.sub(r"[^A-Za-z0-9_.-]+", "_", sname)
@@ -345,7 +354,11 @@ def _scenarios(raw: Any, source: str) -> tuple[ScenarioPoint, ...]:
     return tuple(out)
 
 
-def _stages(raw: Any, scenarios: tuple[ScenarioPoint, ...], source: str) -> tuple[StageSpec, ...]:
+def _stages(raw: Any, scenarios: tuple[ScenarioPoint, ...], source: str,
+            designs: tuple[DesignPoint, ...] = ()) -> tuple[StageSpec, ...]:
+    """The stages of the study: a name, or a table {name, scenarios, designs} (``designs``:
+    globs of design names, each matching one design at least). A stage may appear twice
+    (different designs on different scenarios) when no design x scenario job is in both."""
     if raw is None:
         raw = ["nominal"]
     if not isinstance(raw, list) or not raw:
@@ -358,16 +371,32 @@ def _stages(raw: Any, scenarios: tuple[ScenarioPoint, ...], source: str) -> tupl
             st = {"name": st}
         if not isinstance(st, dict) or st.get("name") not in STAGES:
             raise SpecError(source, key, "one of " + ", ".join(STAGES), st)
-        unknown = set(st) - {"name", "scenarios"}
+        unknown = set(st) - {"name", "scenarios", "designs"}
         if unknown:
-            raise SpecError(source, f"{key}.{sorted(unknown)[0]}", "one of name, scenarios")
+            raise SpecError(source, f"{key}.{sorted(unknown)[0]}",
+                            "one of name, scenarios, designs")
         names = st.get("scenarios", list(all_names))
         if not isinstance(names, list) or not names:
             raise SpecError(source, f"{key}.scenarios", "a non-empty list of scenario names", names)
         for n in names:
             if n not in all_names:
                 raise SpecError(source, f"{key}.scenarios", "names of [[scenarios]]", n)
-        out.append(StageSpec(st["name"], tuple(names)))
+        globs = st.get("designs", [])
+        if not isinstance(globs, list) or not all(isinstance(g, str) and g for g in globs):
+            raise SpecError(source, f"{key}.designs", "a list of design names or globs", globs)
+        for g in globs:
+            if designs and not any(fnmatch.fnmatchcase(d.name, g) for d in designs):
+                raise SpecError(source, f"{key}.designs", "a name or glob matching a design "
+                                "of the study", g)
+        spec = StageSpec(st["name"], tuple(names), tuple(globs))
+        for j, other in enumerate(out):
+            both = [n for n in names if other.name == spec.name and n in other.scenarios]
+            twice = [d.name for d in designs if spec.runs(d.name) and other.runs(d.name)]
+            if both and twice:
+                raise SpecError(source, key, f"a stage whose jobs are not also in "
+                                f"study.stages[{j}] (design {twice[0]}, scenario {both[0]})",
+                                st)
+        out.append(spec)
     return tuple(out)
 
 
@@ -540,7 +569,7 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
     by_name = {s.name: Scenario.from_dict(s.params, source) for s in scenarios}
     for st in stages:
         for sname in st.scenarios:
-            for d in designs:
+            for d in (d for d in designs if st.runs(d.name)):
                 key = by_name[sname].push_outside(d.duration)
                 if key is not None:
                     raise SpecError(source, key, f"a push inside the simulated time [0, "
@@ -548,12 +577,16 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
                                     by_name[sname].to_dict()["pushes"])
     names = [s.name for s in stages]
     if "dart" in names:
-        _check_dart_options(designs, by_name, next(s for s in stages if s.name == "dart"),
-                            source)
+        for st in stages:
+            if st.name == "dart":
+                _check_dart_options([d for d in designs if st.runs(d.name)], by_name, st,
+                                    source)
         from workbench.sim.robot_design import robot_of
 
         first: dict = {}
         for d in designs:
+            if not any(st.name == "dart" and st.runs(d.name) for st in stages):
+                continue
             first.setdefault(d.params.get("robot.model") or DEFAULT_ROBOT, d.name)
         for model, name in sorted(first.items()):
             try:
@@ -563,7 +596,7 @@ def _check_jobs(designs: tuple[DesignPoint, ...], scenarios: tuple[ScenarioPoint
                                   "the dart stage") from None
     robots: dict = {}
     for d in designs:
-        if any(full_body(d, n) for n in names):
+        if any(full_body(d, st.name) and st.runs(d.name) for st in stages):
             _check_robot(d, source, robots)
     if "codegen" in names:
         from workbench.codegen.checks import BuildError, check_adapt, compiler
@@ -620,7 +653,7 @@ def parse_study(text: str, source: str, study_dir: Path | None = None) -> Study:
     head, name, description, timeout = _head(raw, source)
     designs, notes = _designs(raw, name, source, study_dir)
     scenarios = _scenarios(raw.get("scenarios"), source)
-    stages = _stages(head.get("stages"), scenarios, source)
+    stages = _stages(head.get("stages"), scenarios, source, designs)
     _check_jobs(designs, scenarios, stages, source)
     notes = notes + tuple(_robot_notes(designs, stages, _study_keys(raw)))
     return Study(
