@@ -10,7 +10,9 @@ from __future__ import annotations
 import json
 import logging
 import math
+import re
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 from workbench.config import KEYS, Design, Schedule, load_schedule
 from workbench.errors import WorkbenchError
@@ -183,6 +185,56 @@ def tol(metric: str, a: float, b: float) -> float:
 def same(metric: str, a: float, b: float) -> bool:
     """Whether a and b are equal within the metric's resolution (a tie)."""
     return abs(a - b) <= tol(metric, a, b)
+
+
+# --- robots: a study with a robot axis ---------------------------------------------------------
+def robot_of(row: Row) -> str | None:
+    """The robot of a row's design: the stem of its ``robot.model`` ("talos" for
+    "models/talos.toml"), None for a design that names none."""
+    model = row.params.get("robot.model")
+    return Path(str(model)).stem if model else None
+
+
+def robots(rows: list[Row]) -> list[str]:
+    """The robots the rows' designs name, in order of first appearance (a study has a robot
+    axis when there are two or more)."""
+    return list(dict.fromkeys(rb for r in rows if (rb := robot_of(r)) is not None))
+
+
+def robot_keys(rows: list[Row]) -> set[str]:
+    """The design parameters the robot fixes: one value among the rows of each robot, and not
+    the same value for every robot (``robot.model``, the robot's numbers, and any axis zipped
+    with the robot, like a stride per robot). Empty without a robot axis."""
+    per: dict[str, dict[str, set]] = {}
+    for r in rows:
+        rb = robot_of(r)
+        if rb is None:
+            continue
+        for k, v in r.params.items():
+            if k != "name":
+                per.setdefault(k, {}).setdefault(rb, set()).add(json.dumps(v, sort_keys=True))
+    n = len(robots(rows))
+    if n < 2:
+        return set()
+    return {k for k, by in per.items() if len(by) == n and all(len(v) == 1 for v in by.values())
+            and len(set().union(*by.values())) > 1}
+
+
+def across_robots(row: Row, keys: set[str]) -> tuple[str, str]:
+    """(identity, label) of a row's design with the robot taken out: the identity is its
+    parameters but the robot's `keys` (the same design on another robot has the same), the
+    label its name without the sweep labels of those keys ("C[model=talos,stride=0.2]" ->
+    "C")."""
+    ident = json.dumps({k: v for k, v in row.params.items() if k != "name" and k not in keys},
+                       sort_keys=True)
+    short = {k.split(".")[-1] for k in keys}
+    label = row.design
+    m = re.fullmatch(r"(.*?)\[(.*)\]", row.design)
+    if m:
+        kept = [p for p in m.group(2).split(",") if p.split("=", 1)[0] not in short]
+        label = m.group(1) + (f"[{','.join(kept)}]" if kept else "") if m.group(1) else \
+            ",".join(kept) or row.design
+    return ident, label
 
 
 # --- rankings and tables ----------------------------------------------------------------------
@@ -680,13 +732,20 @@ MAX_TRACES = 12
 def traces_to_draw(rows: list[Row], artifact: str) -> list[TraceSelection]:
     """Per stage, the ok rows with a trace artifact: all of them for a small study, else those
     of the best and the worst design by RANK_METRIC in the stage's first scenario; past
-    `MAX_TRACES` of them, those of the first scenario only."""
+    `MAX_TRACES` of them, those of the first scenario only. A full-body stage of several
+    robots (`robots`) with more than `SMALL_STUDY` designs: per robot, its best design in the
+    stage's first scenario, so that each robot's own walk (its filmstrip) is drawn."""
     out = []
     for stage, srows in by_stage([r for r in rows if artifact in r.artifacts
                                   and r.ok]).items():
         designs = list(dict.fromkeys(r.design for r in srows))
         first = None
-        if len(designs) > SMALL_STUDY:
+        if len(designs) > SMALL_STUDY and stage == "dart" and len(robots(srows)) > 1:
+            first = srows[0].scenario
+            order = ranked([r for r in srows if r.scenario == first])
+            designs = list(dict.fromkeys(
+                next(r.design for r in order if robot_of(r) == rb) for rb in robots(order)))
+        elif len(designs) > SMALL_STUDY:
             first = srows[0].scenario
             order = ranked([r for r in srows if r.scenario == first])
             designs = list(dict.fromkeys([order[0].design, order[-1].design]))

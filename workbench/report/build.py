@@ -30,7 +30,7 @@ from workbench.report.figures import (
 from workbench.report.limits import Limits, fraction_text
 from workbench.report.replay import REPLAY_DIR, has_replay, write_replay
 from workbench.report.units import column
-from workbench.report.verdict import recommendations, verdict
+from workbench.report.robot_verdict import robot_recommendations, robot_verdict
 from workbench.sim.robot_design import DEFAULT_ROBOT
 from workbench.study.select import SelectedStore, Selection
 from workbench.study.store import Row, Store
@@ -454,15 +454,16 @@ def _rank_tables(rows: list[Row], doc: Document) -> None:
 
 def _verdict(rows: list[Row], doc: Document) -> None:
     """The verdict (`verdict.verdict`): first the recommendation of each question, a line each
-    (`verdict.recommendations`), then one paragraph a question: winner, numbers and why."""
-    answers = verdict(rows)
+    (`verdict.recommendations`), then one paragraph a question: winner, numbers and why. With a
+    robot axis, the questions across robots first (`robot_verdict`)."""
+    answers = robot_verdict(rows)
     doc.h(2, "Verdict")
     if not answers:
         doc.p("No result to judge: no job of this study has a result yet."
               if not any(r.ok for r in rows) else
               "No question to answer: no metric the verdict compares was measured.")
         return
-    doc.bullets(recommendations(answers, rows))
+    doc.bullets(robot_recommendations(answers, rows))
     if any(not a.question.startswith("Outcome") for a in answers):
         doc.p(f"Differences within a metric's resolution are ties ({_resolution_note()}); runs "
               "flagged diverged, fell or left support (commanded ZMP more than "

@@ -55,6 +55,9 @@ class Answer:
     numbers: str
     why: str
     short: str = ""
+    #: "" for a study without a robot axis; with one (`robot_verdict`): "across" for a
+    #: question compared over the robots, else the robot the answer is about
+    scope: str = ""
 
 
 def _num(v: float, unit: str = "") -> str:
@@ -460,39 +463,45 @@ def pareto_answer(rows: list[Row]) -> Answer | None:
 
 
 def outcome_answers(rows: list[Row]) -> list[Answer]:
-    """For each stage with a single design (nothing to compare): what happened to each of its
-    runs, survived or fell / diverged / left the support, when and why (`analysis.outcome`);
-    with more than `FEW_SCENARIOS` runs, how many survived and the first few that did not."""
+    """For each design alone in every scenario it ran in a stage (nothing to compare it with:
+    a stage with a single design, or a stage's scenarios only that design runs): what happened
+    to each of its runs, survived or fell / diverged / left the support, when and why
+    (`analysis.outcome`); with more than `FEW_SCENARIOS` runs, how many survived and the first
+    few that did not."""
     out = []
     for stage, srows in an.by_stage(rows).items():
-        designs = list(dict.fromkeys(r.design for r in srows))
-        if len(designs) != 1:
-            continue
-        d = designs[0]
-        res = [(r, *an.outcome(r)) for r in srows]
-        lost = [(r, w, why) for r, w, why in res if w != "survived"]
-        if len(res) == 1:
-            r, what, why = res[0]
-            cp = r.metrics.get(an.RANK_METRIC)
-            numbers = (f"CP error rms {_num(cp, 'mm')}" if an.finite(cp) else "no CP error")
-            done, n = r.metrics.get("steps_completed"), r.metrics.get("n_steps")
-            if an.finite(done) and an.finite(n):
-                numbers += f", {int(done)} of {int(n)} steps walked"
-            q = f"Outcome ({d}, {stage}, {r.scenario})"
-            out.append(Answer(q, what, numbers, why + ".", f"{q}: {what}: {why}"))
-            continue
-        q = f"Outcome ({d}, {stage})"
-        n_ok = len(res) - len(lost)
-        parts = [f"{r.scenario}: {w} ({why})" for r, w, why in lost[:FEW_SCENARIOS]]
-        if len(lost) > FEW_SCENARIOS:
-            parts.append(f"and {len(lost) - FEW_SCENARIOS} more")
-        numbers = f"survived {n_ok} of {len(res)} runs"
-        why = ("; ".join(parts) if parts else "every run survived") + "."
-        short = f"{q}: survived {n_ok} of {len(res)}" + (
-            f"; {lost[0][0].scenario}: {lost[0][1]} ({lost[0][2]})"
-            + (f" and {len(lost) - 1} more" if len(lost) > 1 else "") if lost else "")
-        out.append(Answer(q, f"{n_ok} of {len(res)} survived", numbers, why, short))
+        n_designs = Counter(r.scenario for r in srows)
+        alone = [d for d in dict.fromkeys(r.design for r in srows)
+                 if all(n_designs[r.scenario] == 1 for r in srows if r.design == d)]
+        for d in alone:
+            out.append(_outcome(d, stage, [r for r in srows if r.design == d]))
     return out
+
+
+def _outcome(d: str, stage: str, srows: list[Row]) -> Answer:
+    """What happened to the runs of design `d` in `stage` (`outcome_answers`)."""
+    res = [(r, *an.outcome(r)) for r in srows]
+    lost = [(r, w, why) for r, w, why in res if w != "survived"]
+    if len(res) == 1:
+        r, what, why = res[0]
+        cp = r.metrics.get(an.RANK_METRIC)
+        numbers = (f"CP error rms {_num(cp, 'mm')}" if an.finite(cp) else "no CP error")
+        done, n = r.metrics.get("steps_completed"), r.metrics.get("n_steps")
+        if an.finite(done) and an.finite(n):
+            numbers += f", {int(done)} of {int(n)} steps walked"
+        q = f"Outcome ({d}, {stage}, {r.scenario})"
+        return Answer(q, what, numbers, why + ".", f"{q}: {what}: {why}")
+    q = f"Outcome ({d}, {stage})"
+    n_ok = len(res) - len(lost)
+    parts = [f"{r.scenario}: {w} ({why})" for r, w, why in lost[:FEW_SCENARIOS]]
+    if len(lost) > FEW_SCENARIOS:
+        parts.append(f"and {len(lost) - FEW_SCENARIOS} more")
+    numbers = f"survived {n_ok} of {len(res)} runs"
+    why = ("; ".join(parts) if parts else "every run survived") + "."
+    short = f"{q}: survived {n_ok} of {len(res)}" + (
+        f"; {lost[0][0].scenario}: {lost[0][1]} ({lost[0][2]})"
+        + (f" and {len(lost) - 1} more" if len(lost) > 1 else "") if lost else "")
+    return Answer(q, f"{n_ok} of {len(res)} survived", numbers, why, short)
 
 
 def verdict(rows: list[Row]) -> list[Answer]:
