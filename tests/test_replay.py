@@ -221,3 +221,22 @@ def test_replay_page_says_fell_at_t(study, tmp_path):
     # the report's own replay of a run that did not fall says nothing of a fall
     text = (out / "replay" / "dart_D_push.html").read_text()
     assert "<div id='fell' hidden></div>" in text and "id='fellnote'" not in text
+
+
+def test_a_non_talos_replay_names_its_own_robots_meshes(tmp_path):
+    """The replay directory's robot file of a G1 is the G1's (`g1_robot.js`), and its meshes
+    are read from the G1 URDF's own mesh files (the URDF's `<mesh filename>`s), none of
+    TALOS's."""
+    from workbench.report.replay import write_assets
+    from workbench.sim.robot_design import mesh_files
+
+    name = write_assets(tmp_path, "g1")
+    assert name == "g1_robot.js"
+    text = (tmp_path / name).read_text()
+    a = json.loads(text[text.index("{"):text.rindex("}") + 1])
+    assert a["name"] == "g1"
+    files = {m["file"] for m in a["meshes"]}
+    g1 = {p.name for _, p in mesh_files(load_robot_spec("g1"))}
+    talos = {p.name for _, p in mesh_files(load_robot_spec("talos"))}
+    assert "pelvis.STL" in files and len(files) > 20
+    assert files <= g1 and not files & talos

@@ -14,6 +14,7 @@ from __future__ import annotations
 import base64
 import functools
 import json
+from pathlib import Path
 
 import numpy as np
 
@@ -80,17 +81,25 @@ def _decimate(v: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(v2), np.asarray(f2)
 
 
-def _mesh_entry(v: np.ndarray, f: np.ndarray) -> dict:
+def _mesh_entry(v: np.ndarray, f: np.ndarray, source: str) -> dict:
     wide = len(v) > 65535
     return {"v": b64(v.astype("<f4")), "f": b64(f.astype("<u4" if wide else "<u2")),
-            "wide": wide, "n_tri": int(len(f))}
+            "wide": wide, "n_tri": int(len(f)), "file": source}
+
+
+def _source(g) -> str:
+    """The mesh file a visual geometry was loaded from (its name: "pelvis.STL"), or the
+    primitive it is ("box", "cylinder")."""
+    kind = type(g.geometry).__name__
+    return Path(g.meshPath).name if kind.startswith("BVHModel") else kind.lower()
 
 
 @functools.lru_cache(maxsize=4)
 def robot_asset(model: str) -> str:
     """The robot of model file (or name) `model` as JSON: ``joints`` (name, parent index, placement
     in the parent joint's frame, axis or "free", q index), ``meshes`` (base64 float32 vertices,
-    uint16/32 triangles) and ``geoms`` (joint, mesh, placement, colour).
+    uint16/32 triangles, the mesh file's name they were read from) and ``geoms`` (joint, mesh,
+    placement, colour).
 
     Slow (about 3 s for TALOS: meshes loaded and decimated), hence cached per process."""
     import pinocchio as pin
@@ -128,7 +137,7 @@ def robot_asset(model: str) -> str:
             if np.prod(scale) < 0:
                 f = f[:, ::-1]
             seen[key] = len(meshes)
-            meshes.append(_mesh_entry(*_decimate(v, f)))
+            meshes.append(_mesh_entry(*_decimate(v, f), _source(g)))
         geoms.append({"name": g.name, "joint": int(g.parentJoint) - 1, "mesh": seen[key],
                       "M": _col_major(g.placement.homogeneous),
                       "color": [round(float(c), 3) for c in g.meshColor]})
