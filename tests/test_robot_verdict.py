@@ -122,3 +122,35 @@ def test_tiny_study_of_two_robots_names_each_robots_winner(tmp_path):
     else:
         assert (f"the winner changes with the robot: talos {', '.join(sorted(firsts['talos']))}"
                 in a.short)
+
+
+def test_robot_axis_example_of_studies_readme_loads():
+    """studies/README.md's robot-axis example: 4 designs, each with its robot's numbers, the
+    nominal stage on all, the dart stage on C only; a stage repeating another's jobs is
+    refused."""
+    import re
+    from pathlib import Path
+
+    import pytest
+
+    from workbench.errors import SpecError
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "studies" / "README.md").read_text()
+    example = next(b for b in re.findall(r"```toml\n(.*?)```", text, re.DOTALL)
+                   if 'name = "two_robots"' in b)
+    study = parse_study(example, "studies/README.md", root / "studies")
+    assert [d.name for d in study.designs] == [
+        "A[model=talos,stride=0.2]", "A[model=g1,stride=0.15]", "C[model=talos,stride=0.2]",
+        "C[model=g1,stride=0.15]"]
+    assert {d.params["model.z_com"] for d in study.designs} == {0.87, 0.64}   # models/*.toml
+    jobs = study.jobs("out")
+    assert sum(j.stage == "nominal" for j in jobs) == 8
+    assert sorted(j.design for j in jobs if j.stage == "dart") == [
+        "C[model=g1,stride=0.15]", "C[model=talos,stride=0.2]"]
+    twice = example.replace('designs = ["C*"], scenarios = ["nominal"]',
+                            'scenarios = ["nominal"] }, { name = "dart", designs = ["C*"]')
+    with pytest.raises(SpecError, match="study.stages"):
+        parse_study(twice, "studies/README.md", root / "studies")
+    with pytest.raises(SpecError, match=r"study.stages\[1\].designs"):
+        parse_study(example.replace('["C*"]', '["E*"]'), "studies/README.md", root / "studies")
