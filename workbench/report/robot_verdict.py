@@ -29,7 +29,14 @@ import statistics
 from workbench.report import analysis as an
 from workbench.report.verdict import (METRICS, Answer, _names, _num, _order, _res, _tied,
                                       recommendations, verdict)
+from workbench.study.stages import STAGES
 from workbench.study.store import Row
+
+
+def _stages(rows: list[Row]) -> list[str]:
+    """The rows' stages in the order of `STAGES` (nominal, codegen, dart)."""
+    order = list(STAGES)
+    return sorted(an.by_stage(rows), key=lambda s: order.index(s) if s in order else len(order))
 
 
 def _by_robot(rows: list[Row]) -> dict[str, list[Row]]:
@@ -102,7 +109,7 @@ def metric_across(rows: list[Row], metric: str) -> list[Answer]:
     names = _Names(rows)
     robots = _by_robot(rows)
     out = []
-    for stage in an.by_stage(rows):
+    for stage in _stages(rows):
         per_robot: dict[str, dict[str, list[Row]]] = {}
         for rb, rrows in robots.items():
             by_scen: dict[str, list[Row]] = {}
@@ -148,7 +155,8 @@ def push_across(rows: list[Row]) -> list[Answer]:
         for e in an.boundary_entries(rrows):
             groups.setdefault(e.key, {}).setdefault(rb, []).append(e)
     out = []
-    for key, per in groups.items():
+    for key, per in sorted(groups.items(), key=lambda kv: _stages(rows).index(
+            next(iter(kv[1].values()))[0].stage)):
         if len(per) < len(robots) or any(len(v) < 2 for v in per.values()):
             continue
         best = {rb: _best(v) for rb, v in per.items()}
