@@ -248,7 +248,7 @@ SHIPPED = {"codegen.toml": (4, 2, 12), "paper_experiment.toml": (2, 4, 8),
            "paper_nominal.toml": (4, 2, 8), "push_recovery.toml": (6, 10, 120),
            "schedule_search.toml": (763, 6, 4578), "schedule_sweep.toml": (40, 2, 80),
            "step_adaptation.toml": (6, 73, 666), "terminal.toml": (9, 8, 72),
-           "weights_sweep.toml": (30, 2, 60), "robots.toml": (24, 51, 1059)}
+           "weights_sweep.toml": (30, 2, 60), "robots.toml": (24, 34, 679)}
 
 
 def test_shipped_studies_still_load(tmp_path):

@@ -680,8 +680,11 @@ def pareto_plots(rows: list[Row]) -> list[ParetoPlot]:
     smoothness (ZMP rate), push boundary, C step time and decision variables, each only when
     its x values differ between the points (no figure for an axis the study holds fixed).
     Flagged runs (`flags`) are no points; a figure draws the series `_few_series` keeps and
-    its caption says how many it left out."""
+    its caption says how many it left out. None with several robots (`robots`): the verdict
+    gives each robot's Pareto set."""
     out = []
+    if len(robots(rows)) > 1:   # designs on different robots are no points of one front
+        return out
     for p in _pareto_candidates(rows):
         few, left = _few_series(p.series, rows)
         if not varies(few, p.axis):
@@ -732,15 +735,19 @@ MAX_TRACES = 12
 def traces_to_draw(rows: list[Row], artifact: str) -> list[TraceSelection]:
     """Per stage, the ok rows with a trace artifact: all of them for a small study, else those
     of the best and the worst design by RANK_METRIC in the stage's first scenario; past
-    `MAX_TRACES` of them, those of the first scenario only. A full-body stage of several
-    robots (`robots`) with more than `SMALL_STUDY` designs: per robot, its best design in the
-    stage's first scenario, so that each robot's own walk (its filmstrip) is drawn."""
+    `MAX_TRACES` of them, those of the first scenario only. With several robots (`robots`):
+    only the full-body stage, and with more than `SMALL_STUDY` designs there, per robot its
+    best design in the stage's first scenario, so that each robot's own walk (its filmstrip) is
+    drawn and no figure sets a design on one robot against a design on another."""
     out = []
+    several = len(robots(rows)) > 1
     for stage, srows in by_stage([r for r in rows if artifact in r.artifacts
                                   and r.ok]).items():
         designs = list(dict.fromkeys(r.design for r in srows))
         first = None
-        if len(designs) > SMALL_STUDY and stage == "dart" and len(robots(srows)) > 1:
+        if several and stage != "dart":
+            continue
+        if several and len(designs) > SMALL_STUDY:
             first = srows[0].scenario
             order = ranked([r for r in srows if r.scenario == first])
             designs = list(dict.fromkeys(
@@ -776,10 +783,12 @@ def cp_error_panels(rows: list[Row], artifact: str) -> dict[str, list[ErrorPanel
     ladders, one panel per push group (direction, time) with each design's largest push
     survived and its first failure; else one panel per pushed scenario (every scenario when
     none has a push) with each design's run; at most `SMALL_STUDY` designs and
-    `MAX_ERROR_PANELS` panels."""
+    `MAX_ERROR_PANELS` panels. None with several robots (`robots`)."""
+    out: dict[str, list[ErrorPanel]] = {}
+    if len(robots(rows)) > 1:   # no panel overlays designs of several robots
+        return out
     entries = boundary_entries(rows)
     traced = [r for r in rows if r.ok and artifact in r.artifacts]
-    out: dict[str, list[ErrorPanel]] = {}
     for stage, srows in by_stage(traced).items():
         se = [e for e in entries if e.stage == stage]
         panels = []

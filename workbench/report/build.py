@@ -276,11 +276,21 @@ def _cp_error(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document,
 def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document,
              figs: FigurePool) -> None:
     _cp_error(rows, out_dir, fig_dir, doc, figs)
+    robots = an.robots(rows)
+    if len(robots) > 1:
+        doc.p(f"The designs run on {len(robots)} robots ({', '.join(robots)}): the figures "
+              "that overlay or rank designs of several robots (Pareto, CP error over time, the "
+              "best and the worst of a stage) are left out, the verdict ranks each robot's "
+              "designs; below, per robot, the walk of its best design in the full-body stage's "
+              "first scenario, with its filmstrip (every run's 3D replay: replay/, built by "
+              "the run or `workbench report`).")
     for sel in an.traces_to_draw(rows, TRACE_ARTIFACT):
         if sel.scenario is not None:
+            which = (f"per robot its best design by {an.RANK_METRIC}" if len(robots) > 1 else
+                     f"the best and the worst design by {an.RANK_METRIC} when the study has "
+                     "many designs")
             doc.p(f"{sel.total} traces; shown: {len(sel.rows)}, of scenario "
-                  f"'{sel.scenario}' (the best and the worst design by {an.RANK_METRIC} "
-                  "when the study has many designs).")
+                  f"'{sel.scenario}' ({which}).")
         for r in sel.rows:
             try:
                 trace = load_trace(out_dir / r.artifacts[TRACE_ARTIFACT])
