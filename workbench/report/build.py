@@ -29,8 +29,8 @@ from workbench.report.figures import (
 )
 from workbench.report.limits import Limits, fraction_text
 from workbench.report.replay import REPLAY_DIR, has_replay, write_replay
-from workbench.report.units import column
 from workbench.report.robot_verdict import robot_recommendations, robot_verdict
+from workbench.report.units import column
 from workbench.sim.robot_design import DEFAULT_ROBOT
 from workbench.study.select import SelectedStore, Selection
 from workbench.study.store import Row, Store

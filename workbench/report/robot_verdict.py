@@ -27,8 +27,17 @@ from __future__ import annotations
 import statistics
 
 from workbench.report import analysis as an
-from workbench.report.verdict import (METRICS, Answer, _names, _num, _order, _res, _tied,
-                                      recommendations, verdict)
+from workbench.report.verdict import (
+    METRICS,
+    Answer,
+    _names,
+    _num,
+    _order,
+    _res,
+    _tied,
+    recommendations,
+    verdict,
+)
 from workbench.study.stages import STAGES
 from workbench.study.store import Row
 
