@@ -154,3 +154,20 @@ def test_robot_axis_example_of_studies_readme_loads():
         parse_study(twice, "studies/README.md", root / "studies")
     with pytest.raises(SpecError, match=r"study.stages\[1\].designs"):
         parse_study(example.replace('["C*"]', '["E*"]'), "studies/README.md", root / "studies")
+
+
+def test_ranked_tables_rank_each_robots_designs_among_themselves():
+    from workbench.report.build import _rank_tables
+    from workbench.report.document import Document
+
+    rows = [row("A", "talos", cp_err_rms_mm=2.0), row("C", "talos", cp_err_rms_mm=2.5),
+            row("A", "g1", cp_err_rms_mm=3.0), row("C", "g1", cp_err_rms_mm=1.5)]
+    doc = Document("t")
+    _rank_tables(rows, doc)
+    (_, headers, lines), = [b for b in doc.blocks if b[0] == "table"]
+    assert [getattr(h, "label", h) for h in headers[:3]] == ["rank", "robot", "design"]
+    # talos: A before C; g1: C (1.5 mm, better than any talos run) first of its own robot only
+    assert [ln[:3] for ln in lines] == [[1, "talos", "A[model=talos,stride=0.2]"],
+                                        [2, "talos", "C[model=talos,stride=0.2]"],
+                                        [1, "g1", "C[model=g1,stride=0.15]"],
+                                        [2, "g1", "A[model=g1,stride=0.15]"]]

@@ -453,13 +453,25 @@ def rank_numbers(order: list[Row]) -> list:
 
 
 def _rank_tables(rows: list[Row], doc: Document) -> None:
+    """A ranked table per stage and scenario; with several robots (`analysis.robots`) each
+    robot's designs ranked among themselves, robot by robot."""
+    robots = an.robots(rows)
+    if len(robots) > 1:
+        doc.p(f"The designs run on {len(robots)} robots: each table ranks each robot's designs "
+              "among themselves (a design on one robot is never ranked against one on another).")
     for (stage, scenario), grows in an.groups(rows).items():
         cols = an.rank_columns(stage, grows)
         doc.h(3, f"stage {stage}, scenario {scenario}")
-        order = an.ranked(grows)
-        lines = [[k, r.design, r.status, an.flag_text(r), *[r.metrics.get(c) for c in cols]]
-                 for k, r in zip(rank_numbers(order), order)]
-        doc.table(["rank", "design", "status", "flags", *[column(c) for c in cols]], lines)
+        parts = ([[r for r in grows if an.robot_of(r) == rb] for rb in [*robots, None]]
+                 if len(robots) > 1 else [grows])
+        lines = []
+        for part in parts:
+            order = an.ranked(part)
+            lines += [[k, *([an.robot_of(r)] if len(robots) > 1 else []), r.design, r.status,
+                       an.flag_text(r), *[r.metrics.get(c) for c in cols]]
+                      for k, r in zip(rank_numbers(order), order) if order]
+        doc.table(["rank", *(["robot"] if len(robots) > 1 else []), "design", "status", "flags",
+                   *[column(c) for c in cols]], lines)
 
 
 def _verdict(rows: list[Row], doc: Document) -> None:
