@@ -43,7 +43,9 @@ def test_a_tie_on_one_robot_and_a_win_on_the_other_is_the_same_winner():
     qs = [x.question for x in robot_verdict(rows)]
     assert "Best CP tracking (nominal) on talos" in qs and "Best CP tracking (nominal) on g1" in qs
     lines = robot_recommendations(robot_verdict(rows), rows)
-    assert all("across robots" in ln for ln in lines)
+    assert lines[0].startswith("Does the best design change with the robot? On 2 robots "
+                               "(talos, g1): the same in 1 of 1 questions: Best CP tracking")
+    assert all("across robots" in ln for ln in lines[1:])
 
 
 def test_the_winner_changes_with_the_robot():
@@ -62,6 +64,10 @@ def test_the_winner_changes_with_the_robot():
     b = across(rows, "Largest push boundary (nominal, across robots)")
     assert b.short.startswith("Largest push boundary (nominal, across robots): first or tied "
                               "first on every robot: C (talos >= 0.2 m/s, g1 0.1 m/s)")
+    head = robot_recommendations(robot_verdict(rows), rows)[0]
+    assert head == ("Does the best design change with the robot? On 2 robots (talos, g1): the "
+                    "same in 1 of 2 questions: Largest push boundary (nominal) C; it changes in "
+                    "1: Best CP tracking (nominal)")
 
 
 STUDY = """

@@ -17,9 +17,10 @@ Questions, each asked in every stage where each robot has two designs or more to
 * the largest push boundary, per push group (stage, direction, push time), the same way;
 * the real-time factor of each robot's full-body runs (median and range; no question).
 
-Then every question of the ordinary verdict (`verdict.verdict`) asked on each robot's rows
-alone (its "on <robot>" answers: the details, and the outcome of designs run alone, such as
-one experiment per robot).
+The first line counts the questions whose winner is the same on every robot and names those
+where it changes. Then every question of the ordinary verdict (`verdict.verdict`) asked on
+each robot's rows alone (its "on <robot>" answers: the details, and the outcome of designs
+run alone, such as one experiment per robot).
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ from workbench.report.verdict import (
 )
 from workbench.study.stages import STAGES
 from workbench.study.store import Row
+
+#: what a line across robots says when no design is first (or tied first) on every robot
+CHANGES = "the winner changes with the robot"
 
 
 def _stages(rows: list[Row]) -> list[str]:
@@ -99,7 +103,7 @@ def _same_line(q: str, per: dict[str, list[str]], names: _Names, detail: str) ->
         how = "the same winner on every robot" if alone else "first or tied first on every robot"
         return ", ".join(labels), f"{q}: {how}: {_names(labels)} ({detail})"
     tops = "; ".join(f"{rb} {_names([names.of(d) for d in ds])}" for rb, ds in per.items())
-    return tops, f"{q}: the winner changes with the robot: {tops} ({detail})"
+    return tops, f"{q}: {CHANGES}: {tops} ({detail})"
 
 
 def _main(per_robot: dict[str, dict[str, list[Row]]]) -> str | None:
@@ -198,6 +202,28 @@ def rtf_across(rows: list[Row]) -> list[Answer]:
                    f"{q}: median (range) per robot: {text}", "across")]
 
 
+def _headline(answers: list[Answer], rows: list[Row]) -> Answer | None:
+    """"Does the best design change with the robot?" in one line: the questions across robots
+    whose winner is the same on every robot (first or tied first), and those where it changes."""
+    if not answers:
+        return None
+    same = [a for a in answers if CHANGES not in a.short]
+    moved = [a for a in answers if a not in same]
+
+    def short(a: Answer) -> str:
+        return a.question.replace(", across robots", "")
+
+    q = "Does the best design change with the robot?"
+    robots = an.robots(rows)
+    text = (f"{q} On {len(robots)} robots ({', '.join(robots)}): the same in {len(same)} of "
+            f"{len(answers)} questions" + (": " + "; ".join(f"{short(a)} {a.winner}"
+                                                          for a in same) if same else ""))
+    if moved:
+        text += f"; it changes in {len(moved)}: " + ", ".join(short(a) for a in moved)
+    return Answer(q, "", text, "the lines below, one a question, with each robot's ranking.",
+                  text, "across")
+
+
 def _on(a: Answer, robot: str) -> Answer:
     q = f"{a.question} on {robot}"
     return Answer(q, a.winner, a.numbers, a.why, a.short.replace(a.question, q, 1), robot)
@@ -209,7 +235,8 @@ def robot_verdict(rows: list[Row]) -> list[Answer]:
     if len(an.robots(rows)) < 2:
         return verdict(rows)
     out = metric_across(rows, an.RANK_METRIC) + metric_across(rows, "zmp_rate_rms")
-    out += push_across(rows) + rtf_across(rows)
+    out += push_across(rows)
+    out = [a for a in [_headline(out, rows)] if a] + out + rtf_across(rows)
     for rb, rrows in _by_robot(rows).items():
         out += [_on(a, rb) for a in verdict(rrows)]
     return out
