@@ -29,8 +29,8 @@ from workbench.report.figures import (
 )
 from workbench.report.limits import Limits, fraction_text
 from workbench.report.replay import REPLAY_DIR, has_replay, write_replay
+from workbench.report.robot_verdict import robot_recommendations, robot_verdict
 from workbench.report.units import column
-from workbench.report.verdict import recommendations, verdict
 from workbench.sim.robot_design import DEFAULT_ROBOT
 from workbench.study.select import SelectedStore, Selection
 from workbench.study.store import Row, Store
@@ -276,11 +276,21 @@ def _cp_error(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document,
 def _figures(rows: list[Row], out_dir: Path, fig_dir: Path, doc: Document,
              figs: FigurePool) -> None:
     _cp_error(rows, out_dir, fig_dir, doc, figs)
+    robots = an.robots(rows)
+    if len(robots) > 1:
+        doc.p(f"The designs run on {len(robots)} robots ({', '.join(robots)}): the figures "
+              "that overlay or rank designs of several robots (Pareto, CP error over time, the "
+              "best and the worst of a stage) are left out, the verdict ranks each robot's "
+              "designs; below, per robot, the walk of its best design in the full-body stage's "
+              "first scenario, with its filmstrip (every run's 3D replay: replay/, built by "
+              "the run or `workbench report`).")
     for sel in an.traces_to_draw(rows, TRACE_ARTIFACT):
         if sel.scenario is not None:
+            which = (f"per robot its best design by {an.RANK_METRIC}" if len(robots) > 1 else
+                     f"the best and the worst design by {an.RANK_METRIC} when the study has "
+                     "many designs")
             doc.p(f"{sel.total} traces; shown: {len(sel.rows)}, of scenario "
-                  f"'{sel.scenario}' (the best and the worst design by {an.RANK_METRIC} "
-                  "when the study has many designs).")
+                  f"'{sel.scenario}' ({which}).")
         for r in sel.rows:
             try:
                 trace = load_trace(out_dir / r.artifacts[TRACE_ARTIFACT])
@@ -443,26 +453,39 @@ def rank_numbers(order: list[Row]) -> list:
 
 
 def _rank_tables(rows: list[Row], doc: Document) -> None:
+    """A ranked table per stage and scenario; with several robots (`analysis.robots`) each
+    robot's designs ranked among themselves, robot by robot."""
+    robots = an.robots(rows)
+    if len(robots) > 1:
+        doc.p(f"The designs run on {len(robots)} robots: each table ranks each robot's designs "
+              "among themselves (a design on one robot is never ranked against one on another).")
     for (stage, scenario), grows in an.groups(rows).items():
         cols = an.rank_columns(stage, grows)
         doc.h(3, f"stage {stage}, scenario {scenario}")
-        order = an.ranked(grows)
-        lines = [[k, r.design, r.status, an.flag_text(r), *[r.metrics.get(c) for c in cols]]
-                 for k, r in zip(rank_numbers(order), order)]
-        doc.table(["rank", "design", "status", "flags", *[column(c) for c in cols]], lines)
+        parts = ([[r for r in grows if an.robot_of(r) == rb] for rb in [*robots, None]]
+                 if len(robots) > 1 else [grows])
+        lines = []
+        for part in parts:
+            order = an.ranked(part)
+            lines += [[k, *([an.robot_of(r)] if len(robots) > 1 else []), r.design, r.status,
+                       an.flag_text(r), *[r.metrics.get(c) for c in cols]]
+                      for k, r in zip(rank_numbers(order), order) if order]
+        doc.table(["rank", *(["robot"] if len(robots) > 1 else []), "design", "status", "flags",
+                   *[column(c) for c in cols]], lines)
 
 
 def _verdict(rows: list[Row], doc: Document) -> None:
     """The verdict (`verdict.verdict`): first the recommendation of each question, a line each
-    (`verdict.recommendations`), then one paragraph a question: winner, numbers and why."""
-    answers = verdict(rows)
+    (`verdict.recommendations`), then one paragraph a question: winner, numbers and why. With a
+    robot axis, the questions across robots first (`robot_verdict`)."""
+    answers = robot_verdict(rows)
     doc.h(2, "Verdict")
     if not answers:
         doc.p("No result to judge: no job of this study has a result yet."
               if not any(r.ok for r in rows) else
               "No question to answer: no metric the verdict compares was measured.")
         return
-    doc.bullets(recommendations(answers, rows))
+    doc.bullets(robot_recommendations(answers, rows))
     if any(not a.question.startswith("Outcome") for a in answers):
         doc.p(f"Differences within a metric's resolution are ties ({_resolution_note()}); runs "
               "flagged diverged, fell or left support (commanded ZMP more than "
