@@ -1,22 +1,30 @@
 """TALOS push boundary of fixed and adapting designs, side by side in one run.
 
-Design D on TALOS in DART (the dart stage's closed loop, Python MPC, solved every 5 ms), the
-walk of studies/step_adaptation.toml (four forward steps, no terminal constraint): a lateral
-push (over 0.1 s, on the torso) toward the swing leg's side at mid single support of step 2
-(t = 2.3 s: the right foot stands, the left swings, the push is +y). For each ``mpc.adapt``
+Design D on TALOS in DART (the dart stage's closed loop, MPC solved every 5 ms, on the Python
+step or with ``--backend c`` the compiled one), the walk of studies/step_adaptation.toml (four
+forward steps, no terminal constraint): a push (over 0.1 s, on the torso) at mid single
+support of step 2 (t = 2.3 s: the right foot stands, the left swings), by default lateral
+toward the swing leg's side (+y; ``--direction`` in, forward, backward). For each ``mpc.adapt``
 mode the boundary is the largest impulse [N s] of the ladder lo, lo + step, ... survived with
 every smaller one (the study's definition; the ladder stops at the first fall or at hi), and
 the table gives the ratio of each mode's boundary to that of the first mode. ``--bisect``
 bisects [lo, hi] instead (``--iters`` runs after the two brackets). A mode ``location:0.08`` runs
 ``location`` with ``mpc.adapt_deviation_max = 0.08``; ``location_timing@ipopt`` sets
 ``mpc.nlp_solver`` (``location_timing`` alone: the default, gauss_newton); ``--set KEY=VALUE``
-sets a design key for every mode; ``--direction in`` pushes toward the stance leg (-y). Every run is listed (+ survived, x fell): on TALOS survival
+sets a design key for every mode. Every run is listed (+ survived, x fell): on TALOS survival
 is not monotonic in the impulse, so a bisection's bracket is that of its path, not a proof
-that every smaller push is survived (the ladder is).
+that every smaller push is survived (the ladder is). The impulses are also given as the
+velocity change [m/s] of the whole robot (impulse / DART's mass).
+
+``--nominal N`` runs instead the unpushed walk of every mode N times, interleaved (mode 1,
+mode 2, ..., mode 1, ...) so that every mode sees the same machine load, and gives per mode
+the CP error rms [mm] (the cost of adapting without pushes) and the median real-time factor
+of the loop, each against the first mode.
 
     .venv/bin/python benchmarks/bench_adapt_fullbody.py
-        [--modes none,location,location_timing]
-        [--lo 10] [--step 2] [--hi 40] [--bisect --iters 4] [--push-time 2.3] [--direction out|in]
+        [--modes none,location,location_timing] [--backend python|c]
+        [--lo 10] [--step 2] [--hi 40] [--bisect --iters 4] [--push-time 2.3]
+        [--direction out|in|forward|backward] [--nominal 3]
         [--set mpc.t_touchdown_min=0.2] [--json out.json]
 """
 
@@ -24,8 +32,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import statistics
 import time
 
+from workbench.codegen.loop import controller_factory
 from workbench.config import Design, Scenario
 from workbench.sim.fullbody import run_fullbody
 
@@ -47,16 +57,47 @@ def mode_keys(mode: str) -> dict:
     return out
 
 
-def survives(mode: str, impulse: float, t_push: float, sign: float = 1.0,
-             extra: dict | None = None) -> tuple[bool, dict]:
-    """Whether the walk of `mode` (`mode_keys`) survives a lateral push of `impulse` [N s]
-    at t_push, +y (sign 1) or -y (sign -1), with the design keys `extra`."""
+#: push direction -> unit force (x, y): out = +y, toward the swinging left leg; in = -y,
+#: toward the stance leg; forward = +x, backward = -x
+DIRECTIONS = {"out": (0.0, 1.0), "in": (0.0, -1.0), "forward": (1.0, 0.0),
+              "backward": (-1.0, 0.0)}
+
+
+def run(mode: str, scenario: Scenario, extra: dict | None = None) -> dict:
+    """The metrics of the walk of `mode` (`mode_keys`, the design keys `extra`) under
+    `scenario`; with ``mpc.backend = "c"`` on the compiled step (`controller_factory`: the
+    run's MPC design, built once and cached)."""
     d = Design.from_dict({**DESIGN, **(extra or {}), **mode_keys(mode)}, source="bench")
-    sc = Scenario.from_dict({"pushes": [{"t": t_push,
-                                         "force": [0.0, sign * impulse / PUSH_DURATION],
+    make = controller_factory() if d.mpc.backend == "c" else None
+    return run_fullbody(d, scenario, controller=make).metrics
+
+
+def survives(mode: str, impulse: float, t_push: float, sign=1.0,
+             extra: dict | None = None) -> tuple[bool, dict]:
+    """Whether the walk of `mode` (`mode_keys`) survives a push of `impulse` [N s] at
+    t_push along `sign`: a `DIRECTIONS` name or unit (x, y), or a number s for (0, s) (lateral,
+    +y for 1), with the design keys `extra`."""
+    ux, uy = DIRECTIONS[sign] if isinstance(sign, str) else \
+        (0.0, float(sign)) if isinstance(sign, (int, float)) else sign
+    f = impulse / PUSH_DURATION
+    sc = Scenario.from_dict({"pushes": [{"t": t_push, "force": [ux * f, uy * f],
                                          "duration": PUSH_DURATION}]})
-    m = run_fullbody(d, sc).metrics
+    m = run(mode, sc, extra)
     return not m["fell"], m
+
+
+def nominal(modes: list[str], repeat: int, extra: dict | None = None) -> list[dict]:
+    """Each mode's unpushed walk `repeat` times, interleaved: per mode the CP error rms [mm]
+    (the same every repeat: the run is deterministic), whether it fell, and the real-time
+    factors of the loop (``rtf``, one a repeat)."""
+    out = {m: {"mode": m, "rtf": []} for m in modes}
+    for _ in range(repeat):
+        for mode in modes:
+            m = run(mode, Scenario(), extra)
+            r = out[mode]
+            r.update(cp_err_rms_mm=m["cp_err_rms_mm"], fell=bool(m["fell"]))
+            r["rtf"].append(m["rtf"])
+    return list(out.values())
 
 
 def boundary(mode: str, lo: float, hi: float, iters: int, t_push: float, sign: float = 1.0,
@@ -66,16 +107,17 @@ def boundary(mode: str, lo: float, hi: float, iters: int, t_push: float, sign: f
     for imp in (lo, hi):
         ok, m = survives(mode, imp, t_push, sign, extra)
         runs.append((imp, ok, m.get("footstep_dev_max_mm", 0.0)))
+        mass = m["mass_kg"]
     if not runs[0][1]:
-        return {"mode": mode, "lo": 0.0, "hi": lo, "runs": runs}
+        return {"mode": mode, "lo": 0.0, "hi": lo, "runs": runs, "mass_kg": mass}
     if runs[1][1]:
-        return {"mode": mode, "lo": hi, "hi": float("inf"), "runs": runs}
+        return {"mode": mode, "lo": hi, "hi": float("inf"), "runs": runs, "mass_kg": mass}
     for _ in range(iters):
         mid = 0.5 * (lo + hi)
         ok, m = survives(mode, mid, t_push, sign, extra)
         runs.append((mid, ok, m.get("footstep_dev_max_mm", 0.0)))
         lo, hi = (mid, hi) if ok else (lo, mid)
-    return {"mode": mode, "lo": lo, "hi": hi, "runs": runs}
+    return {"mode": mode, "lo": lo, "hi": hi, "runs": runs, "mass_kg": mass}
 
 
 def ladder(mode: str, lo: float, step: float, hi: float, t_push: float, sign: float = 1.0,
@@ -86,10 +128,11 @@ def ladder(mode: str, lo: float, step: float, hi: float, t_push: float, sign: fl
     while imp <= hi + 1e-9:
         ok, m = survives(mode, imp, t_push, sign, extra)
         runs.append((imp, ok, m.get("footstep_dev_max_mm", 0.0)))
+        mass = m["mass_kg"]
         if not ok:
-            return {"mode": mode, "lo": best, "hi": imp, "runs": runs}
+            return {"mode": mode, "lo": best, "hi": imp, "runs": runs, "mass_kg": mass}
         best, imp = imp, imp + step
-    return {"mode": mode, "lo": best, "hi": float("inf"), "runs": runs}
+    return {"mode": mode, "lo": best, "hi": float("inf"), "runs": runs, "mass_kg": mass}
 
 
 def main() -> None:
@@ -101,10 +144,15 @@ def main() -> None:
     ap.add_argument("--bisect", action="store_true")
     ap.add_argument("--iters", type=int, default=4)
     ap.add_argument("--push-time", type=float, default=2.3)
-    ap.add_argument("--direction", choices=("out", "in"), default="out",
-                    help="out: +y, toward the swinging left leg; in: -y, toward the stance leg")
+    ap.add_argument("--direction", choices=tuple(DIRECTIONS), default="out",
+                    help="out: +y, toward the swinging left leg; in: -y, toward the stance leg; "
+                         "forward: +x; backward: -x")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a design key for every mode (a number or a string)")
+    ap.add_argument("--backend", choices=("python", "c"), default="python",
+                    help="mpc.backend of every mode (c: the compiled step, built once, cached)")
+    ap.add_argument("--nominal", type=int, default=0, metavar="N",
+                    help="unpushed walks, N interleaved repeats: CP error and real-time factor")
     ap.add_argument("--json")
     a = ap.parse_args()
     extra = {}
@@ -116,9 +164,25 @@ def main() -> None:
                 break
             except ValueError:
                 pass
-    sign = 1.0 if a.direction == "out" else -1.0
+    extra.setdefault("mpc.backend", a.backend)
+    modes = a.modes.split(",")
+    if a.nominal:
+        res = nominal(modes, a.nominal, extra)
+        e0, r0 = res[0]["cp_err_rms_mm"], statistics.median(res[0]["rtf"])
+        print(f"{'mode':16s} {'CP err rms [mm]':>16s} {'x ' + modes[0]:>10s} {'RTF median':>11s} "
+              f"{'x ' + modes[0]:>10s}  fell  RTF per repeat")
+        for r in res:
+            rtf = statistics.median(r["rtf"])
+            print(f"{r['mode']:16s} {r['cp_err_rms_mm']:16.2f} {r['cp_err_rms_mm'] / e0:10.3f} "
+                  f"{rtf:11.3f} {rtf / r0:10.3f}  {'yes' if r['fell'] else 'no ':4s}  "
+                  + ", ".join(f"{x:.3f}" for x in r["rtf"]))
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump({"kind": "nominal", "extra": extra, "modes": res}, f, indent=1)
+        return
+    sign = a.direction
     out = []
-    for mode in a.modes.split(","):
+    for mode in modes:
         t0 = time.perf_counter()
         r = boundary(mode, a.lo, a.hi, a.iters, a.push_time, sign, extra) if a.bisect else \
             ladder(mode, a.lo, a.step, a.hi, a.push_time, sign, extra)
@@ -128,13 +192,17 @@ def main() -> None:
               f"({len(r['runs'])} runs, {r['wall_s']:.0f} s): "
               + ", ".join(f"{i:.2f}{'+' if ok else 'x'}" for i, ok, _ in r["runs"]), flush=True)
     base = out[0]["lo"]
-    print(f"\n{'mode':16s} {'boundary [N s]':>15s} {'x ' + out[0]['mode']:>10s}")
+    print(f"\n{a.direction}, push at {a.push_time} s, backend {a.backend}")
+    print(f"{'mode':16s} {'boundary [N s]':>15s} {'[m/s]':>6s} {'falls at [N s]':>15s} "
+          f"{'x ' + out[0]['mode']:>10s}")
     for r in out:
         ratio = r["lo"] / base if base > 0 else float("nan")
-        print(f"{r['mode']:16s} {r['lo']:15.2f} {ratio:10.2f}")
+        print(f"{r['mode']:16s} {r['lo']:15.2f} {r['lo'] / r['mass_kg']:6.3f} {r['hi']:15.2f} "
+              f"{ratio:10.2f}")
     if a.json:
         with open(a.json, "w") as f:
-            json.dump(out, f, indent=1)
+            json.dump({"kind": "boundary", "direction": a.direction, "push_time": a.push_time,
+                       "extra": extra, "modes": out}, f, indent=1)
 
 
 if __name__ == "__main__":

@@ -182,12 +182,19 @@ STUDY_D = {"name": "D", "mpc.schedule": "table2_3", "robot.model": "talos", "wal
 PUSH_02 = {"name": "out_mid_ss_0.2", "pushes": [{"t": 2.3, "dv": [0.0, 0.2]}]}
 
 
-def test_talos_push_the_fixed_design_falls_under_is_survived_with_timing():
+@pytest.fixture(scope="module")
+def fixed_pushed_02():
+    """The fixed design's metrics on `STUDY_D` under `PUSH_02` (shared by the tests below)."""
+    return run_fullbody(Design.from_dict(STUDY_D, source="test"),
+                        Scenario.from_dict(PUSH_02)).metrics
+
+
+def test_talos_push_the_fixed_design_falls_under_is_survived_with_timing(fixed_pushed_02):
     """The fixed design falls after the push; location_timing lands the swinging left foot
     further out and earlier than planned and walks to the end. The executed walk is what DART
     did: the left sole lands where the walk put footprint 3 and stands there."""
     sc = Scenario.from_dict(PUSH_02)
-    m0 = run_fullbody(Design.from_dict(STUDY_D, source="test"), sc).metrics
+    m0 = fixed_pushed_02
     assert m0["fell"] and m0["fall_time_s"] > 2.3
     d = Design.from_dict({**STUDY_D, "mpc.adapt": "location_timing"}, source="test")
     r = run_fullbody(d, sc)
@@ -219,3 +226,30 @@ def test_talos_push_the_fixed_design_falls_under_is_survived_with_timing():
         assert r.trace["fz"][i, side] > threshold >= r.trace["fz"][i - 1, side], (tl, f)
         assert td_ex[f] == pytest.approx(tl, abs=1e-12)
         np.testing.assert_allclose(feet[i, side, :2], ex[f], atol=1e-12)
+
+
+def test_talos_push_the_fixed_design_falls_under_is_survived_on_the_compiled_timing_step(
+        fixed_pushed_02):
+    """The same push on TALOS with location_timing on its compiled C step (mpc.backend = "c":
+    the Gauss-Newton QPs of cpmpc_timing.c, through the full-body run's controller factory,
+    the session's build cache): the fixed design falls, the compiled step lands the left foot
+    out and early and walks to the end with every step."""
+    from workbench.codegen import loop
+
+    made = []
+
+    def make(design, walk):
+        made.append(loop.compiled_controller(design, walk))
+        return made[-1]
+
+    d = Design.from_dict({**STUDY_D, "mpc.adapt": "location_timing", "mpc.backend": "c"},
+                         source="test")
+    r = run_fullbody(d, Scenario.from_dict(PUSH_02), controller=make)
+    assert len(made) == 1 and made[0].compiled is not None     # the whole tick in C
+    assert fixed_pushed_02["fell"]
+    m = r.metrics
+    assert not m["fell"], (m["fall_reason"], m["fall_time_s"])
+    assert m["closing_step_completed"] and m["steps_completed"] == 4
+    plan, ex = r.trace["feet_plan"], r.trace["feet_exec"]
+    td_plan, td_ex = r.trace["touchdown_plan"], r.trace["touchdown_exec"]
+    assert ex[3, 1] - plan[3, 1] > 0.03 and td_ex[3] < td_plan[3] - 0.02

@@ -257,3 +257,88 @@ def test_dart_stage_chooses_the_backend_on_the_robots_mpc_design(setup, monkeypa
     assert S.design_mpc.values["model.z_com"] != d.values["model.z_com"]
     assert m["mpc_backend"] == "python" and m["mpc_backend_reason"] == "chosen in the test"
     assert m["n_solves"] == 3 and not m["fell"]
+
+
+# --- the momentum ZMP shift (zmp_momentum = "clip") ---------------------------------------------
+def test_sole_excess_is_the_vector_to_the_nearest_point_of_the_rotated_sole():
+    """Against the polygon distance of workbench.model.polygons: inside 0; outside the vector
+    has the point's distance to the rectangle as its length and, taken off the point, leaves it
+    on the rectangle's boundary; beyond half a sole outside it is cut at half the sole."""
+    from workbench.sim.fullbody.momentum import sole_excess
+
+    x, y, yaw, hl, hw = 0.3, -0.1, 0.4, 0.1, 0.06
+    c, s = math.cos(yaw), math.sin(yaw)
+    corners = np.array([[x + c * a - s * b, y + s * a + c * b]
+                        for a, b in ((-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw))])
+    verts = convex_hull(corners)
+    rng = np.random.default_rng(3)
+    n_out = 0
+    for p in rng.uniform([x - 0.25, y - 0.25], [x + 0.25, y + 0.25], (400, 2)):
+        ox, oy = sole_excess(p[0], p[1], x, y, yaw, hl, hw)
+        dist = distance_outside(p, verts)[0]
+        loc = np.array([[c, s], [-s, c]]) @ (p - (x, y))
+        if abs(loc[0]) > 2 * hl or abs(loc[1]) > 2 * hw:    # beyond half a sole: cut
+            ex, ey = np.array([[c, s], [-s, c]]) @ (ox, oy)
+            assert abs(ex) <= hl + 1e-12 and abs(ey) <= hw + 1e-12
+            continue
+        assert math.hypot(ox, oy) == pytest.approx(dist, abs=1e-12)
+        if dist > 0:
+            n_out += 1
+            assert distance_outside(p - (ox, oy), verts)[0] < 1e-12
+    assert n_out > 100
+
+
+def _angular_momentum(m, q, v):
+    """Angular momentum [N m s] of the model about its COM at (q, v), body by body:
+    sum m_i (c_i - c) x v_ci + R_i I_i R_i^T w_i (each body's inertia in the world)."""
+    d = m.createData()
+    pin.forwardKinematics(m, d, q, v)
+    c = pin.centerOfMass(m, d, q)
+    L = np.zeros(3)
+    for j in range(1, m.njoints):
+        Y, M = m.inertias[j], d.oMi[j]
+        vel = d.v[j]                                    # body frame
+        w = M.rotation @ vel.angular
+        ci = M.act(Y.lever)
+        vci = M.rotation @ (vel.linear + np.cross(vel.angular, Y.lever))
+        L += Y.mass * np.cross(ci - c, vci) + M.rotation @ Y.inertia @ M.rotation.T @ w
+    return L
+
+
+def test_momentum_shift_is_the_angular_momentum_rate_over_the_weight(setup):
+    """MomentumZMP's d = (-dL_y, dL_x) / (m g) on a smooth motion (base swaying and turning,
+    the left leg swinging) against the angular momentum summed body by body and differentiated
+    numerically."""
+    from workbench.sim.fullbody.momentum import MomentumZMP
+
+    S, _ = setup
+    m, dt, g = S.km.model, 1e-3, 9.81
+    q0 = S.q0.copy()
+    legs = [m.joints[m.getJointId(f"leg_left_{k}_joint")].idx_v for k in (1, 3, 4)]
+    def motion(t):
+        dq = np.zeros(m.nv)
+        dq[0:3] = 0.02 * math.sin(3 * t), 0.03 * math.sin(2 * t), 0.0
+        dq[5] = 0.1 * math.sin(2.5 * t)
+        for k, i in enumerate(legs):
+            dq[i] = 0.4 * math.sin(4 * t + k)
+        return pin.integrate(m, q0, dq)
+    mom = MomentumZMP(m, dt, g)
+    mass = sum(Y.mass for Y in m.inertias)
+    worst, ref_max = 0.0, 0.0
+    ts = np.arange(0, 0.6, dt)
+    for k, t in enumerate(ts[1:], 1):
+        d = mom.update(motion(ts[k - 1]), motion(t))
+        if k < 3:
+            continue
+        # the shift is the one at the mean time of the last three configurations (its finite
+        # differences are taken from them)
+        tm, h = t - dt, 1e-4
+        Ls = [_angular_momentum(m, motion(tm + e), pin.difference(m, motion(tm + e - h),
+                                                                   motion(tm + e + h)) / (2 * h))
+              for e in (-h, h)]
+        dL = (Ls[1] - Ls[0]) / (2 * h)
+        ref = np.array([-dL[1], dL[0]]) / (mass * g)
+        worst = max(worst, float(np.abs(np.array(d) - ref).max()))
+        ref_max = max(ref_max, float(np.abs(ref).max()))
+    assert ref_max > 0.01                   # the motion shifts the ZMP by centimetres
+    assert worst < 0.02 * ref_max

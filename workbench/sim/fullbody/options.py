@@ -45,13 +45,19 @@ OPTIONS = {
                               "carries 20 % of the weight in the second half of its single "
                               "support: the MPC re-plans from where and when it landed) | 'plan' "
                               "(at the walk's time, where the plan put it)")),
+    "zmp_momentum": ("none", ("the commanded motion's angular momentum (swing leg, torso) "
+                              "shifts the ZMP by d from the LIPM's: 'none' (ignored) | 'clip' (in "
+                              "single support, where p_d + d would leave the stance sole the COM "
+                              "reference takes the p_d that puts it on the sole's edge: "
+                              "workbench.sim.fullbody.momentum)")),
+    "zmp_momentum_margin": (0.005, "zmp_momentum = 'clip': the sole's edge moved inward by [m]"),
     "collide_all_links": (False, "all links collide with the ground (default: soles only)"),
     "self_collision": (None, "self-collision with the SRDF's disabled pairs (default: model)"),
 }
 
 #: options that take one of a few words
 CHOICES = {"com_ref": ("lipm", "feedforward"), "zmp_law": ("velocity", "position"),
-           "touchdown": ("contact", "plan")}
+           "touchdown": ("contact", "plan"), "zmp_momentum": ("none", "clip")}
 #: options that are true, false or unset (None: the robot model decides)
 FLAGS = ("collide_all_links", "self_collision")
 #: option -> (low, high, open_low): the plausible range of a number option (``open_low``: the
@@ -64,6 +70,7 @@ RANGES = {
     "com_sync_tau": (0.0, 10.0, False),
     "com_vsync_tau": (0.0, 10.0, False),
     "zmp_offset_max": (0.0, 0.5, False),
+    "zmp_momentum_margin": (0.0, 0.2, False),
     "zmp_filter_hz": (0.0, 1000.0, False),
     "zmp_noise_mm": (0.0, 100.0, False),
     "zmp_delay_ms": (0.0, 1000.0, False),

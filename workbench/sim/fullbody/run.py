@@ -22,6 +22,7 @@ from workbench.sim.robot import load_robot_spec
 
 from .com_reference import make_com_reference
 from .metrics import Recorder, fullbody_metrics
+from .momentum import MomentumZMP, sole_excess
 from .monitor import FallMonitor, SupportMetrics
 from .options import resolve_options
 from .preparation import Setup, load_robot, prepare, robot_model_path
@@ -92,6 +93,13 @@ class _Loop:
         self.sensor = ZMPSensor.from_options(opts, c0, dt)
         # the controller's mass: the payload is unknown to it
         self.com_ref = make_com_reference(opts, c0, dt, self.omega, S.km.mass)
+        # zmp_momentum = "clip": the ZMP shift of the commanded motion's angular momentum, and
+        # the stance sole's half sizes it is kept within (`_com_target`)
+        self.momentum = MomentumZMP(S.km.model, dt, float(S.design.model.g)) \
+            if opts["zmp_momentum"] == "clip" else None
+        margin = float(opts["zmp_momentum_margin"])
+        self._sole_half = (0.5 * S.spec.foot_length - margin, 0.5 * S.spec.foot_width - margin)
+        self.clip_ticks = 0             # ticks whose COM reference the clip changed
         # an adapting MPC re-plans the walk: the swing follows the walk it executes
         self.adaptive = bool(getattr(ctrl, "adaptive", False))
         self.swing = (AdaptiveSwingPlanner if self.adaptive else SwingPlanner)(
@@ -169,7 +177,7 @@ class _Loop:
                 t3 = pc()
                 control(i, t, m)
                 t4 = pc()
-                xcx, xcy = com_target(m, px, py)
+                xcx, xcy = com_target(m, px, py, ph)
                 t5 = pc()
                 q_new = ik(i, t + dt, xcx, xcy, ph)
                 t6 = pc()
@@ -291,14 +299,23 @@ class _Loop:
         if self.adaptive:
             self.swing.follow(ctrl.walk)
 
-    def _com_target(self, m: Measured, px: float, py: float) -> tuple[float, float]:
+    def _com_target(self, m: Measured, px: float, py: float, ph) -> tuple[float, float]:
         """The COM target [m] of the next tick (`make_com_reference`) from the measured ZMP
         (px, py) [m], the held one and the COM [m] the controller's model sees (without a
-        payload: DART's)."""
+        payload: DART's). With ``zmp_momentum = "clip"``, in single support (phase ph), the held
+        ZMP less the part of it plus the momentum shift d that lies beyond the stance sole
+        (`momentum`)."""
         cx, cy = m.cx, m.cy
         if self._payload:
             cx, cy = self.world.model_com(m.c)
         pdx, pdy = self._p_held
+        if self.momentum is not None and ph.kind == "ss":
+            dx, dy = self.momentum.shift
+            f = ph.feet[0]
+            ox, oy = sole_excess(pdx + dx, pdy + dy, f.x, f.y, f.yaw, *self._sole_half)
+            if ox or oy:
+                pdx, pdy = pdx - ox, pdy - oy
+                self.clip_ticks += 1
         return self.com_ref.update_xy(px, py, pdx, pdy, float(cx), float(cy))
 
     def _ik(self, i: int, t_next: float, xcx: float, xcy: float, ph) -> np.ndarray:
@@ -310,6 +327,8 @@ class _Loop:
                                      final_check=False)
         if i > self.ik_settle and err > self.ik_err_max:
             self.ik_err_max = err
+        if self.momentum is not None:
+            self.momentum.update(self._q_ref, q_new)
         return q_new
 
     def _record_control(self, px: float, py: float, xcx: float, xcy: float) -> None:
@@ -430,6 +449,7 @@ def _run_metrics(loop: _Loop, sim_t: float, clock: tuple) -> dict:
         if math.isfinite(support.margin_min) else float("nan"),
         "foot_slip_max_mm": support.slip_max * 1e3,
         "ik_err_max_mm": loop.ik_err_max * 1e3,
+        "zmp_momentum_clip_s": loop.clip_ticks * loop.world.dt,
         "wall_s": wall,
         "rtf": sim_t / loop_wall if loop_wall > 0 else float("nan"),
         "rtf_with_setup": sim_t / wall if wall > 0 else float("nan"),
