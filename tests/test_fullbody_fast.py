@@ -342,3 +342,18 @@ def test_momentum_shift_is_the_angular_momentum_rate_over_the_weight(setup):
         ref_max = max(ref_max, float(np.abs(ref).max()))
     assert ref_max > 0.01                   # the motion shifts the ZMP by centimetres
     assert worst < 0.02 * ref_max
+
+
+def test_momentum_clip_leaves_the_unpushed_walk_as_it_is():
+    """zmp_momentum = "clip" changes the COM reference only where p_d + d leaves the stance
+    sole: on the first 2.2 s of the unpushed walk (a single support with the swing leg's
+    momentum, ~2 cm of d along x) it never does, and the run is the same to the bit."""
+    from workbench.config import Scenario
+    from workbench.sim.fullbody import run_fullbody
+
+    sc = Scenario.from_dict({"name": "short", "duration": 2.2})
+    runs = [run_fullbody(Design.from_dict({**D, "dart.zmp_momentum": mode}, source="test"), sc)
+            for mode in ("none", "clip")]
+    assert runs[1].metrics["zmp_momentum_clip_s"] == 0.0
+    for k in ("x", "xi", "p", "p_meas"):
+        np.testing.assert_array_equal(runs[0].trace[k], runs[1].trace[k])
