@@ -18,8 +18,10 @@ velocity change [m/s] of the whole robot (impulse / DART's mass).
 
 ``--nominal N`` runs instead the unpushed walk of every mode N times, interleaved (mode 1,
 mode 2, ..., mode 1, ...) so that every mode sees the same machine load, and gives per mode
-the CP error rms [mm] (the cost of adapting without pushes) and the median real-time factor
-of the loop, each against the first mode.
+the CP error rms [mm] (the cost of adapting without pushes) and the median real-time factors,
+each against the first mode: on the wall clock (the loop's, the run's ``rtf``) and on the
+process's CPU clock (simulated time over the whole run's CPU time: on a machine shared with
+other jobs the wall clock measures them too).
 
     .venv/bin/python benchmarks/bench_adapt_fullbody.py
         [--modes none,location,location_timing] [--backend python|c]
@@ -88,15 +90,20 @@ def survives(mode: str, impulse: float, t_push: float, sign=1.0,
 
 def nominal(modes: list[str], repeat: int, extra: dict | None = None) -> list[dict]:
     """Each mode's unpushed walk `repeat` times, interleaved: per mode the CP error rms [mm]
-    (the same every repeat: the run is deterministic), whether it fell, and the real-time
-    factors of the loop (``rtf``, one a repeat)."""
-    out = {m: {"mode": m, "rtf": []} for m in modes}
+    (the same every repeat: the run is deterministic), whether it fell, and per repeat the
+    real-time factors: ``rtf`` of the loop on the wall clock (the run's metric) and
+    ``rtf_cpu``, simulated time over the process's CPU time for the whole run (set-up
+    included: on a machine shared with other jobs the wall clock measures them too)."""
+    out = {m: {"mode": m, "rtf": [], "rtf_cpu": []} for m in modes}
     for _ in range(repeat):
         for mode in modes:
+            c0 = time.process_time()
             m = run(mode, Scenario(), extra)
+            cpu = time.process_time() - c0
             r = out[mode]
             r.update(cp_err_rms_mm=m["cp_err_rms_mm"], fell=bool(m["fell"]))
             r["rtf"].append(m["rtf"])
+            r["rtf_cpu"].append(m["sim_time_s"] / cpu)
     return list(out.values())
 
 
@@ -168,14 +175,19 @@ def main() -> None:
     modes = a.modes.split(",")
     if a.nominal:
         res = nominal(modes, a.nominal, extra)
-        e0, r0 = res[0]["cp_err_rms_mm"], statistics.median(res[0]["rtf"])
-        print(f"{'mode':16s} {'CP err rms [mm]':>16s} {'x ' + modes[0]:>10s} {'RTF median':>11s} "
-              f"{'x ' + modes[0]:>10s}  fell  RTF per repeat")
+        e0 = res[0]["cp_err_rms_mm"]
+        r0, c0 = (statistics.median(res[0][k]) for k in ("rtf", "rtf_cpu"))
+        print(f"backend {a.backend}, {a.nominal} repeats, median real-time factors "
+              f"(wall: the loop; CPU: the whole run)")
+        print(f"{'mode':16s} {'CP err rms [mm]':>16s} {'x ' + modes[0]:>10s} {'RTF wall':>9s} "
+              f"{'x ' + modes[0]:>10s} {'RTF CPU':>8s} {'x ' + modes[0]:>10s}  fell  "
+              "RTF CPU per repeat")
         for r in res:
-            rtf = statistics.median(r["rtf"])
+            rtf, rc = statistics.median(r["rtf"]), statistics.median(r["rtf_cpu"])
             print(f"{r['mode']:16s} {r['cp_err_rms_mm']:16.2f} {r['cp_err_rms_mm'] / e0:10.3f} "
-                  f"{rtf:11.3f} {rtf / r0:10.3f}  {'yes' if r['fell'] else 'no ':4s}  "
-                  + ", ".join(f"{x:.3f}" for x in r["rtf"]))
+                  f"{rtf:9.3f} {rtf / r0:10.3f} {rc:8.3f} {rc / c0:10.3f}  "
+                  f"{'yes' if r['fell'] else 'no ':4s}  "
+                  + ", ".join(f"{x:.3f}" for x in r["rtf_cpu"]))
         if a.json:
             with open(a.json, "w") as f:
                 json.dump({"kind": "nominal", "extra": extra, "modes": res}, f, indent=1)
