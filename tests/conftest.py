@@ -29,6 +29,24 @@ def _build_cache(tmp_path_factory):
         os.environ[ENV] = old
 
 
+@pytest.fixture(autouse=True, scope="session")
+def _strict_c():
+    """Every C build of the session with -Werror over the project's warnings (-std=c99 -Wall
+    -Wextra, `workbench.codegen.build.WARN_FLAGS`): the packages, the loop builds, the tests'
+    own make calls (`workbench.codegen.build.cflags`)."""
+    import os
+
+    from workbench.codegen.build import CFLAGS_ENV
+
+    old = os.environ.get(CFLAGS_ENV)
+    os.environ[CFLAGS_ENV] = "-Werror"
+    yield
+    if old is None:
+        os.environ.pop(CFLAGS_ENV, None)
+    else:
+        os.environ[CFLAGS_ENV] = old
+
+
 @pytest.fixture(scope="session")
 def built_wheel(tmp_path_factory):
     """The project's wheel, built once per session from a copy of the tree (tests/wheels.py)."""

@@ -11,8 +11,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from c_symbols import defined_symbols, have_nm, symbol_problems
 
 from workbench import codegen
+from workbench.codegen.build import cflags
 from workbench.config import Design, Scenario
 from workbench.errors import SpecError
 from workbench.mpc import MPCController, Status
@@ -43,8 +45,8 @@ def lib(pkg):
 
 
 def make(path, target):
-    r = subprocess.run(["make", "-s", target], cwd=path, capture_output=True, text=True,
-                       check=False)
+    r = subprocess.run(["make", "-s", f"CFLAGS={cflags()}", target], cwd=path,
+                       capture_output=True, text=True, check=False)
     return r.returncode, r.stdout + r.stderr
 
 
@@ -401,3 +403,19 @@ def test_codegen_stage_in_a_relative_workdir(tmp_path, monkeypatch):
                    "codegen.n_vectors": 1000}, "codegen", {"name": "nominal"}, "runs/d/codegen")
     assert r.status == "ok", r.error
     assert r.metrics["test_failed"] == 0 and r.metrics["max_zmp_diff_m"] <= 1e-9
+
+
+@pytest.mark.skipif(not have_nm(), reason="needs nm (binutils)")
+def test_library_exports_only_prefixed_names_declared_in_the_header(pkg):
+    """libcpmpc.a, built with -std=c99 -Wall -Wextra -Werror (the session's flags), defines no
+    global name outside cpmpc_ (DAQP's are cpmpc_daqp_<name>), and each function of the
+    project's own sources is declared in cpmpc.h."""
+    path = pkg[1].path
+    rc, out = make(path, "libcpmpc.a")
+    assert rc == 0, out
+    assert "-Werror" in cflags()
+    names = [n for syms in defined_symbols(path / "libcpmpc.a").values() for _, n in syms]
+    assert "cpmpc_daqp_setup_daqp" in names or not (path / "daqp").is_dir()
+    assert "setup_daqp" not in names
+    assert symbol_problems(path) == []
+    make(path, "clean")

@@ -14,6 +14,7 @@ import sys
 
 import numpy as np
 import pytest
+from c_symbols import defined_symbols, have_nm, symbol_problems
 
 from workbench import codegen
 from workbench.codegen.adapt_library import (
@@ -22,6 +23,7 @@ from workbench.codegen.adapt_library import (
     verify_adapt_package,
 )
 from workbench.codegen.adapt_vectors import adapt_scenarios, read_adapt_vectors
+from workbench.codegen.build import cflags
 from workbench.config import Design
 from workbench.errors import SpecError
 from workbench.mpc import Status
@@ -55,8 +57,8 @@ def lib(pkg):
 
 
 def make(path, target):
-    r = subprocess.run(["make", "-s", target], cwd=path, capture_output=True, text=True,
-                       check=False)
+    r = subprocess.run(["make", "-s", f"CFLAGS={cflags()}", target], cwd=path,
+                       capture_output=True, text=True, check=False)
     return r.returncode, r.stdout + r.stderr
 
 
@@ -256,3 +258,19 @@ def test_sanitized_build_passes_and_survives_bad_input(pkg, tmp_path):
     b = subprocess.run(["./cpmpc_bench", "bad.bin", "3000"], cwd=work, capture_output=True,
                        text=True, check=False)
     assert b.returncode == 0 and "step: median" in b.stdout, b.stderr[-2000:]
+
+
+@pytest.mark.skipif(not have_nm(), reason="needs nm (binutils)")
+def test_library_exports_only_prefixed_names_declared_in_the_header(pkg):
+    """libcpmpc.a, built with -std=c99 -Wall -Wextra -Werror (the session's flags), defines no
+    global name outside cpmpc_ (DAQP's are cpmpc_daqp_<name>), and each function of the
+    project's own sources is declared in cpmpc.h."""
+    path = pkg[1].path
+    rc, out = make(path, "libcpmpc.a")
+    assert rc == 0, out
+    assert "-Werror" in cflags()
+    names = [n for syms in defined_symbols(path / "libcpmpc.a").values() for _, n in syms]
+    assert "cpmpc_daqp_setup_daqp" in names or not (path / "daqp").is_dir()
+    assert "setup_daqp" not in names
+    assert symbol_problems(path) == []
+    make(path, "clean")

@@ -13,6 +13,7 @@ import subprocess
 
 import numpy as np
 import pytest
+from c_symbols import defined_symbols, have_nm, symbol_problems
 
 from workbench import codegen
 from workbench.codegen import loop
@@ -24,6 +25,7 @@ from workbench.codegen.adapt_vectors import (
     adapt_scenarios,
     read_adapt_vectors,
 )
+from workbench.codegen.build import cflags
 from workbench.config import Design, Scenario
 from workbench.errors import SpecError
 from workbench.mpc import Status
@@ -67,8 +69,8 @@ def lib(pkg):
 
 
 def make(path, target):
-    r = subprocess.run(["make", "-s", target], cwd=path, capture_output=True, text=True,
-                       check=False)
+    r = subprocess.run(["make", "-s", f"CFLAGS={cflags()}", target], cwd=path,
+                       capture_output=True, text=True, check=False)
     return r.returncode, r.stdout + r.stderr
 
 
@@ -240,3 +242,19 @@ def test_the_codegen_stage_compares_no_nlp_wall_times():
     assert codegen.compare_metrics(a, {**a, "nlp_solve_median_us": 3000.0,
                                        "nlp_solve_max_us": 1.0}) == []
     assert codegen.compare_metrics(a, {**a, "nlp_solves": 280}) == ["nlp_solves"]
+
+
+@pytest.mark.skipif(not have_nm(), reason="needs nm (binutils)")
+def test_library_exports_only_prefixed_names_declared_in_the_header(pkg):
+    """libcpmpc.a, built with -std=c99 -Wall -Wextra -Werror (the session's flags), defines no
+    global name outside cpmpc_ (DAQP's are cpmpc_daqp_<name>), and each function of the
+    project's own sources is declared in cpmpc.h."""
+    path = pkg[1].path
+    rc, out = make(path, "libcpmpc.a")
+    assert rc == 0, out
+    assert "-Werror" in cflags()
+    names = [n for syms in defined_symbols(path / "libcpmpc.a").values() for _, n in syms]
+    assert "cpmpc_daqp_setup_daqp" in names or not (path / "daqp").is_dir()
+    assert "setup_daqp" not in names
+    assert symbol_problems(path) == []
+    make(path, "clean")

@@ -6,6 +6,7 @@ Every failure is a `BuildError` of one line (the first error line of the tool's 
 from __future__ import annotations
 
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -28,6 +29,8 @@ ADAPT_STEP_SOURCES = ("cpmpc_adapt.c", "cpmpc_gen.c", "cpmpc_data.c")
 TIMING_STEP_SOURCES = ("cpmpc_adapt.c", "cpmpc_timing.c", "cpmpc_gen.c", "cpmpc_data.c")
 #: the translation unit that compiles DAQP's sources (daqp packages only)
 DAQP_UNIT = "cpmpc_daqp.c"
+#: the header that prefixes DAQP's external names (cpmpc_daqp_<name>), included before DAQP
+DAQP_NAMES = "cpmpc_daqp_names.h"
 
 
 def step_sources(solver: str, adapt: str = "none") -> tuple[str, ...]:
@@ -56,12 +59,32 @@ def _run(cmd, cwd, what: str, timeout: float = 600) -> str:
     return r.stdout
 
 
+#: the warnings every C source this project writes compiles clean of (ISO C99, no GNU
+#: extension; the package's Makefile has them in its default CFLAGS)
+WARN_FLAGS = ("-std=c99", "-Wall", "-Wextra")
+#: environment variable: more compiler flags for every build the workbench runs (a package's
+#: make, the loop builds), e.g. ``-Werror`` (the test suite sets it: tests/conftest.py)
+CFLAGS_ENV = "WORKBENCH_CFLAGS"
+
+
+def extra_flags() -> list[str]:
+    """The flags of `CFLAGS_ENV` (none when unset)."""
+    return os.environ.get(CFLAGS_ENV, "").split()
+
+
+def cflags(opt: str = "-O2") -> str:
+    """The CFLAGS of a package build the workbench runs: `opt`, `WARN_FLAGS`, `extra_flags`."""
+    return " ".join([opt, *WARN_FLAGS, *extra_flags()])
+
+
 def make(pkg: Path, target: str = "test", timeout: float = 600) -> str:
-    """Run ``make <target>`` in a package; BuildError with one line on failure."""
+    """Run ``make <target>`` in a package (CFLAGS: `cflags`); BuildError with one line on
+    failure."""
     if shutil.which("make") is None:
         raise BuildError("make not found (install make)")
     env_cc = compiler()
-    return _run(["make", "-s", f"CC={env_cc}", target], pkg, f"make {target}", timeout)
+    return _run(["make", "-s", f"CC={env_cc}", f"CFLAGS={cflags()}", target], pkg,
+                f"make {target}", timeout)
 
 
 def daqp_arena_bytes(n: int, m: int) -> int:
@@ -109,8 +132,9 @@ def parse_heapcheck_output(text: str) -> int | None:
 
 def compile_daqp(pkg: Path, obj: Path) -> Path:
     """DAQP's unit of a package compiled (PIC) at its own level, as the Makefile does."""
-    _run(compiler().split() + ["-O3", "-fPIC", "-I", str(Path(pkg).resolve()), "-c",
-                               str(Path(pkg).resolve() / DAQP_UNIT), "-o", str(obj)],
+    src = Path(pkg).resolve()
+    _run(compiler().split() + ["-O3", "-fPIC", *WARN_FLAGS, *extra_flags(), "-I", str(src),
+                               "-c", str(src / DAQP_UNIT), "-o", str(obj)],
          pkg, "shared library build (DAQP)")
     return obj
 
@@ -125,7 +149,8 @@ def compile_objects(pkg: Path, sources: tuple[str, ...]) -> list[Path]:
     """The sources of a package compiled (`SHARED_FLAGS`) into objects beside them, in one
     compiler call."""
     pkg = Path(pkg).resolve()
-    _run(compiler().split() + [*SHARED_FLAGS, "-I", str(pkg), "-c",
+    _run(compiler().split() + [*SHARED_FLAGS, *WARN_FLAGS, *extra_flags(), "-I", str(pkg),
+                               "-c",
                                *(str(pkg / s) for s in sources)], pkg, "shared library build")
     return [pkg / Path(s).with_suffix(".o").name for s in sources]
 
@@ -154,7 +179,7 @@ def build_shared(pkg: Path, out: Path | None = None, extra_sources: tuple = ()) 
         scratch.append(daqp_object)
         objs.append(str(daqp_object))
     base = step_sources("none", meta.get("adapt", "none"))
-    cmd = cc.split() + [*SHARED_FLAGS, *LINK_FLAGS, "-I", str(pkg),
+    cmd = cc.split() + [*SHARED_FLAGS, *WARN_FLAGS, *extra_flags(), *LINK_FLAGS, "-I", str(pkg),
                         *(str(pkg / s) for s in (*base, *extra_sources)), *objs,
                         "-o", str(out)]
     _run(cmd + ["-lm"], pkg, "shared library build")

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..mpc import MPCController, QPProblem, Status
 from ..mpc.status import FEAS_TOL, c_status_defines, c_tolerance_defines
-from .build import DAQP_DIR, DAQP_UNIT, daqp_arena_bytes, step_sources
+from .build import DAQP_DIR, DAQP_NAMES, DAQP_UNIT, daqp_arena_bytes, step_sources
 from .checks import GENERATOR, BuildError
 
 TEMPLATES = Path(__file__).parent / "templates"
@@ -75,6 +75,16 @@ def rest_map(problem: QPProblem) -> dict[str, np.ndarray]:
             "arg": arg, "off": cols - start[arg], "val": J[rows, cols], "c": c}
 
 
+#: the first lines of ``cpmpc_gen.c``: CasADi's functions all take (arg, res, iw, w, mem) and
+#: many use only some, which -Wextra would report in every package (the sources we write do
+#: compile with -Wall -Wextra -Werror -std=c99, and so does the rest of this file)
+GEN_PREAMBLE = """/* workbench: CasADi's functions leave some of their parameters unused */
+#if defined(__GNUC__)
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#endif
+"""
+
+
 def generate_c(functions: list[ca.Function], d: Path, solver: str) -> np.ndarray:
     """Write ``cpmpc_gen.c/.h`` into d; the largest (sz_arg, sz_res, sz_iw, sz_w)."""
     cwd = os.getcwd()
@@ -86,8 +96,11 @@ def generate_c(functions: list[ca.Function], d: Path, solver: str) -> np.ndarray
         cg.generate()
     finally:
         os.chdir(cwd)
-    if "#error" in (d / GEN_SOURCE).read_text():  # never let the compiler be the one to notice
+    text = (d / GEN_SOURCE).read_text()
+    if "#error" in text:  # never let the compiler be the one to notice
         raise BuildError(f"CasADi could not generate C for plugin {solver!r}")
+    (d / GEN_SOURCE).write_text(GEN_PREAMBLE + text.replace(
+        "#include <daqp/api.h>", f'#include "{DAQP_NAMES}"\n#include <daqp/api.h>', 1))
     return np.max([[f.sz_arg(), f.sz_res(), f.sz_iw(), f.sz_w()] for f in functions], axis=0)
 
 
@@ -252,6 +265,7 @@ def copy_daqp(d: Path) -> None:
         if f.suffix in (".c", ".h") or f.name == "LICENSE":
             shutil.copy(f, d / "daqp" / f.name)
     shutil.copy(TEMPLATES / DAQP_UNIT, d / DAQP_UNIT)
+    shutil.copy(TEMPLATES / DAQP_NAMES, d / DAQP_NAMES)
 
 
 def write_sources(ctrl: MPCController, d: Path) -> dict:

@@ -43,7 +43,7 @@ from ..config import Design
 from ..model.walk import Walk
 from ..mpc import MPCController, QPProblem
 from ..mpc.status import c_tolerance_defines
-from .build import DAQP_UNIT, build_shared, compile_daqp, compile_objects, link_shared
+from .build import DAQP_NAMES, DAQP_UNIT, build_shared, compile_daqp, compile_objects, link_shared
 from .cache import BuildCache, stable_key
 from .checks import GENERATOR, MARKER, BuildError, compiler
 from .emit import (
@@ -260,9 +260,11 @@ def _daqp_object(src: Path, cache: BuildCache) -> Path:
 
     def build(tmp: Path) -> None:
         shutil.copy(src / DAQP_UNIT, tmp / DAQP_UNIT)
+        shutil.copy(src / DAQP_NAMES, tmp / DAQP_NAMES)
         shutil.copytree(src / "daqp", tmp / "daqp")
         compile_daqp(tmp, tmp / DAQP_OBJECT)
         (tmp / DAQP_UNIT).unlink()
+        (tmp / DAQP_NAMES).unlink()
         shutil.rmtree(tmp / "daqp")
     return cache.get(stable_key(key), build, meta={"key_data": key}).path / DAQP_OBJECT
 

@@ -70,14 +70,6 @@ static int well_posed(const casadi_real* lb, const casadi_real* ub, int n) {
   return 1;
 }
 
-/* whether two matrices differ in value (-0 == 0: the rows of a foot at yaw 0 carry -0 where
- * the box of double support has 0, with the same M = A R^-1; a NaN differs from everything) */
-static int values_differ(const double* a, const double* b, int n) {
-  int i;
-  for (i = 0; i < n; ++i) if (!(a[i] == b[i])) return 1;
-  return 0;
-}
-
 /* rows 0..nrow-1 of A x (A in CasADi column-compressed form) within [lb - tol, ub + tol];
  * a NaN row (a NaN in con_a) holds nowhere, as in Python */
 static int rows_hold(const casadi_real* a_nz, const casadi_real* x, const casadi_real* lb,
@@ -94,6 +86,14 @@ static int rows_hold(const casadi_real* a_nz, const casadi_real* x, const casadi
 }
 
 #ifdef CPMPC_SOLVER_DAQP
+/* whether two matrices differ in value (-0 == 0: the rows of a foot at yaw 0 carry -0 where
+ * the box of double support has 0, with the same M = A R^-1; a NaN differs from everything) */
+static int values_differ(const double* a, const double* b, int n) {
+  int i;
+  for (i = 0; i < n; ++i) if (!(a[i] == b[i])) return 1;
+  return 0;
+}
+
 /* DAQP without the heap: the static arena and its allocator */
 #include "cpmpc_arena.h"
 /* the arena below arena_base holds the persistent workspaces (warm main QP, its halves, soft) */
@@ -112,6 +112,7 @@ static size_t arena_base = 0;
  * dual feasible working set to the unique optimum of the strictly convex QP: the plan equals
  * the cold solve's up to rounding). After a failed solve, a change of A or of the equality
  * rows, the working set starts from the equalities only, as a cold solve. */
+#include "cpmpc_daqp_names.h"  /* DAQP's names, prefixed */
 #include <daqp/api.h>
 #include <daqp/daqp.h>
 #include <daqp/utils.h>

@@ -86,6 +86,9 @@ int cpmpc_unconstrained(const double xi[2], const double p_prev[2],
                         const double xi_ref[2 * CPMPC_NP], double P[2 * CPMPC_M]);
 int cpmpc_last_n_qp(void);
 void cpmpc_reset(void);
+/* internal: the QP's numbers changed in a shared build of the Python loops
+ * (workbench.codegen.loop switched designs, cpmpc_rt.c): every workspace is set up again */
+void cpmpc_reload(void);
 unsigned long cpmpc_static_bytes(void);
 unsigned long cpmpc_solver_heap_high_water(void);
 int cpmpc_solver_arena_overflow(void);

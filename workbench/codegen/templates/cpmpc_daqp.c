@@ -6,7 +6,8 @@
  * QP set-up (CasADi's generated call runs setup_daqp / free_daqp_* on each solve); the macros
  * below send those calls, in DAQP's code only, to the bump allocator on the static arena of
  * cpmpc.c, so the step never touches the heap. The C library headers DAQP uses are included
- * first, so their declarations keep the real names.
+ * first, so their declarations keep the real names. DAQP's own global names are prefixed
+ * (cpmpc_daqp_names.h), so they meet no other library's in the robot's program.
  * DAQP is built without PROFILING (no clock calls inside the solver: its times are not used).
  */
 #include <stddef.h>
@@ -24,6 +25,14 @@ void cpmpc_daqp_free(void* p);
 #define realloc(p, n) cpmpc_daqp_realloc(p, n)
 #define free(p) cpmpc_daqp_free(p)
 
+/* DAQP's external names defined as cpmpc_daqp_<name> (cpmpc_daqp_names.h); and the parameters
+ * that DAQP's functions take and leave unused (setup_daqp's setup_time without PROFILING) do
+ * not warn under -Wall -Wextra */
+#include "cpmpc_daqp_names.h"
+#if defined(__GNUC__)
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#endif
 #include "daqp/api.c"
 #include "daqp/auxiliary.c"
 #include "daqp/bnb.c"
@@ -31,3 +40,6 @@ void cpmpc_daqp_free(void* p);
 #include "daqp/daqp_prox.c"
 #include "daqp/factorization.c"
 #include "daqp/utils.c"
+#if defined(__GNUC__)
+#pragma GCC diagnostic pop
+#endif

@@ -88,7 +88,14 @@ void cpmpc_reset(void);
 unsigned long cpmpc_static_bytes(void);
 unsigned long cpmpc_solver_heap_high_water(void);
 int cpmpc_solver_arena_overflow(void);
-void cpmpc_adapt_arena_rewind(void);  /* internal: the DAQP arena rewound before a QP */
+/* internal: between the package's own sources (cpmpc_timing.c calls them), not for the
+ * caller: the DAQP arena rewound before a QP of another unit and what it holds kept (that
+ * unit's persistent workspace); how many cpmpc_reset calls so far; the CasADi work vectors
+ * (casadi_real is double, casadi_int long long int, CasADi's defaults in cpmpc_gen.h) lent */
+void cpmpc_adapt_arena_rewind(void);
+void cpmpc_adapt_arena_keep(void);
+int cpmpc_adapt_resets(void);
+void cpmpc_adapt_work(const double*** arg, double*** res, long long int** iw, double** w);
 @TIMING_API@
 #ifdef __cplusplus
 }

@@ -292,7 +292,6 @@ int cpmpc_last_n_qp(void) { return g_n_qp; }
 /* the DAQP arena rewound before a QP of another unit (cpmpc_timing.c), and what it holds
  * kept (that unit's persistent workspace) */
 void cpmpc_adapt_arena_rewind(void) { ARENA_REWIND(); }
-void cpmpc_adapt_arena_keep(void);
 void cpmpc_adapt_arena_keep(void) {
 #ifdef CPMPC_SOLVER_DAQP
   ARENA_KEEP();
@@ -302,8 +301,6 @@ void cpmpc_adapt_arena_keep(void) {
 /* internal: the CasADi work vectors, lent to cpmpc_timing.c (which calls the generated
  * functions only after cpmpc_adapt_step returned: never in use by both) */
 void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int** iw,
-                      casadi_real** w);
-void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int** iw,
                       casadi_real** w) {
   *arg = g_arg; *res = g_res; *iw = g_iw; *w = g_w;
 }
@@ -311,7 +308,6 @@ void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int**
 static int g_resets = 0;
 void cpmpc_reset(void) { g_warm = 0; ++g_resets; }  /* daqp: the next main QP starts cold */
 /* internal: how many resets so far (cpmpc_timing.c forgets its warm start at each) */
-int cpmpc_adapt_resets(void);
 int cpmpc_adapt_resets(void) { return g_resets; }
 
 unsigned long cpmpc_solver_heap_high_water(void) { return (unsigned long)arena_high; }

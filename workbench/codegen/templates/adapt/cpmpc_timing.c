@@ -41,8 +41,6 @@
 #define NG CPMPC_GN_NA              /* rows of a Gauss-Newton QP */
 
 /* CasADi work vectors: cpmpc_adapt.c's (maxima over the generated functions), lent once */
-void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int** iw,
-                      casadi_real** w);
 static const casadi_real** t_arg;
 static casadi_real** t_res;
 static casadi_int* t_iw;
@@ -61,7 +59,6 @@ static int t_ready = 0, t_mem = 0, t_result = CPMPC_TIMING_NONE, t_iters = 0;
  * zero) as CasADi's dense column-major output; a ZMP row whose lower and upper copies are the
  * same row of A is one two-sided row; the box of D and of the touchdown as 2K + 1 rows; each
  * QP starts from the working set of the last accepted one (of this tick or an earlier one) */
-void cpmpc_adapt_arena_keep(void);
 #define ARENA_KEEP() cpmpc_adapt_arena_keep()
 #define WARM_N NXT
 #define WARM_NA NG
@@ -72,7 +69,6 @@ void cpmpc_adapt_arena_keep(void);
 static warm_qp t_wq;
 static casadi_int t_a_colind[NXT + 1], t_a_row[NG * NXT];  /* the dense A as a sparse pattern */
 
-int cpmpc_adapt_resets(void);
 static int t_resets = 0;  /* cpmpc_reset forgets the Gauss-Newton warm start too */
 
 static int gn_solve(void) {

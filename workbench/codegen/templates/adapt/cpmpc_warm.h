@@ -26,6 +26,7 @@
  * that fails is solved again cold, as Python's cold call would have been. */
 #ifndef CPMPC_WARM_H
 #define CPMPC_WARM_H
+#include "cpmpc_daqp_names.h"  /* DAQP's names, prefixed */
 #include <daqp/api.h>
 #include <daqp/daqp.h>
 #include <daqp/utils.h>
