@@ -51,3 +51,19 @@ def symbol_problems(pkg: Path) -> list[str]:
 
 def have_nm() -> bool:
     return shutil.which("nm") is not None
+
+
+def check_library(path: Path, make) -> None:
+    """Build libcpmpc.a in the package at path with the session's flags (``make(path, target)``
+    -> (returncode, output): the test module's own, -Werror included), assert the rules above
+    (DAQP's names under cpmpc_daqp_, never bare), and clean the build."""
+    from workbench.codegen.build import cflags
+
+    rc, out = make(path, "libcpmpc.a")
+    assert rc == 0, out
+    assert "-Werror" in cflags()
+    names = [n for syms in defined_symbols(path / "libcpmpc.a").values() for _, n in syms]
+    assert "cpmpc_daqp_setup_daqp" in names or not (path / "daqp").is_dir()
+    assert "setup_daqp" not in names
+    assert symbol_problems(path) == []
+    make(path, "clean")

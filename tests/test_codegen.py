@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from c_symbols import defined_symbols, have_nm, symbol_problems
+from c_symbols import check_library, have_nm
 
 from workbench import codegen
 from workbench.codegen.build import cflags
@@ -410,12 +410,4 @@ def test_library_exports_only_prefixed_names_declared_in_the_header(pkg):
     """libcpmpc.a, built with -std=c99 -Wall -Wextra -Werror (the session's flags), defines no
     global name outside cpmpc_ (DAQP's are cpmpc_daqp_<name>), and each function of the
     project's own sources is declared in cpmpc.h."""
-    path = pkg[1].path
-    rc, out = make(path, "libcpmpc.a")
-    assert rc == 0, out
-    assert "-Werror" in cflags()
-    names = [n for syms in defined_symbols(path / "libcpmpc.a").values() for _, n in syms]
-    assert "cpmpc_daqp_setup_daqp" in names or not (path / "daqp").is_dir()
-    assert "setup_daqp" not in names
-    assert symbol_problems(path) == []
-    make(path, "clean")
+    check_library(pkg[1].path, make)
