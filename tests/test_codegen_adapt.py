@@ -127,6 +127,30 @@ def test_hold_output_is_the_projected_previous_zmp_and_the_plan(pkg, lib):
     assert np.all(P == P[0]) and np.all(D == 0)
 
 
+def test_a_nan_row_holds_nowhere_in_c_and_python(pkg, lib):
+    """A NaN coefficient in the last ZMP row (con_a) of ticks the QP solves: DAQP never adds a
+    NaN row to its working set (its slack test is false on NaN) and returns a finite plan.
+    One rule for every step (cpmpc_check.h, workbench.mpc.status.holds): a NaN row holds
+    nowhere, so neither the QP's plan nor the one without the terminal rows is applied; the
+    soft QP (whose rows are not checked, as in the fixed step) answers. Before, the location
+    check let the row pass in C and Python alike, and the plan was applied with status OK."""
+    d, p = pkg
+    v = read_adapt_vectors(p.path / codegen.VECTORS)
+    py = LocationSolver(LocationQP.for_design(d), "daqp")
+    j = PARAM_NAMES.index("con_a")
+    ticks = np.flatnonzero(v["status"] == Status.OK)[:20]
+    for i in ticks:
+        params = [np.array(v[k][i], copy=True) for k in PARAM_NAMES]
+        params[j][0, -1] = np.nan
+        py.reset()
+        ref = py.solve(params, v["d_lb"][i], v["d_ub"][i])
+        lib.reset()
+        st, P, D = lib.step(params, v["d_lb"][i], v["d_ub"][i])
+        assert st == ref.status == Status.FALLBACK_SOFT, i
+        assert np.all(np.isfinite(P)) and np.max(np.abs(P - ref.P)) <= TOL
+        assert np.max(np.abs(D - ref.D)) <= TOL
+
+
 @pytest.mark.parametrize("scenario", ["push_left", "push_large"])
 def test_closed_loop_with_the_c_step_equals_python(pkg, lib, scenario):
     """The walk of an AdaptiveController with the compiled chain (ctrl.qp) is the Python one:

@@ -72,3 +72,19 @@ def test_qrqp_reports_success_on_a_nan_gradient():
     lba[-2:], uba[-2:] = -np.inf, np.inf
     res = qp.solve(q.g, q.A, lba, uba, check=(lba[:-2], uba[:-2]))
     assert res.x is not None and res.plugin_status == "success"
+
+
+def test_holds_is_within_the_tolerance_and_a_nan_holds_nowhere():
+    """workbench.mpc.status.holds, the check of every step's solutions (rows and bounds),
+    against the interval written out: inside up to FEAS_TOL, outside beyond it, and a NaN value
+    or bound anywhere makes the whole check fail (the rule of the generated C too)."""
+    from workbench.mpc.status import FEAS_TOL, holds
+
+    lo, hi = np.array([0.0, -1.0, -np.inf]), np.array([1.0, 1.0, np.inf])
+    assert holds([0.5, 0.0, 3.0], lo, hi)
+    assert holds([1.0 + 0.5 * FEAS_TOL, -1.0 - 0.5 * FEAS_TOL, -1e300], lo, hi)
+    assert not holds([1.0 + 2 * FEAS_TOL, 0.0, 0.0], lo, hi)
+    assert not holds([0.5, -1.0 - 2 * FEAS_TOL, 0.0], lo, hi)
+    assert not holds([0.5, np.nan, 0.0], lo, hi)
+    assert not holds([0.5, 0.0, 0.0], lo, np.array([1.0, np.nan, np.inf]))
+    assert holds([], np.array([]), np.array([]))

@@ -48,7 +48,7 @@ TIMING_TEMPLATE = "cpmpc_timing.c"
 #: the timing part of cpmpc.h (rendered into its ``@TIMING_API@``)
 TIMING_HEADER = ADAPT_TEMPLATES / "cpmpc_timing.h.in"
 #: templates of ``templates/`` shared with the fixed designs' packages, copied as they are
-SHARED_FILES = ("heapcheck.c", "cpmpc_arena.h")
+SHARED_FILES = ("heapcheck.c", "cpmpc_arena.h", "cpmpc_check.h")
 #: package file -> its template (in ``templates/`` or ``templates/adapt``)
 ADAPT_RENDERED = {"cpmpc.h": "adapt/cpmpc.h", "Makefile": "Makefile.in",
                   "CMakeLists.txt": "CMakeLists.txt.in", "README.md": "adapt/README.md.in"}

@@ -22,8 +22,8 @@ from .checks import GENERATOR, BuildError
 
 TEMPLATES = Path(__file__).parent / "templates"
 #: templates copied as they are
-TEMPLATE_FILES = ("cpmpc.c", "cpmpc_arena.h", "cpmpc_ref.c", "cpmpc_test.c", "cpmpc_bench.c",
-                  "vectors.h", "heapcheck.c")
+TEMPLATE_FILES = ("cpmpc.c", "cpmpc_arena.h", "cpmpc_check.h", "cpmpc_ref.c", "cpmpc_test.c",
+                  "cpmpc_bench.c", "vectors.h", "heapcheck.c")
 #: package file -> its template with ``@NAME@`` placeholders and ``@IF_<SOLVER>@`` blocks
 RENDERED = {"cpmpc.h": "cpmpc.h", "Makefile": "Makefile.in", "CMakeLists.txt": "CMakeLists.txt.in",
             "README.md": "README.md.in"}

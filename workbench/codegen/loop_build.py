@@ -236,7 +236,8 @@ def _build_sized(shape: dict, tmp: Path, cache: BuildCache) -> dict:
     step's sources, cpmpc.h of the maxima, DAQP's unit from the cache)."""
     src = tmp / "src"
     src.mkdir()
-    for name in ("cpmpc.c", "cpmpc_arena.h", "cpmpc_ref.c", *LOOP_SOURCES, RT_HEADER):
+    for name in ("cpmpc.c", "cpmpc_arena.h", "cpmpc_check.h", "cpmpc_ref.c", *LOOP_SOURCES,
+                 RT_HEADER):
         shutil.copy(TEMPLATES / name, src / name)
     sub = shape_placeholders("sized loop build", "daqp", shape["M"], shape["Np"], shape["R"],
                              shape["n_term"])

@@ -56,7 +56,7 @@ from ..model.reference import CPReference
 from ..model.walk import EPS_T, Walk
 from .fallback import project_halfspaces
 from .solvers.casadi_conic import plugin_options
-from .status import FEAS_TOL, Status
+from .status import Status, holds
 
 #: the parameters of a tick, in the order of `LocationQP.qp_data`
 PARAM_NAMES = ("xi", "p_prev", "xi_ref", "G", "con_a", "con_lb", "con_ub", "w_lo", "w_hi",
@@ -259,8 +259,7 @@ class LocationSolver:
             return None, st
         Ax = np.array(ca.mtimes(data[2], x)).ravel()[:n_check]
         lo, hi = np.array(data[3]).ravel()[:n_check], np.array(data[4]).ravel()[:n_check]
-        if np.any(Ax < lo - FEAS_TOL) or np.any(Ax > hi + FEAS_TOL) or \
-                np.any(x < lbx - FEAS_TOL) or np.any(x > ubx + FEAS_TOL):
+        if not (holds(Ax, lo, hi) and holds(x, lbx, ubx)):  # a NaN row holds nowhere
             return None, st + " (constraint check failed)"
         return x, st
 

@@ -61,7 +61,7 @@ import numpy as np
 from ..config.adapt import gn_options
 from .adapt import AdaptInputs, AdaptSolution, LocationQP
 from .solvers.casadi_conic import plugin_options
-from .status import FEAS_TOL, Status
+from .status import Status, holds
 
 #: the NLP solvers a design may name, with the options this project sets (merged under the
 #: design's ``mpc.nlp_options``)
@@ -271,8 +271,7 @@ class TimingNLP:
         x = np.array(sol["x"]).ravel()
         gv = np.array(self.constraints(x, p)).ravel()
         if not stats.get("success", False) or not np.all(np.isfinite(x)) or \
-                np.any(gv < lbg - FEAS_TOL) or np.any(gv > ubg + FEAS_TOL) or \
-                np.any(x < lbx - FEAS_TOL) or np.any(x > ubx + FEAS_TOL):
+                not (holds(gv, lbg, ubg) and holds(x, lbx, ubx)):
             return self._failed()
         self._x0 = x.copy()
         self._x0[-1] = x[-1] - d  # the next tick is one solve period later
@@ -321,9 +320,7 @@ class TimingNLP:
             xn = np.array(sol["x"]).ravel()
             Ax = A @ xn if np.all(np.isfinite(xn)) else xn
             if not self.conic.stats().get("success", False) or \
-                    not np.all(np.isfinite(xn)) or np.any(Ax < lba - FEAS_TOL) or \
-                    np.any(Ax > uba + FEAS_TOL) or np.any(xn < lo - FEAS_TOL) or \
-                    np.any(xn > hi + FEAS_TOL):
+                    not np.all(np.isfinite(xn)) or not (holds(Ax, lba, uba) and holds(xn, lo, hi)):
                 return x, its
             moved = float(np.max(np.abs(xn - x_lin)))
             x = x_lin = xn

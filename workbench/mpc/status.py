@@ -9,11 +9,24 @@ from __future__ import annotations
 
 from enum import IntEnum
 
+import numpy as np
+
 #: Largest constraint violation [m] a QP solution may have to be applied (checked after every
 #: solve, in Python and in C).
 FEAS_TOL = 1e-6
 #: Iterations of Dykstra's projection of the held ZMP onto the support (the last fallback).
 PROJECTION_ITERS = 200
+
+
+def holds(v, lo, hi) -> bool:
+    """Whether every v lies within [lo - FEAS_TOL, hi + FEAS_TOL] (arrays of one shape, or
+    scalars): the check of every solution before it is applied, of rows (A x against its
+    bounds) and of variables (x against its box). A NaN anywhere holds nowhere: a NaN row of
+    the data (a NaN in con_a, which a solver's ``slack < -tol`` test never adds) is not
+    verified, so the plan is not applied. The generated C checks the same way
+    (``cpmpc_within`` of ``cpmpc_common.h``)."""
+    v = np.asarray(v)
+    return bool(np.all((v >= np.asarray(lo) - FEAS_TOL) & (v <= np.asarray(hi) + FEAS_TOL)))
 
 
 class Status(IntEnum):

@@ -21,6 +21,7 @@
 #include "cpmpc.h"
 #include "cpmpc_config.h"
 #include "cpmpc_gen.h"
+#include "cpmpc_check.h"  /* finite, ordered, within: one rule for every step */
 
 #define NV CPMPC_NV          /* decision variables: p_x,0..M-1, p_y,0..M-1 */
 #define NR CPMPC_NR          /* ZMP rows */
@@ -49,27 +50,6 @@ static casadi_real q_x[NV_MAX], s_x[NS_MAX];
 static int g_ready = 0;
 static int g_n_qp = 0;
 
-/* whether x holds no inf and no NaN: x - x is +0 for a finite value and NaN otherwise, and a
- * sum with a NaN in it is NaN; four independent sums, which the compiler pairs into vector
- * operations (no branch per value) */
-static int all_finite(const casadi_real* x, int n) {
-  casadi_real a0 = 0, a1 = 0, a2 = 0, a3 = 0;
-  int i = 0;
-  for (; i + 4 <= n; i += 4) {
-    a0 += x[i] - x[i]; a1 += x[i + 1] - x[i + 1];
-    a2 += x[i + 2] - x[i + 2]; a3 += x[i + 3] - x[i + 3];
-  }
-  for (; i < n; ++i) a0 += x[i] - x[i];
-  return a0 + a1 + a2 + a3 == 0;
-}
-
-/* Conic's own input check (CasADi refuses lba > uba or NaN bounds before calling the plugin) */
-static int well_posed(const casadi_real* lb, const casadi_real* ub, int n) {
-  int i;
-  for (i = 0; i < n; ++i) if (!(lb[i] <= ub[i])) return 0;
-  return 1;
-}
-
 /* rows 0..nrow-1 of A x (A in CasADi column-compressed form) within [lb - tol, ub + tol];
  * a NaN row (a NaN in con_a) holds nowhere, as in Python */
 static int rows_hold(const casadi_real* a_nz, const casadi_real* x, const casadi_real* lb,
@@ -80,9 +60,7 @@ static int rows_hold(const casadi_real* a_nz, const casadi_real* x, const casadi
   for (c = 0; c < NV; ++c)
     for (k = cpmpc_a_colind[c]; k < cpmpc_a_colind[c + 1]; ++k)
       ax[cpmpc_a_row[k]] += a_nz[k] * x[c];
-  for (k = 0; k < nrow; ++k)
-    if (!(ax[k] >= lb[k] - CPMPC_FEAS_TOL && ax[k] <= ub[k] + CPMPC_FEAS_TOL)) return 0;
-  return 1;
+  return cpmpc_within(ax, lb, ub, nrow);
 }
 
 #ifdef CPMPC_SOLVER_DAQP
@@ -263,7 +241,7 @@ static void update_a(void) {
 
 static int solve_main_warm(const casadi_real* lba, const casadi_real* uba, casadi_real* x) {
   int i, k, m = CPMPC_M;
-  if (!well_posed(lba, uba, NA)) return 0;
+  if (!cpmpc_ordered(lba, uba, NA)) return 0;
   if (!ax_split) {
     w_full.n = NV; w_full.na = NA;
     if (!w_full.ready) for (i = 0; i < NV * NV; ++i) w_full.H[i] = cpmpc_h_dense[i];
@@ -462,7 +440,7 @@ static void solver_init(void) {
 static int solve_main(const casadi_real* lba, const casadi_real* uba, casadi_real* x) {
   static casadi_real lbx[NV_MAX], ubx[NV_MAX];
   int i;
-  if (!well_posed(lba, uba, NA)) return 0;
+  if (!cpmpc_ordered(lba, uba, NA)) return 0;
   memset(g_arg, 0, sizeof g_arg); memset(g_res, 0, sizeof g_res);
   for (i = 0; i < NV; ++i) { lbx[i] = -INFINITY; ubx[i] = INFINITY; }
   g_arg[0] = cpmpc_h_nz; g_arg[1] = q_g; g_arg[2] = q_a; g_arg[3] = lba; g_arg[4] = uba;
@@ -474,7 +452,7 @@ static int solve_main(const casadi_real* lba, const casadi_real* uba, casadi_rea
 #endif
 #ifndef CPMPC_SOLVER_DAQP  /* daqp: solve_soft_warm */
 static int solve_soft(casadi_real* x) {
-  if (!well_posed(s_lba, s_uba, 2 * NR)) return 0;
+  if (!cpmpc_ordered(s_lba, s_uba, 2 * NR)) return 0;
   memset(g_arg, 0, sizeof g_arg); memset(g_res, 0, sizeof g_res);
   g_arg[0] = cpmpc_hs_nz; g_arg[1] = s_g; g_arg[2] = s_a; g_arg[3] = s_lba; g_arg[4] = s_uba;
   g_arg[5] = s_lbx; g_arg[6] = s_ubx;
@@ -556,7 +534,7 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
   cpmpc_init();
   /* a non-finite CP, previous ZMP or reference makes g non-finite: no QP can give a finite
    * solution (the Python chain ends in "failed" too), so go to the hold-previous output */
-  if (!all_finite(xi, 2) || !all_finite(p_prev, 2) || !all_finite(xi_ref, 2 * CPMPC_NP)) {
+  if (!cpmpc_all_finite(xi, 2) || !cpmpc_all_finite(p_prev, 2) || !cpmpc_all_finite(xi_ref, 2 * CPMPC_NP)) {
     g_n_qp = 0;
     goto hold;
   }
@@ -568,10 +546,10 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
   g_n_qp = 1;
 #ifdef CPMPC_SOLVER_DAQP
   update_a();
-  if (solve_main_warm(q_lba, q_uba, q_x) && all_finite(q_x, NV) &&
+  if (solve_main_warm(q_lba, q_uba, q_x) && cpmpc_all_finite(q_x, NV) &&
       rows_hold(q_a, q_x, q_lba, q_uba, NA)) {
 #else
-  if (solve_main(q_lba, q_uba, q_x) && all_finite(q_x, NV) &&
+  if (solve_main(q_lba, q_uba, q_x) && cpmpc_all_finite(q_x, NV) &&
       rows_hold(q_a, q_x, q_lba, q_uba, NA)) {
 #endif
     x = q_x; status = CPMPC_OK;
@@ -582,9 +560,9 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
     for (i = NR; i < NA; ++i) { q_lba2[i] = -INFINITY; q_uba2[i] = INFINITY; }
     g_n_qp = 2;
 #ifdef CPMPC_SOLVER_DAQP  /* the warm workspace: terminal rows free, never active */
-    if (solve_main_warm(q_lba2, q_uba2, q_x) && all_finite(q_x, NV) &&
+    if (solve_main_warm(q_lba2, q_uba2, q_x) && cpmpc_all_finite(q_x, NV) &&
 #else
-    if (solve_main(q_lba2, q_uba2, q_x) && all_finite(q_x, NV) &&
+    if (solve_main(q_lba2, q_uba2, q_x) && cpmpc_all_finite(q_x, NV) &&
 #endif
         rows_hold(q_a, q_x, q_lba2, q_uba2, NR)) {
       x = q_x; status = CPMPC_FALLBACK_TERMINAL;
@@ -593,7 +571,7 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
   if (!x) {
 #ifdef CPMPC_SOLVER_DAQP
     g_n_qp += 1;
-    if (solve_soft_warm(q_lba, q_uba, s_x) && all_finite(s_x, NV + NR)) {
+    if (solve_soft_warm(q_lba, q_uba, s_x) && cpmpc_all_finite(s_x, NV + NR)) {
       x = s_x; status = CPMPC_FALLBACK_SOFT;
     }
 #else
@@ -607,7 +585,7 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
       s_lba[NR + i] = -INFINITY; s_uba[NR + i] = q_uba[i];
     }
     g_n_qp += 1;
-    if (solve_soft(s_x) && all_finite(s_x, NV + NR)) { x = s_x; status = CPMPC_FALLBACK_SOFT; }
+    if (solve_soft(s_x) && cpmpc_all_finite(s_x, NV + NR)) { x = s_x; status = CPMPC_FALLBACK_SOFT; }
 #endif
   }
   if (x) {

@@ -16,7 +16,7 @@ import numpy as np
 
 from ...config.plugins import PLUGINS
 from ..problem import QPProblem
-from ..status import FEAS_TOL
+from ..status import holds
 
 #: plugin -> the options this project sets (merged under the user's), from the one table
 #: `workbench.config.plugins.PLUGINS`
@@ -82,8 +82,7 @@ class ConicQP:
         Ax = A @ x
         lo, hi = (lba, uba) if check is None else check
         n = len(lo)
-        # a NaN row (NaN in con_a) holds nowhere, as in the generated C
-        if not np.all((Ax[:n] >= lo - FEAS_TOL) & (Ax[:n] <= hi + FEAS_TOL)):
+        if not holds(Ax[:n], lo, hi):  # a NaN row (NaN in con_a) holds nowhere
             return QPResult(None, st + " (constraint check failed)")
         return QPResult(x, st)
 

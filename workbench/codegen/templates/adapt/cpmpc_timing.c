@@ -31,6 +31,7 @@
 #include "cpmpc.h"
 #include "cpmpc_config.h"
 #include "cpmpc_gen.h"
+#include "cpmpc_check.h"  /* finite, ordered, within: one rule for every step */
 
 #define M_ CPMPC_M
 #define K_ CPMPC_K
@@ -92,31 +93,16 @@ static int gn_solve(void) {
 #define GN_STATIC_BYTES 0
 #endif
 
-static int finite_all(const casadi_real* x, int n) {
-  int i;
-  for (i = 0; i < n; ++i) if (!isfinite(x[i])) return 0;
-  return 1;
-}
-
-static int ordered(const casadi_real* lb, const casadi_real* ub, int n) {
-  int i;
-  for (i = 0; i < n; ++i) if (!(lb[i] <= ub[i])) return 0;
-  return 1;
-}
-
 /* TimingNLP._gauss_newton's check: finite, A x within [lba - tol, uba + tol] (A dense, column
- * major: the generated function's densified output), x within [lo - tol, hi + tol] */
+ * major: the generated function's densified output), x within [lo - tol, hi + tol]; a NaN
+ * holds nowhere (cpmpc_check.h) */
 static int gn_holds(const casadi_real* x) {
   int r, c;
-  if (!finite_all(x, NXT)) return 0;
+  if (!cpmpc_all_finite(x, NXT)) return 0;
   for (r = 0; r < NG; ++r) t_ax[r] = 0;
   for (c = 0; c < NXT; ++c)
     for (r = 0; r < NG; ++r) t_ax[r] += t_a[c * NG + r] * x[c];
-  for (r = 0; r < NG; ++r)
-    if (t_ax[r] < t_lba[r] - CPMPC_FEAS_TOL || t_ax[r] > t_uba[r] + CPMPC_FEAS_TOL) return 0;
-  for (c = 0; c < NXT; ++c)
-    if (x[c] < t_lo[c] - CPMPC_FEAS_TOL || x[c] > t_hi[c] + CPMPC_FEAS_TOL) return 0;
-  return 1;
+  return cpmpc_within(t_ax, t_lba, t_uba, NG) && cpmpc_within(x, t_lo, t_hi, NXT);
 }
 
 /* one Gauss-Newton QP at t_xlin into t_x; 1 if accepted */
@@ -132,7 +118,7 @@ static int gn_qp(void) {
   if (lo > t_lo[NXT - 1]) t_lo[NXT - 1] = lo;
   if (hi < t_hi[NXT - 1]) t_hi[NXT - 1] = hi;
   /* CasADi's conic refuses lb > ub (or NaN) before calling the plugin: a failed QP */
-  if (!ordered(t_lba, t_uba, NG) || !ordered(t_lo, t_hi, NXT)) return 0;
+  if (!cpmpc_ordered(t_lba, t_uba, NG) || !cpmpc_ordered(t_lo, t_hi, NXT)) return 0;
 #ifdef CPMPC_SOLVER_DAQP
   if (!gn_solve()) return 0;
 #else
