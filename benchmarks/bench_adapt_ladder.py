@@ -5,7 +5,7 @@ Design C of studies/step_adaptation.toml (Table 1, 4 steps, terminal "none"; ``-
 Tables 2-3) with the exact double-support hull (``mpc.ds_polygon = "hull"``, ``--ds-polygon``
 to change), a COM velocity push at mid single support of step 2 (t = 2.3 s, the right foot
 stands, the left swings; ``--t-push``), outward (+y, toward the swing leg) and inward (-y)
-(``--directions``, also fwd: +x), on a ladder of 0.05 m/s rungs from 0.05 m/s
+(``--directions``, also fwd: +x), on a ladder of 0.05 m/s rungs (``--rung``) from one rung
 up to the first rung that diverges (or ``--top``), for the fixed design ("none"), ``location``
 and ``location_timing`` solved by Gauss-Newton QPs (``location_timing@gauss_newton``, the
 default ``mpc.nlp_solver``) and by IPOPT (``location_timing@ipopt``, the reference). Per rung:
@@ -31,7 +31,8 @@ last table puts side by side, per mode, the boundaries, the Python controller ti
 step.
 
     .venv/bin/python benchmarks/bench_adapt_ladder.py [--modes none,location_timing@ipopt]
-        [--design D] [--t-push 2.75] [--directions out,in,fwd] [--no-c-step] [--json PATH]
+        [--design D] [--t-push 2.75] [--directions out,in,fwd] [--rung 0.02] [--top 1.2]
+        [--no-c-step] [--json PATH]
 
 Results: benchmarks/results/bench_adapt_ladder.json (or --json PATH), see benchmarks/common.py.
 """
@@ -65,11 +66,13 @@ T_PUSH = 2.3
 RUNG = 0.05
 
 
-def ladder(design: Design, u, top: float, t_push: float = T_PUSH) -> list[dict]:
-    """The rungs 0.05, 0.10, ... m/s up to the first that diverges (included) or `top`."""
+def ladder(design: Design, u, top: float, t_push: float = T_PUSH,
+           rung: float = RUNG) -> list[dict]:
+    """The rungs `rung`, 2 `rung`, ... [m/s] up to the first that diverges (included) or
+    `top`."""
     rows, k = [], 1
-    while k * RUNG <= top + 1e-9:
-        v = round(k * RUNG, 3)
+    while k * rung <= top + 1e-9:
+        v = round(k * rung, 4)
         sc = Scenario.from_dict({"name": "p", "pushes": [{"t": t_push,
                                                           "dv": [u[0] * v, u[1] * v]}]})
         m = simulate_nominal(design, sc, controller=controller(design)).metrics
@@ -148,6 +151,7 @@ def main() -> None:
     ap.add_argument("--modes", default=",".join(MODES))
     ap.add_argument("--ds-polygon", default="hull", choices=("hull", "box"))
     ap.add_argument("--top", type=float, default=1.2, help="highest rung [m/s]")
+    ap.add_argument("--rung", type=float, default=RUNG, help="the ladder's step [m/s]")
     ap.add_argument("--design", default="C", choices=sorted(SCHEDULES))
     ap.add_argument("--t-push", type=float, default=T_PUSH, help="push time [s]")
     ap.add_argument("--directions", default="out,in", help="of out (+y), in (-y), fwd (+x)")
@@ -164,12 +168,12 @@ def main() -> None:
                  "ladders": {}}
     t0 = time.perf_counter()
     print(f"design {a.design}, ds_polygon {a.ds_polygon}, push at {a.t_push} s, rungs of "
-          f"{RUNG} m/s: v [m/s]  survived  zmp_violation_max_mm  zmp_saturated_s")
+          f"{a.rung} m/s: v [m/s]  survived  zmp_violation_max_mm  zmp_saturated_s")
     for mode in a.modes.split(","):
         d = base.with_updates(**mode_keys(mode))
         for name in a.directions.split(","):
             t1 = time.perf_counter()
-            rows = ladder(d, DIRECTIONS[name], a.top, a.t_push)
+            rows = ladder(d, DIRECTIONS[name], a.top, a.t_push, a.rung)
             out["ladders"][f"{mode} {name}"] = rows
             print(f"{mode} {name}:")
             for r in rows:
@@ -230,7 +234,7 @@ def record(res: Results, out: dict, a, lim: dict, cs: dict) -> None:
     survived rungs, the capture limit; the ticks; the C step."""
     table = res.table(
         f"Push ladders of design {a.design} (ds_polygon {a.ds_polygon}) at {a.t_push} s, rungs "
-        f"of {RUNG} m/s", ["mode", "direction", "boundary [m/s]", "survived up to [m/s]",
+        f"of {a.rung} m/s", ["mode", "direction", "boundary [m/s]", "survived up to [m/s]",
                            "capture limit [m/s]", "boundary / limit",
                            "max commanded violation, survived [mm]",
                            "max saturated, survived [s]", "rungs"],
