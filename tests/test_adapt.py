@@ -314,3 +314,24 @@ def test_the_touchdown_detector_reads_the_swing_soles_force_late_in_single_suppo
     assert det.landed(late, walk, ph, *stance_only) is None
     ds = walk.phase(ph.t_end + 0.01)
     assert ds.kind == "ds" and det.landed(ph.t_end + 0.01, walk, ds, 500.0, 500.0) is None
+
+
+def test_the_reference_cache_serves_two_alternating_walks_and_equals_a_fresh_reference():
+    """A tick asks AdaptInputs.reference for the linearisation walk and then for the executed
+    walk: with the two alternating, each is built once (the same object comes back), and each
+    equals a CPReference built here from scratch (the cache changes no number)."""
+    from workbench.mpc.adapt import AdaptInputs
+
+    d = Design.from_dict({"name": "L", "mpc.schedule": "table1", "mpc.adapt": "location"},
+                         "test_adapt")
+    walk = d.make_walk()
+    moved = walk.with_plan({3: walk.footprints[3].center + np.array([0.02, 0.03])})
+    inputs = AdaptInputs(d, walk)
+    a, b = inputs.reference(walk), inputs.reference(moved)
+    for _ in range(3):
+        assert inputs.reference(walk) is a and inputs.reference(moved) is b
+    ts = np.linspace(0.0, walk.duration - 0.1, 50)
+    for w, ref in ((walk, a), (moved, b)):
+        fresh = CPReference(w, d.omega, d.mpc.preview)
+        assert np.array_equal(ref.xi(ts), fresh.xi(ts))
+    assert not np.allclose(a.xi(ts), b.xi(ts))

@@ -303,6 +303,10 @@ class LocationSolver:
         self._x0 = None
 
 
+#: CP references `AdaptInputs.reference` keeps (least recently used out first)
+REF_CACHE = 4
+
+
 class AdaptInputs:
     """The parameters of a tick of an adapting MPC from the walk as executed so far.
 
@@ -321,7 +325,7 @@ class AdaptInputs:
         self.t_control = self.schedule.control_starts()
         self.t_pred = self.schedule.prediction_times()
         self._attr: dict = {}
-        self._ref: tuple | None = None
+        self._refs: dict = {}
 
     def first_variable(self, walk: Walk, t: float) -> int:
         """The first footprint still in the air at time t (n + 2 when none is): one that lands
@@ -336,10 +340,18 @@ class AdaptInputs:
         return walk.with_plan({f: plan[f].center for f in range(first, walk.n_steps + 2)})
 
     def reference(self, walk: Walk) -> CPReference:
+        """The CP reference of `walk`, cached by its footprints and timing: a tick asks for
+        two walks, the linearisation walk (`__call__`, the same from one landing to the next)
+        and the executed walk after the re-plan (`AdaptiveController._replan`), so the cache
+        keeps the last `REF_CACHE` of them."""
         key = (walk.footprints, walk.t_ss_steps)
-        if self._ref is None or self._ref[0] != key:
-            self._ref = (key, CPReference(walk, self.omega, self.preview))
-        return self._ref[1]
+        ref = self._refs.pop(key, None)
+        if ref is None:
+            ref = CPReference(walk, self.omega, self.preview)
+            if len(self._refs) >= REF_CACHE:
+                self._refs.pop(next(iter(self._refs)))
+        self._refs[key] = ref  # (last: the most recently used)
+        return ref
 
     def __call__(self, walk: Walk, t: float, xi, p_prev):
         """(params of `LocationQP.qp_data` as numpy arrays, d_lb, d_ub (2K,), first)."""
