@@ -16,9 +16,10 @@ rung survived with every smaller one, and the largest survived at all when survi
 monotonic) and the largest commanded violation of the survived rungs (the MPC must stay
 within 1 mm of the support). Then the per-tick cost of each mode: the wall time of the whole
 Python controller step (for location_timing the location QP and the timing solve) on the
-walk pushed outward at 0.3 m/s, median and max [us]. Last, each boundary as a fraction of the
-capture limit of the mode's freedom (`workbench.sim.capture.capture_limit_of`: the LP of
-`workbench.model.capture`, the double supports as boxes, an upper bound).
+walk pushed outward at 0.3 m/s, median and max [us], and the CP error of each mode's unpushed
+walk against the first mode's (the cost of adapting without a push). Last, each boundary as a
+fraction of the capture limit of the mode's freedom (`workbench.sim.capture.capture_limit_of`:
+the LP of `workbench.model.capture`, the double supports as boxes, an upper bound).
 
 ``location_timing@c`` is Gauss-Newton on the compiled step (``mpc.backend = "c"``: the
 location QP and the Gauss-Newton QPs in C, `workbench.codegen.loop.compiled_controller`; its
@@ -136,6 +137,13 @@ def tick_cost(design: Design, v: float = 0.3) -> dict:
             "diverged": bool(m["diverged"])}
 
 
+def nominal_cost(design: Design) -> float:
+    """The CP error rms [mm] of the design's unpushed walk (the cost of adapting without a
+    push, against the fixed design's)."""
+    return float(simulate_nominal(design, Scenario(), controller=controller(design))
+                 .metrics["cp_err_rms_mm"])
+
+
 def boundary(rows: list[dict]) -> tuple[float, float]:
     """(largest rung survived with every smaller one, largest survived at all) [m/s]."""
     mono = 0.0
@@ -192,6 +200,12 @@ def main() -> None:
         out["ticks"][mode] = c
         print(f"  {mode:30s} median {c['median_us']:8.0f}  max {c['max_us']:8.0f}  "
               f"({c['ticks']} ticks{', diverged' if c['diverged'] else ''})")
+    out["nominal_cp_err_rms_mm"] = {mode: nominal_cost(base.with_updates(**mode_keys(mode)))
+                                    for mode in a.modes.split(",")}
+    e0 = next(iter(out["nominal_cp_err_rms_mm"].values()))
+    print("unpushed walk, CP error rms [mm] (and against the first mode):")
+    for mode, e in out["nominal_cp_err_rms_mm"].items():
+        print(f"  {mode:30s} {e:8.3f}  {e / e0:6.3f}x")
     dirs = a.directions.split(",")
     # each mode's capture limit: the freedom of its mpc.adapt (workbench.sim.capture)
     lim = {mode: {n: capture_limit_of(base.with_updates(**mode_keys(mode)), a.t_push,
@@ -257,6 +271,11 @@ def record(res: Results, out: dict, a, lim: dict, cs: dict) -> None:
               ["mode", "median [us]", "max [us]", "ticks", "diverged"],
               [[m, sig(c["median_us"]), sig(c["max_us"]), c["ticks"], c["diverged"]]
                for m, c in out["ticks"].items()])
+    nom = out["nominal_cp_err_rms_mm"]
+    e0 = next(iter(nom.values()))
+    res.table("The unpushed walk: CP error rms (the cost of adapting without a push)",
+              ["mode", "CP error rms [mm]", f"x {next(iter(nom))}"],
+              [[m, sig(e), sig(e / e0)] for m, e in nom.items()])
     if cs:
         res.table(f"C step alone (make bench of each package, {a.vectors} closed-loop vectors, "
                   "fallbacks included)",
