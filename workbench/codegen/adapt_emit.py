@@ -189,7 +189,7 @@ def write_adapt_sources(design: Design, solver: str, d: Path) -> dict:
     tn = timing_nlp(design, pb, solver) if adapt == "location_timing" else None
     functions = [pb.qp_data, pb.soft_data, step.main, step.soft]
     if tn is not None:
-        functions += [tn.gn_data, tn.conic]
+        functions += [tn.gn_data, tn.gn_col, tn.conic]
     sz = generate_c(functions, d, solver)
     (d / "cpmpc_config.h").write_text(config_header(design, step, solver, sz, tn))
     (d / "cpmpc_data.c").write_text(data_source(design, pb, tn))

@@ -91,11 +91,14 @@ int cpmpc_solver_arena_overflow(void);
 /* internal: between the package's own sources (cpmpc_timing.c calls them), not for the
  * caller: the DAQP arena rewound before a QP of another unit and what it holds kept (that
  * unit's persistent workspace); how many cpmpc_reset calls so far; the CasADi work vectors
- * (casadi_real is double, casadi_int long long int, CasADi's defaults in cpmpc_gen.h) lent */
+ * (casadi_real is double, casadi_int long long int, CasADi's defaults in cpmpc_gen.h) lent;
+ * the tick's main QP data (H, A nonzeros, row bounds) */
 void cpmpc_adapt_arena_rewind(void);
 void cpmpc_adapt_arena_keep(void);
 int cpmpc_adapt_resets(void);
 void cpmpc_adapt_work(const double*** arg, double*** res, long long int** iw, double** w);
+void cpmpc_adapt_tick_qp(const double** h, const double** a, const double** lba,
+                         const double** uba);
 @TIMING_API@
 #ifdef __cplusplus
 }

@@ -305,6 +305,13 @@ void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int**
   *arg = g_arg; *res = g_res; *iw = g_iw; *w = g_w;
 }
 
+/* internal: the main QP data of the tick (H, A nonzeros, row bounds: CPMPC_OK ticks' for
+ * cpmpc_timing.c's first Gauss-Newton QP) */
+void cpmpc_adapt_tick_qp(const casadi_real** h, const casadi_real** a, const casadi_real** lba,
+                         const casadi_real** uba) {
+  *h = q_h; *a = q_a; *lba = q_lba; *uba = q_uba;
+}
+
 static int g_resets = 0;
 void cpmpc_reset(void) { g_warm = 0; ++g_resets; }  /* daqp: the next main QP starts cold */
 /* internal: how many resets so far (cpmpc_timing.c forgets its warm start at each) */

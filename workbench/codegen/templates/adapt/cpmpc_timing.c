@@ -74,11 +74,11 @@ static int t_resets = 0;  /* cpmpc_reset forgets the Gauss-Newton warm start too
 static int gn_solve(void) {
   int i, c;
   if (cpmpc_adapt_resets() != t_resets) { t_resets = cpmpc_adapt_resets(); t_wq.has_prev = 0; }
-  if (!t_wq.ready) {
+  if (t_a_colind[NXT] == 0) {
     for (c = 0; c <= NXT; ++c) t_a_colind[c] = (casadi_int)c * NG;
     for (i = 0; i < NG * NXT; ++i) t_a_row[i] = i % NG;
-    if (!warm_setup(&t_wq, 0, cpmpc_gn_h_colind, cpmpc_gn_h_row)) return 0;
   }
+  if (!t_wq.ready && !warm_setup(&t_wq, 0, cpmpc_gn_h_colind, cpmpc_gn_h_row)) return 0;
   for (i = 0; i < CPMPC_NR; ++i) {
     t_wq.merged[i] = 1;
     for (c = 0; c < NXT; ++c)
@@ -87,6 +87,7 @@ static int gn_solve(void) {
   return warm_solve(&t_wq, cpmpc_gn_h_colind, cpmpc_gn_h_row, t_h, t_g, t_a_colind, t_a_row,
                     t_a, t_lba, t_uba, t_lo, t_hi, 1, t_x);
 }
+
 #define GN_STATIC_BYTES (sizeof t_wq + sizeof t_a_colind + sizeof t_a_row)
 #else
 #define GN_STATIC_BYTES 0
@@ -147,6 +148,73 @@ static int gn_qp(void) {
   return gn_holds(t_x);
 }
 
+#if defined(CPMPC_SOLVER_DAQP) && CPMPC_NTERM == 0
+/* ---- the first Gauss-Newton QP from the location QP of the tick ----
+ * At the first iteration x_lin = (the location solution, r0): the residuals' z-columns are the
+ * location QP's, so H's z-z block is the location QP's H, A is its A (r's column zero: no
+ * terminal rows here) and the row bounds are its bounds; only H's touchdown column and g are
+ * new (cpmpc_timing_gn_col, generated from the same expressions as cpmpc_timing_gn_data). A
+ * stays sparse (the location QP's pattern, r's column empty). */
+static casadi_real t_hr[NXT];               /* H's touchdown column */
+static casadi_int t_a1_colind[NXT + 1];     /* the location A's pattern, r's column empty */
+
+/* TimingNLP._gauss_newton's check of x on the location QP's rows (a: its A, lba, uba) */
+static int gn1_holds(const casadi_real* x, const casadi_real* a, const casadi_real* lba,
+                     const casadi_real* uba) {
+  int r, c, k;
+  if (!finite_all(x, NXT)) return 0;
+  for (r = 0; r < NG; ++r) t_ax[r] = 0;
+  for (c = 0; c < NZ; ++c)
+    for (k = (int)cpmpc_a_colind[c]; k < (int)cpmpc_a_colind[c + 1]; ++k)
+      t_ax[cpmpc_a_row[k]] += a[k] * x[c];
+  for (r = 0; r < NG; ++r)
+    if (t_ax[r] < lba[r] - CPMPC_FEAS_TOL || t_ax[r] > uba[r] + CPMPC_FEAS_TOL) return 0;
+  for (c = 0; c < NXT; ++c)
+    if (x[c] < t_lo[c] - CPMPC_FEAS_TOL || x[c] > t_hi[c] + CPMPC_FEAS_TOL) return 0;
+  return 1;
+}
+
+/* the first Gauss-Newton QP at t_xlin into t_x from the location QP of the tick (in: its
+ * input, for the merged ZMP rows); 1 if accepted */
+static int gn_qp_first(const cpmpc_adapt_input* in) {
+  const casadi_real *h, *a, *lba, *uba;
+  double step = CPMPC_GN_STEP_MAX, lo, hi;
+  int c, k, i, f;
+  cpmpc_adapt_tick_qp(&h, &a, &lba, &uba);
+  memset(t_arg, 0, sizeof(*t_arg) * CPMPC_SZ_ARG);
+  memset(t_res, 0, sizeof(*t_res) * CPMPC_SZ_RES);
+  t_arg[0] = t_p; t_arg[1] = t_xlin;
+  t_res[0] = t_hr; t_res[1] = t_g;
+  cpmpc_timing_gn_col(t_arg, t_res, t_iw, t_w, 0);
+  /* H dense, column-major (cpmpc_gn_h_colind's pattern): the location H, then r's row and
+   * column */
+  memset(t_h, 0, sizeof t_h);
+  for (c = 0; c < NZ; ++c)
+    for (k = (int)cpmpc_h_colind[c]; k < (int)cpmpc_h_colind[c + 1]; ++k)
+      t_h[c * NXT + cpmpc_h_row[k]] = h[k];
+  for (i = 0; i < NXT; ++i) { t_h[(NXT - 1) * NXT + i] = t_hr[i]; t_h[i * NXT + NXT - 1] = t_hr[i]; }
+  memcpy(t_lo, t_lbx, sizeof t_lo); memcpy(t_hi, t_ubx, sizeof t_hi);
+  lo = t_xlin[NXT - 1] - step; hi = t_xlin[NXT - 1] + step;   /* Python's max / min */
+  if (lo > t_lo[NXT - 1]) t_lo[NXT - 1] = lo;
+  if (hi < t_hi[NXT - 1]) t_hi[NXT - 1] = hi;
+  if (!ordered(lba, uba, NG) || !ordered(t_lo, t_hi, NXT)) return 0;
+  if (cpmpc_adapt_resets() != t_resets) { t_resets = cpmpc_adapt_resets(); t_wq.has_prev = 0; }
+  if (!t_wq.ready && !warm_setup(&t_wq, 0, cpmpc_gn_h_colind, cpmpc_gn_h_row)) return 0;
+  for (c = 0; c <= NXT; ++c) t_a1_colind[c] = cpmpc_a_colind[c < NZ ? c : NZ];
+  for (i = 0; i < CPMPC_NR; ++i) {  /* one foot's row: its two copies the same row of A */
+    t_wq.merged[i] = 1;
+    for (f = 0; f < K_; ++f)
+      if (!(in->w_lo[i * K_ + f] == in->w_hi[i * K_ + f])) t_wq.merged[i] = 0;
+  }
+  if (!warm_solve(&t_wq, cpmpc_gn_h_colind, cpmpc_gn_h_row, t_h, t_g, t_a1_colind, cpmpc_a_row,
+                  a, lba, uba, t_lo, t_hi, 1, t_x)) return 0;
+  return gn1_holds(t_x, a, lba, uba);
+}
+#define GN1_STATIC_BYTES (sizeof t_hr + sizeof t_a1_colind)
+#else
+#define GN1_STATIC_BYTES 0
+#endif
+
 int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin, double p[2],
                       double P[2 * CPMPC_M], double D[2 * CPMPC_K], double* r) {
   int status, it, i, have = 0;
@@ -174,7 +242,11 @@ int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin
   for (it = 1; it <= CPMPC_GN_MAX_ITER; ++it) {
     double moved = 0;
     t_iters = it;
+#if defined(CPMPC_SOLVER_DAQP) && CPMPC_NTERM == 0
+    if (!(it == 1 ? gn_qp_first(in) : gn_qp())) break;
+#else
     if (!gn_qp()) break;
+#endif
     for (i = 0; i < NXT; ++i) {
       double dx = fabs(t_x[i] - t_xlin[i]);
       if (dx > moved) moved = dx;
@@ -201,5 +273,5 @@ int cpmpc_timing_last_iterations(void) { return t_iters; }
 unsigned long cpmpc_timing_static_bytes(void) {
   return (unsigned long)(sizeof t_p + sizeof t_xlin + sizeof t_x + sizeof t_lbx + sizeof t_ubx + sizeof t_lo + sizeof t_hi
       + sizeof t_h + sizeof t_g + sizeof t_a + sizeof t_lba + sizeof t_uba + sizeof t_cost
-      + sizeof t_lam_a + sizeof t_lam_x + sizeof t_ax + GN_STATIC_BYTES);
+      + sizeof t_lam_a + sizeof t_lam_x + sizeof t_ax + GN_STATIC_BYTES + GN1_STATIC_BYTES);
 }
