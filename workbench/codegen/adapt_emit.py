@@ -26,6 +26,7 @@ from pathlib import Path
 
 from ..config import Design
 from ..mpc.adapt import AdaptInputs, LocationQP, LocationSolver
+from ..mpc.adapt_timing import GN_PROX
 from ..mpc.status import FEAS_TOL, Status, c_status_defines, c_tolerance_defines
 from .build import daqp_arena_bytes, step_sources
 from .checks import GENERATOR
@@ -87,7 +88,10 @@ def timing_defines(tn) -> list[str]:
             f"#define CPMPC_GN_A_NNZ {A.nnz()}",
             f"#define CPMPC_GN_MAX_ITER {int(tn.gn['max_iter'])}",
             f"#define CPMPC_GN_STEP_MAX {float(tn.gn['step_max'])!r}",
-            f"#define CPMPC_GN_TOL {float(tn.gn['tol'])!r}"]
+            f"#define CPMPC_GN_TOL {float(tn.gn['tol'])!r}",
+            f"#define CPMPC_GN_PROX {float(GN_PROX)!r}",
+            f"#define CPMPC_GN_TIME_WEIGHT {float(tn.weight)!r}",
+            "extern const double cpmpc_pred_q[];", "extern const int cpmpc_pred_control[];"]
 
 
 def sizes(pb: LocationQP) -> tuple[int, int]:
@@ -147,8 +151,11 @@ def gn_sparsity(tn) -> list[str]:
     if tn is None:
         return []
     H = tn.gn_data.sparsity_out(0)
+    sched = tn.problem.schedule
     return [c_array("casadi_int", "cpmpc_gn_h_colind", H.colind()),
-            c_array("casadi_int", "cpmpc_gn_h_row", H.row())]
+            c_array("casadi_int", "cpmpc_gn_h_row", H.row()),
+            c_array("double", "cpmpc_pred_q", sched.q),
+            c_array("int", "cpmpc_pred_control", sched.control_of_pred)]
 
 
 def placeholders(design: Design, pb: LocationQP, solver: str, tn=None) -> dict[str, str]:
@@ -189,7 +196,7 @@ def write_adapt_sources(design: Design, solver: str, d: Path) -> dict:
     tn = timing_nlp(design, pb, solver) if adapt == "location_timing" else None
     functions = [pb.qp_data, pb.soft_data, step.main, step.soft]
     if tn is not None:
-        functions += [tn.gn_data, tn.gn_col, tn.conic]
+        functions += [tn.gn_data, tn.conic]
     sz = generate_c(functions, d, solver)
     (d / "cpmpc_config.h").write_text(config_header(design, step, solver, sz, tn))
     (d / "cpmpc_data.c").write_text(data_source(design, pb, tn))

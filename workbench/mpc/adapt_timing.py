@@ -173,12 +173,6 @@ class TimingNLP:
         A = ca.densify(A)
         self.gn_data = ca.Function("cpmpc_timing_gn_data", [p, xl], [H, g, A, lba, uba],
                                    ["p", "x_lin"], ["h", "g", "a", "lba", "uba"], {"cse": True})
-        # the part of the QP at x_lin that the location QP of the tick does not hold (the C
-        # step of a daqp package without terminal rows, cpmpc_timing.c): H's touchdown column
-        # and g; the rest of H is the location QP's H (r_lin = r_0 at the first iteration:
-        # the same residuals' z-columns), A and the row bounds are its rows (r's column zero)
-        self.gn_col = ca.Function("cpmpc_timing_gn_col", [p, xl], [H[:, n - 1], g],
-                                  ["p", "x_lin"], ["h_r", "g"], {"cse": True})
         self.conic = ca.conic("cpmpc_timing_gn", plugin, {"h": H.sparsity(),
                                                           "a": A.sparsity()},
                               plugin_options(plugin, options))

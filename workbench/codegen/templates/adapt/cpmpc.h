@@ -92,13 +92,15 @@ int cpmpc_solver_arena_overflow(void);
  * caller: the DAQP arena rewound before a QP of another unit and what it holds kept (that
  * unit's persistent workspace); how many cpmpc_reset calls so far; the CasADi work vectors
  * (casadi_real is double, casadi_int long long int, CasADi's defaults in cpmpc_gen.h) lent;
- * the tick's main QP data (H, A nonzeros, row bounds) */
+ * the tick's main QP data (H, g, A nonzeros, row bounds) and its factors on the daqp workspace */
 void cpmpc_adapt_arena_rewind(void);
 void cpmpc_adapt_arena_keep(void);
 int cpmpc_adapt_resets(void);
 void cpmpc_adapt_work(const double*** arg, double*** res, long long int** iw, double** w);
-void cpmpc_adapt_tick_qp(const double** h, const double** a, const double** lba,
-                         const double** uba);
+void cpmpc_adapt_tick_qp(const double** h, const double** g, const double** a,
+                         const double** lba, const double** uba);
+int cpmpc_adapt_warm_factors(const double** rinv, const double** mm, const double** scaling,
+                             const int** src, const int** perm);
 @TIMING_API@
 #ifdef __cplusplus
 }

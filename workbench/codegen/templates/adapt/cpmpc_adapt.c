@@ -305,11 +305,28 @@ void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int**
   *arg = g_arg; *res = g_res; *iw = g_iw; *w = g_w;
 }
 
-/* internal: the main QP data of the tick (H, A nonzeros, row bounds: CPMPC_OK ticks' for
+/* internal: the main QP data of the tick (H, g, A nonzeros, row bounds: CPMPC_OK ticks' for
  * cpmpc_timing.c's first Gauss-Newton QP) */
-void cpmpc_adapt_tick_qp(const casadi_real** h, const casadi_real** a, const casadi_real** lba,
-                         const casadi_real** uba) {
-  *h = q_h; *a = q_a; *lba = q_lba; *uba = q_uba;
+void cpmpc_adapt_tick_qp(const casadi_real** h, const casadi_real** g, const casadi_real** a,
+                         const casadi_real** lba, const casadi_real** uba) {
+  *h = q_h; *g = q_g; *a = q_a; *lba = q_lba; *uba = q_uba;
+}
+
+/* internal: the location QP's factors on its warm workspace as the last solve left them
+ * (daqp): R^-1 (row-packed upper triangle, NZ variables in the order perm), DAQP's M (rows
+ * normalised, NZ a row) and row scaling, the workspace row -> CasADi row (then box) src;
+ * returns its rows (0: none, or not daqp) */
+int cpmpc_adapt_warm_factors(const double** rinv, const double** mm, const double** scaling,
+                             const int** src, const int** perm) {
+#ifdef CPMPC_SOLVER_DAQP
+  if (!wq.ready) return 0;
+  *rinv = wq.work.Rinv; *mm = wq.work.M; *scaling = wq.work.scaling; *src = wq.src;
+  *perm = wq.perm;
+  return wq.m;
+#else
+  (void)rinv; (void)mm; (void)scaling; (void)src; (void)perm;
+  return 0;
+#endif
 }
 
 static int g_resets = 0;

@@ -65,11 +65,27 @@ static int t_ready = 0, t_mem = 0, t_result = CPMPC_TIMING_NONE, t_iters = 0;
 #define WARM_NR CPMPC_NR
 #define WARM_NB (2 * CPMPC_K + 1)
 #define WARM_BL 0
+#if CPMPC_NTERM == 0
+struct warm_qp;
+static int gn_factors(struct warm_qp* q);
+#define WARM_FACTORS(q) gn_factors(q)
+#endif
 #include "cpmpc_warm.h"
 static warm_qp t_wq;
 static casadi_int t_a_colind[NXT + 1], t_a_row[NG * NXT];  /* the dense A as a sparse pattern */
 
 static int t_resets = 0;  /* cpmpc_reset forgets the Gauss-Newton warm start too */
+
+/* the workspace set up, its variables in the location QP's workspace order (then r) */
+static int gn_setup(void) {
+  const double *ri, *mm, *sc;
+  const int *src, *perm;
+  int p[NXT], i;
+  for (i = 0; i < NXT; ++i) p[i] = i;
+  if (cpmpc_adapt_warm_factors(&ri, &mm, &sc, &src, &perm) > 0)
+    for (i = 0; i < CPMPC_NZ; ++i) p[i] = perm[i];
+  return warm_setup(&t_wq, p, cpmpc_gn_h_colind, cpmpc_gn_h_row);
+}
 
 static int gn_solve(void) {
   int i, c;
@@ -78,7 +94,7 @@ static int gn_solve(void) {
     for (c = 0; c <= NXT; ++c) t_a_colind[c] = (casadi_int)c * NG;
     for (i = 0; i < NG * NXT; ++i) t_a_row[i] = i % NG;
   }
-  if (!t_wq.ready && !warm_setup(&t_wq, 0, cpmpc_gn_h_colind, cpmpc_gn_h_row)) return 0;
+  if (!t_wq.ready && !gn_setup()) return 0;
   for (i = 0; i < CPMPC_NR; ++i) {
     t_wq.merged[i] = 1;
     for (c = 0; c < NXT; ++c)
@@ -153,10 +169,132 @@ static int gn_qp(void) {
  * At the first iteration x_lin = (the location solution, r0): the residuals' z-columns are the
  * location QP's, so H's z-z block is the location QP's H, A is its A (r's column zero: no
  * terminal rows here) and the row bounds are its bounds; only H's touchdown column and g are
- * new (cpmpc_timing_gn_col, generated from the same expressions as cpmpc_timing_gn_data). A
- * stays sparse (the location QP's pattern, r's column empty). */
+ * new (gn_column, by hand: O(CPMPC_NP) where cpmpc_timing_gn_data forms all of H). A stays
+ * sparse (the location QP's pattern, r's column empty), and the QP's factors are the location
+ * QP's bordered by the touchdown (gn_factors). Later iterations (CPMPC_GN_MAX_ITER > 1: r_lin
+ * moved) take cpmpc_timing_gn_data and the generic factors (gn_qp). */
 static casadi_real t_hr[NXT];               /* H's touchdown column */
 static casadi_int t_a1_colind[NXT + 1];     /* the location A's pattern, r's column empty */
+
+static int t_border = 0;  /* gn_factors borders the location QP's factors (first QP only) */
+
+/* WARM_FACTORS of the first Gauss-Newton QP: its R^-1, M and row scaling from the location
+ * QP's (cpmpc_adapt_warm_factors), which the last location solve left for this H and these
+ * rows. In the location workspace's variable order (then r), H = [H_z h; h' h_rr] with
+ * H_z = R'R, so H's factor is R' = [R t; 0 s], t = R^-T h, s = sqrt(h_rr - t't), and
+ * R'^-1 = [R^-1  -R^-1 t / s; 0  1/s]. The rows are the location QP's (r's column of A zero)
+ * plus the touchdown's box, so a row of M = A R'^-1 is the location's row m (unnormalised)
+ * followed by -m.t / s: with the location's normalised row m~ = m / |m|, mu = -m~.t / s and
+ * kappa = 1 / sqrt(1 + mu^2), DAQP's normalised row is (kappa m~, kappa mu), its scaling the
+ * location's times kappa. 0 (the generic factors) when the rows are not laid out alike. */
+static int gn_factors(struct warm_qp* q) {
+  DAQPWorkspace* w = &q->work;
+  const double *ri, *mm, *sc, *row;
+  const int *src, *perm;
+  double t[NZ], col[NZ], ss, mu, kap, nn;
+  int ml, i, j, s;
+  if (!t_border) return 0;
+  ml = cpmpc_adapt_warm_factors(&ri, &mm, &sc, &src, &perm);
+  if (ml <= 0 || q->m != ml + 1 || q->src[ml] != NG + 2 * K_) return 0;
+  for (i = 0; i < NZ; ++i) if (q->perm[i] != perm[i]) return 0;
+  for (s = 0; s < ml; ++s) if (q->src[s] != src[s]) return 0;
+  for (j = 0; j < NZ; ++j) {  /* t = R^-T h (h: H's touchdown column, workspace order) */
+    t[j] = 0;
+    for (i = 0; i <= j; ++i) t[j] += ri[PACKED_ROW(i, NZ) + j - i] * q->H[i * NXT + NZ];
+  }
+  ss = q->H[NZ * NXT + NZ] + q->set.eps_prox;
+  for (j = 0; j < NZ; ++j) ss -= t[j] * t[j];
+  if (!(ss > 0)) return 0;
+  ss = sqrt(ss);
+  for (i = 0; i < NZ; ++i) {
+    col[i] = 0;
+    for (j = i; j < NZ; ++j) col[i] += ri[PACKED_ROW(i, NZ) + j - i] * t[j];
+    col[i] = -col[i] / ss;
+  }
+  for (i = 0; i < NZ; ++i) {
+    memcpy(w->Rinv + PACKED_ROW(i, NXT), ri + PACKED_ROW(i, NZ), sizeof(double) * (size_t)(NZ - i));
+    w->Rinv[PACKED_ROW(i, NXT) + NZ - i] = col[i];
+  }
+  w->Rinv[PACKED_ROW(NZ, NXT)] = 1 / ss;
+  for (s = 0; s < ml; ++s) {
+    double* out = w->M + (size_t)s * NXT;
+    row = mm + (size_t)s * NZ;
+    for (j = 0, mu = 0, nn = 0; j < NZ; ++j) { mu += row[j] * t[j]; nn += row[j] * row[j]; }
+    if (nn < 0.5) {  /* a zero row (normalize_M left it and made it immutable) */
+      memset(out, 0, sizeof(double) * NXT);
+      w->sense[s] = IMMUTABLE;
+      continue;
+    }
+    mu = -mu / ss;
+    kap = 1 / sqrt(1 + mu * mu);
+    for (j = 0; j < NZ; ++j) out[j] = kap * row[j];
+    out[NZ] = kap * mu;
+    w->scaling[s] = sc[s] * kap;
+  }
+  memset(w->M + (size_t)ml * NXT, 0, sizeof(double) * NZ);  /* the touchdown's box row */
+  w->M[(size_t)ml * NXT + NZ] = 1;
+  w->scaling[ml] = ss;
+  return 1;
+}
+
+/* H's touchdown column hr and g of the first Gauss-Newton QP at x_lin = xl = (z0, r0)
+ * (TimingNLP._build_gn: H = Jr'Jr + GN_PROX on r, g = Jr'(e(xl) - Jr xl) - GN_PROX r0, e the
+ * residuals of LocationQP.residuals under the warped timing, then the timing term), from the
+ * tick's parameters pp (TimingNLP's p) and the location QP's gradient g_loc. Only the CP
+ * errors and the timing term depend on r; with de_j = d(err_j)/dr (forward, along the
+ * prediction) the touchdown column is hr_z = J_z' de (adjoint of the prediction for P, minus
+ * the warped map Gw for D) and hr_r = |de|^2 + weight + GN_PROX. Every residual is affine in z
+ * for a fixed r, e = J_z z + c(r), so g_z = J_z'(c - de r0) = g_loc - hr_z r0 (the location
+ * QP's g is J_z'c at r0), and g_r = de'(c - de r0) + (timing) - GN_PROX r0, c_j the CP error at
+ * z = 0. */
+static void gn_column(const casadi_real* pp, const casadi_real* xl, const casadi_real* g_loc,
+                      casadi_real* hr, casadi_real* g) {
+  enum { NP = CPMPC_NP };
+  static double a_[NP], v_[NP][2], gw_[NP][K_];
+  const double *xi = pp, *xi_ref = pp + 4, *G = pp + 4 + 2 * NP, *alpha = pp + NQ;
+  const double *beta = alpha + NP + 1, *pre = beta + NP + 1, *pk = pre + NP, *xtd = pk + 2;
+  const double *gtd = xtd + 2, r_plan = gtd[K_], r0 = xl[NXT - 1];
+  const double om = CPMPC_OMEGA, sw = sqrt(CPMPC_GN_TIME_WEIGHT);
+  double X[2] = {xi[0], xi[1]}, dX[2] = {0, 0}, X0[2] = {xi[0], xi[1]}, lam[2] = {0, 0};
+  double hrr = 0, gr = 0;
+  int j, f, ax;
+  for (j = 0; j < NP; ++j) {  /* forward: the prediction, its r-derivative, c_j */
+    const double ph0 = alpha[j] + beta[j] * r0, ph1 = alpha[j + 1] + beta[j + 1] * r0;
+    const double a = exp(om * (ph1 - ph0)), da = om * a * (beta[j + 1] - beta[j]);
+    const double grow = exp(om * (ph1 - r0)), dgrow = om * (beta[j + 1] - 1) * grow;
+    const double sq = sqrt(cpmpc_pred_q[j]);
+    const int c = cpmpc_pred_control[j];
+    for (f = 0; f < K_; ++f) gw_[j][f] = pre[j] * grow * gtd[f] + (1 - pre[j]) * G[f * NP + j];
+    a_[j] = a;
+    for (ax = 0; ax < 2; ++ax) {
+      const double p = xl[ax * M_ + c];
+      double sd = 0, de, cj, ref;
+      for (f = 0; f < K_; ++f) sd += gtd[f] * xl[2 * M_ + ax * K_ + f];
+      dX[ax] = da * (X[ax] - p) + a * dX[ax];
+      X[ax] = a * X[ax] + (1 - a) * p;
+      X0[ax] = a * X0[ax];
+      de = sq * (dX[ax] - pre[j] * (xtd[ax] - pk[ax]) * dgrow - pre[j] * dgrow * sd);
+      ref = pre[j] * (pk[ax] + (xtd[ax] - pk[ax]) * grow) + (1 - pre[j]) * xi_ref[2 * j + ax];
+      cj = sq * (X0[ax] - ref);
+      v_[j][ax] = sq * de;
+      hrr += de * de;
+      gr += de * (cj - de * r0);
+    }
+  }
+  for (j = 0; j < NXT - 1; ++j) hr[j] = 0;
+  for (j = NP - 1; j >= 0; --j) {  /* adjoint: J_z' de */
+    const int c = cpmpc_pred_control[j];
+    for (ax = 0; ax < 2; ++ax) {
+      lam[ax] += v_[j][ax];
+      hr[ax * M_ + c] += (1 - a_[j]) * lam[ax];
+      lam[ax] *= a_[j];
+      for (f = 0; f < K_; ++f) hr[2 * M_ + ax * K_ + f] -= gw_[j][f] * v_[j][ax];
+    }
+  }
+  hr[NXT - 1] = hrr + sw * sw + CPMPC_GN_PROX;
+  for (j = 0; j < NXT - 1; ++j) g[j] = g_loc[j] - hr[j] * r0;
+  g[NXT - 1] = gr + sw * (sw * (r0 - r_plan) - sw * r0) - CPMPC_GN_PROX * r0;
+}
 
 /* TimingNLP._gauss_newton's check of x on the location QP's rows (a: its A, lba, uba) */
 static int gn1_holds(const casadi_real* x, const casadi_real* a, const casadi_real* lba,
@@ -177,15 +315,11 @@ static int gn1_holds(const casadi_real* x, const casadi_real* a, const casadi_re
 /* the first Gauss-Newton QP at t_xlin into t_x from the location QP of the tick (in: its
  * input, for the merged ZMP rows); 1 if accepted */
 static int gn_qp_first(const cpmpc_adapt_input* in) {
-  const casadi_real *h, *a, *lba, *uba;
+  const casadi_real *h, *gl, *a, *lba, *uba;
   double step = CPMPC_GN_STEP_MAX, lo, hi;
-  int c, k, i, f;
-  cpmpc_adapt_tick_qp(&h, &a, &lba, &uba);
-  memset(t_arg, 0, sizeof(*t_arg) * CPMPC_SZ_ARG);
-  memset(t_res, 0, sizeof(*t_res) * CPMPC_SZ_RES);
-  t_arg[0] = t_p; t_arg[1] = t_xlin;
-  t_res[0] = t_hr; t_res[1] = t_g;
-  cpmpc_timing_gn_col(t_arg, t_res, t_iw, t_w, 0);
+  int c, k, i, f, ok;
+  cpmpc_adapt_tick_qp(&h, &gl, &a, &lba, &uba);
+  gn_column(t_p, t_xlin, gl, t_hr, t_g);
   /* H dense, column-major (cpmpc_gn_h_colind's pattern): the location H, then r's row and
    * column */
   memset(t_h, 0, sizeof t_h);
@@ -199,18 +333,20 @@ static int gn_qp_first(const cpmpc_adapt_input* in) {
   if (hi < t_hi[NXT - 1]) t_hi[NXT - 1] = hi;
   if (!ordered(lba, uba, NG) || !ordered(t_lo, t_hi, NXT)) return 0;
   if (cpmpc_adapt_resets() != t_resets) { t_resets = cpmpc_adapt_resets(); t_wq.has_prev = 0; }
-  if (!t_wq.ready && !warm_setup(&t_wq, 0, cpmpc_gn_h_colind, cpmpc_gn_h_row)) return 0;
+  if (!t_wq.ready && !gn_setup()) return 0;
   for (c = 0; c <= NXT; ++c) t_a1_colind[c] = cpmpc_a_colind[c < NZ ? c : NZ];
   for (i = 0; i < CPMPC_NR; ++i) {  /* one foot's row: its two copies the same row of A */
     t_wq.merged[i] = 1;
     for (f = 0; f < K_; ++f)
       if (!(in->w_lo[i * K_ + f] == in->w_hi[i * K_ + f])) t_wq.merged[i] = 0;
   }
-  if (!warm_solve(&t_wq, cpmpc_gn_h_colind, cpmpc_gn_h_row, t_h, t_g, t_a1_colind, cpmpc_a_row,
-                  a, lba, uba, t_lo, t_hi, 1, t_x)) return 0;
-  return gn1_holds(t_x, a, lba, uba);
+  t_border = 1;
+  ok = warm_solve(&t_wq, cpmpc_gn_h_colind, cpmpc_gn_h_row, t_h, t_g, t_a1_colind, cpmpc_a_row,
+                  a, lba, uba, t_lo, t_hi, 1, t_x);
+  t_border = 0;
+  return ok && gn1_holds(t_x, a, lba, uba);
 }
-#define GN1_STATIC_BYTES (sizeof t_hr + sizeof t_a1_colind)
+#define GN1_STATIC_BYTES (sizeof t_hr + sizeof t_a1_colind + sizeof t_border)
 #else
 #define GN1_STATIC_BYTES 0
 #endif

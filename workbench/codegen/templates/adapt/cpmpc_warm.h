@@ -2,6 +2,8 @@
  * (daqp packages; included by cpmpc_adapt.c for the location QP and by cpmpc_timing.c for the
  * Gauss-Newton QP of the touchdown time, each with its own sizes: every function is static).
  *
+ * The includer may define WARM_FACTORS(q): R^-1, DAQP's M and its row scaling of the call
+ * (from what it knows of the QP), 1 if it wrote them, 0 for the generic ones below.
  * The includer defines WARM_N (variables), WARM_NA (rows of CasADi's QP), WARM_NR (ZMP rows:
  * rows i and WARM_NR + i are the lower and upper copy of ZMP row i), WARM_NB (variables with a
  * box, the last WARM_NB, taken as rows) and WARM_BL (variables of an axis block, 0 for none),
@@ -35,7 +37,7 @@
 #define WARM_NW (WARM_NA + WARM_NB)  /* rows of the workspace, at most */
 #define WARM_RB (WARM_BL > 0 ? WARM_BL * (WARM_BL + 1) / 2 : 1)
 
-typedef struct {
+typedef struct warm_qp {
   DAQPWorkspace work;
   DAQPProblem qp;
   DAQPSettings set;
@@ -226,8 +228,13 @@ static int warm_run(warm_qp* q, const casadi_int* a_colind, const casadi_int* a_
   int i, ex;
   w->m = q->qp.m = q->m;
   memcpy(w->sense, q->sense, sizeof(int) * (size_t)q->m);
-  if (!warm_rinv(q)) return 0;
-  warm_update_m(q, a_colind, a_row, a);
+#ifdef WARM_FACTORS
+  if (!WARM_FACTORS(q))  /* the includer's R^-1 and M (1), else (0) the generic ones */
+#endif
+  {
+    if (!warm_rinv(q)) return 0;
+    warm_update_m(q, a_colind, a_row, a);
+  }
   if (update_ldp(UPDATE_v + UPDATE_d, w) < 0) return 0;
   reset_daqp_workspace(w);
   if (activate_constraints(w) < 0) return 0;
