@@ -100,7 +100,7 @@ void cpmpc_adapt_work(const double*** arg, double*** res, long long int** iw, do
 void cpmpc_adapt_tick_qp(const double** h, const double** g, const double** a,
                          const double** lba, const double** uba);
 int cpmpc_adapt_warm_factors(const double** rinv, const double** mm, const double** scaling,
-                             const int** src, const int** perm);
+                             const int** src, const int** perm, const int** prev);
 @TIMING_API@
 #ifdef __cplusplus
 }

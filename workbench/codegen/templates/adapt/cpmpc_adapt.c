@@ -314,17 +314,18 @@ void cpmpc_adapt_tick_qp(const casadi_real** h, const casadi_real** g, const cas
 
 /* internal: the location QP's factors on its warm workspace as the last solve left them
  * (daqp): R^-1 (row-packed upper triangle, NZ variables in the order perm), DAQP's M (rows
- * normalised, NZ a row) and row scaling, the workspace row -> CasADi row (then box) src;
- * returns its rows (0: none, or not daqp) */
+ * normalised, NZ a row) and row scaling, the workspace row -> CasADi row (then box) src,
+ * the working set of its optimum by CasADi row (then box) prev; returns its rows (0: none, or
+ * not daqp) */
 int cpmpc_adapt_warm_factors(const double** rinv, const double** mm, const double** scaling,
-                             const int** src, const int** perm) {
+                             const int** src, const int** perm, const int** prev) {
 #ifdef CPMPC_SOLVER_DAQP
   if (!wq.ready) return 0;
   *rinv = wq.work.Rinv; *mm = wq.work.M; *scaling = wq.work.scaling; *src = wq.src;
-  *perm = wq.perm;
+  *perm = wq.perm; *prev = wq.prev;
   return wq.m;
 #else
-  (void)rinv; (void)mm; (void)scaling; (void)src; (void)perm;
+  (void)rinv; (void)mm; (void)scaling; (void)src; (void)perm; (void)prev;
   return 0;
 #endif
 }

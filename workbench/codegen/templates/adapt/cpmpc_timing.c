@@ -79,10 +79,10 @@ static int t_resets = 0;  /* cpmpc_reset forgets the Gauss-Newton warm start too
 /* the workspace set up, its variables in the location QP's workspace order (then r) */
 static int gn_setup(void) {
   const double *ri, *mm, *sc;
-  const int *src, *perm;
+  const int *src, *perm, *prev;
   int p[NXT], i;
   for (i = 0; i < NXT; ++i) p[i] = i;
-  if (cpmpc_adapt_warm_factors(&ri, &mm, &sc, &src, &perm) > 0)
+  if (cpmpc_adapt_warm_factors(&ri, &mm, &sc, &src, &perm, &prev) > 0)
     for (i = 0; i < CPMPC_NZ; ++i) p[i] = perm[i];
   return warm_setup(&t_wq, p, cpmpc_gn_h_colind, cpmpc_gn_h_row);
 }
@@ -190,11 +190,11 @@ static int t_border = 0;  /* gn_factors borders the location QP's factors (first
 static int gn_factors(struct warm_qp* q) {
   DAQPWorkspace* w = &q->work;
   const double *ri, *mm, *sc, *row;
-  const int *src, *perm;
+  const int *src, *perm, *prev;
   double t[NZ], col[NZ], ss, mu, kap, nn;
   int ml, i, j, s;
   if (!t_border) return 0;
-  ml = cpmpc_adapt_warm_factors(&ri, &mm, &sc, &src, &perm);
+  ml = cpmpc_adapt_warm_factors(&ri, &mm, &sc, &src, &perm, &prev);
   if (ml <= 0 || q->m != ml + 1 || q->src[ml] != NG + 2 * K_) return 0;
   for (i = 0; i < NZ; ++i) if (q->perm[i] != perm[i]) return 0;
   for (s = 0; s < ml; ++s) if (q->src[s] != src[s]) return 0;
@@ -240,18 +240,19 @@ static int gn_factors(struct warm_qp* q) {
 /* H's touchdown column hr and g of the first Gauss-Newton QP at x_lin = xl = (z0, r0)
  * (TimingNLP._build_gn: H = Jr'Jr + GN_PROX on r, g = Jr'(e(xl) - Jr xl) - GN_PROX r0, e the
  * residuals of LocationQP.residuals under the warped timing, then the timing term), from the
- * tick's parameters pp (TimingNLP's p) and the location QP's gradient g_loc. Only the CP
+ * tick's parameters (TimingNLP's p: the location's pp, then ex) and the location QP's
+ * gradient g_loc. Only the CP
  * errors and the timing term depend on r; with de_j = d(err_j)/dr (forward, along the
  * prediction) the touchdown column is hr_z = J_z' de (adjoint of the prediction for P, minus
  * the warped map Gw for D) and hr_r = |de|^2 + weight + GN_PROX. Every residual is affine in z
  * for a fixed r, e = J_z z + c(r), so g_z = J_z'(c - de r0) = g_loc - hr_z r0 (the location
  * QP's g is J_z'c at r0), and g_r = de'(c - de r0) + (timing) - GN_PROX r0, c_j the CP error at
  * z = 0. */
-static void gn_column(const casadi_real* pp, const casadi_real* xl, const casadi_real* g_loc,
-                      casadi_real* hr, casadi_real* g) {
+static void gn_column(const casadi_real* pp, const casadi_real* ex, const casadi_real* xl,
+                      const casadi_real* g_loc, casadi_real* hr, casadi_real* g) {
   enum { NP = CPMPC_NP };
   static double a_[NP], v_[NP][2], gw_[NP][K_];
-  const double *xi = pp, *xi_ref = pp + 4, *G = pp + 4 + 2 * NP, *alpha = pp + NQ;
+  const double *xi = pp, *xi_ref = pp + 4, *G = pp + 4 + 2 * NP, *alpha = ex;
   const double *beta = alpha + NP + 1, *pre = beta + NP + 1, *pk = pre + NP, *xtd = pk + 2;
   const double *gtd = xtd + 2, r_plan = gtd[K_], r0 = xl[NXT - 1];
   const double om = CPMPC_OMEGA, sw = sqrt(CPMPC_GN_TIME_WEIGHT);
@@ -314,12 +315,12 @@ static int gn1_holds(const casadi_real* x, const casadi_real* a, const casadi_re
 
 /* the first Gauss-Newton QP at t_xlin into t_x from the location QP of the tick (in: its
  * input, for the merged ZMP rows); 1 if accepted */
-static int gn_qp_first(const cpmpc_adapt_input* in) {
+static int gn_qp_first(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin) {
   const casadi_real *h, *gl, *a, *lba, *uba;
   double step = CPMPC_GN_STEP_MAX, lo, hi;
   int c, k, i, f, ok;
   cpmpc_adapt_tick_qp(&h, &gl, &a, &lba, &uba);
-  gn_column(t_p, t_xlin, gl, t_hr, t_g);
+  gn_column((const double*)in, tin->extra, t_xlin, gl, t_hr, t_g);
   /* H dense, column-major (cpmpc_gn_h_colind's pattern): the location H, then r's row and
    * column */
   memset(t_h, 0, sizeof t_h);
@@ -339,6 +340,15 @@ static int gn_qp_first(const cpmpc_adapt_input* in) {
     t_wq.merged[i] = 1;
     for (f = 0; f < K_; ++f)
       if (!(in->w_lo[i * K_ + f] == in->w_hi[i * K_ + f])) t_wq.merged[i] = 0;
+  }
+  {  /* start from the working set of the location QP's optimum (r's bound: the last GN's) */
+    const double *ri, *mm, *sc;
+    const int *src, *perm, *prev;
+    if (cpmpc_adapt_warm_factors(&ri, &mm, &sc, &src, &perm, &prev) > 0) {
+      if (!t_wq.has_prev) t_wq.prev[NG + 2 * K_] = 0;
+      memcpy(t_wq.prev, prev, sizeof(int) * (NG + 2 * K_));
+      t_wq.has_prev = 1;
+    }
   }
   t_border = 1;
   ok = warm_solve(&t_wq, cpmpc_gn_h_colind, cpmpc_gn_h_row, t_h, t_g, t_a1_colind, cpmpc_a_row,
@@ -370,8 +380,10 @@ int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin
     t_xlin[2 * M_ + i] = D[2 * i]; t_xlin[2 * M_ + K_ + i] = D[2 * i + 1];
   }
   t_xlin[NXT - 1] = tin->r0;
-  memcpy(t_p, in, sizeof(double) * NQ);
+#if !(defined(CPMPC_SOLVER_DAQP) && CPMPC_NTERM == 0) || CPMPC_GN_MAX_ITER > 1
+  memcpy(t_p, in, sizeof(double) * NQ);  /* TimingNLP's p (the first QP of daqp: not needed) */
   memcpy(t_p + NQ, tin->extra, sizeof(double) * CPMPC_NTX);
+#endif
   for (i = 0; i < 2 * M_; ++i) { t_lbx[i] = -INFINITY; t_ubx[i] = INFINITY; }
   for (i = 0; i < 2 * K_; ++i) { t_lbx[2 * M_ + i] = in->d_lb[i]; t_ubx[2 * M_ + i] = in->d_ub[i]; }
   t_lbx[NXT - 1] = tin->r_lo; t_ubx[NXT - 1] = tin->r_hi;
@@ -379,7 +391,7 @@ int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin
     double moved = 0;
     t_iters = it;
 #if defined(CPMPC_SOLVER_DAQP) && CPMPC_NTERM == 0
-    if (!(it == 1 ? gn_qp_first(in) : gn_qp())) break;
+    if (!(it == 1 ? gn_qp_first(in, tin) : gn_qp())) break;
 #else
     if (!gn_qp()) break;
 #endif
