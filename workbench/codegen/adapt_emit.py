@@ -24,6 +24,8 @@ import re
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 from ..config import Design
 from ..mpc.adapt import AdaptInputs, LocationQP, LocationSolver
 from ..mpc.adapt_timing import GN_PROX
@@ -91,7 +93,7 @@ def timing_defines(tn) -> list[str]:
             f"#define CPMPC_GN_TOL {float(tn.gn['tol'])!r}",
             f"#define CPMPC_GN_PROX {float(GN_PROX)!r}",
             f"#define CPMPC_GN_TIME_WEIGHT {float(tn.weight)!r}",
-            "extern const double cpmpc_pred_q[];", "extern const int cpmpc_pred_control[];"]
+            "extern const double cpmpc_pred_sqrt_q[];", "extern const int cpmpc_pred_control[];"]
 
 
 def sizes(pb: LocationQP) -> tuple[int, int]:
@@ -154,7 +156,7 @@ def gn_sparsity(tn) -> list[str]:
     sched = tn.problem.schedule
     return [c_array("casadi_int", "cpmpc_gn_h_colind", H.colind()),
             c_array("casadi_int", "cpmpc_gn_h_row", H.row()),
-            c_array("double", "cpmpc_pred_q", sched.q),
+            c_array("double", "cpmpc_pred_sqrt_q", np.sqrt(sched.q)),
             c_array("int", "cpmpc_pred_control", sched.control_of_pred)]
 
 

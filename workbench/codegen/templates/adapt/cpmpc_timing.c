@@ -175,6 +175,8 @@ static int gn_qp(void) {
  * moved) take cpmpc_timing_gn_data and the generic factors (gn_qp). */
 static casadi_real t_hr[NXT];               /* H's touchdown column */
 static casadi_int t_a1_colind[NXT + 1];     /* the location A's pattern, r's column empty */
+/* the first QP's H pattern: the location H's, r's row and column appended (t_h its values) */
+static casadi_int t_h1_colind[NXT + 1], t_h1_row[CPMPC_H_NNZ + 2 * NZ + 1];
 
 static int t_border = 0;  /* gn_factors borders the location QP's factors (first QP only) */
 
@@ -247,7 +249,8 @@ static int gn_factors(struct warm_qp* q) {
  * the warped map Gw for D) and hr_r = |de|^2 + weight + GN_PROX. Every residual is affine in z
  * for a fixed r, e = J_z z + c(r), so g_z = J_z'(c - de r0) = g_loc - hr_z r0 (the location
  * QP's g is J_z'c at r0), and g_r = de'(c - de r0) + (timing) - GN_PROX r0, c_j the CP error at
- * z = 0. */
+ * z = 0. Where pre_j = 0 the reference is the plan's (xi_ref, G: the exponential's terms
+ * vanish, as in TimingNLP's expressions for a finite exponential). */
 static void gn_column(const casadi_real* pp, const casadi_real* ex, const casadi_real* xl,
                       const casadi_real* g_loc, casadi_real* hr, casadi_real* g) {
   enum { NP = CPMPC_NP };
@@ -257,25 +260,38 @@ static void gn_column(const casadi_real* pp, const casadi_real* ex, const casadi
   const double *gtd = xtd + 2, r_plan = gtd[K_], r0 = xl[NXT - 1];
   const double om = CPMPC_OMEGA, sw = sqrt(CPMPC_GN_TIME_WEIGHT);
   double X[2] = {xi[0], xi[1]}, dX[2] = {0, 0}, X0[2] = {xi[0], xi[1]}, lam[2] = {0, 0};
-  double hrr = 0, gr = 0;
+  double hrr = 0, gr = 0, grow_last = 0;
   int j, f, ax;
   for (j = 0; j < NP; ++j) {  /* forward: the prediction, its r-derivative, c_j */
     const double ph0 = alpha[j] + beta[j] * r0, ph1 = alpha[j + 1] + beta[j + 1] * r0;
-    const double a = exp(om * (ph1 - ph0)), da = om * a * (beta[j + 1] - beta[j]);
-    const double grow = exp(om * (ph1 - r0)), dgrow = om * (beta[j + 1] - 1) * grow;
-    const double sq = sqrt(cpmpc_pred_q[j]);
-    const int c = cpmpc_pred_control[j];
-    for (f = 0; f < K_; ++f) gw_[j][f] = pre[j] * grow * gtd[f] + (1 - pre[j]) * G[f * NP + j];
+    const double dt = ph1 - ph0, sq = cpmpc_pred_sqrt_q[j];
+    const int c = cpmpc_pred_control[j], before = pre[j] != 0;
+    double a, da, grow = 0, dgrow = 0;
+    a = exp(om * dt);
+    da = om * a * (beta[j + 1] - beta[j]);
+    if (before) {  /* the segment's exponential reference (pre_j = 1; else the plan's):
+                    * exp(om (phi_j+1 - r0)) = exp(om (phi_j - r0)) a_j along the samples */
+      grow = j > 0 && pre[j - 1] != 0 ? grow_last * a : exp(om * (ph1 - r0));
+      dgrow = om * (beta[j + 1] - 1) * grow;
+    }
+    grow_last = grow;
+    for (f = 0; f < K_; ++f)
+      gw_[j][f] = before ? pre[j] * grow * gtd[f] + (1 - pre[j]) * G[f * NP + j] : G[f * NP + j];
     a_[j] = a;
     for (ax = 0; ax < 2; ++ax) {
       const double p = xl[ax * M_ + c];
       double sd = 0, de, cj, ref;
-      for (f = 0; f < K_; ++f) sd += gtd[f] * xl[2 * M_ + ax * K_ + f];
       dX[ax] = da * (X[ax] - p) + a * dX[ax];
       X[ax] = a * X[ax] + (1 - a) * p;
       X0[ax] = a * X0[ax];
-      de = sq * (dX[ax] - pre[j] * (xtd[ax] - pk[ax]) * dgrow - pre[j] * dgrow * sd);
-      ref = pre[j] * (pk[ax] + (xtd[ax] - pk[ax]) * grow) + (1 - pre[j]) * xi_ref[2 * j + ax];
+      if (before) {
+        for (f = 0; f < K_; ++f) sd += gtd[f] * xl[2 * M_ + ax * K_ + f];
+        de = sq * (dX[ax] - pre[j] * (xtd[ax] - pk[ax]) * dgrow - pre[j] * dgrow * sd);
+        ref = pre[j] * (pk[ax] + (xtd[ax] - pk[ax]) * grow) + (1 - pre[j]) * xi_ref[2 * j + ax];
+      } else {
+        de = sq * dX[ax];
+        ref = xi_ref[2 * j + ax];
+      }
       cj = sq * (X0[ax] - ref);
       v_[j][ax] = sq * de;
       hrr += de * de;
@@ -321,13 +337,24 @@ static int gn_qp_first(const cpmpc_adapt_input* in, const cpmpc_timing_input* ti
   int c, k, i, f, ok;
   cpmpc_adapt_tick_qp(&h, &gl, &a, &lba, &uba);
   gn_column((const double*)in, tin->extra, t_xlin, gl, t_hr, t_g);
-  /* H dense, column-major (cpmpc_gn_h_colind's pattern): the location H, then r's row and
-   * column */
-  memset(t_h, 0, sizeof t_h);
-  for (c = 0; c < NZ; ++c)
-    for (k = (int)cpmpc_h_colind[c]; k < (int)cpmpc_h_colind[c + 1]; ++k)
-      t_h[c * NXT + cpmpc_h_row[k]] = h[k];
-  for (i = 0; i < NXT; ++i) { t_h[(NXT - 1) * NXT + i] = t_hr[i]; t_h[i * NXT + NXT - 1] = t_hr[i]; }
+  /* H column-compressed on t_h1's pattern: each column of the location H, then r's row;
+   * r's column */
+  if (t_h1_colind[NXT] == 0) {
+    for (c = 0, i = 0; c < NZ; ++c) {
+      t_h1_colind[c] = i;
+      for (k = (int)cpmpc_h_colind[c]; k < (int)cpmpc_h_colind[c + 1]; ++k)
+        t_h1_row[i++] = cpmpc_h_row[k];
+      t_h1_row[i++] = NZ;
+    }
+    t_h1_colind[NZ] = i;
+    for (c = 0; c < NXT; ++c) t_h1_row[i++] = c;
+    t_h1_colind[NXT] = i;
+  }
+  for (c = 0, i = 0; c < NZ; ++c) {
+    for (k = (int)cpmpc_h_colind[c]; k < (int)cpmpc_h_colind[c + 1]; ++k) t_h[i++] = h[k];
+    t_h[i++] = t_hr[c];
+  }
+  for (c = 0; c < NXT; ++c) t_h[i++] = t_hr[c];
   memcpy(t_lo, t_lbx, sizeof t_lo); memcpy(t_hi, t_ubx, sizeof t_hi);
   lo = t_xlin[NXT - 1] - step; hi = t_xlin[NXT - 1] + step;   /* Python's max / min */
   if (lo > t_lo[NXT - 1]) t_lo[NXT - 1] = lo;
@@ -351,12 +378,13 @@ static int gn_qp_first(const cpmpc_adapt_input* in, const cpmpc_timing_input* ti
     }
   }
   t_border = 1;
-  ok = warm_solve(&t_wq, cpmpc_gn_h_colind, cpmpc_gn_h_row, t_h, t_g, t_a1_colind, cpmpc_a_row,
+  ok = warm_solve(&t_wq, t_h1_colind, t_h1_row, t_h, t_g, t_a1_colind, cpmpc_a_row,
                   a, lba, uba, t_lo, t_hi, 1, t_x);
   t_border = 0;
   return ok && gn1_holds(t_x, a, lba, uba);
 }
-#define GN1_STATIC_BYTES (sizeof t_hr + sizeof t_a1_colind + sizeof t_border)
+#define GN1_STATIC_BYTES (sizeof t_hr + sizeof t_a1_colind + sizeof t_h1_colind + sizeof t_h1_row \
+                          + sizeof t_border)
 #else
 #define GN1_STATIC_BYTES 0
 #endif

@@ -114,6 +114,32 @@ static int warm_block_end(const warm_qp* q, int pc) {
   return q->blocks ? (pc < WARM_BL ? WARM_BL : WARM_N) : WARM_N;
 }
 
+/* the sum of squares of x[0..n-1] (four partial sums: the additions of a row overlap) */
+static c_float warm_sumsq(const c_float* x, int n) {
+  c_float s0 = 0, s1 = 0, s2 = 0, s3 = 0;
+  int j;
+  for (j = 0; j + 3 < n; j += 4) {
+    s0 += x[j] * x[j]; s1 += x[j + 1] * x[j + 1];
+    s2 += x[j + 2] * x[j + 2]; s3 += x[j + 3] * x[j + 3];
+  }
+  for (; j < n; ++j) s0 += x[j] * x[j];
+  return (s0 + s1) + (s2 + s3);
+}
+
+/* DAQP's normalize_M on the call's m rows: each row of M scaled to unit norm (its scaling the
+ * factor), a row of norm^2 below zero_tol left and made immutable */
+static void warm_normalize(DAQPWorkspace* w, int m) {
+  int i, j;
+  for (i = 0; i < m; ++i) {
+    c_float* r = w->M + (size_t)i * WARM_N;
+    c_float sc = warm_sumsq(r, WARM_N);
+    if (sc < w->settings->zero_tol) { w->sense[i] = IMMUTABLE; continue; }
+    sc = 1 / sqrt(sc);
+    w->scaling[i] = sc;
+    for (j = 0; j < WARM_N; ++j) r[j] *= sc;
+  }
+}
+
 /* M = A R^-1 from A's nonzeros (column-compressed: colind, row, a), then DAQP's row scaling */
 static void warm_update_m(warm_qp* q, const casadi_int* colind, const casadi_int* row,
                           const casadi_real* a) {
@@ -140,7 +166,7 @@ static void warm_update_m(warm_qp* q, const casadi_int* colind, const casadi_int
     mr = w->M + (size_t)q->slot[WARM_NA + k] * WARM_N + pc;
     for (j = 0; j < end - pc; ++j) mr[j] = ri[j];
   }
-  normalize_M(w);
+  warm_normalize(w, q->m);
 }
 
 /* H (column-compressed nonzeros h) as a dense row-major matrix in the workspace's order */
