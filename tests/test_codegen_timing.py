@@ -103,6 +103,23 @@ def test_package_passes_make_test_and_heapcheck_on_vectors_with_moved_touchdowns
     assert np.any(st == Status.FALLBACK_SOFT) and np.any(st == Status.FAILED)  # (synthetic)
 
 
+@pytest.mark.parametrize("keys", [{"mpc.nlp_options": {"max_iter": 3}},
+                                  {"mpc.terminal": "hard"}], ids=["max_iter_3", "hard"])
+def test_the_gauss_newton_qps_of_cpmpc_timing_gn_data_pass_make_test(keys, tmp_path):
+    """The first Gauss-Newton QP of a tick comes from its location QP (gn_qp_first), the later
+    ones (max_iter 3) and every one of a hard terminal from cpmpc_timing_gn_data: make test
+    holds both packages to the Python ticks (1e-9 m, 1e-9 s, results and QP counts)."""
+    d = design(**keys)
+    sc = [s for s in adapt_scenarios(d) if s.name in ("push_large", "push_left")]
+    p = codegen.generate_package(d, tmp_path / "pkg", "daqp", n_vectors=80, scenarios=sc)
+    assert p.test_failed == 0 and p.test_passed == p.n_vectors
+    v = read_adapt_vectors(p.path / codegen.VECTORS)
+    solved = v["timing"] == TIMING_SOLVED
+    assert solved.sum() >= 10
+    if "mpc.nlp_options" in keys:  # ticks whose later QPs ran (the C step's second path)
+        assert np.any(v["iterations"][solved] > 1)
+
+
 def test_c_tick_equals_an_independently_built_python_tick(pkg, lib):
     """Every vector as read back from the file, solved by a LocationSolver and a TimingNLP
     built here (not the generator's): the location QP cold, then Gauss-Newton from it; against

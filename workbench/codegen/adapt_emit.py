@@ -14,8 +14,9 @@ same package plus its timing step: CasADi generates the Gauss-Newton QP data of
 `workbench.mpc.adapt_timing.TimingNLP` (``cpmpc_timing_gn_data``: H, g, A, bounds at a
 linearisation point) and its QP solver call (``cpmpc_timing_gn``), and the template
 ``templates/adapt/cpmpc_timing.c`` runs the location step, then the Gauss-Newton iterations
-(`TimingNLP.gauss_newton`) in C; ``cpmpc.h`` declares ``cpmpc_timing_step``
-(``templates/adapt/cpmpc_timing.h.in``).
+(`TimingNLP.gauss_newton`) in C (the first QP from the location QP of the tick, its touchdown
+column by hand from the schedule's ``cpmpc_pred_sqrt_q`` and ``cpmpc_pred_control``);
+``cpmpc.h`` declares ``cpmpc_timing_step`` (``templates/adapt/cpmpc_timing.h.in``).
 """
 
 from __future__ import annotations

@@ -24,7 +24,9 @@
  * cpmpc_adapt_input, in PARAM_NAMES order) followed by in->extra (TimingNLP.tick).
  * No heap allocation: every buffer below is static (DAQP's setup runs once on the static arena
  * of cpmpc_arena.h: daqp solves the Gauss-Newton QPs on a persistent, warm-started workspace,
- * cpmpc_warm.h). Not reentrant.
+ * cpmpc_warm.h). The first Gauss-Newton QP of a daqp package without terminal rows is built
+ * from the tick's location QP (gn_qp_first, below) instead of cpmpc_timing_gn_data. Not
+ * reentrant.
  */
 #include <math.h>
 #include <string.h>
@@ -251,10 +253,14 @@ static int gn_factors(struct warm_qp* q) {
  * QP's g is J_z'c at r0), and g_r = de'(c - de r0) + (timing) - GN_PROX r0, c_j the CP error at
  * z = 0. Where pre_j = 0 the reference is the plan's (xi_ref, G: the exponential's terms
  * vanish, as in TimingNLP's expressions for a finite exponential). */
+/* gn_column's per-sample work: exp(omega dt_j), the adjoint's seeds, the warped map Gw */
+static double t_ca[CPMPC_NP], t_cv[CPMPC_NP][2], t_cgw[CPMPC_NP][K_];
+
 static void gn_column(const casadi_real* pp, const casadi_real* ex, const casadi_real* xl,
                       const casadi_real* g_loc, casadi_real* hr, casadi_real* g) {
   enum { NP = CPMPC_NP };
-  static double a_[NP], v_[NP][2], gw_[NP][K_];
+  double* a_ = t_ca;
+  double (*v_)[2] = t_cv, (*gw_)[K_] = t_cgw;
   const double *xi = pp, *xi_ref = pp + 4, *G = pp + 4 + 2 * NP, *alpha = ex;
   const double *beta = alpha + NP + 1, *pre = beta + NP + 1, *pk = pre + NP, *xtd = pk + 2;
   const double *gtd = xtd + 2, r_plan = gtd[K_], r0 = xl[NXT - 1];
@@ -384,7 +390,7 @@ static int gn_qp_first(const cpmpc_adapt_input* in, const cpmpc_timing_input* ti
   return ok && gn1_holds(t_x, a, lba, uba);
 }
 #define GN1_STATIC_BYTES (sizeof t_hr + sizeof t_a1_colind + sizeof t_h1_colind + sizeof t_h1_row \
-                          + sizeof t_border)
+                          + sizeof t_border + sizeof t_ca + sizeof t_cv + sizeof t_cgw)
 #else
 #define GN1_STATIC_BYTES 0
 #endif
