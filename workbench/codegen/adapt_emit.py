@@ -14,8 +14,9 @@ same package plus its timing step: CasADi generates the Gauss-Newton QP data of
 `workbench.mpc.adapt_timing.TimingNLP` (``cpmpc_timing_gn_data``: H, g, A, bounds at a
 linearisation point) and its QP solver call (``cpmpc_timing_gn``), and the template
 ``templates/adapt/cpmpc_timing.c`` runs the location step, then the Gauss-Newton iterations
-(`TimingNLP.gauss_newton`) in C; ``cpmpc.h`` declares ``cpmpc_timing_step``
-(``templates/adapt/cpmpc_timing.h.in``).
+(`TimingNLP.gauss_newton`) in C (the first QP from the location QP of the tick, its touchdown
+column by hand from the schedule's ``cpmpc_pred_sqrt_q`` and ``cpmpc_pred_control``);
+``cpmpc.h`` declares ``cpmpc_timing_step`` (``templates/adapt/cpmpc_timing.h.in``).
 """
 
 from __future__ import annotations
@@ -24,8 +25,11 @@ import re
 import shutil
 from pathlib import Path
 
+import numpy as np
+
 from ..config import Design
 from ..mpc.adapt import AdaptInputs, LocationQP, LocationSolver
+from ..mpc.adapt_timing import GN_PROX
 from ..mpc.status import FEAS_TOL, Status, c_status_defines, c_tolerance_defines
 from .build import daqp_arena_bytes, step_sources
 from .checks import GENERATOR
@@ -87,7 +91,10 @@ def timing_defines(tn) -> list[str]:
             f"#define CPMPC_GN_A_NNZ {A.nnz()}",
             f"#define CPMPC_GN_MAX_ITER {int(tn.gn['max_iter'])}",
             f"#define CPMPC_GN_STEP_MAX {float(tn.gn['step_max'])!r}",
-            f"#define CPMPC_GN_TOL {float(tn.gn['tol'])!r}"]
+            f"#define CPMPC_GN_TOL {float(tn.gn['tol'])!r}",
+            f"#define CPMPC_GN_PROX {float(GN_PROX)!r}",
+            f"#define CPMPC_GN_TIME_WEIGHT {float(tn.weight)!r}",
+            "extern const double cpmpc_pred_sqrt_q[];", "extern const int cpmpc_pred_control[];"]
 
 
 def sizes(pb: LocationQP) -> tuple[int, int]:
@@ -147,8 +154,11 @@ def gn_sparsity(tn) -> list[str]:
     if tn is None:
         return []
     H = tn.gn_data.sparsity_out(0)
+    sched = tn.problem.schedule
     return [c_array("casadi_int", "cpmpc_gn_h_colind", H.colind()),
-            c_array("casadi_int", "cpmpc_gn_h_row", H.row())]
+            c_array("casadi_int", "cpmpc_gn_h_row", H.row()),
+            c_array("double", "cpmpc_pred_sqrt_q", np.sqrt(sched.q)),
+            c_array("int", "cpmpc_pred_control", sched.control_of_pred)]
 
 
 def placeholders(design: Design, pb: LocationQP, solver: str, tn=None) -> dict[str, str]:
