@@ -305,20 +305,17 @@ static void gn_column(const casadi_real* pp, const casadi_real* ex, const casadi
   g[NXT - 1] = gr + sw * (sw * (r0 - r_plan) - sw * r0) - CPMPC_GN_PROX * r0;
 }
 
-/* TimingNLP._gauss_newton's check of x on the location QP's rows (a: its A, lba, uba) */
+/* TimingNLP._gauss_newton's check of x on the location QP's rows (a: its A, lba, uba); a NaN
+ * holds nowhere (cpmpc_check.h) */
 static int gn1_holds(const casadi_real* x, const casadi_real* a, const casadi_real* lba,
                      const casadi_real* uba) {
   int r, c, k;
-  if (!finite_all(x, NXT)) return 0;
+  if (!cpmpc_all_finite(x, NXT)) return 0;
   for (r = 0; r < NG; ++r) t_ax[r] = 0;
   for (c = 0; c < NZ; ++c)
     for (k = (int)cpmpc_a_colind[c]; k < (int)cpmpc_a_colind[c + 1]; ++k)
       t_ax[cpmpc_a_row[k]] += a[k] * x[c];
-  for (r = 0; r < NG; ++r)
-    if (t_ax[r] < lba[r] - CPMPC_FEAS_TOL || t_ax[r] > uba[r] + CPMPC_FEAS_TOL) return 0;
-  for (c = 0; c < NXT; ++c)
-    if (x[c] < t_lo[c] - CPMPC_FEAS_TOL || x[c] > t_hi[c] + CPMPC_FEAS_TOL) return 0;
-  return 1;
+  return cpmpc_within(t_ax, lba, uba, NG) && cpmpc_within(x, t_lo, t_hi, NXT);
 }
 
 /* the first Gauss-Newton QP at t_xlin into t_x from the location QP of the tick (in: its
