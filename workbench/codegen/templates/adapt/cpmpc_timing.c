@@ -348,7 +348,7 @@ static int gn_qp_first(const cpmpc_adapt_input* in, const cpmpc_timing_input* ti
   lo = t_xlin[NXT - 1] - step; hi = t_xlin[NXT - 1] + step;   /* Python's max / min */
   if (lo > t_lo[NXT - 1]) t_lo[NXT - 1] = lo;
   if (hi < t_hi[NXT - 1]) t_hi[NXT - 1] = hi;
-  if (!ordered(lba, uba, NG) || !ordered(t_lo, t_hi, NXT)) return 0;
+  if (!cpmpc_ordered(lba, uba, NG) || !cpmpc_ordered(t_lo, t_hi, NXT)) return 0;
   if (cpmpc_adapt_resets() != t_resets) { t_resets = cpmpc_adapt_resets(); t_wq.has_prev = 0; }
   if (!t_wq.ready && !gn_setup()) return 0;
   for (c = 0; c <= NXT; ++c) t_a1_colind[c] = cpmpc_a_colind[c < NZ ? c : NZ];
