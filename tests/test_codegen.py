@@ -411,3 +411,50 @@ def test_library_exports_only_prefixed_names_declared_in_the_header(pkg):
     global name outside cpmpc_ (DAQP's are cpmpc_daqp_<name>), and each function of the
     project's own sources is declared in cpmpc.h."""
     check_library(pkg[1].path, make)
+
+
+def ctx_test(path: Path) -> dict[str, int]:
+    """Build (the session's flags, -Werror) and run the package's context test program
+    (cpmpc_ctx_test.c: controllers A and B, alone, interleaved on contexts of their own, and
+    interleaved on one shared state); what it printed, as numbers."""
+    rc, out = make(path, "cpmpc_ctx_test")
+    assert rc == 0, out
+    r = subprocess.run(["./cpmpc_ctx_test", "test_vectors.bin"], cwd=path, capture_output=True,
+                       text=True, check=False)
+    make(path, "clean")
+    text = r.stdout + r.stderr
+    calls = re.search(r"contexts: (\d+) calls each; interleaved equal to alone, bit for bit: "
+                      r"(\d+) of (\d+) calls", text)
+    warm = re.search(r"warm solves: A (\d+) \(alone (\d+)\), B (\d+) \(alone (\d+)\), one shared "
+                     r"state (\d+)", text)
+    py = re.search(r"differing from Python \(tolerance (\S+)\): (\d+) calls", text)
+    size = re.search(r"context: (\d+) of CPMPC_CTX_BYTES = (\d+) bytes", text)
+    assert calls and warm and py and size, text
+    return {"rc": r.returncode, "passed": "ctx test: passed" in text, "n": int(calls.group(1)),
+            "same": int(calls.group(2)), "calls": int(calls.group(3)),
+            "warm_a": int(warm.group(1)), "warm_a_alone": int(warm.group(2)),
+            "warm_b": int(warm.group(3)), "warm_b_alone": int(warm.group(4)),
+            "warm_shared": int(warm.group(5)), "tol": float(py.group(1)),
+            "python_bad": int(py.group(2)), "state_bytes": int(size.group(1)),
+            "ctx_bytes": int(size.group(2))}
+
+
+def test_two_contexts_interleaved_equal_each_alone_and_python(pkg):
+    """Two controllers of one package in one process (cpmpc_ctx): A runs the vectors in file
+    order, B in reverse with resets; interleaved on their own contexts every call gives the
+    bits of the same call alone and Python's plan within 1e-9 m (same status). The warm start
+    is per context: each context's warm-started solves equal its count alone, and one shared
+    state (the functions without ctx) running the same interleaved calls counts otherwise."""
+    d, p = pkg
+    r = ctx_test(p.path)
+    assert r["rc"] == 0 and r["passed"]
+    assert r["n"] == p.n_vectors and r["calls"] == 2 * r["n"] == r["same"]
+    assert r["python_bad"] == 0 and r["tol"] == 1e-9
+    assert (r["warm_a"], r["warm_b"]) == (r["warm_a_alone"], r["warm_b_alone"])
+    assert 0 < r["state_bytes"] <= r["ctx_bytes"]
+    if p.solver == "daqp":  # warm starts from the last tick's working set
+        assert r["warm_a"] > r["n"] // 2 and r["warm_b"] > r["n"] // 2
+        assert r["warm_a"] != r["warm_b"]  # B's order and resets
+        assert r["warm_shared"] != r["warm_a"] + r["warm_b"]  # the other's ticks
+    else:  # qrqp: no warm start, nothing carried but the counters
+        assert r["warm_a"] == r["warm_b"] == r["warm_shared"] == 0

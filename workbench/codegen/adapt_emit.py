@@ -34,6 +34,7 @@ from .emit import (
     TEMPLATES,
     c_array,
     copy_daqp,
+    ctx_section,
     data_file,
     generate_c,
     solver_section,
@@ -161,7 +162,7 @@ def placeholders(design: Design, pb: LocationQP, solver: str, tn=None) -> dict[s
     return {"@DESIGN@": design.name, "@SOLVER@": solver, "@M@": str(pb.M), "@NP@": str(pb.Np),
             "@R@": str(pb.R), "@NR@": str(pb.n_rows), "@K@": str(pb.K),
             "@NTERM@": str(pb.n_term), "@STATUS_DEFINES@": "\n".join(c_status_defines()),
-            "@TIMING_API@": timing, "@ADAPT@": adapt,
+            "@TIMING_API@": timing, "@ADAPT@": adapt, "@CTX_PROGRAM@": "",
             **{f"@CPMPC_{s.name}@": str(int(s)) for s in Status},
             "@FEAS_TOL@": repr(FEAS_TOL), "@SOURCES@": " ".join(sources),
             "@OBJECTS@": " ".join(s.replace(".c", ".o") for s in sources)}
@@ -175,7 +176,7 @@ def render_adapt(template: str, sub: dict[str, str], solver: str, timed: bool) -
         text = text.replace(k, v)
     text = re.sub(r"@IF_TIMING@\n?(.*?)@END@\n?", (lambda m: m.group(1)) if timed else "",
                   text, flags=re.DOTALL)
-    return solver_section(text, solver)
+    return solver_section(ctx_section(text, False), solver)
 
 
 def write_adapt_sources(design: Design, solver: str, d: Path) -> dict:

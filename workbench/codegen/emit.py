@@ -23,7 +23,7 @@ from .checks import GENERATOR, BuildError
 TEMPLATES = Path(__file__).parent / "templates"
 #: templates copied as they are
 TEMPLATE_FILES = ("cpmpc.c", "cpmpc_arena.h", "cpmpc_ref.c", "cpmpc_test.c", "cpmpc_bench.c",
-                  "vectors.h", "heapcheck.c")
+                  "cpmpc_ctx_test.c", "vectors.h", "heapcheck.c")
 #: package file -> its template with ``@NAME@`` placeholders and ``@IF_<SOLVER>@`` blocks
 RENDERED = {"cpmpc.h": "cpmpc.h", "Makefile": "Makefile.in", "CMakeLists.txt": "CMakeLists.txt.in",
             "README.md": "README.md.in"}
@@ -230,15 +230,56 @@ def placeholders(ctrl: MPCController, solver: str) -> dict[str, str]:
     return shape_placeholders(ctrl.design.name, solver, pb.M, pb.Np, pb.R, pb.n_term)
 
 
+#: what a bound of a context allows for each DAQP workspace's structs (DAQPWorkspace,
+#: DAQPProblem, DAQPSettings: 384 bytes on x86_64 and aarch64) [bytes]
+DAQP_STRUCTS_BYTES = 1024
+
+
+def ctx_bound(scalars: int, daqp_workspaces: int, raw_bytes: int) -> int:
+    """``CPMPC_CTX_BYTES``: a bound of the size of a step's context (``cpmpc_state``) of this
+    many scalars (doubles, ints, sizes: 8 bytes each), DAQP workspaces and raw bytes (the arena),
+    with room to spare (1/8 and 4 KiB: a field added to the state needs no change here unless it
+    is large), a multiple of 64. The step's source refuses to compile if its state does not
+    fit (``cpmpc_ctx_bytes_too_small_see_emit_ctx_bytes``); ``cpmpc_ctx_bytes()`` is the
+    exact size."""
+    b = 8 * scalars + DAQP_STRUCTS_BYTES * daqp_workspaces + raw_bytes + 256
+    return -(-(b + b // 8 + 4096) // 64) * 64
+
+
+def fixed_ctx_bytes(m: int, r: int, n_term: int, solver: str) -> int:
+    """`ctx_bound` of the context of cpmpc.c for m control samples, r rows per sample and
+    n_term terminal rows (A's nonzeros at most 2 per ZMP row and NV per terminal row): with
+    daqp the arena (`step_arena_bytes`), the main QP's workspaces (whole, x and y halves: a
+    wqp each) and the soft QP's (sqp), A's nonzeros and the rows of each axis; otherwise the
+    counters only."""
+    if solver != "daqp":
+        return ctx_bound(4, 0, 0)
+    nv, nr = 2 * m, m * r
+    na, ns = nr + n_term, nv + nr
+    wqp = nv * nv + na * nv + 2 * na + nv + 2 * na + 8
+    sqp = (ns * ns + 2 * nr * ns + 2 * (ns + 2 * nr) + ns + nr * (nr + 1) // 2 + 2 * nr
+           + 2 * (ns + 2 * nr) + nr + 8)
+    rest = 2 * nr + n_term * nv + 2 * na + 2 * nr + 16
+    return ctx_bound(3 * wqp + 3 * sqp + rest, 6, step_arena_bytes(m, nr, n_term))
+
+
 def shape_placeholders(name: str, solver: str, m: int, n_pred: int, r: int, n_term: int
                        ) -> dict[str, str]:
     """``@NAME@`` -> text of the rendered templates, for a step of these sizes."""
     return {"@DESIGN@": name, "@SOLVER@": solver, "@M@": str(m),
+            "@CTX_BYTES@": str(fixed_ctx_bytes(m, r, n_term, solver)),
+            "@CTX_PROGRAM@": "cpmpc_ctx_test",
             "@NP@": str(n_pred), "@R@": str(r), "@NR@": str(m * r),
             "@NTERM@": str(n_term), "@STATUS_DEFINES@": "\n".join(c_status_defines()),
             **{f"@CPMPC_{s.name}@": str(int(s)) for s in Status},
             "@FEAS_TOL@": repr(FEAS_TOL), "@SOURCES@": " ".join(step_sources(solver)),
             "@OBJECTS@": " ".join(s.replace(".c", ".o") for s in step_sources(solver))}
+
+
+def ctx_section(text: str, keep: bool) -> str:
+    """The ``@IF_CTX@ ... @END@`` blocks (the context test program) kept or dropped."""
+    return re.sub(r"@IF_CTX@\n?(.*?)@END@\n?", (lambda m: m.group(1)) if keep else "", text,
+                  flags=re.DOTALL)
 
 
 def solver_section(text: str, solver: str) -> str:
@@ -253,7 +294,7 @@ def render(template: str, sub: dict[str, str], solver: str) -> str:
     text = (TEMPLATES / template).read_text()
     for k, v in sub.items():
         text = text.replace(k, v)
-    return solver_section(text, solver)
+    return solver_section(ctx_section(text, True), solver)
 
 
 def copy_daqp(d: Path) -> None:

@@ -103,7 +103,7 @@ def _first_failure(d: Path, text: str) -> str:
 def _test(d: Path) -> tuple[int, int, str]:
     """Build then ``make test`` in d (then ``make clean``): passed, failed, output. BuildError if
     it does not build; `TestFailed` (the test's output in d / TEST_LOG) if the test fails."""
-    make(d, "cpmpc_test")
+    make(d, "all")  # the test programs too (the context test where the package has one)
     try:
         r = subprocess.run(["make", "-s", f"CC={compiler()}", "test"], cwd=d, text=True,
                            capture_output=True, timeout=600, check=False)

@@ -14,7 +14,14 @@
  *      -> CPMPC_FALLBACK_SOFT (daqp: on a persistent workspace, see solve_soft_warm);
  *   3. the previous ZMP projected (Dykstra, CPMPC_PROJECTION_ITERS sweeps) onto the first
  *      control sample's rows, held over the whole plan -> CPMPC_FAILED.
- * No heap allocation: every buffer below is static. Not reentrant (one controller per process).
+ * No heap allocation. The state that carries from one call to the next (the DAQP arena and the
+ * persistent workspaces in it, the rows of the last tick, the counters) is a context,
+ * cpmpc_state (in the caller's cpmpc_ctx, or the built-in default context of the functions
+ * without ctx): every function reaches it through S, the context of the call in progress (the
+ * names of its fields are macros of S->field below, so the bodies read as before). The other
+ * buffers below are static scratch, written before they are read within each call (they carry
+ * nothing between calls): one call at a time per process (not reentrant, not thread-safe);
+ * two contexts interleave freely.
  */
 #include <math.h>
 #include <string.h>
@@ -46,8 +53,14 @@ static casadi_real q_lba2[NA_MAX], q_uba2[NA_MAX];
 static casadi_real s_g[NS_MAX], s_a[CPMPC_AS_NNZ_MAX], s_lba[2 * NR_MAX], s_uba[2 * NR_MAX];
 static casadi_real s_lbx[NS_MAX], s_ubx[NS_MAX];
 static casadi_real q_x[NV_MAX], s_x[NS_MAX];
-static int g_ready = 0;
-static int g_n_qp = 0;
+static int g_checked_out = 0;  /* the CasADi memories (process-wide, see solver_init) */
+
+/* the fields every context has (cpmpc_state below, with those of the solver) */
+#define STATE_MAGIC 0x63706d31u    /* a context set up by state_init */
+#define STATE_COMMON \
+  unsigned magic;        /* STATE_MAGIC once set up */ \
+  int n_qp;              /* QPs solved by the last step */ \
+  unsigned long n_warm;  /* main QPs started from the previous optimum's working set */
 
 /* whether x holds no inf and no NaN: x - x is +0 for a finite value and NaN otherwise, and a
  * sum with a NaN in it is NaN; four independent sums, which the compiler pairs into vector
@@ -94,10 +107,9 @@ static int values_differ(const double* a, const double* b, int n) {
   return 0;
 }
 
-/* DAQP without the heap: the static arena and its allocator */
+/* DAQP without the heap: the context's arena and its allocator (arena_now: S's) */
 #include "cpmpc_arena.h"
 /* the arena below arena_base holds the persistent workspaces (warm main QP, its halves, soft) */
-static size_t arena_base = 0;
 #define ARENA_REWIND() (arena_top = arena_base)
 
 /* ---------------- the main QP, warm-started -----------------------------------------------
@@ -128,10 +140,6 @@ typedef struct {
   int ready, warm;      /* set up; the working set is the previous optimum's */
   long a_version;       /* the version of A that A (and M) hold */
 } wqp;
-/* the whole main QP, and its x and y halves when the tick's rows split (below) */
-static wqp w_full, w_ax[2];
-static casadi_real w_anz[CPMPC_A_NNZ_MAX];  /* the nonzeros of A of version a_version */
-static long a_version = 0;              /* 0: none yet */
 
 /* ---------------- x and y apart -----------------------------------------------------------
  * H = diag(H_x, H_x) (eq. 15 weighs both axes alike and the CP dynamics do not couple them),
@@ -141,13 +149,70 @@ static long a_version = 0;              /* 0: none yet */
  * the whole QP (the plan equals the unsplit solve's up to rounding). Rotated feet couple the
  * axes: then the whole QP is solved. The two halves are set up at the first tick that splits,
  * with that tick's row counts; a later split with other counts solves the whole QP. */
-static int ax_h = -1;                   /* H = diag(H_x, H_x) exactly: -1 not yet checked */
-static int ax_rows[2][NA_MAX], ax_cnt[2];   /* this A's rows of each axis */
-static int ax_split = 0;                /* this A splits, with the halves' row counts */
-static int sx_rows[2][NR_MAX], sx_cnt[2];   /* the soft QP's: the ZMP rows of each axis */
-static int sx_split = 0;                /* the ZMP rows split, with the soft halves' counts */
-static int sx_half_nr[2] = {-1, -1};    /* the rows the soft halves were set up with */
-static c_float ax_lb[2][NA_MAX], ax_ub[2][NA_MAX], ax_x[2][NV_MAX];
+static c_float ax_lb[2][NA_MAX], ax_ub[2][NA_MAX], ax_x[2][NV_MAX];  /* scratch */
+
+/* ---------------- the soft QP, on persistent workspaces ------------------------------------
+ * The soft QP of workbench.mpc.QPProblem.soft (variables (P, s), H_soft = diag(H, rho I),
+ * g_soft = (g, rho 1), s >= 0, rows lb <= Az P + s and Az P - s <= ub), on DAQP workspaces of
+ * its own: the Cholesky factor of H_soft (constant) is computed once, M = A R^-1 again only
+ * when the ZMP rows' coefficients change, and each solve starts from the working set {s >= 0}:
+ * dual feasible (its multipliers are rho > 0 at P = -H^-1 g, s = 0), the point a cold solve
+ * reaches after its first NR iterations. Its LDL factors depend on M only, not on the tick's g
+ * and bounds, so they are saved once per M and copied back before each solve (the same bits as
+ * activating the NR bounds again). When every ZMP row touches one axis, the soft QP too is two
+ * independent halves (x: P_x and the x rows' slacks; y alike). The QP is strictly convex, so
+ * the plan is the cold whole solve's up to rounding. */
+typedef struct {
+  DAQPWorkspace work;
+  DAQPProblem qp;
+  DAQPSettings set;
+  c_float H[NS_MAX * NS_MAX], A[2 * NR_MAX * NS_MAX], bl[NS_MAX + 2 * NR_MAX];
+  c_float bu[NS_MAX + 2 * NR_MAX], f[NS_MAX];
+  int sense[NS_MAX + 2 * NR_MAX];
+  c_float L0[NR_MAX * (NR_MAX + 1) / 2], D0[NR_MAX], lam0[NR_MAX];  /* {s >= 0} activated */
+  int WS0[NR_MAX], sense0[NS_MAX + 2 * NR_MAX], n0;
+  int nv, nr;           /* ZMP variables, ZMP rows (= slacks) */
+  int ready;
+  long a_version;
+} sqp;
+
+/* the context of a daqp step: what carries from one call to the next */
+typedef struct {
+  STATE_COMMON
+  cpmpc_arena arena;      /* DAQP's allocations: the persistent workspaces below arena_base */
+  size_t arena_base;
+  wqp w_full, w_ax[2];    /* the whole main QP, and its x and y halves when the rows split */
+  casadi_real w_anz[CPMPC_A_NNZ_MAX];  /* the nonzeros of A of version a_latest */
+  long a_latest;          /* the version of the last tick's A; 0: none yet */
+  int ax_h;               /* H = diag(H_x, H_x) exactly: -1 not yet checked */
+  int ax_rows[2][NA_MAX], ax_cnt[2];  /* this A's rows of each axis */
+  int ax_split;           /* this A splits, with the halves' row counts */
+  int sx_rows[2][NR_MAX], sx_cnt[2];  /* the soft QP's: the ZMP rows of each axis */
+  int sx_split;           /* the ZMP rows split, with the soft halves' counts */
+  int sx_half_nr[2];      /* the rows the soft halves were set up with (-1: not yet) */
+  sqp s_full, s_ax[2];    /* the soft QP's workspaces (whole, halves) */
+} cpmpc_state;
+static cpmpc_state* S = 0;  /* the context of the call in progress */
+/* what a new context holds besides zeros (the solver's part of state_init) */
+static void state_init_solver(cpmpc_state* s) {
+  s->ax_h = -1;
+  s->sx_half_nr[0] = s->sx_half_nr[1] = -1;
+}
+#define arena_base (S->arena_base)
+#define w_full (S->w_full)
+#define w_ax (S->w_ax)
+#define w_anz (S->w_anz)
+#define a_latest (S->a_latest)
+#define ax_h (S->ax_h)
+#define ax_rows (S->ax_rows)
+#define ax_cnt (S->ax_cnt)
+#define ax_split (S->ax_split)
+#define sx_rows (S->sx_rows)
+#define sx_cnt (S->sx_cnt)
+#define sx_split (S->sx_split)
+#define sx_half_nr (S->sx_half_nr)
+#define s_full (S->s_full)
+#define s_ax (S->s_ax)
 
 static int h_block_diagonal(void) {
   int i, j, m = CPMPC_M;
@@ -220,9 +285,9 @@ static int wqp_setup(wqp* q) {
 /* The QP of q with gradient g and row bounds lb, ub, warm-started (see above); x: q->n */
 static int wqp_solve(wqp* q, int axis, const c_float* g, const c_float* lb, const c_float* ub,
                      c_float* x) {
-  int i, n = q->n, na = q->na, new_a = q->a_version != a_version, cold, ex;
+  int i, n = q->n, na = q->na, new_a = q->a_version != a_latest, cold, ex;
   int mask = UPDATE_v + UPDATE_d;
-  if (new_a) { wqp_fill_a(q, axis); q->a_version = a_version; }
+  if (new_a) { wqp_fill_a(q, axis); q->a_version = a_latest; }
   cold = !q->warm || new_a;
   for (i = 0; i < na; ++i) {
     q->sn[i] = lb[i] == ub[i] ? 5 : 0;  /* as CasADi's call marks them */
@@ -237,6 +302,7 @@ static int wqp_solve(wqp* q, int axis, const c_float* g, const c_float* lb, cons
   if (!q->ready) {
     if (!wqp_setup(q)) return 0;
   } else {
+    if (!cold) ++S->n_warm;
     if (cold) mask += UPDATE_sense;
     if (update_ldp(mask, &q->work) < 0) return 0;
     if (cold) {
@@ -255,9 +321,9 @@ static int wqp_solve(wqp* q, int axis, const c_float* g, const c_float* lb, cons
 /* the tick's A (q_a): a new version when its nonzeros changed (the sparsity is fixed); only
  * then is a workspace's dense A written again and its M = A R^-1 recomputed, when next used */
 static void update_a(void) {
-  if (a_version && !values_differ(q_a, w_anz, CPMPC_A_NNZ)) return;
+  if (a_latest && !values_differ(q_a, w_anz, CPMPC_A_NNZ)) return;
   memcpy(w_anz, q_a, sizeof(casadi_real) * (size_t)CPMPC_A_NNZ);
-  ++a_version;
+  ++a_latest;
   split_rows();
 }
 
@@ -282,31 +348,6 @@ static int solve_main_warm(const casadi_real* lba, const casadi_real* uba, casad
   return 1;
 }
 
-/* ---------------- the soft QP, on persistent workspaces ------------------------------------
- * The soft QP of workbench.mpc.QPProblem.soft (variables (P, s), H_soft = diag(H, rho I),
- * g_soft = (g, rho 1), s >= 0, rows lb <= Az P + s and Az P - s <= ub), on DAQP workspaces of
- * its own: the Cholesky factor of H_soft (constant) is computed once, M = A R^-1 again only
- * when the ZMP rows' coefficients change, and each solve starts from the working set {s >= 0}:
- * dual feasible (its multipliers are rho > 0 at P = -H^-1 g, s = 0), the point a cold solve
- * reaches after its first NR iterations. Its LDL factors depend on M only, not on the tick's g
- * and bounds, so they are saved once per M and copied back before each solve (the same bits as
- * activating the NR bounds again). When every ZMP row touches one axis, the soft QP too is two
- * independent halves (x: P_x and the x rows' slacks; y alike). The QP is strictly convex, so
- * the plan is the cold whole solve's up to rounding. */
-typedef struct {
-  DAQPWorkspace work;
-  DAQPProblem qp;
-  DAQPSettings set;
-  c_float H[NS_MAX * NS_MAX], A[2 * NR_MAX * NS_MAX], bl[NS_MAX + 2 * NR_MAX];
-  c_float bu[NS_MAX + 2 * NR_MAX], f[NS_MAX];
-  int sense[NS_MAX + 2 * NR_MAX];
-  c_float L0[NR_MAX * (NR_MAX + 1) / 2], D0[NR_MAX], lam0[NR_MAX];  /* {s >= 0} activated */
-  int WS0[NR_MAX], sense0[NS_MAX + 2 * NR_MAX], n0;
-  int nv, nr;           /* ZMP variables, ZMP rows (= slacks) */
-  int ready;
-  long a_version;
-} sqp;
-static sqp s_full, s_ax[2];
 static c_float sx_lb[2][NR_MAX], sx_ub[2][NR_MAX], sx_x[2][NS_MAX];
 
 static void sqp_save(sqp* s) {
@@ -368,9 +409,9 @@ static int sqp_setup(sqp* s, int axis) {
 static int sqp_solve(sqp* s, int axis, const c_float* g, const c_float* lb, const c_float* ub,
                      c_float* x) {
   int i, ex, nv = s->nv, nr = s->nr, n = nv + nr, mask = UPDATE_v + UPDATE_d;
-  if (s->a_version != a_version) {
+  if (s->a_version != a_latest) {
     sqp_fill_a(s, axis);
-    s->a_version = a_version;
+    s->a_version = a_latest;
     mask += UPDATE_M + UPDATE_sense;
   }
   for (i = 0; i < nv; ++i) {
@@ -432,17 +473,49 @@ static void sqp_clear(sqp* s) {
   memset(&s->set, 0, sizeof s->set);
   s->n0 = s->nv = s->nr = 0; s->ready = 0; s->a_version = 0;
 }
-#define WARM_STATIC_BYTES (sizeof w_full + sizeof w_ax + sizeof w_anz + sizeof ax_rows \
-  + sizeof ax_lb + sizeof ax_ub + sizeof ax_x + sizeof sx_rows + NA_MAX * sizeof(int) /* touch */ \
-  + sizeof s_full + sizeof s_ax + sizeof sx_lb + sizeof sx_ub + sizeof sx_x \
+/* the static scratch of the warm QPs (the workspaces themselves are in the context) */
+#define WARM_STATIC_BYTES (sizeof ax_lb + sizeof ax_ub + sizeof ax_x \
+  + NA_MAX * sizeof(int) /* touch */ + sizeof sx_lb + sizeof sx_ub + sizeof sx_x \
   + NA_MAX * sizeof(int) /* sqp_fill_a */)
+#define ARENA_HIGH(s) ((s)->arena.high)
+#define ARENA_OVERFLOW(s) ((s)->arena.overflow)
 #else
 #define ARENA_REWIND() ((void)0)
-#define ARENA_BYTES 0
 #define WARM_STATIC_BYTES 0
-static size_t arena_high = 0;
-static int arena_overflow = 0;
+#define ARENA_HIGH(s) ((void)(s), 0)
+#define ARENA_OVERFLOW(s) ((void)(s), 0)
+/* the context of a qrqp step: its counters (CasADi's qrqp keeps nothing between calls) */
+typedef struct {
+  STATE_COMMON
+} cpmpc_state;
+static cpmpc_state* S = 0;  /* the context of the call in progress */
+static void state_init_solver(cpmpc_state* s) { (void)s; }
 #endif
+#define g_n_qp (S->n_qp)
+
+/* the caller's context must hold a cpmpc_state (CPMPC_CTX_BYTES, cpmpc.h, from the generator's
+ * bound: workbench.codegen.emit.ctx_bytes); a compiler error here names the bound too small */
+typedef char cpmpc_ctx_bytes_too_small_see_emit_ctx_bytes
+    [sizeof(cpmpc_state) <= sizeof(cpmpc_ctx) ? 1 : -1];
+static cpmpc_ctx g_default;  /* the context of the functions without ctx */
+
+/* a context as new: zeros, the solver's initial values (no workspace set up yet) */
+static void state_init(cpmpc_state* s) {
+  memset(s, 0, sizeof *s);
+  state_init_solver(s);
+  s->magic = STATE_MAGIC;
+}
+
+/* ctx's state, made the context of the call in progress (set up first if it is not yet) */
+static cpmpc_state* use(cpmpc_ctx* ctx) {
+  cpmpc_state* s = (cpmpc_state*)(void*)ctx;
+  if (s->magic != STATE_MAGIC) state_init(s);
+  S = s;
+#ifdef CPMPC_SOLVER_DAQP
+  arena_now = &s->arena;
+#endif
+  return s;
+}
 
 /* ---------------- the QP solvers: CasADi-generated conics in cpmpc_gen.c ------------------- *
  * (not with daqp: its QPs go to DAQP directly, above, so a daqp step calls no CasADi conic and
@@ -452,6 +525,8 @@ static casadi_real s_lam_x[NS_MAX];
 #ifdef CPMPC_SOLVER_DAQP
 static void solver_init(void) {}
 #else
+/* CasADi's memories of the two conics: checked out once per process and shared by every
+ * context (its qrqp sets its problem up on each call and keeps nothing between calls) */
 static int mem_qp = 0, mem_soft = 0;
 static void solver_init(void) {
   mem_qp = cpmpc_qp_checkout();
@@ -484,7 +559,7 @@ static int solve_soft(casadi_real* x) {
 }
 #endif
 #define SOLVER_STATIC_BYTES (sizeof q_cost + sizeof q_lam_a + sizeof q_lam_x + sizeof s_cost \
-  + sizeof s_lam_a + sizeof s_lam_x + ARENA_BYTES + WARM_STATIC_BYTES)
+  + sizeof s_lam_a + sizeof s_lam_x + WARM_STATIC_BYTES)
 
 
 #ifdef CPMPC_RT_H  /* a shared loop build: the QP data from the run-time design (cpmpc_rt.c) */
@@ -511,7 +586,14 @@ static void qp_data(const casadi_real** arg, casadi_real** res) {
 #endif
 
 int cpmpc_init(void) {
-  if (!g_ready) { solver_init(); g_ready = 1; }
+  if (!g_checked_out) { solver_init(); g_checked_out = 1; }
+  use(&g_default);
+  return 0;
+}
+
+int cpmpc_ctx_init(cpmpc_ctx* ctx) {
+  if (!g_checked_out) { solver_init(); g_checked_out = 1; }
+  state_init((cpmpc_state*)(void*)ctx);
   return 0;
 }
 
@@ -550,10 +632,18 @@ static void project_first(const double p_prev[2], const double* a, const double*
 int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2 * CPMPC_NP_MAX],
                const double con_a[2 * CPMPC_NR_MAX], const double con_lb[CPMPC_NR_MAX],
                const double con_ub[CPMPC_NR_MAX], double p[2], double P[2 * CPMPC_M_MAX]) {
+  return cpmpc_ctx_step(&g_default, xi, p_prev, xi_ref, con_a, con_lb, con_ub, p, P);
+}
+
+int cpmpc_ctx_step(cpmpc_ctx* ctx, const double xi[2], const double p_prev[2],
+                   const double xi_ref[2 * CPMPC_NP_MAX], const double con_a[2 * CPMPC_NR_MAX],
+                   const double con_lb[CPMPC_NR_MAX], const double con_ub[CPMPC_NR_MAX],
+                   double p[2], double P[2 * CPMPC_M_MAX]) {
   const casadi_real* x = 0;
   double h[2];
   int status = CPMPC_FAILED, i;
-  cpmpc_init();
+  if (!g_checked_out) { solver_init(); g_checked_out = 1; }
+  use(ctx);
   /* a non-finite CP, previous ZMP or reference makes g non-finite: no QP can give a finite
    * solution (the Python chain ends in "failed" too), so go to the hold-previous output */
   if (!all_finite(xi, 2) || !all_finite(p_prev, 2) || !all_finite(xi_ref, 2 * CPMPC_NP)) {
@@ -633,9 +723,14 @@ int cpmpc_unconstrained(const double xi[2], const double p_prev[2],
   return 0;
 }
 
-int cpmpc_last_n_qp(void) { return g_n_qp; }
+int cpmpc_last_n_qp(void) { return cpmpc_ctx_last_n_qp(&g_default); }
+int cpmpc_ctx_last_n_qp(cpmpc_ctx* ctx) { return use(ctx)->n_qp; }
+unsigned long cpmpc_warm_solves(void) { return cpmpc_ctx_warm_solves(&g_default); }
+unsigned long cpmpc_ctx_warm_solves(cpmpc_ctx* ctx) { return use(ctx)->n_warm; }
 
-void cpmpc_reset(void) {
+void cpmpc_reset(void) { cpmpc_ctx_reset(&g_default); }
+void cpmpc_ctx_reset(cpmpc_ctx* ctx) {
+  use(ctx);
 #ifdef CPMPC_SOLVER_DAQP
   w_full.warm = w_ax[0].warm = w_ax[1].warm = 0;  /* the next main QP starts from the
                                                      equality rows only, as a cold solve */
@@ -645,23 +740,32 @@ void cpmpc_reset(void) {
 /* the QP's numbers changed (a shared build of workbench.codegen.loop switched designs): the
  * next main QP sets its solver up again, H factored anew */
 void cpmpc_reload(void) {
+  use(&g_default);
 #ifdef CPMPC_SOLVER_DAQP
   /* every persistent workspace is set up again, from the bottom of the arena (their data
    * arrays are written again before they are read: H, A at set-up and on a new A) */
   wqp_clear(&w_full); wqp_clear(&w_ax[0]); wqp_clear(&w_ax[1]);
-  a_version = 0; ax_h = -1; ax_split = 0;
+  a_latest = 0; ax_h = -1; ax_split = 0;
   sqp_clear(&s_full); sqp_clear(&s_ax[0]); sqp_clear(&s_ax[1]);  /* H_soft too */
   sx_split = 0; sx_half_nr[0] = sx_half_nr[1] = -1;
   arena_base = arena_top = 0;
 #endif
 }
 
-unsigned long cpmpc_solver_heap_high_water(void) { return (unsigned long)arena_high; }
-int cpmpc_solver_arena_overflow(void) { return arena_overflow; }
+unsigned long cpmpc_solver_heap_high_water(void) {
+  return cpmpc_ctx_solver_heap_high_water(&g_default);
+}
+int cpmpc_solver_arena_overflow(void) { return cpmpc_ctx_solver_arena_overflow(&g_default); }
+unsigned long cpmpc_ctx_solver_heap_high_water(cpmpc_ctx* ctx) {
+  return (unsigned long)ARENA_HIGH(use(ctx));
+}
+int cpmpc_ctx_solver_arena_overflow(cpmpc_ctx* ctx) { return ARENA_OVERFLOW(use(ctx)); }
+unsigned long cpmpc_ctx_bytes(void) { return (unsigned long)sizeof(cpmpc_state); }
 
 unsigned long cpmpc_static_bytes(void) {
   return (unsigned long)(sizeof g_arg + sizeof g_res + sizeof g_iw + sizeof g_w + sizeof q_g
       + sizeof q_a + sizeof q_lba + sizeof q_uba + sizeof q_lba2 + sizeof q_uba2 + sizeof s_g
       + sizeof s_a + sizeof s_lba + sizeof s_uba + sizeof s_lbx + sizeof s_ubx + sizeof q_x
-      + sizeof s_x + NA_MAX * sizeof(casadi_real) /* rows_hold */ + SOLVER_STATIC_BYTES);
+      + sizeof s_x + NA_MAX * sizeof(casadi_real) /* rows_hold */ + SOLVER_STATIC_BYTES
+      + sizeof g_default /* the default context */);
 }

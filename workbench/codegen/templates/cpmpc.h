@@ -33,6 +33,8 @@
  *                                        time t [s] of a walk (footprints + timing), no Python
  *   int cpmpc_init(void)                 optional (the first step calls it); no allocation
  *   int cpmpc_last_n_qp(void)            QPs solved by the last step (1..3)
+ *   unsigned long cpmpc_warm_solves(void)  main QPs so far started from the previous
+ *                                        optimum's working set (daqp; qrqp: 0)
  *   void cpmpc_reset(void)               forget the previous tick (daqp: the next main QP
  *                                        starts cold instead of from the last working set)
  *   unsigned long cpmpc_static_bytes(void)  static memory the step uses [bytes]
@@ -43,7 +45,21 @@
  *                                        generation exercises both QPs and fails on overflow
  *   int cpmpc_unconstrained(xi, p_prev, xi_ref, P)  P* = -H^-1 g (no constraints): the linear-
  *                                        feedback lower bound of the step, for benchmarks
- * Not reentrant: the step uses static buffers (one controller per process / thread).
+ *
+ * Several controllers in one process: contexts. A cpmpc_ctx holds everything a controller
+ * carries from one call to the next (daqp: its static arena of DAQP workspaces, the previous
+ * tick's working set and rows; the counters). The functions above run on a built-in default
+ * context; each has a context version taking the caller's cpmpc_ctx first:
+ *   static cpmpc_ctx left, right;        (caller-owned: static, global or on the stack)
+ *   cpmpc_ctx_init(&left);               before the first use (also: forget everything)
+ *   cpmpc_ctx_step(&left, xi, p_prev, xi_ref, con_a, con_lb, con_ub, p, P);
+ *   cpmpc_ctx_reset(&left); cpmpc_ctx_last_n_qp(&left); cpmpc_ctx_warm_solves(&left);
+ *   cpmpc_ctx_solver_heap_high_water(&left); cpmpc_ctx_solver_arena_overflow(&left);
+ * Two contexts give, call for call, the same bits as each run alone. A context holds pointers
+ * into itself: never copy or move one after cpmpc_ctx_init (cpmpc_ctx_init it again instead).
+ * cpmpc_ctx_bytes() is the size the step uses of its CPMPC_CTX_BYTES.
+ * Not reentrant: the step's scratch buffers are static (one call at a time per process: not
+ * from two threads at once, whatever the contexts).
  */
 #ifndef CPMPC_H
 #define CPMPC_H
@@ -85,6 +101,7 @@ int cpmpc_step(const double xi[2], const double p_prev[2], const double xi_ref[2
 int cpmpc_unconstrained(const double xi[2], const double p_prev[2],
                         const double xi_ref[2 * CPMPC_NP], double P[2 * CPMPC_M]);
 int cpmpc_last_n_qp(void);
+unsigned long cpmpc_warm_solves(void);
 void cpmpc_reset(void);
 /* internal: the QP's numbers changed in a shared build of the Python loops
  * (workbench.codegen.loop switched designs, cpmpc_rt.c): every workspace is set up again */
@@ -92,6 +109,26 @@ void cpmpc_reload(void);
 unsigned long cpmpc_static_bytes(void);
 unsigned long cpmpc_solver_heap_high_water(void);
 int cpmpc_solver_arena_overflow(void);
+
+/* A controller's context (see above): opaque, aligned for any of its fields, no copy or move
+ * after cpmpc_ctx_init. CPMPC_CTX_BYTES bounds the step's state (cpmpc_ctx_bytes()). */
+#define CPMPC_CTX_BYTES @CTX_BYTES@
+typedef struct cpmpc_ctx {
+  union { double d; long long l; void* p; unsigned char bytes[CPMPC_CTX_BYTES]; } opaque_;
+} cpmpc_ctx;
+int cpmpc_ctx_init(cpmpc_ctx* ctx);
+int cpmpc_ctx_step(cpmpc_ctx* ctx, const double xi[2], const double p_prev[2],
+                   const double xi_ref[2 * CPMPC_NP], const double con_a[2 * CPMPC_NR],
+                   const double con_lb[CPMPC_NR], const double con_ub[CPMPC_NR], double p[2],
+                   double P[2 * CPMPC_M]);
+void cpmpc_ctx_reset(cpmpc_ctx* ctx);
+int cpmpc_ctx_last_n_qp(cpmpc_ctx* ctx);
+/* main QP solves so far that started from the previous optimum's working set (daqp; the x and
+ * y halves count one each; 0 with qrqp) */
+unsigned long cpmpc_ctx_warm_solves(cpmpc_ctx* ctx);
+unsigned long cpmpc_ctx_solver_heap_high_water(cpmpc_ctx* ctx);
+int cpmpc_ctx_solver_arena_overflow(cpmpc_ctx* ctx);
+unsigned long cpmpc_ctx_bytes(void);  /* sizeof the step's state, <= CPMPC_CTX_BYTES */
 
 #ifdef __cplusplus
 }

@@ -92,6 +92,8 @@ static int solution_holds(const casadi_real* x, int n, const casadi_int* colind,
 /* DAQP without the heap: the static arena and its allocator; the persistent workspace of the
  * main QP (below) lies under arena_base, the per-call QPs (soft, timing) above it */
 #include "cpmpc_arena.h"
+static cpmpc_arena g_arena;
+#define ARENA_BYTES sizeof g_arena
 static size_t arena_base = 0;
 #define ARENA_REWIND() (arena_top = arena_base)
 
@@ -138,6 +140,9 @@ static int arena_overflow = 0;
 #endif
 
 int cpmpc_init(void) {
+#ifdef CPMPC_SOLVER_DAQP
+  arena_now = &g_arena;
+#endif
   if (!g_ready) {
     mem_qp = cpmpc_adapt_qp_checkout();
     mem_soft = cpmpc_adapt_qp_soft_checkout();
