@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from c_contexts import ctx_test
 from c_symbols import check_library, have_nm
 
 from workbench import codegen
@@ -413,32 +414,6 @@ def test_library_exports_only_prefixed_names_declared_in_the_header(pkg):
     check_library(pkg[1].path, make)
 
 
-def ctx_test(path: Path) -> dict[str, int]:
-    """Build (the session's flags, -Werror) and run the package's context test program
-    (cpmpc_ctx_test.c: controllers A and B, alone, interleaved on contexts of their own, and
-    interleaved on one shared state); what it printed, as numbers."""
-    rc, out = make(path, "cpmpc_ctx_test")
-    assert rc == 0, out
-    r = subprocess.run(["./cpmpc_ctx_test", "test_vectors.bin"], cwd=path, capture_output=True,
-                       text=True, check=False)
-    make(path, "clean")
-    text = r.stdout + r.stderr
-    calls = re.search(r"contexts: (\d+) calls each; interleaved equal to alone, bit for bit: "
-                      r"(\d+) of (\d+) calls", text)
-    warm = re.search(r"warm solves: A (\d+) \(alone (\d+)\), B (\d+) \(alone (\d+)\), one shared "
-                     r"state (\d+)", text)
-    py = re.search(r"differing from Python \(tolerance (\S+)\): (\d+) calls", text)
-    size = re.search(r"context: (\d+) of CPMPC_CTX_BYTES = (\d+) bytes", text)
-    assert calls and warm and py and size, text
-    return {"rc": r.returncode, "passed": "ctx test: passed" in text, "n": int(calls.group(1)),
-            "same": int(calls.group(2)), "calls": int(calls.group(3)),
-            "warm_a": int(warm.group(1)), "warm_a_alone": int(warm.group(2)),
-            "warm_b": int(warm.group(3)), "warm_b_alone": int(warm.group(4)),
-            "warm_shared": int(warm.group(5)), "tol": float(py.group(1)),
-            "python_bad": int(py.group(2)), "state_bytes": int(size.group(1)),
-            "ctx_bytes": int(size.group(2))}
-
-
 def test_two_contexts_interleaved_equal_each_alone_and_python(pkg):
     """Two controllers of one package in one process (cpmpc_ctx): A runs the vectors in file
     order, B in reverse with resets; interleaved on their own contexts every call gives the
@@ -446,7 +421,7 @@ def test_two_contexts_interleaved_equal_each_alone_and_python(pkg):
     is per context: each context's warm-started solves equal its count alone, and one shared
     state (the functions without ctx) running the same interleaved calls counts otherwise."""
     d, p = pkg
-    r = ctx_test(p.path)
+    r = ctx_test(p.path, make)
     assert r["rc"] == 0 and r["passed"]
     assert r["n"] == p.n_vectors and r["calls"] == 2 * r["n"] == r["same"]
     assert r["python_bad"] == 0 and r["tol"] == 1e-9

@@ -14,6 +14,7 @@ import sys
 
 import numpy as np
 import pytest
+from c_contexts import ctx_test
 from c_symbols import check_library, have_nm
 
 from workbench import codegen
@@ -266,3 +267,21 @@ def test_library_exports_only_prefixed_names_declared_in_the_header(pkg):
     global name outside cpmpc_ (DAQP's are cpmpc_daqp_<name>), and each function of the
     project's own sources is declared in cpmpc.h."""
     check_library(pkg[1].path, make)
+
+
+def test_two_contexts_interleaved_equal_each_alone_and_python(pkg):
+    """Two controllers of one package in one process (cpmpc_ctx; the location step): A
+    runs the vectors in file order, B in reverse with resets; interleaved on their own
+    contexts every call gives the bits of the same call alone (status, QPs, p, P, D)
+    and Python's within 1e-9 (same status). The warm start is per context: each context's
+    warm-started solves equal its count alone, and one shared state (the functions without
+    ctx) running the same calls counts otherwise."""
+    d, p = pkg
+    r = ctx_test(p.path, make)
+    assert r["rc"] == 0 and r["passed"]
+    assert r["n"] == p.n_vectors and r["calls"] == 2 * r["n"] == r["same"]
+    assert r["python_bad"] == 0 and r["tol"] == TOL
+    assert (r["warm_a"], r["warm_b"]) == (r["warm_a_alone"], r["warm_b_alone"])
+    assert r["warm_a"] > 0 and r["warm_b"] > 0 and r["warm_a"] != r["warm_b"]
+    assert r["warm_shared"] != r["warm_a"] + r["warm_b"]  # starts from the other's ticks
+    assert 0 < r["state_bytes"] <= r["ctx_bytes"]

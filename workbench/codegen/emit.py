@@ -268,18 +268,11 @@ def shape_placeholders(name: str, solver: str, m: int, n_pred: int, r: int, n_te
     """``@NAME@`` -> text of the rendered templates, for a step of these sizes."""
     return {"@DESIGN@": name, "@SOLVER@": solver, "@M@": str(m),
             "@CTX_BYTES@": str(fixed_ctx_bytes(m, r, n_term, solver)),
-            "@CTX_PROGRAM@": "cpmpc_ctx_test",
             "@NP@": str(n_pred), "@R@": str(r), "@NR@": str(m * r),
             "@NTERM@": str(n_term), "@STATUS_DEFINES@": "\n".join(c_status_defines()),
             **{f"@CPMPC_{s.name}@": str(int(s)) for s in Status},
             "@FEAS_TOL@": repr(FEAS_TOL), "@SOURCES@": " ".join(step_sources(solver)),
             "@OBJECTS@": " ".join(s.replace(".c", ".o") for s in step_sources(solver))}
-
-
-def ctx_section(text: str, keep: bool) -> str:
-    """The ``@IF_CTX@ ... @END@`` blocks (the context test program) kept or dropped."""
-    return re.sub(r"@IF_CTX@\n?(.*?)@END@\n?", (lambda m: m.group(1)) if keep else "", text,
-                  flags=re.DOTALL)
 
 
 def solver_section(text: str, solver: str) -> str:
@@ -294,7 +287,7 @@ def render(template: str, sub: dict[str, str], solver: str) -> str:
     text = (TEMPLATES / template).read_text()
     for k, v in sub.items():
         text = text.replace(k, v)
-    return solver_section(ctx_section(text, True), solver)
+    return solver_section(text, solver)
 
 
 def copy_daqp(d: Path) -> None:

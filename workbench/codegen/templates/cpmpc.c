@@ -180,7 +180,6 @@ typedef struct {
 typedef struct {
   STATE_COMMON
   cpmpc_arena arena;      /* DAQP's allocations: the persistent workspaces below arena_base */
-  size_t arena_base;
   wqp w_full, w_ax[2];    /* the whole main QP, and its x and y halves when the rows split */
   casadi_real w_anz[CPMPC_A_NNZ_MAX];  /* the nonzeros of A of version a_latest */
   long a_latest;          /* the version of the last tick's A; 0: none yet */
@@ -198,7 +197,6 @@ static void state_init_solver(cpmpc_state* s) {
   s->ax_h = -1;
   s->sx_half_nr[0] = s->sx_half_nr[1] = -1;
 }
-#define arena_base (S->arena_base)
 #define w_full (S->w_full)
 #define w_ax (S->w_ax)
 #define w_anz (S->w_anz)

@@ -34,7 +34,23 @@
  *   unsigned long cpmpc_solver_heap_high_water(void)  daqp: most of its static arena used so
  *                                        far [bytes]
  *   int cpmpc_solver_arena_overflow(void)  daqp: 1 if the arena was ever too small
- * Not reentrant: the step uses static buffers (one controller per process / thread).
+ *   unsigned long cpmpc_warm_solves(void)  main QPs so far started from the previous
+ *                                        optimum's working set (daqp)
+ *
+ * Several controllers in one process: contexts. A cpmpc_ctx holds everything a controller
+ * carries from one call to the next (daqp: its static arena with the main QP's persistent
+ * DAQP workspace (location_timing: and the Gauss-Newton QP's), the last CPMPC_OK optimum and
+ * working set; the counters). The functions above run on a built-in default context; each has
+ * a context version taking the caller's cpmpc_ctx first:
+ *   static cpmpc_ctx left, right;        (caller-owned: static, global or on the stack)
+ *   cpmpc_ctx_init(&left);               before the first use (also: forget everything)
+ *   cpmpc_ctx_adapt_step(&left, &in, p, P, D);   (location_timing: cpmpc_ctx_timing_step)
+ *   cpmpc_ctx_reset(&left); cpmpc_ctx_last_n_qp(&left); cpmpc_ctx_warm_solves(&left);
+ *   cpmpc_ctx_solver_heap_high_water(&left); cpmpc_ctx_solver_arena_overflow(&left);
+ * Two contexts give, call for call, the same bits as each run alone. A context holds pointers
+ * into itself: never copy or move one after cpmpc_ctx_init (cpmpc_ctx_init it again instead).
+ * Not reentrant: the step's scratch buffers are static (one call at a time per process: not
+ * from two threads at once, whatever the contexts).
  * A package of a design with mpc.adapt = "location_timing" also has cpmpc_timing_step (below),
  * its whole tick: this location step, then the touchdown time.
  */
@@ -84,14 +100,35 @@ int cpmpc_init(void);
 int cpmpc_adapt_step(const cpmpc_adapt_input* in, double p[2], double P[2 * CPMPC_M],
                      double D[2 * CPMPC_K]);
 int cpmpc_last_n_qp(void);
+unsigned long cpmpc_warm_solves(void);
 void cpmpc_reset(void);
 unsigned long cpmpc_static_bytes(void);
 unsigned long cpmpc_solver_heap_high_water(void);
 int cpmpc_solver_arena_overflow(void);
+
+/* A controller's context (see above): opaque, aligned for any of its fields, no copy or move
+ * after cpmpc_ctx_init. The location step's state is its first CPMPC_CTX_ADAPT_BYTES
+ * (cpmpc_ctx_bytes() of them used); location_timing: the timing step's follows. */
+#define CPMPC_CTX_ADAPT_BYTES @CTX_ADAPT_BYTES@
+#define CPMPC_CTX_BYTES @CTX_BYTES@
+typedef struct cpmpc_ctx {
+  union { double d; long long l; void* p; unsigned char bytes[CPMPC_CTX_BYTES]; } opaque_;
+} cpmpc_ctx;
+int cpmpc_ctx_init(cpmpc_ctx* ctx);
+int cpmpc_ctx_adapt_step(cpmpc_ctx* ctx, const cpmpc_adapt_input* in, double p[2],
+                         double P[2 * CPMPC_M], double D[2 * CPMPC_K]);
+void cpmpc_ctx_reset(cpmpc_ctx* ctx);
+int cpmpc_ctx_last_n_qp(cpmpc_ctx* ctx);
+unsigned long cpmpc_ctx_warm_solves(cpmpc_ctx* ctx);
+unsigned long cpmpc_ctx_solver_heap_high_water(cpmpc_ctx* ctx);
+int cpmpc_ctx_solver_arena_overflow(cpmpc_ctx* ctx);
+unsigned long cpmpc_ctx_bytes(void);  /* sizeof the location step's state [bytes] */
 /* internal: between the package's own sources (cpmpc_timing.c calls them), not for the
  * caller: the DAQP arena rewound before a QP of another unit and what it holds kept (that
  * unit's persistent workspace); how many cpmpc_reset calls so far; the CasADi work vectors
- * (casadi_real is double, casadi_int long long int, CasADi's defaults in cpmpc_gen.h) lent */
+ * (casadi_real is double, casadi_int long long int, CasADi's defaults in cpmpc_gen.h) lent;
+ * the default context (of the context of the call in progress, but the last) */
+cpmpc_ctx* cpmpc_adapt_default_ctx(void);
 void cpmpc_adapt_arena_rewind(void);
 void cpmpc_adapt_arena_keep(void);
 int cpmpc_adapt_resets(void);

@@ -23,7 +23,14 @@
  *      -> CPMPC_FAILED.
  * The main QPs get the last CPMPC_OK solution as initial guess, as in Python (daqp: they start
  * from its working set instead).
- * No heap allocation: every buffer below is static. Not reentrant (one controller per process).
+ * No heap allocation. The state that carries from one call to the next (the DAQP arena and the
+ * main QP's persistent workspace in it, the last CPMPC_OK solution and whether to start from
+ * it, the counters) is a context, cpmpc_state (the first CPMPC_CTX_ADAPT_BYTES of the caller's
+ * cpmpc_ctx, or of the built-in default context of the functions without ctx): the code
+ * reaches it through S, the context of the call in progress (its fields' names are macros of
+ * S->field below). The other buffers below are static scratch, written before they are read
+ * within each call: one call at a time per process (not reentrant, not thread-safe); two
+ * contexts interleave freely.
  */
 #include <math.h>
 #include <string.h>
@@ -48,13 +55,28 @@ static casadi_real g_w[CPMPC_SZ_W];
 
 /* QP data of the tick: main, then soft */
 static casadi_real q_h[CPMPC_H_NNZ], q_g[NZ], q_a[CPMPC_A_NNZ], q_lba[NA], q_uba[NA];
-static casadi_real q_lba2[NA], q_uba2[NA], q_lbx[NZ], q_ubx[NZ], q_x[NZ], q_x0[NZ];
+static casadi_real q_lba2[NA], q_uba2[NA], q_lbx[NZ], q_ubx[NZ], q_x[NZ];
 static casadi_real s_h[CPMPC_HS_NNZ], s_g[NS], s_a[CPMPC_AS_NNZ], s_lba[NSA], s_uba[NSA];
 static casadi_real s_lbx[NS], s_ubx[NS], s_x[NS];
 static casadi_real q_cost, q_lam_a[NA], q_lam_x[NZ], s_cost, s_lam_a[NSA], s_lam_x[NS];
 static casadi_real r_ax[NA];  /* A x of the row check */
-static int g_ready = 0, g_n_qp = 0, g_warm = 0;
+/* CasADi's memories of the conics: checked out once per process, shared by every context
+ * (each call sets its QP up again: DAQP's workspace on the arena of the call's context) */
+static int g_ready = 0;
 static int mem_qp = 0, mem_soft = 0;
+
+#define STATE_MAGIC 0x63706d32u    /* a context set up by state_init */
+#define STATE_COMMON \
+  unsigned magic;          /* STATE_MAGIC once set up */ \
+  int n_qp;                /* QPs solved by the last step */ \
+  int warm;                /* the last step was CPMPC_OK: the next main QP starts from it */ \
+  int resets;              /* cpmpc_reset calls so far */ \
+  unsigned long n_warm;    /* main QPs started from the previous optimum's working set */ \
+  casadi_real x0[NZ];      /* the last CPMPC_OK solution */
+#define g_n_qp (S->n_qp)
+#define g_warm (S->warm)
+#define g_resets (S->resets)
+#define q_x0 (S->x0)
 
 static int all_finite(const casadi_real* x, int n) {
   int i;
@@ -92,9 +114,6 @@ static int solution_holds(const casadi_real* x, int n, const casadi_int* colind,
 /* DAQP without the heap: the static arena and its allocator; the persistent workspace of the
  * main QP (below) lies under arena_base, the per-call QPs (soft, timing) above it */
 #include "cpmpc_arena.h"
-static cpmpc_arena g_arena;
-#define ARENA_BYTES sizeof g_arena
-static size_t arena_base = 0;
 #define ARENA_REWIND() (arena_top = arena_base)
 
 /* ---------------- the main QP on a persistent, warm-started DAQP workspace -----------------
@@ -109,7 +128,14 @@ static size_t arena_base = 0;
 #define WARM_NB (2 * CPMPC_K)
 #define WARM_BL (CPMPC_M + CPMPC_K)
 #include "cpmpc_warm.h"
-static warm_qp wq;
+/* the context of a daqp step: what carries from one call to the next */
+typedef struct {
+  STATE_COMMON
+  cpmpc_arena arena;       /* DAQP's allocations: the persistent workspaces below arena_base */
+  warm_qp wq;              /* the main QP's workspace */
+} cpmpc_state;
+static cpmpc_state* S = 0;  /* the context of the call in progress */
+#define wq (S->wq)
 static const cpmpc_adapt_input* g_in = 0;  /* the tick's input (its w_lo, w_hi) */
 
 /* the main QP with row bounds lba, uba (warm: from the last optimum's working set) */
@@ -122,6 +148,7 @@ static int solve_main(const casadi_real* lba, const casadi_real* uba, casadi_rea
       perm[i] = i < M_ ? i : i < 2 * M_ ? WARM_BL + i - M_ : i < 2 * M_ + K_ ? i - M_ : i;
     if (!warm_setup(&wq, perm, cpmpc_h_colind, cpmpc_h_row)) return 0;
   }
+  if (g_warm && wq.has_prev) ++S->n_warm;
   for (i = 0; i < NR; ++i) {
     wq.merged[i] = 1;
     for (f = 0; f < K_; ++f)
@@ -130,26 +157,65 @@ static int solve_main(const casadi_real* lba, const casadi_real* uba, casadi_rea
   return warm_solve(&wq, cpmpc_h_colind, cpmpc_h_row, q_h, q_g, cpmpc_a_colind, cpmpc_a_row,
                     q_a, lba, uba, q_lbx, q_ubx, g_warm, x);
 }
-#define WARM_BYTES (sizeof wq)
+#define ARENA_HIGH(s) ((s)->arena.high)
+#define ARENA_OVERFLOW(s) ((s)->arena.overflow)
 #else
 #define ARENA_REWIND() ((void)0)
-#define ARENA_BYTES 0
-#define WARM_BYTES 0
-static size_t arena_high = 0;
-static int arena_overflow = 0;
+#define ARENA_HIGH(s) ((void)(s), 0)
+#define ARENA_OVERFLOW(s) ((void)(s), 0)
+typedef struct {
+  STATE_COMMON
+} cpmpc_state;
+static cpmpc_state* S = 0;  /* the context of the call in progress */
 #endif
 
-int cpmpc_init(void) {
+/* the caller's context must hold a cpmpc_state in its first CPMPC_CTX_ADAPT_BYTES (cpmpc.h,
+ * from the generator's bound: workbench.codegen.adapt_emit.adapt_ctx_bytes); a compiler error
+ * here names the bound too small */
+typedef char cpmpc_ctx_bytes_too_small_see_adapt_emit_ctx_bytes
+    [sizeof(cpmpc_state) <= CPMPC_CTX_ADAPT_BYTES && CPMPC_CTX_ADAPT_BYTES <= sizeof(cpmpc_ctx)
+     ? 1 : -1];
+static cpmpc_ctx g_default;  /* the context of the functions without ctx */
+
+/* a context as new (the whole cpmpc_ctx, the timing step's part too): zeros */
+static void state_init(cpmpc_ctx* ctx) {
+  memset(ctx, 0, sizeof *ctx);
+  ((cpmpc_state*)(void*)ctx)->magic = STATE_MAGIC;
+}
+
+/* ctx's state, made the context of the call in progress (set up first if it is not yet) */
+static cpmpc_state* use(cpmpc_ctx* ctx) {
+  cpmpc_state* s = (cpmpc_state*)(void*)ctx;
+  if (s->magic != STATE_MAGIC) state_init(ctx);
+  S = s;
 #ifdef CPMPC_SOLVER_DAQP
-  arena_now = &g_arena;
+  arena_now = &s->arena;
 #endif
+  return s;
+}
+
+static void checkout(void) {
   if (!g_ready) {
     mem_qp = cpmpc_adapt_qp_checkout();
     mem_soft = cpmpc_adapt_qp_soft_checkout();
     g_ready = 1;
   }
+}
+
+int cpmpc_init(void) {
+  checkout();
+  use(&g_default);
   return 0;
 }
+
+int cpmpc_ctx_init(cpmpc_ctx* ctx) {
+  checkout();
+  state_init(ctx);
+  return 0;
+}
+
+/* internal: the default context (cpmpc_timing.c's functions without ctx) */
+cpmpc_ctx* cpmpc_adapt_default_ctx(void) { return &g_default; }
 
 /* the parameters of LocationQP (PARAM_NAMES order) as the arguments of a data function */
 static void data_args(const cpmpc_adapt_input* in) {
@@ -224,10 +290,16 @@ static double clip0(double lb, double ub) {
 
 int cpmpc_adapt_step(const cpmpc_adapt_input* in, double p[2], double P[2 * CPMPC_M],
                      double D[2 * CPMPC_K]) {
+  return cpmpc_ctx_adapt_step(&g_default, in, p, P, D);
+}
+
+int cpmpc_ctx_adapt_step(cpmpc_ctx* ctx, const cpmpc_adapt_input* in, double p[2],
+                         double P[2 * CPMPC_M], double D[2 * CPMPC_K]) {
   const casadi_real* x = 0;
   double h[2];
   int status = CPMPC_FAILED, i;
-  cpmpc_init();
+  checkout();
+  use(ctx);
   g_n_qp = 0;
 #ifdef CPMPC_SOLVER_DAQP
   g_in = in;
@@ -292,10 +364,14 @@ int cpmpc_adapt_step(const cpmpc_adapt_input* in, double p[2], double P[2 * CPMP
   return status;
 }
 
-int cpmpc_last_n_qp(void) { return g_n_qp; }
+int cpmpc_last_n_qp(void) { return cpmpc_ctx_last_n_qp(&g_default); }
+int cpmpc_ctx_last_n_qp(cpmpc_ctx* ctx) { return use(ctx)->n_qp; }
+unsigned long cpmpc_warm_solves(void) { return cpmpc_ctx_warm_solves(&g_default); }
+unsigned long cpmpc_ctx_warm_solves(cpmpc_ctx* ctx) { return use(ctx)->n_warm; }
 
-/* the DAQP arena rewound before a QP of another unit (cpmpc_timing.c), and what it holds
- * kept (that unit's persistent workspace) */
+/* the DAQP arena (of the context of the call in progress: cpmpc_timing.c calls these within a
+ * step, after cpmpc_ctx_adapt_step made its context current) rewound before a QP of another
+ * unit, and what it holds kept (that unit's persistent workspace) */
 void cpmpc_adapt_arena_rewind(void) { ARENA_REWIND(); }
 void cpmpc_adapt_arena_keep(void) {
 #ifdef CPMPC_SOLVER_DAQP
@@ -310,19 +386,31 @@ void cpmpc_adapt_work(const casadi_real*** arg, casadi_real*** res, casadi_int**
   *arg = g_arg; *res = g_res; *iw = g_iw; *w = g_w;
 }
 
-static int g_resets = 0;
-void cpmpc_reset(void) { g_warm = 0; ++g_resets; }  /* daqp: the next main QP starts cold */
-/* internal: how many resets so far (cpmpc_timing.c forgets its warm start at each) */
+void cpmpc_reset(void) { cpmpc_ctx_reset(&g_default); }
+void cpmpc_ctx_reset(cpmpc_ctx* ctx) {  /* daqp: the next main QP starts cold */
+  use(ctx);
+  g_warm = 0;
+  ++g_resets;
+}
+/* internal: how many resets so far of the context of the call in progress (cpmpc_timing.c
+ * forgets its warm start at each) */
 int cpmpc_adapt_resets(void) { return g_resets; }
 
-unsigned long cpmpc_solver_heap_high_water(void) { return (unsigned long)arena_high; }
-int cpmpc_solver_arena_overflow(void) { return arena_overflow; }
+unsigned long cpmpc_solver_heap_high_water(void) {
+  return cpmpc_ctx_solver_heap_high_water(&g_default);
+}
+int cpmpc_solver_arena_overflow(void) { return cpmpc_ctx_solver_arena_overflow(&g_default); }
+unsigned long cpmpc_ctx_solver_heap_high_water(cpmpc_ctx* ctx) {
+  return (unsigned long)ARENA_HIGH(use(ctx));
+}
+int cpmpc_ctx_solver_arena_overflow(cpmpc_ctx* ctx) { return ARENA_OVERFLOW(use(ctx)); }
+unsigned long cpmpc_ctx_bytes(void) { return (unsigned long)sizeof(cpmpc_state); }
 
 unsigned long cpmpc_static_bytes(void) {
   return (unsigned long)(sizeof g_arg + sizeof g_res + sizeof g_iw + sizeof g_w + sizeof q_h
       + sizeof q_g + sizeof q_a + sizeof q_lba + sizeof q_uba + sizeof q_lba2 + sizeof q_uba2
-      + sizeof q_lbx + sizeof q_ubx + sizeof q_x + sizeof q_x0 + sizeof s_h + sizeof s_g
+      + sizeof q_lbx + sizeof q_ubx + sizeof q_x + sizeof s_h + sizeof s_g
       + sizeof s_a + sizeof s_lba + sizeof s_uba + sizeof s_lbx + sizeof s_ubx + sizeof s_x
       + sizeof q_cost + sizeof q_lam_a + sizeof q_lam_x + sizeof s_cost + sizeof s_lam_a
-      + sizeof s_lam_x + sizeof r_ax + ARENA_BYTES + WARM_BYTES);
+      + sizeof s_lam_x + sizeof r_ax + sizeof g_default /* the default context */);
 }

@@ -22,9 +22,14 @@
  *      controller falls back to the location QP at the executed timing.
  * The QP parameters p of TimingNLP are the location parameters (the first CPMPC_NQ doubles of
  * cpmpc_adapt_input, in PARAM_NAMES order) followed by in->extra (TimingNLP.tick).
- * No heap allocation: every buffer below is static (DAQP's setup runs once on the static arena
- * of cpmpc_arena.h: daqp solves the Gauss-Newton QPs on a persistent, warm-started workspace,
- * cpmpc_warm.h). Not reentrant.
+ * No heap allocation (DAQP's setup runs once on the arena of the context, cpmpc_arena.h: daqp
+ * solves the Gauss-Newton QPs on a persistent, warm-started workspace, cpmpc_warm.h). What
+ * carries from one call to the next (that workspace, the last step's timing result and QP
+ * count) is the timing part of the context, timing_state (the bytes of cpmpc_ctx after
+ * CPMPC_CTX_ADAPT_BYTES; the location step's part is cpmpc_adapt.c's), reached through T, the
+ * context of the call in progress (its fields' names are macros of T->field). The other
+ * buffers below are static scratch, written before they are read within each call: one call
+ * at a time per process (not reentrant, not thread-safe); two contexts interleave freely.
  */
 #include <math.h>
 #include <string.h>
@@ -49,7 +54,14 @@ static casadi_real* t_w;
 static casadi_real t_p[NP_], t_xlin[NXT], t_x[NXT], t_lbx[NXT], t_ubx[NXT], t_lo[NXT], t_hi[NXT];
 static casadi_real t_h[CPMPC_GN_H_NNZ], t_g[NXT], t_a[CPMPC_GN_A_NNZ], t_lba[NG], t_uba[NG];
 static casadi_real t_cost, t_lam_a[NG], t_lam_x[NXT], t_ax[NG];
-static int t_ready = 0, t_mem = 0, t_result = CPMPC_TIMING_NONE, t_iters = 0;
+static int t_ready = 0, t_mem = 0;  /* the lent work vectors, CasADi's memory: process-wide */
+
+#define TIMING_MAGIC 0x63706d33u   /* a timing part set up (use_t) */
+#define TIMING_COMMON \
+  unsigned magic;          /* TIMING_MAGIC once set up */ \
+  int result, iters;       /* the last step's timing result and Gauss-Newton QPs */
+#define t_result (T->result)
+#define t_iters (T->iters)
 
 #define ARENA_REWIND() cpmpc_adapt_arena_rewind()  /* the static arena is cpmpc_adapt.c's */
 
@@ -66,10 +78,17 @@ static int t_ready = 0, t_mem = 0, t_result = CPMPC_TIMING_NONE, t_iters = 0;
 #define WARM_NB (2 * CPMPC_K + 1)
 #define WARM_BL 0
 #include "cpmpc_warm.h"
-static warm_qp t_wq;
-static casadi_int t_a_colind[NXT + 1], t_a_row[NG * NXT];  /* the dense A as a sparse pattern */
-
-static int t_resets = 0;  /* cpmpc_reset forgets the Gauss-Newton warm start too */
+typedef struct {
+  TIMING_COMMON
+  warm_qp wq;              /* the Gauss-Newton QP's workspace */
+  casadi_int a_colind[NXT + 1], a_row[NG * NXT];  /* the dense A as a sparse pattern */
+  int resets;              /* cpmpc_reset forgets the Gauss-Newton warm start too */
+} timing_state;
+static timing_state* T = 0;  /* the timing part of the context of the call in progress */
+#define t_wq (T->wq)
+#define t_a_colind (T->a_colind)
+#define t_a_row (T->a_row)
+#define t_resets (T->resets)
 
 static int gn_solve(void) {
   int i, c;
@@ -87,10 +106,30 @@ static int gn_solve(void) {
   return warm_solve(&t_wq, cpmpc_gn_h_colind, cpmpc_gn_h_row, t_h, t_g, t_a_colind, t_a_row,
                     t_a, t_lba, t_uba, t_lo, t_hi, 1, t_x);
 }
-#define GN_STATIC_BYTES (sizeof t_wq + sizeof t_a_colind + sizeof t_a_row)
 #else
-#define GN_STATIC_BYTES 0
+typedef struct {
+  TIMING_COMMON
+} timing_state;
+static timing_state* T = 0;  /* the timing part of the context of the call in progress */
 #endif
+
+/* the timing part of a context lies after the location step's (CPMPC_CTX_ADAPT_BYTES, a
+ * multiple of 64) and must fit (cpmpc.h: the generator's bound adapt_emit.timing_ctx_bytes) */
+typedef char cpmpc_ctx_timing_bytes_too_small_see_adapt_emit_timing_ctx_bytes
+    [sizeof(timing_state) + CPMPC_CTX_ADAPT_BYTES <= sizeof(cpmpc_ctx) ? 1 : -1];
+
+/* ctx's timing part, made the one of the call in progress (zeroed by cpmpc_ctx_init; set up
+ * at its first use) */
+static timing_state* use_t(cpmpc_ctx* ctx) {
+  timing_state* t = (timing_state*)(void*)(ctx->opaque_.bytes + CPMPC_CTX_ADAPT_BYTES);
+  if (t->magic != TIMING_MAGIC) {
+    memset(t, 0, sizeof *t);
+    t->magic = TIMING_MAGIC;
+    t->result = CPMPC_TIMING_NONE;
+  }
+  T = t;
+  return t;
+}
 
 static int finite_all(const casadi_real* x, int n) {
   int i;
@@ -149,6 +188,12 @@ static int gn_qp(void) {
 
 int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin, double p[2],
                       double P[2 * CPMPC_M], double D[2 * CPMPC_K], double* r) {
+  return cpmpc_ctx_timing_step(cpmpc_adapt_default_ctx(), in, tin, p, P, D, r);
+}
+
+int cpmpc_ctx_timing_step(cpmpc_ctx* ctx, const cpmpc_adapt_input* in,
+                          const cpmpc_timing_input* tin, double p[2], double P[2 * CPMPC_M],
+                          double D[2 * CPMPC_K], double* r) {
   int status, it, i, have = 0;
   if (!t_ready) {
     cpmpc_init();
@@ -156,9 +201,10 @@ int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin
     t_mem = cpmpc_timing_gn_checkout();
     t_ready = 1;
   }
+  status = cpmpc_ctx_adapt_step(ctx, in, p, P, D);  /* ctx now the location step's context */
+  use_t(ctx);
   t_result = CPMPC_TIMING_NONE; t_iters = 0;
   *r = NAN;
-  status = cpmpc_adapt_step(in, p, P, D);
   if (status != CPMPC_OK || !(tin->active > 0.5)) return status;
   /* x_lin: the location solution at the executed touchdown r0 */
   for (i = 0; i < M_; ++i) { t_xlin[i] = P[2 * i]; t_xlin[M_ + i] = P[2 * i + 1]; }
@@ -194,12 +240,20 @@ int cpmpc_timing_step(const cpmpc_adapt_input* in, const cpmpc_timing_input* tin
   return status;
 }
 
-int cpmpc_timing_last_result(void) { return t_result; }
-int cpmpc_timing_last_iterations(void) { return t_iters; }
+int cpmpc_timing_last_result(void) {
+  return cpmpc_ctx_timing_last_result(cpmpc_adapt_default_ctx());
+}
+int cpmpc_timing_last_iterations(void) {
+  return cpmpc_ctx_timing_last_iterations(cpmpc_adapt_default_ctx());
+}
+int cpmpc_ctx_timing_last_result(cpmpc_ctx* ctx) { return use_t(ctx)->result; }
+int cpmpc_ctx_timing_last_iterations(cpmpc_ctx* ctx) { return use_t(ctx)->iters; }
+unsigned long cpmpc_timing_ctx_bytes(void) { return (unsigned long)sizeof(timing_state); }
 
-/* (the work vectors are cpmpc_adapt.c's, counted by cpmpc_static_bytes) */
+/* (the work vectors are cpmpc_adapt.c's and the contexts, the default's with the timing part,
+ * are counted by cpmpc_static_bytes) */
 unsigned long cpmpc_timing_static_bytes(void) {
   return (unsigned long)(sizeof t_p + sizeof t_xlin + sizeof t_x + sizeof t_lbx + sizeof t_ubx + sizeof t_lo + sizeof t_hi
       + sizeof t_h + sizeof t_g + sizeof t_a + sizeof t_lba + sizeof t_uba + sizeof t_cost
-      + sizeof t_lam_a + sizeof t_lam_x + sizeof t_ax + GN_STATIC_BYTES);
+      + sizeof t_lam_a + sizeof t_lam_x + sizeof t_ax);
 }
