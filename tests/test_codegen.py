@@ -433,3 +433,41 @@ def test_two_contexts_interleaved_equal_each_alone_and_python(pkg):
         assert r["warm_shared"] != r["warm_a"] + r["warm_b"]  # the other's ticks
     else:  # qrqp: no warm start, nothing carried but the counters
         assert r["warm_a"] == r["warm_b"] == r["warm_shared"] == 0
+
+
+def test_two_compiled_steps_on_one_library_with_their_own_contexts(pkg, lib):
+    """The Python bindings: two `CompiledStep`s on one loaded library, each on a context of its
+    own (``own_context``), step the vectors interleaved (A in file order, B in reverse): every
+    plan the bits of the same step on a fresh context alone, with the same warm-start count,
+    Python's within 1e-9 m with the same status; the library's default context is not touched
+    (its warm-start count stays)."""
+    from workbench.codegen.library import max_diff
+    from workbench.codegen.vectors import VECTORS, read_vectors
+    from workbench.mpc.problem import PARAM_NAMES
+
+    _, p = pkg
+    v = read_vectors(p.path / VECTORS)
+    n = len(v["xi"])
+    ticks = [[v[k][i] for k in PARAM_NAMES] for i in range(n)]
+    order = {"A": list(range(n)), "B": list(range(n))[::-1]}
+    default_warm = lib.warm_solves()
+
+    def alone(which):
+        s = codegen.CompiledStep(lib, own_context=True)
+        return [s.solve(*ticks[i]) for i in order[which]], lib.warm_solves(s.ctx)
+    ref = {w: alone(w) for w in order}
+    steps = {w: codegen.CompiledStep(lib, own_context=True) for w in order}
+    got = {w: [] for w in order}
+    for k in range(n):
+        for w in order:
+            got[w].append(steps[w].solve(*ticks[order[w][k]]))
+    for w in order:
+        for k, (a, b) in enumerate(zip(got[w], ref[w][0], strict=True)):
+            i = order[w][k]
+            assert a.status == b.status == Status(int(v["status"][i])), (w, k)
+            assert a.P.tobytes() == b.P.tobytes() and a.n_qp == b.n_qp, (w, k)
+            d, same_nan = max_diff(a.P, v["P"][i])
+            assert d <= 1e-9 and same_nan, (w, k)
+        assert lib.warm_solves(steps[w].ctx) == ref[w][1]
+        assert ref[w][1] > n // 2 if p.solver == "daqp" else ref[w][1] == 0
+    assert lib.warm_solves() == default_warm

@@ -285,3 +285,39 @@ def test_two_contexts_interleaved_equal_each_alone_and_python(pkg):
     assert r["warm_a"] > 0 and r["warm_b"] > 0 and r["warm_a"] != r["warm_b"]
     assert r["warm_shared"] != r["warm_a"] + r["warm_b"]  # starts from the other's ticks
     assert 0 < r["state_bytes"] <= r["ctx_bytes"]
+
+
+def test_two_compiled_solvers_on_one_library_with_their_own_contexts(pkg, lib):
+    """The Python bindings: two `CompiledLocationSolver`s on one loaded library, each on a
+    context of its own (``own_context``), solve the vectors interleaved (A in file order, B in
+    reverse): every plan and deviation the bits of the same solve on a fresh context alone,
+    with the same warm-start count, Python's within 1e-9 m with the same status; the library's
+    default context is not touched (its warm-start count stays)."""
+    from workbench.codegen.library import max_diff
+
+    _, p = pkg
+    v = read_adapt_vectors(p.path / codegen.VECTORS)
+    n = len(v["xi"])
+    ticks = [([v[k][i] for k in PARAM_NAMES], v["d_lb"][i], v["d_ub"][i]) for i in range(n)]
+    order = {"A": list(range(n)), "B": list(range(n))[::-1]}
+    default_warm = lib.warm_solves()
+
+    def alone(which):
+        s = CompiledLocationSolver(lib, own_context=True)
+        return [s.solve(*ticks[i]) for i in order[which]], lib.warm_solves(s.ctx)
+    ref = {w: alone(w) for w in order}
+    solvers = {w: CompiledLocationSolver(lib, own_context=True) for w in order}
+    got = {w: [] for w in order}
+    for k in range(n):
+        for w in order:
+            got[w].append(solvers[w].solve(*ticks[order[w][k]]))
+    for w in order:
+        for k, (a, b) in enumerate(zip(got[w], ref[w][0], strict=True)):
+            i = order[w][k]
+            assert a.status == b.status == Status(int(v["status"][i])), (w, k)
+            assert a.P.tobytes() == b.P.tobytes() and a.D.tobytes() == b.D.tobytes(), (w, k)
+            for got_x, want in ((a.P, v["P"][i]), (a.D, v["D"][i])):
+                d, same_nan = max_diff(got_x, want)
+                assert d <= TOL and same_nan, (w, k)
+        assert lib.warm_solves(solvers[w].ctx) == ref[w][1] > 0
+    assert lib.warm_solves() == default_warm

@@ -22,7 +22,7 @@ from .adapt_vectors import (
     read_adapt_vectors,
 )
 from .checks import MARKER
-from .library import SHARED_LIBRARY, _load, _ptr, max_diff
+from .library import SHARED_LIBRARY, _load, _ptr, ctx_bytes, max_diff, new_context
 from .vectors import VECTORS
 
 __all__ = ["CompiledAdaptLibrary", "CompiledLocationSolver", "CompiledTimingStep",
@@ -47,6 +47,15 @@ class CompiledAdaptLibrary:
         self.lib.cpmpc_last_n_qp.restype = ctypes.c_int
         self.lib.cpmpc_static_bytes.restype = ctypes.c_ulong
         self.lib.cpmpc_reset.restype = None
+        v = ctypes.c_void_p
+        self.lib.cpmpc_ctx_adapt_step.argtypes = [v] + [d] * 4
+        self.lib.cpmpc_ctx_adapt_step.restype = ctypes.c_int
+        for name in ("cpmpc_ctx_init", "cpmpc_ctx_reset", "cpmpc_ctx_last_n_qp",
+                     "cpmpc_ctx_warm_solves"):
+            getattr(self.lib, name).argtypes = [v]
+        self.lib.cpmpc_ctx_reset.restype = None
+        self.lib.cpmpc_ctx_warm_solves.restype = ctypes.c_ulong
+        self.lib.cpmpc_warm_solves.restype = ctypes.c_ulong
         sz = self.meta.get("sizes")
         if sz is None:
             v = read_adapt_vectors(self.pkg / VECTORS)
@@ -59,6 +68,10 @@ class CompiledAdaptLibrary:
             self.lib.cpmpc_timing_step.restype = ctypes.c_int
             self.lib.cpmpc_timing_last_result.restype = ctypes.c_int
             self.lib.cpmpc_timing_last_iterations.restype = ctypes.c_int
+            self.lib.cpmpc_ctx_timing_step.argtypes = [v] + [d] * 6
+            self.lib.cpmpc_ctx_timing_step.restype = ctypes.c_int
+            self.lib.cpmpc_ctx_timing_last_result.argtypes = [v]
+            self.lib.cpmpc_ctx_timing_last_iterations.argtypes = [v]
             self._tin = np.zeros(4 + int(self.NTX))
             self._r = np.zeros(1)
         self.lib.cpmpc_init()
@@ -73,15 +86,23 @@ class CompiledAdaptLibrary:
             parts.append(a.ravel(order="F"))
         return np.ascontiguousarray(np.concatenate(parts))
 
-    def step(self, params, d_lb, d_ub) -> tuple[int, np.ndarray, np.ndarray]:
+    def new_context(self) -> ctypes.Array:
+        """A context of its own (`library.new_context`; the package's ``CPMPC_CTX_BYTES``) for
+        `step`, `timing_step`, `reset`, `n_qp`: a second controller on the same library."""
+        return new_context(self.lib, ctx_bytes(self.pkg))
+
+    def step(self, params, d_lb, d_ub, ctx=None) -> tuple[int, np.ndarray, np.ndarray]:
         """(status code, P (M, 2), D (K, 2)) of a tick (the arguments of
-        `LocationSolver.solve`)."""
+        `LocationSolver.solve`) on the context ctx (None: the library's default context)."""
         buf = self.pack(params, d_lb, d_ub)
         p, P, D = np.zeros(2), np.zeros((self.M, 2)), np.zeros((self.K, 2))
-        st = self.lib.cpmpc_adapt_step(_ptr(buf), _ptr(p), _ptr(P), _ptr(D))
+        if ctx is None:
+            st = self.lib.cpmpc_adapt_step(_ptr(buf), _ptr(p), _ptr(P), _ptr(D))
+        else:
+            st = self.lib.cpmpc_ctx_adapt_step(ctx, _ptr(buf), _ptr(p), _ptr(P), _ptr(D))
         return int(st), P, D
 
-    def timing_step(self, params, d_lb, d_ub, timing) -> tuple:
+    def timing_step(self, params, d_lb, d_ub, timing, ctx=None) -> tuple:
         """(status code, P (M, 2), D (K, 2), touchdown from now r (NaN: not moved), timing
         result, Gauss-Newton QPs) of a location_timing tick; ``timing``: (r0, r_lo, r_hi,
         extra) of the tick (`TimingNLP.tick`, the window and the NLP's p after the location
@@ -95,13 +116,33 @@ class CompiledAdaptLibrary:
             tin[0], tin[1], tin[2], tin[3] = 1.0, r0, lo, hi
             tin[4:] = extra
         p, P, D = np.zeros(2), np.zeros((self.M, 2)), np.zeros((self.K, 2))
-        st = self.lib.cpmpc_timing_step(_ptr(buf), _ptr(tin), _ptr(p), _ptr(P), _ptr(D),
-                                        _ptr(self._r))
-        return (int(st), P, D, float(self._r[0]), int(self.lib.cpmpc_timing_last_result()),
-                int(self.lib.cpmpc_timing_last_iterations()))
+        if ctx is None:
+            st = self.lib.cpmpc_timing_step(_ptr(buf), _ptr(tin), _ptr(p), _ptr(P), _ptr(D),
+                                            _ptr(self._r))
+            res, its = self.lib.cpmpc_timing_last_result(), self.lib.cpmpc_timing_last_iterations()
+        else:
+            st = self.lib.cpmpc_ctx_timing_step(ctx, _ptr(buf), _ptr(tin), _ptr(p), _ptr(P),
+                                                _ptr(D), _ptr(self._r))
+            res = self.lib.cpmpc_ctx_timing_last_result(ctx)
+            its = self.lib.cpmpc_ctx_timing_last_iterations(ctx)
+        return int(st), P, D, float(self._r[0]), int(res), int(its)
 
-    def reset(self) -> None:
-        self.lib.cpmpc_reset()
+    def reset(self, ctx=None) -> None:
+        """Forget the previous tick of ctx (None: the default context)."""
+        if ctx is None:
+            self.lib.cpmpc_reset()
+        else:
+            self.lib.cpmpc_ctx_reset(ctx)
+
+    def n_qp(self, ctx=None) -> int:
+        """QPs the last step on ctx solved (None: the default context)."""
+        return int(self.lib.cpmpc_last_n_qp() if ctx is None else
+                   self.lib.cpmpc_ctx_last_n_qp(ctx))
+
+    def warm_solves(self, ctx=None) -> int:
+        """Main QPs started warm so far on ctx (None: the default context)."""
+        return int(self.lib.cpmpc_warm_solves() if ctx is None else
+                   self.lib.cpmpc_ctx_warm_solves(ctx))
 
     @property
     def last_n_qp(self) -> int:
@@ -146,20 +187,22 @@ def verify_adapt_package(pkg: Path, lib: CompiledAdaptLibrary | None = None) -> 
 class CompiledLocationSolver:
     """The compiled C step of a location package with the interface of `LocationSolver`
     (``solve(params, d_lb, d_ub) -> AdaptSolution``, ``reset()``): put it in an
-    `AdaptiveController` as ``ctrl.qp``."""
+    `AdaptiveController` as ``ctrl.qp``; with ``own_context`` on a context of its own (several
+    controllers on one loaded library), else on the library's default context."""
 
-    def __init__(self, lib: CompiledAdaptLibrary):
+    def __init__(self, lib: CompiledAdaptLibrary, own_context: bool = False):
         self.lib = lib
         self.plugin = f"c/{lib.meta['solver']}"
+        self.ctx = lib.new_context() if own_context else None
 
     def solve(self, params, d_lb, d_ub) -> AdaptSolution:
         t0 = time.perf_counter()
-        st, P, D = self.lib.step(params, d_lb, d_ub)
-        return AdaptSolution(P, D, Status(st), self.lib.last_n_qp, time.perf_counter() - t0,
+        st, P, D = self.lib.step(params, d_lb, d_ub, self.ctx)
+        return AdaptSolution(P, D, Status(st), self.lib.n_qp(self.ctx), time.perf_counter() - t0,
                              plugin_status=self.plugin)
 
     def reset(self) -> None:
-        self.lib.reset()
+        self.lib.reset(self.ctx)
 
 
 class CompiledTimingStep:
@@ -168,13 +211,15 @@ class CompiledTimingStep:
     parameters and the controller's `TimingNLP.tick`, runs ``cpmpc_timing_step`` and returns
     the `AdaptSolution` the Python tick returns (the Gauss-Newton plan with its touchdown and
     warped control samples, or the location plan at the executed timing; a Gauss-Newton
-    fallback counted in the timing's ``fallbacks``)."""
+    fallback counted in the timing's ``fallbacks``); ``own_context`` as for
+    `CompiledLocationSolver`."""
 
-    def __init__(self, lib: CompiledAdaptLibrary):
+    def __init__(self, lib: CompiledAdaptLibrary, own_context: bool = False):
         if not lib.timed:
             raise ValueError(f"{lib.pkg}: not a package of a location_timing design")
         self.lib = lib
         self.plugin = f"c/{lib.meta['solver']}"
+        self.ctx = lib.new_context() if own_context else None
 
     def solve(self, ctrl, t: float, params, d_lb, d_ub, first: int) -> AdaptSolution:
         t0 = time.perf_counter()
@@ -184,7 +229,7 @@ class CompiledTimingStep:
         if data is not None:
             p, lbx, ubx, r0 = data
             tim = (r0, lbx[-1], ubx[-1], p[tn.n_p - n_extra(tn):])
-        st, P, D, r, res, its = self.lib.timing_step(params, d_lb, d_ub, tim)
+        st, P, D, r, res, its = self.lib.timing_step(params, d_lb, d_ub, tim, self.ctx)
         dt = time.perf_counter() - t0
         if res == TIMING_FALLBACK:
             tn.fallbacks += 1
@@ -192,7 +237,8 @@ class CompiledTimingStep:
             return AdaptSolution(P, D, Status.OK, 1, dt, t_touchdown=t + r, iterations=its,
                                  plugin_status=self.plugin + "/gauss_newton",
                                  t_control=tn.warp(tn.inputs.t_control, data[3], r))
-        return AdaptSolution(P, D, Status(st), self.lib.last_n_qp, dt, plugin_status=self.plugin)
+        return AdaptSolution(P, D, Status(st), self.lib.n_qp(self.ctx), dt,
+                             plugin_status=self.plugin)
 
     def reset(self) -> None:
-        self.lib.reset()
+        self.lib.reset(self.ctx)
