@@ -81,6 +81,15 @@ static int matches_python(const double* rec, const cpmpc_vector* v, double tol) 
 
 /* the vector of controller c's k-th call (c = 0: A, file order; 1: B, reverse) */
 static int vector_of(int c, int k, int n) { return c == 0 ? k : n - 1 - k; }
+/* the bytes of a context the step uses (location_timing: to the end of the timing part) */
+static unsigned long ctx_used(void) {
+#ifdef CPMPC_TIMING
+  return CPMPC_CTX_ADAPT_BYTES + cpmpc_timing_ctx_bytes();
+#else
+  return cpmpc_ctx_bytes();
+#endif
+}
+
 /* whether controller c forgets its previous tick before its k-th call */
 static int resets_at(int c, int k) { return c == 1 && k % RESET_EVERY == RESET_EVERY - 1; }
 
@@ -99,7 +108,7 @@ int main(int argc, char** argv) {
   mixed = (double*)malloc(sizeof(double) * NREC * 2 * (size_t)(n > 0 ? n : 1));
   shared = (double*)malloc(sizeof(double) * NREC * 2 * (size_t)(n > 0 ? n : 1));
   if (!alone || !mixed || !shared) return 2;
-  if (sizeof(cpmpc_ctx) < cpmpc_ctx_bytes()) { fprintf(stderr, "context too small\n"); return 2; }
+  if (sizeof(cpmpc_ctx) < ctx_used()) { fprintf(stderr, "context too small\n"); return 2; }
   /* each controller alone, on a fresh context */
   for (c = 0; c < 2; ++c) {
     cpmpc_ctx_init(ctx[c]);
@@ -147,7 +156,7 @@ int main(int argc, char** argv) {
   printf("warm solves: A %lu (alone %lu), B %lu (alone %lu), one shared state %lu\n",
          warm_mixed[0], warm_alone[0], warm_mixed[1], warm_alone[1], warm_shared);
   printf("differing from Python (tolerance %.3g): %d calls\n", tol, python_bad);
-  printf("context: %lu of CPMPC_CTX_BYTES = %lu bytes\n", cpmpc_ctx_bytes(),
+  printf("context: %lu of CPMPC_CTX_BYTES = %lu bytes\n", ctx_used(),
          (unsigned long)sizeof(cpmpc_ctx));
   failed = same != 2 * n || python_bad != 0 || warm_mixed[0] != warm_alone[0] ||
            warm_mixed[1] != warm_alone[1] || cpmpc_ctx_solver_arena_overflow(&ctx_a) ||

@@ -63,7 +63,7 @@ static int t_ready = 0, t_mem = 0;  /* the lent work vectors, CasADi's memory: p
 #define t_result (T->result)
 #define t_iters (T->iters)
 
-#define ARENA_REWIND() cpmpc_adapt_arena_rewind()  /* the static arena is cpmpc_adapt.c's */
+#define ARENA_REWIND() cpmpc_adapt_arena_rewind()  /* the context's arena (cpmpc_adapt.c's) */
 
 #ifdef CPMPC_SOLVER_DAQP
 /* the Gauss-Newton QP on a persistent, warm-started DAQP workspace (cpmpc_warm.h): H is dense
