@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from c_contexts import ctx_test
 from c_symbols import check_library, have_nm
 
 from workbench import codegen
@@ -411,3 +412,62 @@ def test_library_exports_only_prefixed_names_declared_in_the_header(pkg):
     global name outside cpmpc_ (DAQP's are cpmpc_daqp_<name>), and each function of the
     project's own sources is declared in cpmpc.h."""
     check_library(pkg[1].path, make)
+
+
+def test_two_contexts_interleaved_equal_each_alone_and_python(pkg):
+    """Two controllers of one package in one process (cpmpc_ctx): A runs the vectors in file
+    order, B in reverse with resets; interleaved on their own contexts every call gives the
+    bits of the same call alone and Python's plan within 1e-9 m (same status). The warm start
+    is per context: each context's warm-started solves equal its count alone, and one shared
+    state (the functions without ctx) running the same interleaved calls counts otherwise."""
+    d, p = pkg
+    r = ctx_test(p.path, make)
+    assert r["rc"] == 0 and r["passed"]
+    assert r["n"] == p.n_vectors and r["calls"] == 2 * r["n"] == r["same"]
+    assert r["python_bad"] == 0 and r["tol"] == 1e-9
+    assert (r["warm_a"], r["warm_b"]) == (r["warm_a_alone"], r["warm_b_alone"])
+    assert 0 < r["state_bytes"] <= r["ctx_bytes"]
+    if p.solver == "daqp":  # warm starts from the last tick's working set
+        assert r["warm_a"] > r["n"] // 2 and r["warm_b"] > r["n"] // 2
+        assert r["warm_a"] != r["warm_b"]  # B's order and resets
+        assert r["warm_shared"] != r["warm_a"] + r["warm_b"]  # the other's ticks
+    else:  # qrqp: no warm start, nothing carried but the counters
+        assert r["warm_a"] == r["warm_b"] == r["warm_shared"] == 0
+
+
+def test_two_compiled_steps_on_one_library_with_their_own_contexts(pkg, lib):
+    """The Python bindings: two `CompiledStep`s on one loaded library, each on a context of its
+    own (``own_context``), step the vectors interleaved (A in file order, B in reverse): every
+    plan the bits of the same step on a fresh context alone, with the same warm-start count,
+    Python's within 1e-9 m with the same status; the library's default context is not touched
+    (its warm-start count stays)."""
+    from workbench.codegen.library import max_diff
+    from workbench.codegen.vectors import VECTORS, read_vectors
+    from workbench.mpc.problem import PARAM_NAMES
+
+    _, p = pkg
+    v = read_vectors(p.path / VECTORS)
+    n = len(v["xi"])
+    ticks = [[v[k][i] for k in PARAM_NAMES] for i in range(n)]
+    order = {"A": list(range(n)), "B": list(range(n))[::-1]}
+    default_warm = lib.warm_solves()
+
+    def alone(which):
+        s = codegen.CompiledStep(lib, own_context=True)
+        return [s.solve(*ticks[i]) for i in order[which]], lib.warm_solves(s.ctx)
+    ref = {w: alone(w) for w in order}
+    steps = {w: codegen.CompiledStep(lib, own_context=True) for w in order}
+    got = {w: [] for w in order}
+    for k in range(n):
+        for w in order:
+            got[w].append(steps[w].solve(*ticks[order[w][k]]))
+    for w in order:
+        for k, (a, b) in enumerate(zip(got[w], ref[w][0], strict=True)):
+            i = order[w][k]
+            assert a.status == b.status == Status(int(v["status"][i])), (w, k)
+            assert a.P.tobytes() == b.P.tobytes() and a.n_qp == b.n_qp, (w, k)
+            d, same_nan = max_diff(a.P, v["P"][i])
+            assert d <= 1e-9 and same_nan, (w, k)
+        assert lib.warm_solves(steps[w].ctx) == ref[w][1]
+        assert ref[w][1] > n // 2 if p.solver == "daqp" else ref[w][1] == 0
+    assert lib.warm_solves() == default_warm
