@@ -39,3 +39,15 @@ def ctx_test(path: Path, make) -> dict:
             "python_bad": int(py.group(2)), "state_bytes": int(size.group(1)),
             "ctx_bytes": int(size.group(2))}
 
+
+
+def assert_each_alone(r: dict, n_vectors: int, tol: float) -> None:
+    """What every package's context test must show (`ctx_test`'s numbers): it passed, every
+    vector was stepped by A and B, each interleaved call gave the bits of the same call alone,
+    no call differed from Python beyond tol, each context's warm-started solves equal its count
+    alone, and the context's state fits CPMPC_CTX_BYTES."""
+    assert r["rc"] == 0 and r["passed"]
+    assert r["n"] == n_vectors and r["calls"] == 2 * r["n"] == r["same"]
+    assert r["python_bad"] == 0 and r["tol"] == tol
+    assert (r["warm_a"], r["warm_b"]) == (r["warm_a_alone"], r["warm_b_alone"])
+    assert 0 < r["state_bytes"] <= r["ctx_bytes"]

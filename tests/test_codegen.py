@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from c_contexts import ctx_test
+from c_contexts import assert_each_alone, ctx_test
 from c_symbols import check_library, have_nm
 
 from workbench import codegen
@@ -422,11 +422,7 @@ def test_two_contexts_interleaved_equal_each_alone_and_python(pkg):
     state (the functions without ctx) running the same interleaved calls counts otherwise."""
     d, p = pkg
     r = ctx_test(p.path, make)
-    assert r["rc"] == 0 and r["passed"]
-    assert r["n"] == p.n_vectors and r["calls"] == 2 * r["n"] == r["same"]
-    assert r["python_bad"] == 0 and r["tol"] == 1e-9
-    assert (r["warm_a"], r["warm_b"]) == (r["warm_a_alone"], r["warm_b_alone"])
-    assert 0 < r["state_bytes"] <= r["ctx_bytes"]
+    assert_each_alone(r, p.n_vectors, 1e-9)
     if p.solver == "daqp":  # warm starts from the last tick's working set
         assert r["warm_a"] > r["n"] // 2 and r["warm_b"] > r["n"] // 2
         assert r["warm_a"] != r["warm_b"]  # B's order and resets

@@ -13,7 +13,7 @@ import subprocess
 
 import numpy as np
 import pytest
-from c_contexts import ctx_test
+from c_contexts import assert_each_alone, ctx_test
 from c_symbols import check_library, have_nm
 
 from workbench import codegen
@@ -280,10 +280,6 @@ def test_two_contexts_interleaved_equal_each_alone_and_python(pkg):
     ctx) running the same calls counts otherwise."""
     d, p = pkg
     r = ctx_test(p.path, make)
-    assert r["rc"] == 0 and r["passed"]
-    assert r["n"] == p.n_vectors and r["calls"] == 2 * r["n"] == r["same"]
-    assert r["python_bad"] == 0 and r["tol"] == TOL
-    assert (r["warm_a"], r["warm_b"]) == (r["warm_a_alone"], r["warm_b_alone"])
+    assert_each_alone(r, p.n_vectors, TOL)
     assert r["warm_a"] > 0 and r["warm_b"] > 0 and r["warm_a"] != r["warm_b"]
     assert r["warm_shared"] != r["warm_a"] + r["warm_b"]  # starts from the other's ticks
-    assert 0 < r["state_bytes"] <= r["ctx_bytes"]

@@ -22,14 +22,14 @@ from .adapt_vectors import (
     read_adapt_vectors,
 )
 from .checks import MARKER
-from .library import SHARED_LIBRARY, _load, _ptr, ctx_bytes, max_diff, new_context
+from .library import SHARED_LIBRARY, ContextCalls, _load, _ptr, max_diff
 from .vectors import VECTORS
 
 __all__ = ["CompiledAdaptLibrary", "CompiledLocationSolver", "CompiledTimingStep",
            "SHARED_LIBRARY", "verify_adapt_package"]
 
 
-class CompiledAdaptLibrary:
+class CompiledAdaptLibrary(ContextCalls):
     """ctypes view of a location or location_timing package's compiled step (see
     `build.build_shared`); the sizes from the package's metadata (``sizes``) or its vectors."""
 
@@ -44,18 +44,10 @@ class CompiledAdaptLibrary:
         d = ctypes.POINTER(ctypes.c_double)
         self.lib.cpmpc_adapt_step.argtypes = [d] * 4
         self.lib.cpmpc_adapt_step.restype = ctypes.c_int
-        self.lib.cpmpc_last_n_qp.restype = ctypes.c_int
-        self.lib.cpmpc_static_bytes.restype = ctypes.c_ulong
-        self.lib.cpmpc_reset.restype = None
         v = ctypes.c_void_p
         self.lib.cpmpc_ctx_adapt_step.argtypes = [v] + [d] * 4
         self.lib.cpmpc_ctx_adapt_step.restype = ctypes.c_int
-        for name in ("cpmpc_ctx_init", "cpmpc_ctx_reset", "cpmpc_ctx_last_n_qp",
-                     "cpmpc_ctx_warm_solves"):
-            getattr(self.lib, name).argtypes = [v]
-        self.lib.cpmpc_ctx_reset.restype = None
-        self.lib.cpmpc_ctx_warm_solves.restype = ctypes.c_ulong
-        self.lib.cpmpc_warm_solves.restype = ctypes.c_ulong
+        self._declare_contexts()
         sz = self.meta.get("sizes")
         if sz is None:
             v = read_adapt_vectors(self.pkg / VECTORS)
@@ -85,11 +77,6 @@ class CompiledAdaptLibrary:
                 raise ValueError(f"{name} must be {self._shapes[name]}, not {a.shape}")
             parts.append(a.ravel(order="F"))
         return np.ascontiguousarray(np.concatenate(parts))
-
-    def new_context(self) -> ctypes.Array:
-        """A context of its own (`library.new_context`; the package's ``CPMPC_CTX_BYTES``) for
-        `step`, `timing_step`, `reset`, `n_qp`: a second controller on the same library."""
-        return new_context(self.lib, ctx_bytes(self.pkg))
 
     def step(self, params, d_lb, d_ub, ctx=None) -> tuple[int, np.ndarray, np.ndarray]:
         """(status code, P (M, 2), D (K, 2)) of a tick (the arguments of
@@ -126,23 +113,6 @@ class CompiledAdaptLibrary:
             res = self.lib.cpmpc_ctx_timing_last_result(ctx)
             its = self.lib.cpmpc_ctx_timing_last_iterations(ctx)
         return int(st), P, D, float(self._r[0]), int(res), int(its)
-
-    def reset(self, ctx=None) -> None:
-        """Forget the previous tick of ctx (None: the default context)."""
-        if ctx is None:
-            self.lib.cpmpc_reset()
-        else:
-            self.lib.cpmpc_ctx_reset(ctx)
-
-    def n_qp(self, ctx=None) -> int:
-        """QPs the last step on ctx solved (None: the default context)."""
-        return int(self.lib.cpmpc_last_n_qp() if ctx is None else
-                   self.lib.cpmpc_ctx_last_n_qp(ctx))
-
-    def warm_solves(self, ctx=None) -> int:
-        """Main QPs started warm so far on ctx (None: the default context)."""
-        return int(self.lib.cpmpc_warm_solves() if ctx is None else
-                   self.lib.cpmpc_ctx_warm_solves(ctx))
 
     @property
     def last_n_qp(self) -> int:

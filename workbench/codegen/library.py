@@ -64,55 +64,31 @@ def _load(pkg: Path, lib: Path | None) -> tuple[Path, ctypes.CDLL]:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-class CompiledLibrary:
-    """ctypes view of a package's compiled step (see `build_shared`)."""
+class ContextCalls:
+    """The calls every compiled step library has, on its default context or on a context of
+    its own (`new_context`): the ctypes signatures (`_declare_contexts`), `new_context`,
+    `reset`, `n_qp`, `warm_solves`. Subclasses set ``self.pkg`` and ``self.lib``."""
 
-    def __init__(self, pkg: Path, lib: Path | None = None):
-        self.pkg = Path(pkg)
-        self.meta = json.loads((self.pkg / MARKER).read_text())
-        self.lib_path, self.lib = _load(self.pkg, lib)
-        d = ctypes.POINTER(ctypes.c_double)
-        self.lib.cpmpc_step.argtypes = [d] * 8
-        self.lib.cpmpc_step.restype = ctypes.c_int
-        self.lib.cpmpc_unconstrained.argtypes = [d] * 4
+    pkg: Path
+    lib: ctypes.CDLL
+
+    def _declare_contexts(self) -> None:
+        """The ctypes signatures of the functions below and of the library's bookkeeping."""
+        v = ctypes.c_void_p
         self.lib.cpmpc_last_n_qp.restype = ctypes.c_int
         self.lib.cpmpc_static_bytes.restype = ctypes.c_ulong
         self.lib.cpmpc_reset.restype = None
-        self.lib.cpmpc_reference.argtypes = [ctypes.c_void_p, ctypes.c_double, d]
-        v = ctypes.c_void_p
-        self.lib.cpmpc_ctx_step.argtypes = [v] + [d] * 8
-        self.lib.cpmpc_ctx_step.restype = ctypes.c_int
         for name in ("cpmpc_ctx_init", "cpmpc_ctx_reset", "cpmpc_ctx_last_n_qp",
                      "cpmpc_ctx_warm_solves"):
             getattr(self.lib, name).argtypes = [v]
         self.lib.cpmpc_ctx_reset.restype = None
         self.lib.cpmpc_ctx_warm_solves.restype = ctypes.c_ulong
         self.lib.cpmpc_warm_solves.restype = ctypes.c_ulong
-        self._walk = ctypes.c_void_p.in_dll(self.lib, "cpmpc_design_walk")
-        v = read_vectors(self.pkg / VECTORS)
-        self.M, self.Np, self.NR = v["M"], v["Np"], v["NR"]
-        self.lib.cpmpc_init()
 
     def new_context(self) -> ctypes.Array:
-        """A context of its own (`new_context`) for `step`, `reset` and `last_n_qp`: a second
-        controller on the same loaded library."""
+        """A context of its own (`new_context`; the package's ``CPMPC_CTX_BYTES``) for the
+        step, `reset` and `n_qp`: a second controller on the same loaded library."""
         return new_context(self.lib, ctx_bytes(self.pkg))
-
-    def step(self, xi, p_prev, xi_ref, con_a, con_lb, con_ub, ctx=None
-             ) -> tuple[int, np.ndarray]:
-        """Same arguments as `StepSolver.solve` (numpy, row per point), on the context ctx
-        (`new_context`; None: the library's default context); returns (status code, P (M, 2))."""
-        args = [np.ascontiguousarray(x, dtype=np.float64) for x in
-                (xi, p_prev, xi_ref, con_a, con_lb, con_ub)]
-        if args[2].shape != (self.Np, 2) or args[3].shape != (self.NR, 2):
-            raise ValueError(f"xi_ref must be ({self.Np}, 2) and con_a ({self.NR}, 2)")
-        P = np.zeros((self.M, 2))
-        p = np.zeros(2)
-        if ctx is None:
-            st = self.lib.cpmpc_step(*[_ptr(a) for a in args], _ptr(p), _ptr(P))
-        else:
-            st = self.lib.cpmpc_ctx_step(ctx, *[_ptr(a) for a in args], _ptr(p), _ptr(P))
-        return int(st), P
 
     def reset(self, ctx=None) -> None:
         """Forget the previous tick of ctx (None: the default context)."""
@@ -131,6 +107,43 @@ class CompiledLibrary:
         qrqp)."""
         return int(self.lib.cpmpc_warm_solves() if ctx is None else
                    self.lib.cpmpc_ctx_warm_solves(ctx))
+
+
+class CompiledLibrary(ContextCalls):
+    """ctypes view of a package's compiled step (see `build_shared`)."""
+
+    def __init__(self, pkg: Path, lib: Path | None = None):
+        self.pkg = Path(pkg)
+        self.meta = json.loads((self.pkg / MARKER).read_text())
+        self.lib_path, self.lib = _load(self.pkg, lib)
+        d = ctypes.POINTER(ctypes.c_double)
+        self.lib.cpmpc_step.argtypes = [d] * 8
+        self.lib.cpmpc_step.restype = ctypes.c_int
+        self.lib.cpmpc_unconstrained.argtypes = [d] * 4
+        self.lib.cpmpc_reference.argtypes = [ctypes.c_void_p, ctypes.c_double, d]
+        self.lib.cpmpc_ctx_step.argtypes = [ctypes.c_void_p] + [d] * 8
+        self.lib.cpmpc_ctx_step.restype = ctypes.c_int
+        self._declare_contexts()
+        self._walk = ctypes.c_void_p.in_dll(self.lib, "cpmpc_design_walk")
+        v = read_vectors(self.pkg / VECTORS)
+        self.M, self.Np, self.NR = v["M"], v["Np"], v["NR"]
+        self.lib.cpmpc_init()
+
+    def step(self, xi, p_prev, xi_ref, con_a, con_lb, con_ub, ctx=None
+             ) -> tuple[int, np.ndarray]:
+        """Same arguments as `StepSolver.solve` (numpy, row per point), on the context ctx
+        (`new_context`; None: the library's default context); returns (status code, P (M, 2))."""
+        args = [np.ascontiguousarray(x, dtype=np.float64) for x in
+                (xi, p_prev, xi_ref, con_a, con_lb, con_ub)]
+        if args[2].shape != (self.Np, 2) or args[3].shape != (self.NR, 2):
+            raise ValueError(f"xi_ref must be ({self.Np}, 2) and con_a ({self.NR}, 2)")
+        P = np.zeros((self.M, 2))
+        p = np.zeros(2)
+        if ctx is None:
+            st = self.lib.cpmpc_step(*[_ptr(a) for a in args], _ptr(p), _ptr(P))
+        else:
+            st = self.lib.cpmpc_ctx_step(ctx, *[_ptr(a) for a in args], _ptr(p), _ptr(P))
+        return int(st), P
 
     def reference(self, t: float) -> np.ndarray:
         """The C CP reference of the design's walk at t + pred_times, (Np, 2) [m]."""
