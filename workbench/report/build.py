@@ -493,7 +493,11 @@ def _verdict(rows: list[Row], doc: Document) -> None:
               "points of a Pareto set; push boundaries at the ends of the ladder tried are >= "
               "its top or < its smallest push.")
     for a in answers:
-        doc.p(f"{a.question}: {a.winner}. {a.numbers}. Why: {a.why}")
+        if a.winner:
+            doc.p(f"{a.question}: {a.winner}. {a.numbers}. Why: {a.why}")
+        else:  # a line that names no winner (one across robots, the real-time factors)
+            head = "" if a.numbers.startswith(a.question) else f"{a.question}: "
+            doc.p(f"{head}{a.numbers}. Why: {a.why}")
 
 
 def _resolution_note() -> str:
