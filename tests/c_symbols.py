@@ -35,15 +35,20 @@ def defined_symbols(lib: Path) -> dict[str, list[tuple[str, str]]]:
 
 
 def symbol_problems(pkg: Path) -> list[str]:
-    """What libcpmpc.a (built in pkg) exports outside the rules above, one line each."""
+    """What libcpmpc.a (built in pkg) exports outside the rules above, one line each (the
+    prefix: the package's, ``cpmpc`` unless generated with another)."""
+    import json
+
+    prefix = json.loads((pkg / "cpmpc_package.json").read_text()).get("prefix", "cpmpc")
     objs = defined_symbols(pkg / "libcpmpc.a")
     header = (pkg / "cpmpc.h").read_text()
     bad = []
     for obj, syms in objs.items():
         for kind, name in syms:
-            if not name.startswith("cpmpc_"):
-                bad.append(f"{obj}: {name} is not under the cpmpc_ prefix")
-            elif (kind == "T" and obj not in OTHER_HEADER and not name.startswith("cpmpc_daqp_")
+            if not name.startswith(f"{prefix}_"):
+                bad.append(f"{obj}: {name} is not under the {prefix}_ prefix")
+            elif (kind == "T" and obj not in OTHER_HEADER
+                  and not name.startswith(f"{prefix}_daqp_")
                   and not re.search(rf"\b{re.escape(name)}\s*\(", header)):
                 bad.append(f"{obj}: function {name} is not declared in cpmpc.h")
     return bad
@@ -62,8 +67,11 @@ def check_library(path: Path, make) -> None:
     rc, out = make(path, "libcpmpc.a")
     assert rc == 0, out
     assert "-Werror" in cflags()
+    import json
+
+    prefix = json.loads((path / "cpmpc_package.json").read_text()).get("prefix", "cpmpc")
     names = [n for syms in defined_symbols(path / "libcpmpc.a").values() for _, n in syms]
-    assert "cpmpc_daqp_setup_daqp" in names or not (path / "daqp").is_dir()
+    assert f"{prefix}_daqp_setup_daqp" in names or not (path / "daqp").is_dir()
     assert "setup_daqp" not in names
     assert symbol_problems(path) == []
     make(path, "clean")

@@ -216,14 +216,17 @@ def _cmd_compare(args: argparse.Namespace) -> int:
 
 def _cmd_codegen(args: argparse.Namespace) -> int:
     from workbench import codegen
+    from workbench.codegen.prefix import check_prefix
     from workbench.study import resolve_design
 
     if args.solver:
         codegen.check_solver(args.solver, "<command line>", "--solver")
+    check_prefix(args.prefix)
     design = resolve_design(_study_path(args.study), args.design)
     solver = args.solver or codegen.default_solver(design)
     try:
-        pkg = codegen.generate_package(design, args.out, solver, force=args.force)
+        pkg = codegen.generate_package(design, args.out, solver, force=args.force,
+                                       prefix=args.prefix)
     except codegen.BuildError as err:
         print(f"workbench codegen: {err}", file=sys.stderr)
         return 2
@@ -294,6 +297,9 @@ def build_parser() -> argparse.ArgumentParser:
     gen.add_argument("--force", action="store_true", help="replace a previous package at "
                      "--out: only the files this tool wrote there (its manifest), keeping what "
                      "you added; a directory this tool did not create is never written into")
+    gen.add_argument("--prefix", default="cpmpc", help="the C names' prefix (default cpmpc: "
+                     "cpmpc_step, CPMPC_M); another one, e.g. walker_c, lets two packages link "
+                     "into one program (walker_c_step, WALKER_C_M)")
     gen.set_defaults(func=_cmd_codegen)
     _add_list(sub)
     from workbench.report.model_cli import add_model_parser

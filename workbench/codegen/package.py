@@ -34,6 +34,7 @@ from .adapt_vectors import collect_adapt_vectors, write_adapt_vectors
 from .build import make
 from .checks import FALLBACK_SOLVER, GENERATOR, MARKER, BuildError, check_inputs, compiler
 from .emit import write_sources
+from .prefix import apply_prefix, check_prefix
 from .vectors import VECTORS, collect_vectors, write_vectors
 
 PACKAGE_FORMAT = 1
@@ -194,7 +195,7 @@ def _move_into_place(tmp: Path, out_dir: Path) -> tuple[str, ...]:
 
 
 def _write(design: Design, solver: str, d: Path, n_vectors: int, verify: bool,
-           scenarios: list[Scenario] | None) -> Package:
+           scenarios: list[Scenario] | None, prefix: str = "cpmpc") -> Package:
     """Every file of the package into d, tested if verify; the package as it will be named."""
     if design.mpc.adapt in ("location", "location_timing"):
         info = write_adapt_sources(design, solver, d)
@@ -206,8 +207,10 @@ def _write(design: Design, solver: str, d: Path, n_vectors: int, verify: bool,
         write_vectors(d / VECTORS, vec)
     counts = {k.label: int(np.sum(vec["status"] == k)) for k in Status}
     (d / TAGS).write_text(json.dumps(vec["tags"]))
+    apply_prefix(d, prefix)
     passed, failed, out = _test(d) if verify else (0, 0, "")
     meta = _metadata(design, solver, vec, counts, info)
+    meta["prefix"] = prefix
     # the manifest: what a later --force replaces (all else in the directory is the user's)
     meta["files"] = sorted(_generated(d) | {MARKER})
     (d / MARKER).write_text(json.dumps(meta, indent=1, default=str))
@@ -217,8 +220,10 @@ def _write(design: Design, solver: str, d: Path, n_vectors: int, verify: bool,
 
 def generate_package(design: Design, out_dir, solver: str | None = FALLBACK_SOLVER,
                      force: bool = False, n_vectors: int = 1000, verify: bool = True,
-                     scenarios: list[Scenario] | None = None) -> Package:
-    """Write, build and test the C package of a design in out_dir (atomically).
+                     scenarios: list[Scenario] | None = None, prefix: str = "cpmpc") -> Package:
+    """Write, build and test the C package of a design in out_dir (atomically); its C names
+    under `prefix` (`workbench.codegen.prefix`: another than the default ``cpmpc`` lets two
+    packages link into one program).
 
     Raises SpecError (non-generatable plugin, out_dir a file or a directory that is not a
     package of this generator, bad design options) before doing any work, BuildError (compiler
@@ -229,12 +234,13 @@ def generate_package(design: Design, out_dir, solver: str | None = FALLBACK_SOLV
 
     # the robot's numbers (a no-op for a design the study resolved, or one without a robot)
     design = resolve_robot_design(design)
+    check_prefix(prefix)
     solver, out_dir = check_inputs(design, out_dir, solver, force, verify)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
     tmp.chmod(0o755)  # mkdtemp makes it 0700, which the package would keep
     try:
-        pkg = _write(design, solver, tmp, n_vectors, verify, scenarios)
+        pkg = _write(design, solver, tmp, n_vectors, verify, scenarios, prefix)
         kept = _move_into_place(tmp, out_dir)
     except TestFailed as err:
         kept = _keep_failed(tmp, out_dir)
