@@ -161,7 +161,7 @@ def test_codegen_solver_defaults_to_the_designs(tmp_path, monkeypatch, capsys):
 
     calls = []
 
-    def fake(design, out, solver, force=False):
+    def fake(design, out, solver, force=False, prefix="cpmpc"):
         calls.append((design.name, solver, force))
         return codegen.Package(Path(out), solver, 3, {"ok": 2, "failed": 1}, 1, 3, 0, "")
 
